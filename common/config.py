@@ -1,0 +1,60 @@
+"""The configuration of the published UCS-Net weights: the one place these numbers live.
+
+Nothing in a checkpoint records them (see the spec sheet). The exporter writes them into the
+manifest, and everything downstream of an export reads them from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+#: Sampling conventions of the warp. ``align_corners``: the sample position is the pixel
+#: coordinate itself (PyTorch 1.2 ``grid_sample``, which the published weights were trained
+#: with). ``half_pixel``: what the official code computes under PyTorch >= 1.3, whose default
+#: ``align_corners=False`` maps pixel coordinate ``u`` of a ``W``-wide map to
+#: ``u * W / (W - 1) - 0.5``.
+SAMPLING_CONVENTIONS = ("align_corners", "half_pixel")
+
+
+@dataclass(frozen=True)
+class UCSNetConfig:
+    planes: tuple[int, ...] = (64, 32, 8)
+    interval_scale: float = 1.5  # the paper's lambda
+    feature_base_channels: int = 8
+    regularization_base_channels: tuple[int, ...] = (8, 8, 8)
+    sampling: str = "align_corners"
+    # Derived from the architecture, recorded for the runtime:
+    feature_channels: tuple[int, ...] = field(default=(32, 16, 8))
+    feature_scales: tuple[int, ...] = field(default=(4, 2, 1))  # image size / stage size
+    # The published evaluation ignores DEPTH_MAX and sets d_max = d_min + factor * interval.
+    depth_interval_factor: float = 1.06 * 191.5
+    # Stage volumes must divide by 8 in every dimension, the first stage is at 1/4 size.
+    size_multiple: int = 32
+
+    def validate(self) -> "UCSNetConfig":
+        from .errors import UcsError
+
+        if len(self.planes) != 3:
+            raise UcsError(f"planes: expected 3 values (one per stage), got {list(self.planes)}")
+        for p in self.planes:
+            if int(p) != p or p < 8 or p % 8:
+                raise UcsError(
+                    f"planes: every stage needs a positive multiple of 8 planes "
+                    f"(the 3D U-Net halves the volume three times), got {list(self.planes)}"
+                )
+        if not self.interval_scale > 0:
+            raise UcsError(f"lambda (interval scale) must be > 0, got {self.interval_scale}")
+        if self.sampling not in SAMPLING_CONVENTIONS:
+            raise UcsError(
+                f"sampling: expected one of {', '.join(SAMPLING_CONVENTIONS)}, got {self.sampling!r}"
+            )
+        return self
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "UCSNetConfig":
+        names = cls.__dataclass_fields__.keys()
+        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in names}
+        return cls(**kw)

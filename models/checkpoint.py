@@ -1,0 +1,111 @@
+"""Loading UCS-Net checkpoints: the official format, bare state_dicts, DataParallel prefixes.
+
+A checkpoint is data, not code: it is read with ``torch.load(weights_only=True)``, and a file
+that needs more than tensors and plain containers is refused unless the caller trusts it.
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from pathlib import Path
+
+import torch
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import CheckpointError
+
+from .network import UCSNet
+
+_LIST_AT_MOST = 10
+
+
+def _shape(t) -> str:
+    return "x".join(str(s) for s in t.shape) if t.dim() else "scalar"
+
+
+def read_checkpoint(path, trust: bool = False):
+    """Return the raw object stored in ``path``."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=not trust)
+    except pickle.UnpicklingError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        # torch's message for a zip archive that is cut short is also an UnpicklingError.
+        if "Weights only load failed" in str(exc) and "GLOBAL" in str(exc) or "Unsupported global" in str(exc):
+            raise CheckpointError(
+                f"{path}: refused: loading it would execute code stored in the file "
+                f"(it holds objects other than tensors and plain containers: {first[:200]}). "
+                f"Pass --trust-checkpoint only if you trust where it came from."
+            ) from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first[:200]})") from None
+    except (RuntimeError, zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
+            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg[:200]})") from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg[:200]})") from None
+
+
+def extract_state_dict(obj, path="checkpoint") -> dict:
+    """The state_dict inside an official ``{"model": ...}`` file or a bare one; ``module.`` stripped."""
+    if isinstance(obj, dict) and "model" in obj and isinstance(obj["model"], dict):
+        obj = obj["model"]
+    elif isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
+        obj = obj["state_dict"]
+    if not isinstance(obj, dict) or not obj or not all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in obj.items()
+    ):
+        raise CheckpointError(
+            f"{path}: expected a state_dict (names to tensors) or a dict with one under 'model', "
+            f"got {type(obj).__name__}"
+            + (f" with keys {sorted(map(str, obj))[:_LIST_AT_MOST]}" if isinstance(obj, dict) else "")
+        )
+    if all(k.startswith("module.") for k in obj):
+        obj = {k[len("module."):]: v for k, v in obj.items()}
+    return obj
+
+
+def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> None:
+    """Load ``state`` into ``model`` with strict key and shape matching, or say what differs."""
+    expected = model.state_dict()
+    if not any(k in expected for k in state):
+        raise CheckpointError(
+            f"{path}: comes from another network: none of its {len(state)} tensors is a UCS-Net "
+            f"tensor (first keys: {', '.join(sorted(state)[:5])}; expected names such as "
+            f"'feature_extraction.conv0.0.conv.weight')"
+        )
+    missing = [k for k in expected if k not in state]
+    unexpected = [k for k in state if k not in expected]
+    wrong = [k for k in expected if k in state and state[k].shape != expected[k].shape]
+    if missing or unexpected or wrong:
+        parts = []
+        if missing:
+            parts.append(f"{len(missing)} missing: " + ", ".join(
+                f"{k} ({_shape(expected[k])})" for k in missing[:_LIST_AT_MOST]))
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected: " + ", ".join(
+                f"{k} ({_shape(state[k])})" for k in unexpected[:_LIST_AT_MOST]))
+        if wrong:
+            parts.append(f"{len(wrong)} wrongly shaped: " + ", ".join(
+                f"{k} (file {_shape(state[k])}, model {_shape(expected[k])})" for k in wrong[:_LIST_AT_MOST]))
+        raise CheckpointError(f"{path}: does not match UCS-Net: " + "; ".join(parts))
+    model.load_state_dict(state, strict=True)
+
+
+def load_model(path, config: UCSNetConfig | None = None, trust: bool = False) -> UCSNet:
+    """A UCS-Net in eval mode with the weights of ``path``."""
+    model = UCSNet(config)
+    match_state_dict(model, extract_state_dict(read_checkpoint(path, trust), path), path)
+    return model.eval()
+
+
+def save_checkpoint(model: UCSNet, path, epoch: int = 0, optimizer=None, **extra) -> None:
+    """Write the official format ``{"epoch", "model", "optimizer"}`` atomically."""
+    from ucsnet_deploy.common.fsutil import atomic_path
+
+    obj = {"epoch": int(epoch), "model": model.state_dict(),
+           "optimizer": optimizer.state_dict() if optimizer is not None else None, **extra}
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
