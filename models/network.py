@@ -237,13 +237,13 @@ class UCSNet(nn.Module):
     def stage_head(self, stage: int) -> StageHead:
         return StageHead(self.cost_regularization[stage], self.config.interval_scale)
 
-    def forward(self, images, intrinsics, extrinsics, depth_min, depth_max):
+    def forward(self, images, intrinsics, extrinsics, depth_min, depth_max, return_cost_volume=False):
         """Run all three stages.
 
         images ``(B, N, 3, H, W)``, intrinsics ``(B, N, 3, 3)``, extrinsics ``(B, N, 4, 4)``,
         depth_min / depth_max ``(B,)``. Returns a list of three dicts with ``depth``,
         ``confidence``, ``interval`` ``(B, h, w)`` and ``hypotheses``, ``probability``
-        ``(B, D, h, w)``.
+        ``(B, D, h, w)`` (and ``cost_volume`` with ``return_cost_volume``).
         """
         c = self.config
         B, N, _, H, W = images.shape
@@ -267,4 +267,6 @@ class UCSNet(nn.Module):
             depth, confidence, interval, prob = depth_regression(logits.float(), hyp, c.interval_scale)
             outputs.append({"depth": depth, "confidence": confidence, "interval": interval,
                             "hypotheses": hyp, "probability": prob})
+            if return_cost_volume:
+                outputs[-1]["cost_volume"] = cost
         return outputs

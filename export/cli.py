@@ -1,0 +1,58 @@
+"""``ucs-export CHECKPOINT --out DIR``: a thin layer over :func:`export_checkpoint`."""
+
+from __future__ import annotations
+
+import argparse
+
+from ucsnet_deploy.common.config import SAMPLING_CONVENTIONS, UCSNetConfig
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+
+from .graphs import DEFAULT_OPSET
+
+
+def _int_list(text):
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def build_parser():
+    defaults = UCSNetConfig()
+    p = argparse.ArgumentParser(
+        prog="ucs-export",
+        description="Export a UCS-Net checkpoint to ONNX: feature.onnx, stage1-3.onnx and manifest.json, "
+                    "verified against PyTorch.")
+    p.add_argument("checkpoint", help="checkpoint file: the official {'model': state_dict} format, "
+                                      "a bare state_dict, or DataParallel ('module.') keys")
+    p.add_argument("--out", required=True, help="export directory (replaced as a whole on success)")
+    p.add_argument("--planes", type=_int_list, default=defaults.planes,
+                   help="planes per stage, multiples of 8 (default %(default)s, the published setting)")
+    p.add_argument("--lambda", dest="interval_scale", type=float, default=defaults.interval_scale,
+                   help="interval scale lambda (default %(default)s)")
+    p.add_argument("--sampling", choices=SAMPLING_CONVENTIONS, default=defaults.sampling,
+                   help="warp sampling convention (default %(default)s: the published weights')")
+    p.add_argument("--opset", type=int, default=DEFAULT_OPSET, help="ONNX opset (default %(default)s)")
+    p.add_argument("--no-verify", action="store_true", help="skip verification against PyTorch")
+    p.add_argument("--trust-checkpoint", action="store_true",
+                   help="allow a checkpoint that needs code execution to load (only for files you trust)")
+    p.add_argument("--threads", type=int, default=None, help="onnxruntime threads for verification")
+    return p
+
+
+@cli_entry
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        config = UCSNetConfig(planes=tuple(args.planes), interval_scale=args.interval_scale,
+                              sampling=args.sampling).validate()
+    except UcsError as exc:
+        raise UcsError(f"options: {exc}") from None
+    from .exporter import export_checkpoint
+
+    manifest = export_checkpoint(args.checkpoint, args.out, config, opset=args.opset,
+                                 verify=not args.no_verify, trust_checkpoint=args.trust_checkpoint,
+                                 threads=args.threads)
+    print(f"wrote {args.out}: {', '.join(g['file'] for g in manifest['graphs'].values())}, manifest.json "
+          f"({manifest['export_seconds']:.1f} s)")
+    return 0

@@ -1,0 +1,103 @@
+"""``export_checkpoint``: a checkpoint to four verified ONNX graphs and their manifest."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+
+import onnx
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
+from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
+
+from .graphs import MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
+from .verify import DEFAULT_CASES, failure_summary, verify_export
+
+
+def tool_versions() -> dict:
+    out = {"python": platform.python_version()}
+    for pkg in ("ucsnet-deploy", "torch", "onnx", "onnxruntime", "onnxscript", "numpy"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _is_previous_export(path: Path) -> bool:
+    return (path / MANIFEST_NAME).is_file()
+
+
+def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = 18,
+                      verify: bool = True, trust_checkpoint: bool = False, cases=DEFAULT_CASES,
+                      threads: int | None = None, log=print) -> dict:
+    """Export ``checkpoint`` to ``out_dir`` and return the manifest.
+
+    ``out_dir`` is replaced as a whole, and only once every graph is written and verified: a
+    failed or interrupted export leaves the previous export (or nothing).
+    """
+    from ucsnet_deploy.models import load_model
+    from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+
+    config = (config or UCSNetConfig()).validate()
+    if int(opset) < MIN_OPSET:
+        raise UcsError(f"--opset {opset}: too old; the graphs need opset {MIN_OPSET} or newer")
+    checkpoint = Path(checkpoint)
+    t0 = time.perf_counter()
+    model = load_model(checkpoint, config, trust=trust_checkpoint)
+    specs = graph_specs(config)
+    manifest = {
+        "format": FORMAT, "format_version": FORMAT_VERSION,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "model": config.to_dict(),
+        "checkpoint": {"file": checkpoint.name, "sha256": sha256_file(checkpoint)},
+        "opset": int(opset),
+        "dynamic_axes": {
+            "views": "number of views, reference first (feature graph)",
+            "height, width": f"image size, multiples of {config.size_multiple}",
+            "batch": "reference views per call (stage graphs)",
+            "h, w": "the stage's map size: image size / feature_scales[stage], multiples of 8",
+        },
+        "custom_ops": {
+            "plane_sweep": "stage 1 hypotheses: L_j = d_min + j (d_max - d_min) / (D - 1)",
+            "adaptive_thin_volume": "stages 2, 3: previous depth and interval upsampled bilinearly "
+                                    "(half-pixel centres), planes from depth - min(depth, interval) "
+                                    "to depth + interval",
+            "warp_variance": "variance over all views of the source features warped by "
+                             "M = P_src @ inverse(P_ref) at the stage's scale, bilinear with zero "
+                             f"taps outside, sampling convention {config.sampling!r}",
+        },
+        "depth_range": {"depth_max": "d_min + depth_interval_factor * DEPTH_INTERVAL (published evaluation)"},
+        "tools": tool_versions(),
+        "graphs": {},
+    }
+    with atomic_directory(out_dir, _is_previous_export) as tmp:
+        for i, name in enumerate(GRAPH_NAMES):
+            t = time.perf_counter()
+            graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)
+            path = tmp / specs[name]["file"]
+            onnx.save_model(graph, path)
+            manifest["graphs"][name] = {**specs[name], "sha256": sha256_file(path),
+                                        "bytes": path.stat().st_size}
+            log(f"exported {specs[name]['file']} in {time.perf_counter() - t:.1f} s")
+        if verify:
+            t = time.perf_counter()
+            graphs = OnnxRuntimeGraphs(tmp, threads=threads, manifest=manifest)
+            result = verify_export(model, graphs, cases)
+            result["seconds"] = round(time.perf_counter() - t, 2)
+            manifest["verification"] = result
+            log(f"verified against PyTorch in {result['seconds']:.1f} s: worst depth relative error "
+                f"{result['worst_depth_max_rel']:.2e} (tolerance {result['depth_rtol']:.0e})")
+            if not result["passed"]:
+                raise UcsError(f"{checkpoint}: export does not match PyTorch: {failure_summary(result)}")
+        else:
+            manifest["verification"] = None
+        manifest["export_seconds"] = round(time.perf_counter() - t0, 2)
+        (tmp / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    return manifest
