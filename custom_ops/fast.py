@@ -1,0 +1,159 @@
+"""Fast kernels of the custom operators (numba, multi-threaded, no torch).
+
+Each kernel computes exactly what its reference in this folder specifies, in the same order of
+float32 operations, so the two agree to rounding; ``tests/test_fast_ops.py`` holds them together.
+
+``warp_variance`` is fused: for every (plane, row) of the reference view it projects the row's
+pixels once, samples every source view from a channels-last copy (the four taps of a pixel are
+then contiguous over channels) and accumulates the sum and the sum of squares in a row buffer,
+so no temporary the size of a volume is ever made.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numba
+import numpy as np
+
+from .plane_sweep import plane_sweep
+
+_F32 = np.float32
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
+    # ref (C, h, w); srcs (S, hs, ws, C) channels last; Ms (S, 4, 4); hyp (D, h, w); out (C, D, h, w)
+    C, h, w = ref.shape
+    S, hs, ws, _ = srcs.shape
+    D = hyp.shape[0]
+    n = _F32(S + 1)
+    one = _F32(1.0)
+    sx = _F32(ws / (ws - 1)) if ws > 1 else _F32(1.0)
+    sy = _F32(hs / (hs - 1)) if hs > 1 else _F32(1.0)
+    half = _F32(0.5)
+    lo_u, hi_u, lo_v, hi_v = _F32(-1.0), _F32(ws), _F32(-1.0), _F32(hs)
+    for row in numba.prange(D * h):
+        d = row // h
+        y = row % h
+        yf = _F32(y)
+        acc = np.empty((C, w), np.float32)
+        acc_sq = np.empty((C, w), np.float32)
+        for c in range(C):
+            for x in range(w):
+                r = ref[c, y, x]
+                acc[c, x] = r
+                acc_sq[c, x] = r * r
+        for s in range(S):
+            m = Ms[s]
+            for x in range(w):
+                xf = _F32(x)
+                depth = hyp[d, y, x]
+                q0 = (m[0, 0] * xf + m[0, 1] * yf + m[0, 2]) * depth + m[0, 3]
+                q1 = (m[1, 0] * xf + m[1, 1] * yf + m[1, 2]) * depth + m[1, 3]
+                q2 = (m[2, 0] * xf + m[2, 1] * yf + m[2, 2]) * depth + m[2, 3]
+                u = q0 / q2
+                v = q1 / q2
+                if half_pixel:
+                    u = u * sx - half
+                    v = v * sy - half
+                # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
+                if not (u > lo_u and u < hi_u and v > lo_v and v < hi_v):
+                    continue
+                x0 = int(np.floor(u))
+                y0 = int(np.floor(v))
+                fx = u - _F32(x0)
+                fy = v - _F32(y0)
+                w00 = (one - fx) * (one - fy)
+                w01 = fx * (one - fy)
+                w10 = (one - fx) * fy
+                w11 = fx * fy
+                in_x0 = x0 >= 0
+                in_x1 = x0 + 1 < ws
+                in_y0 = y0 >= 0
+                in_y1 = y0 + 1 < hs
+                for c in range(C):
+                    val = _F32(0.0)
+                    if in_y0 and in_x0:
+                        val += srcs[s, y0, x0, c] * w00
+                    if in_y0 and in_x1:
+                        val += srcs[s, y0, x0 + 1, c] * w01
+                    if in_y1 and in_x0:
+                        val += srcs[s, y0 + 1, x0, c] * w10
+                    if in_y1 and in_x1:
+                        val += srcs[s, y0 + 1, x0 + 1, c] * w11
+                    acc[c, x] += val
+                    acc_sq[c, x] += val * val
+        for c in range(C):
+            for x in range(w):
+                mean = acc[c, x] / n
+                out[c, d, y, x] = acc_sq[c, x] / n - mean * mean
+
+
+def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", out=None) -> np.ndarray:
+    """Same contract as :func:`ucsnet_deploy.custom_ops.warp_variance.warp_variance`.
+
+    ``out``, when given, is a float32 (C, D, h, w) array reused for the result.
+    """
+    ref = np.ascontiguousarray(ref, np.float32)
+    C = ref.shape[0]
+    D, h, w = hypotheses.shape
+    srcs_cl = np.ascontiguousarray(np.stack([np.asarray(s, np.float32) for s in srcs]).transpose(0, 2, 3, 1))
+    if out is None:
+        out = np.empty((C, D, h, w), np.float32)
+    _warp_variance_kernel(ref, srcs_cl, np.ascontiguousarray(Ms, np.float32),
+                          np.ascontiguousarray(hypotheses, np.float32), sampling == "half_pixel", out)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _source_index(dst, in_size, scale):
+    src = (_F32(dst) + _F32(0.5)) * scale - _F32(0.5)
+    if src < _F32(0.0):
+        src = _F32(0.0)
+    i0 = int(src)
+    i1 = min(i0 + 1, in_size - 1)
+    return i0, i1, src - _F32(i0)
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _atv_kernel(depth, interval, planes, out):
+    hi, wi = depth.shape
+    _, h, w = out.shape
+    one = _F32(1.0)
+    sy = _F32(hi / h)
+    sx = _F32(wi / w)
+    eps = _F32(1e-12)
+    denom = _F32(planes - 1)
+    for y in numba.prange(h):
+        y0, y1, ly = _source_index(y, hi, sy)
+        for x in range(w):
+            x0, x1, lx = _source_index(x, wi, sx)
+            dt = depth[y0, x0] * (one - lx) + depth[y0, x1] * lx
+            db = depth[y1, x0] * (one - lx) + depth[y1, x1] * lx
+            d = dt * (one - ly) + db * ly
+            it = interval[y0, x0] * (one - lx) + interval[y0, x1] * lx
+            ib = interval[y1, x0] * (one - lx) + interval[y1, x1] * lx
+            iv = it * (one - ly) + ib * ly
+            low = -min(d, iv)
+            step = (iv - low) / denom
+            base = d + low
+            for j in range(planes):
+                out[j, y, x] = base + _F32(j) * step + eps
+
+
+def adaptive_thin_volume(depth, interval, planes: int, h: int, w: int) -> np.ndarray:
+    """Same contract as :func:`ucsnet_deploy.custom_ops.adaptive_thin_volume.adaptive_thin_volume`."""
+    out = np.empty((planes, h, w), np.float32)
+    _atv_kernel(np.ascontiguousarray(depth, np.float32), np.ascontiguousarray(interval, np.float32),
+                int(planes), out)
+    return out
+
+
+def set_threads(n: int | None) -> None:
+    if n:
+        numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
+
+
+FAST_OPS = SimpleNamespace(name="fast", plane_sweep=plane_sweep,
+                           adaptive_thin_volume=adaptive_thin_volume, warp_variance=warp_variance)

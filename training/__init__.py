@@ -1,0 +1,1 @@
+"""Training UCS-Net as published, on generated scenes or DTU (needs the ``export`` extra: torch)."""

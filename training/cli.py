@@ -1,0 +1,65 @@
+"""``ucs-train OUT``: train on generated scenes (default) or a DTU training tree (``--dtu``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+
+#: Seeds of generated scenes: training uses [TRAIN_SEED_BASE, ...), validation [VAL_SEED_BASE, ...);
+#: the demo's held-out scene uses a seed outside both ranges.
+TRAIN_SEED_BASE = 1_000
+VAL_SEED_BASE = 900_000
+
+
+def _size(text):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+        return w, h
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="ucs-train", description="Train UCS-Net as published; writes "
+                                "checkpoints in the official format to OUT/last.ckpt.")
+    p.add_argument("out", help="output directory for checkpoints and train_log.json")
+    p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
+    p.add_argument("--steps", type=int, default=6000)
+    p.add_argument("--batch", type=int, default=2)
+    p.add_argument("--steps-per-epoch", type=int, default=250, help="steps between validation and checkpoints")
+    p.add_argument("--scenes", type=int, default=400, help="generated training scenes (default %(default)s)")
+    p.add_argument("--val-scenes", type=int, default=8)
+    p.add_argument("--size", type=_size, default=(160, 128), help="training image size (default 160x128)")
+    p.add_argument("--views", type=int, default=3, help="views per sample, reference included (default 3)")
+    p.add_argument("--resume", default=None, help="checkpoint to resume from (model, optimizer, step)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
+    p.add_argument("--threads", type=int, default=None)
+    return p
+
+
+@cli_entry
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    w, h = args.size
+    if w % 32 or h % 32 or w <= 0 or h <= 0:
+        raise UcsError(f"--size {w}x{h}: both sides must be positive multiples of 32")
+    from .data import DtuSource, SyntheticSource
+    from .train import TrainSettings, train
+
+    settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
+                             bf16=not args.no_bf16, seed=args.seed, threads=args.threads)
+    if args.dtu:
+        source = DtuSource(args.dtu, views=args.views)
+        val = []
+    else:
+        print(f"generating {args.scenes} training scenes at {w}x{h} ...")
+        source = SyntheticSource(range(TRAIN_SEED_BASE + args.seed * 100_000, TRAIN_SEED_BASE + args.seed * 100_000 + args.scenes),
+                                 width=w, height=h, views=args.views, log=print)
+        val = SyntheticSource(range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), width=w, height=h,
+                              views=args.views).fixed_samples()
+    last = train(source, args.out, settings, resume=args.resume, val_samples=val)
+    print(f"wrote {last}")
+    return 0

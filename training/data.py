@@ -1,0 +1,119 @@
+"""Training samples: generated scenes, scans in the published layout, or a DTU training tree.
+
+A sample is a dict of numpy arrays: ``images`` (N, 3, H, W) float32 in [0, 1], reference first;
+``intrinsics`` (N, 3, 3) and ``extrinsics`` (N, 4, 4) (world to camera) of those images;
+``depth_gt`` (H, W) of the reference view; ``depth_min`` and ``depth_max`` (the published rule).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.runtime import scan as scan_io
+
+_FACTOR = UCSNetConfig().depth_interval_factor
+
+
+def _sample(images, K, E, depth_gt, depth_min, depth_interval):
+    return {"images": np.ascontiguousarray(images, np.float32), "intrinsics": K.astype(np.float32),
+            "extrinsics": E.astype(np.float32), "depth_gt": depth_gt.astype(np.float32),
+            "depth_min": float(depth_min), "depth_max": float(depth_min + _FACTOR * depth_interval)}
+
+
+class SyntheticSource:
+    """A pool of generated scenes; each sample a random reference view and random sources."""
+
+    def __init__(self, seeds, views_per_scene=5, width=160, height=128, views=3, log=None):
+        from ucsnet_deploy.synth.scene import render_scene
+
+        self.views = views
+        self.scenes = []
+        for i, seed in enumerate(seeds):
+            self.scenes.append(render_scene(int(seed), views=views_per_scene, width=width, height=height))
+            if log and (i + 1) % 100 == 0:
+                log(f"generated {i + 1}/{len(seeds)} training scenes")
+
+    def scene_sample(self, scene, ref, srcs):
+        idx = [ref, *srcs]
+        imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
+        return _sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[ref],
+                       scene.depth_min[ref], scene.depth_interval[ref])
+
+    def sample(self, rng, batch):
+        out = []
+        for _ in range(batch):
+            scene = self.scenes[rng.integers(len(self.scenes))]
+            v = len(scene.images)
+            ref = int(rng.integers(v))
+            others = [i for i in range(v) if i != ref]
+            srcs = list(rng.choice(others, size=self.views - 1, replace=False))
+            out.append(self.scene_sample(scene, ref, srcs))
+        return out
+
+    def fixed_samples(self):
+        """One deterministic sample per scene (reference 0, the next views as sources)."""
+        return [self.scene_sample(s, 0, list(range(1, self.views))) for s in self.scenes]
+
+
+class DtuSource:
+    """The DTU training tree in the published layout.
+
+    ``Cameras/train/{id:08d}_cam.txt`` (intrinsics at a quarter of the 640x512 images, as
+    published: scaled by 4 here), ``Cameras/pair.txt``,
+    ``Rectified/scan{N}_train/rect_{id+1:03d}_{light}_r5000.png`` and
+    ``Depths/scan{N}_train/depth_map_{id:04d}.pfm``. Every file a sample can need is checked
+    when the source is opened, so a missing one stops training before it starts.
+    """
+
+    def __init__(self, root, scans=None, views=3, light=3):
+        root = Path(root)
+        self.root, self.views, self.light = root, views, light
+        for sub in ("Cameras", "Rectified", "Depths"):
+            if not (root / sub).is_dir():
+                raise ScanError(f"{root / sub}: missing; a DTU training tree has Cameras/, Rectified/ and Depths/")
+        self.pairs = scan_io.read_pair(root / "Cameras" / "pair.txt")
+        if scans is None:
+            scans = sorted(int(m.group(1)) for p in (root / "Rectified").iterdir()
+                           if (m := re.fullmatch(r"scan(\d+)_train", p.name)))
+        if not scans:
+            raise ScanError(f"{root / 'Rectified'}: no scan*_train folders")
+        self.scans = list(scans)
+        self.cams = {}
+        vids = sorted({v for ref, srcs in self.pairs for v in [ref, *[s for s, _ in srcs]]})
+        for vid in vids:
+            self.cams[vid] = scan_io.read_cam(root / "Cameras" / "train" / f"{vid:08d}_cam.txt")
+        for scan in self.scans:
+            for vid in vids:
+                for p in (self._image(scan, vid), self._depth(scan, vid)):
+                    if not p.is_file():
+                        raise ScanError(f"{p}: missing (scan {scan}, view {vid})")
+
+    def _image(self, scan, vid):
+        return self.root / "Rectified" / f"scan{scan}_train" / f"rect_{vid + 1:03d}_{self.light}_r5000.png"
+
+    def _depth(self, scan, vid):
+        return self.root / "Depths" / f"scan{scan}_train" / f"depth_map_{vid:04d}.pfm"
+
+    def sample(self, rng, batch):
+        out = []
+        for _ in range(batch):
+            scan = self.scans[rng.integers(len(self.scans))]
+            ref, srcs = self.pairs[rng.integers(len(self.pairs))]
+            idx = [ref, *[s for s, _ in srcs[: self.views - 1]]]
+            imgs = np.stack([scan_io.load_image(self._image(scan, v)) for v in idx]).transpose(0, 3, 1, 2)
+            h, w = imgs.shape[-2:]
+            K = np.stack([self.cams[v].intrinsic for v in idx]).copy()
+            K[:, :2] *= 4.0
+            E = np.stack([self.cams[v].extrinsic for v in idx])
+            gt = scan_io.read_pfm(self._depth(scan, ref))
+            if gt.shape != (h, w):
+                gt = cv2.resize(gt, (w, h), interpolation=cv2.INTER_NEAREST)
+            c = self.cams[ref]
+            out.append(_sample(imgs, K, E, gt, c.depth_min, c.depth_interval))
+        return out

@@ -1,0 +1,159 @@
+"""Training UCS-Net as published (spec sheet, "Training as published"), on generated scenes or DTU.
+
+- Loss: smooth L1 between each stage's depth and the ground truth at that stage's resolution
+  (nearest-downsampled), over pixels whose ground truth lies in [d_min, d_max]; stage weights
+  0.5, 1, 2. The ATV between stages is detached (the model does that).
+- Adam (0.9, 0.999); learning rate 0.0016 for batch 16, scaled linearly with the batch; a
+  500-step warm-up from a third of it; halved at 10/16, 12/16 and 14/16 of the run (the published
+  schedule halves after epochs 10, 12 and 14 of 16).
+- Optional bf16 autocast over the convolution networks only: the warp, the variance and the
+  regression stay fp32.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.models import UCSNet, save_checkpoint
+from ucsnet_deploy.models.checkpoint import extract_state_dict, match_state_dict, read_checkpoint
+
+STAGE_WEIGHTS = (0.5, 1.0, 2.0)
+
+
+@dataclass
+class TrainSettings:
+    steps: int = 6000
+    batch: int = 2
+    lr_batch16: float = 0.0016
+    warmup: int = 500
+    steps_per_epoch: int = 250
+    bf16: bool = True
+    seed: int = 0
+    threads: int | None = None
+
+    @property
+    def lr(self) -> float:
+        return self.lr_batch16 * self.batch / 16
+
+
+def learning_rate(step: int, s: TrainSettings) -> float:
+    lr = s.lr
+    if step < s.warmup:
+        lr *= 1 / 3 + (2 / 3) * step / s.warmup
+    for frac in (10 / 16, 12 / 16, 14 / 16):
+        if step >= frac * s.steps:
+            lr *= 0.5
+    return lr
+
+
+def stage_loss(outputs, depth_gt, depth_min, depth_max):
+    """Weighted smooth L1 over the three stages; ``depth_gt`` (B, H, W) at full resolution."""
+    total = 0.0
+    per_stage = []
+    for w, out in zip(STAGE_WEIGHTS, outputs):
+        d = out["depth"]
+        gt = F.interpolate(depth_gt.unsqueeze(1), size=d.shape[-2:], mode="nearest").squeeze(1)
+        mask = (gt >= depth_min.view(-1, 1, 1)) & (gt <= depth_max.view(-1, 1, 1))
+        loss = F.smooth_l1_loss(d[mask], gt[mask]) if mask.any() else d.sum() * 0
+        per_stage.append(float(loss.detach()))
+        total = total + w * loss
+    return total, per_stage
+
+
+def _batch_tensors(samples):
+    imgs = torch.from_numpy(np.stack([s["images"] for s in samples]))
+    K = torch.from_numpy(np.stack([s["intrinsics"] for s in samples]))
+    E = torch.from_numpy(np.stack([s["extrinsics"] for s in samples]))
+    gt = torch.from_numpy(np.stack([s["depth_gt"] for s in samples]))
+    dmin = torch.tensor([s["depth_min"] for s in samples], dtype=torch.float32)
+    dmax = torch.tensor([s["depth_max"] for s in samples], dtype=torch.float32)
+    return imgs, K, E, gt, dmin, dmax
+
+
+@torch.no_grad()
+def validate(model, samples) -> dict:
+    """Median relative depth error per stage and the stage-3 fraction within 2 %."""
+    was = model.training
+    model.eval()
+    rel = [[], [], []]
+    for s in samples:
+        imgs, K, E, gt, dmin, dmax = _batch_tensors([s])
+        outs = model(imgs, K, E, dmin, dmax)
+        for i, o in enumerate(outs):
+            g = F.interpolate(gt.unsqueeze(1), size=o["depth"].shape[-2:], mode="nearest").squeeze(1)
+            m = (g >= dmin.view(-1, 1, 1)) & (g <= dmax.view(-1, 1, 1))
+            rel[i].append(((o["depth"][m] - g[m]).abs() / g[m]).numpy())
+    model.train(was)
+    r = [np.concatenate(x) for x in rel]
+    return {"median_rel": [float(np.median(x)) for x in r], "within_2pct_stage3": float((r[2] < 0.02).mean())}
+
+
+def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
+          resume=None, val_samples=(), log=print) -> Path:
+    """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last checkpoint."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if settings.threads:
+        torch.set_num_threads(settings.threads)
+    torch.manual_seed(settings.seed)
+    rng = np.random.default_rng(settings.seed)
+    model = UCSNet(config)
+    opt = torch.optim.Adam(model.parameters(), lr=settings.lr, betas=(0.9, 0.999))
+    step = 0
+    history = []
+    if resume:
+        obj = read_checkpoint(resume)
+        match_state_dict(model, extract_state_dict(obj, resume), resume)
+        if isinstance(obj, dict) and obj.get("optimizer"):
+            opt.load_state_dict(obj["optimizer"])
+        step = int(obj.get("step", 0)) if isinstance(obj, dict) else 0
+        history = list(obj.get("history", [])) if isinstance(obj, dict) else []
+        rng = np.random.default_rng([settings.seed, step])
+        log(f"resumed from {resume} at step {step}")
+    model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
+    model.train()
+    t0 = time.perf_counter()
+    losses = []
+    last = out_dir / "last.ckpt"
+    from tqdm import tqdm
+
+    bar = tqdm(total=settings.steps, initial=step, unit="step", disable=None)
+    while step < settings.steps:
+        for g in opt.param_groups:
+            g["lr"] = learning_rate(step, settings)
+        imgs, K, E, gt, dmin, dmax = _batch_tensors(source.sample(rng, settings.batch))
+        outs = model(imgs, K, E, dmin, dmax)
+        loss, per_stage = stage_loss(outs, gt, dmin, dmax)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        losses.append(float(loss))
+        bar.update(1)
+        if not math.isfinite(float(loss)):
+            raise RuntimeError(f"loss became {float(loss)} at step {step}")
+        if step % settings.steps_per_epoch == 0 or step == settings.steps:
+            epoch = math.ceil(step / settings.steps_per_epoch)
+            rec = {"epoch": epoch, "step": step, "loss": float(np.mean(losses)),
+                   "lr": learning_rate(step - 1, settings), "seconds": time.perf_counter() - t0}
+            losses = []
+            if val_samples:
+                model.autocast_dtype = None
+                rec["val"] = validate(model, val_samples)
+                model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
+            history.append(rec)
+            bar.write(json.dumps(rec))
+            save_checkpoint(model, last, epoch=epoch, optimizer=opt, step=step, history=history,
+                            settings=asdict(settings))
+    bar.close()
+    model.autocast_dtype = None
+    return last
