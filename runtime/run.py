@@ -158,7 +158,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
                     raise ScanError(f"{path}: image is {size[0]}x{size[1]}, but {first_size[1]} is "
                                     f"{first_size[0][0]}x{first_size[0][1]}; all views of a scan must be the same size")
                 img, K = scan_io.resize_for_network(img, cam.intrinsic, options.max_width, options.max_height,
-                                                    cfg.size_multiple)
+                                                    cfg.size_multiple, source=path)
             except ScanError as exc:
                 fail(vid, exc)
                 continue
@@ -271,7 +271,7 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``."""
     if backend != "onnxruntime":
         raise UcsError(f"--backend {backend}: not available (available: onnxruntime)")
-    scans = scan_io.find_scans(path)
+    scans = scan_io.find_scans(path, strict=not options.keep_going)
     from .graphs import OnnxRuntimeGraphs
 
     graphs = OnnxRuntimeGraphs(export_dir, providers=providers, threads=threads)

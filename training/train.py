@@ -137,10 +137,10 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         loss.backward()
         opt.step()
         step += 1
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
         bar.update(1)
-        if not math.isfinite(float(loss)):
-            raise RuntimeError(f"loss became {float(loss)} at step {step}")
+        if not math.isfinite(losses[-1]):
+            raise RuntimeError(f"loss became {losses[-1]} at step {step}")
         if step % settings.steps_per_epoch == 0 or step == settings.steps:
             epoch = math.ceil(step / settings.steps_per_epoch)
             rec = {"epoch": epoch, "step": step, "loss": float(np.mean(losses)),

@@ -1,0 +1,65 @@
+"""``ucs-demo``: generate a held-out scene, export the bundled checkpoint, run it, evaluate it."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+
+#: A seed outside the ranges ucs-train draws training and validation scenes from.
+HELD_OUT_SEED = 7_000_000
+
+
+def bundled_checkpoint() -> Path:
+    return Path(__file__).resolve().parent.parent / "models" / "weights" / "ucsnet_synth.ckpt"
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="ucs-demo", description=__doc__)
+    p.add_argument("--out", default="demo_out", help="where everything is written (default %(default)s)")
+    p.add_argument("--checkpoint", default=None, help="checkpoint to demo (default: the bundled one)")
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="scene seed (default: held out from training)")
+    p.add_argument("--size", default="640x480")
+    p.add_argument("--views", type=int, default=5)
+    p.add_argument("--threads", type=int, default=None)
+    return p
+
+
+@cli_entry
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    from ucsnet_deploy.export.exporter import export_checkpoint
+    from ucsnet_deploy.runtime.evaluate import evaluate_run, format_table, write_json
+    from ucsnet_deploy.runtime.run import RunOptions, run_scans
+    from ucsnet_deploy.synth.cli import parse_size
+    from ucsnet_deploy.synth.scene import synthesize
+
+    ckpt = Path(args.checkpoint) if args.checkpoint else bundled_checkpoint()
+    if not ckpt.is_file():
+        raise UcsError(f"{ckpt}: checkpoint not found")
+    w, h = parse_size(args.size)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    scene_dir = out / "scene"
+    print(f"[1/4] generating held-out scene (seed {args.seed}, {w}x{h}, {args.views} views) -> {scene_dir}")
+    synthesize(scene_dir, seed=args.seed, views=args.views, width=w, height=h)
+    export_dir = out / "export"
+    print(f"[2/4] exporting {ckpt.name} -> {export_dir}")
+    export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m))
+    run_dir = out / "run"
+    print(f"[3/4] ucs-run with fusion -> {run_dir}")
+    run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True),
+              threads=args.threads, command_line=["ucs-demo", *(argv or [])])
+    scan_out = run_dir / scene_dir.name
+    print(f"[4/4] evaluating against the generated ground truth")
+    result = evaluate_run(scan_out, scene_dir)
+    write_json(scan_out / "eval.json", result)
+    print(format_table(result))
+    print(f"\ndone in {time.perf_counter() - t0:.0f} s")
+    print(f"  depth maps:  {scan_out / 'depth'}")
+    print(f"  previews:    {scan_out / 'preview'}")
+    print(f"  point cloud: {scan_out / 'fused.ply'}")
+    print(f"  report:      {scan_out / 'report.json'}, metrics: {scan_out / 'eval.json'}")
+    return 0

@@ -1,0 +1,167 @@
+"""The synthetic scans' ground truth is true: depths reproject, colours agree, ranges cover."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.runtime.scan import load_image, open_scan, read_cam, read_pfm
+from ucsnet_deploy.synth import cli
+from ucsnet_deploy.synth.scene import fronto_parallel_plane, render_scene, write_scan
+
+W, H = 320, 240
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return render_scene(seed=3, views=5, width=W, height=H)
+
+
+def reproject(depth0, K0, E0, K1, E1):
+    """Pixel coordinates (u, v) and depth z in view 1 of every pixel of view 0."""
+    h, w = depth0.shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    X0 = np.linalg.solve(K0, np.stack([xs, ys, np.ones_like(xs)]).reshape(3, -1)) * depth0.reshape(-1)
+    Xw = np.linalg.inv(E0) @ np.vstack([X0, np.ones(X0.shape[1])])
+    X1 = (E1 @ Xw)[:3]
+    q = K1 @ X1
+    return (q[0] / q[2]).reshape(h, w), (q[1] / q[2]).reshape(h, w), X1[2].reshape(h, w)
+
+
+def bilinear(img, u, v):
+    return cv2.remap(np.ascontiguousarray(img, np.float32), u.astype(np.float32), v.astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def correspondences(scene, a, b):
+    """View ``a``'s pixels reprojected into ``b``, and which of them ``b`` sees (its depth agrees)."""
+    u, v, z = reproject(scene.depths[a], scene.intrinsics[a], scene.extrinsics[a],
+                        scene.intrinsics[b], scene.extrinsics[b])
+    inside = (u >= 1) & (u <= W - 2) & (v >= 1) & (v <= H - 2)
+    nearest = scene.depths[b][np.clip(np.round(v), 0, H - 1).astype(int),
+                              np.clip(np.round(u), 0, W - 1).astype(int)]
+    visible = inside & (np.abs(nearest - z) < 0.01 * z)
+    return u, v, z, visible
+
+
+@pytest.mark.parametrize("a, b", [(0, 1), (0, 3), (2, 4)])
+def test_rendered_depth_reprojects_onto_the_other_views_depth(scene, a, b):
+    u, v, z, visible = correspondences(scene, a, b)
+    assert visible.mean() > 0.6
+    # 1/depth is affine in pixel coordinates on a plane, so bilinear interpolation of it is exact
+    # inside a surface: any error there is an error of the rendered depth.
+    inv = bilinear(1.0 / scene.depths[b], u, v)
+    rel = np.abs(inv * z - 1.0)[visible]
+    assert np.mean(rel < 1e-4) > 0.93, np.percentile(rel, [50, 90, 95])
+
+
+def test_corresponding_points_have_the_same_colour(scene):
+    u, v, _, visible = correspondences(scene, 0, 1)
+    img0, img1 = scene.images[0] / 255.0, scene.images[1] / 255.0
+    matched = np.abs(bilinear(img1, u, v) - img0).mean(-1)[visible]
+    shifted = np.abs(bilinear(img1, u + 3, v) - img0).mean(-1)[visible]
+    assert np.median(matched) < 0.03
+    assert np.median(shifted) > 3 * np.median(matched)  # the texture tells positions apart
+
+
+def test_texture_has_detail_at_quarter_resolution(scene):
+    small = cv2.resize(scene.images[0].astype(np.float32) / 255, (W // 4, H // 4),
+                       interpolation=cv2.INTER_AREA).mean(-1)
+    local_std = np.sqrt(np.maximum(cv2.blur(small**2, (3, 3)) - cv2.blur(small, (3, 3)) ** 2, 0))
+    assert np.mean(local_std > 0.02) > 0.9
+
+
+def test_every_pixel_of_the_random_scene_hits_a_surface(scene):
+    assert np.all(scene.depths > 0)
+
+
+def test_depths_lie_inside_the_published_depth_range(scene):
+    for i in range(len(scene.depths)):
+        d = scene.depths[i]
+        lo, hi = float(d.min()), float(d.max())
+        d_min, d_max = scene.depth_min[i], scene.depth_max[i]
+        assert 0.9 * lo < d_min < lo
+        assert hi < d_max < 1.1 * hi
+        assert d_max == pytest.approx(d_min + 1.06 * 191.5 * scene.depth_interval[i])
+    d0 = scene.depths[0]
+    assert 400 < d0.min() < 600 and 750 < d0.max() < 1000  # DTU-like millimetres
+
+
+def test_fronto_parallel_plane_has_its_analytic_depth_in_every_view():
+    Z = 600.0
+    sc = render_scene(seed=0, views=3, width=96, height=64, surfaces=fronto_parallel_plane(Z))
+    assert np.allclose(sc.depths[0], Z, rtol=1e-6)
+    ys, xs = np.mgrid[0:64, 0:96].astype(np.float64)
+    for i in (1, 2):
+        K, E = sc.intrinsics[i], sc.extrinsics[i]
+        R, t = E[:3, :3], E[:3, 3]
+        centre = -R.T @ t
+        rays = R.T @ np.linalg.solve(K, np.stack([xs, ys, np.ones_like(xs)]).reshape(3, -1))
+        expected = (Z - centre[2]) / rays[2]  # ray z = 1 in the camera, so this is the depth
+        assert not np.allclose(expected, Z, rtol=1e-3)  # a tilted camera: depth is not constant
+        assert np.allclose(sc.depths[i].reshape(-1), expected, rtol=1e-6)
+
+
+def test_rendering_is_deterministic_for_a_seed():
+    a = render_scene(seed=5, views=2, width=64, height=48)
+    b = render_scene(seed=5, views=2, width=64, height=48)
+    c = render_scene(seed=6, views=2, width=64, height=48)
+    assert np.array_equal(a.images, b.images) and np.array_equal(a.depths, b.depths)
+    assert not np.array_equal(a.depths, c.depths)
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+@pytest.mark.parametrize("fmt", ["png", "jpg"])
+def test_write_scan_writes_the_published_layout_that_reads_back(scene, tmp_path, fmt):
+    out = write_scan(tmp_path / "scan", scene, fmt)
+    scan = open_scan(out)
+    assert scan.view_ids == list(range(5))
+    for i in range(5):
+        assert scan.image_path(i).name == f"{i:08d}.{fmt}"
+        assert read_cam(out / "cams" / f"{i:08d}_cam.txt") == scene.camera(i)
+        assert np.array_equal(read_pfm(out / "depth_gt" / f"{i:08d}.pfm"), scene.depths[i])
+        expected = scene.images[i].astype(np.float32) / 255
+        err = np.abs(load_image(scan.image_path(i)) - expected)
+        assert err.max() == 0 if fmt == "png" else err.mean() < 0.03
+    for ref, sources in scan.pairs:
+        assert sorted(s for s, _ in sources) == [j for j in range(5) if j != ref]
+        scores = [c for _, c in sources]
+        assert scores == sorted(scores, reverse=True) and scores[-1] > 0
+
+
+def test_pair_scores_rank_the_centre_camera_above_the_opposite_ring_camera(scene, tmp_path):
+    scan = open_scan(write_scan(tmp_path / "scan", scene, "png"))
+    for ref, opposite in [(1, 3), (2, 4), (3, 1), (4, 2)]:  # twice the baseline, half the overlap
+        order = [s for s, _ in dict(scan.pairs)[ref]]
+        assert order.index(0) < order.index(opposite)
+
+
+def test_write_scan_refuses_to_replace_a_directory_that_is_not_a_scan(scene, tmp_path):
+    target = tmp_path / "documents"
+    target.mkdir()
+    (target / "thesis.txt").write_text("precious")
+    with pytest.raises(UcsError, match="refusing to replace"):
+        write_scan(target, scene)
+    assert (target / "thesis.txt").read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["documents"]
+
+
+def test_ucs_synth_writes_a_scan(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert cli.main([str(out), "--views", "3", "--size", "96x64", "--seed", "1", "--format", "png"]) == 0
+    scan = open_scan(out)
+    assert scan.view_ids == [0, 1, 2]
+    assert load_image(scan.image_path(0)).shape == (64, 96, 3)
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("size", ["640by480", "640x", "8x8"])
+def test_ucs_synth_rejects_a_bad_size_without_writing(tmp_path, capsys, size):
+    assert cli.main([str(tmp_path / "s"), "--size", size]) != 0
+    assert "--size" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
