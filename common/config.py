@@ -6,6 +6,7 @@ manifest, and everything downstream of an export reads them from there.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 
 #: Sampling conventions of the warp. ``align_corners``: the sample position is the pixel
@@ -42,8 +43,8 @@ class UCSNetConfig:
                     f"planes: every stage needs a positive multiple of 8 planes "
                     f"(the 3D U-Net halves the volume three times), got {list(self.planes)}"
                 )
-        if not self.interval_scale > 0:
-            raise UcsError(f"lambda (interval scale) must be > 0, got {self.interval_scale}")
+        if not (self.interval_scale > 0 and math.isfinite(self.interval_scale)):
+            raise UcsError(f"lambda (interval scale) must be finite and > 0, got {self.interval_scale}")
         if self.sampling not in SAMPLING_CONVENTIONS:
             raise UcsError(
                 f"sampling: expected one of {', '.join(SAMPLING_CONVENTIONS)}, got {self.sampling!r}"

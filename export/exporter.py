@@ -92,8 +92,9 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
             result = verify_export(model, graphs, cases)
             result["seconds"] = round(time.perf_counter() - t, 2)
             manifest["verification"] = result
-            log(f"verified against PyTorch in {result['seconds']:.1f} s: worst depth relative error "
-                f"{result['worst_depth_max_rel']:.2e} (tolerance {result['depth_rtol']:.0e})")
+            log(f"verified against PyTorch in {result['seconds']:.1f} s: depth relative error of the graphs "
+                f"{result['worst_depth_max_rel']:.2e} (max), of the chain {result['worst_chained_depth_p99_rel']:.2e} "
+                f"(99th percentile); tolerance {result['depth_rtol']:.0e}")
             if not result["passed"]:
                 raise UcsError(f"{checkpoint}: export does not match PyTorch: {failure_summary(result)}")
         else:

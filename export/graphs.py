@@ -64,6 +64,10 @@ def graph_specs(config: UCSNetConfig) -> dict:
                  "description": "half-width of the uncertainty interval, lambda * standard deviation"},
                 {"name": "probability", "shape": ["batch", d, *hw], "dtype": "float32", "layout": "NDHW",
                  "description": "softmax over planes (optional output, for analysis)"},
+                {"name": "logits", "shape": ["batch", d, *hw], "dtype": "float32", "layout": "NDHW",
+                 "description": "the 3D U-Net's plane scores before the softmax; a backend that runs "
+                 "the network in reduced precision regresses depth from these in fp32 "
+                 "(custom op depth_regression)"},
             ],
         }
     return specs

@@ -1,0 +1,82 @@
+"""Shared fixtures: a checkpoint whose plane probabilities are peaked, and its export.
+
+Random-init UCS-Net weights give nearly uniform plane probabilities, and on those any export
+matches PyTorch trivially (every depth is the middle of the range). ``peaked_checkpoint``
+rescales the networks so that each stage commits to a few planes, which makes the depth
+sensitive to every mistake in the logits, the hypotheses or the warp.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+#: Scale of each stage's ``prob`` convolution: enough for a median max-probability well above
+#: uniform at 64, 32 and 8 planes (stage 1's logits vary least along D, so it needs the most).
+PEAK_FACTORS = (100.0, 40.0, 20.0)
+
+
+def shared_dir() -> Path:
+    """The project's ``shared/`` folder (beside the repository), or ``$UCSNET_SHARED``."""
+    env = os.environ.get("UCSNET_SHARED")
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared"
+
+
+@pytest.fixture(scope="session")
+def official_keys_tsv() -> Path:
+    path = shared_dir() / "ucsnet_official_keys.tsv"
+    if not path.is_file():
+        pytest.fail(f"{path}: not found; set UCSNET_SHARED to the folder holding ucsnet_official_keys.tsv")
+    return path
+
+
+def build_peaked_model(seed: int = 1234):
+    """A ``UCSNet()`` in eval mode with seeded weights, non-trivial BN and peaked probabilities."""
+    import torch
+    import torch.nn as nn
+
+    from ucsnet_deploy.models import UCSNet
+
+    torch.manual_seed(seed)
+    model = UCSNet()
+    convs = (nn.Conv2d, nn.Conv3d, nn.ConvTranspose2d, nn.ConvTranspose3d)
+    with torch.no_grad():
+        for mod in model.modules():
+            if isinstance(mod, convs):
+                # He init keeps the activations' scale through the U-Nets (PyTorch's default
+                # shrinks them layer by layer, which flattens the logits).
+                nn.init.kaiming_normal_(mod.weight, nonlinearity="relu")
+            elif isinstance(mod, nn.modules.batchnorm._BatchNorm):
+                mod.running_mean.uniform_(-0.2, 0.2)
+                mod.running_var.uniform_(0.5, 2.0)
+                mod.weight.uniform_(0.7, 1.3)
+                mod.bias.uniform_(-0.1, 0.1)
+                mod.num_batches_tracked.fill_(1000)
+        for reg, factor in zip(model.cost_regularization, PEAK_FACTORS):
+            reg.prob.weight.mul_(factor)
+    return model.eval()
+
+
+@pytest.fixture(scope="session")
+def peaked_checkpoint(tmp_path_factory) -> Path:
+    """Official-format checkpoint (``{"epoch", "model", "optimizer"}``) of :func:`build_peaked_model`."""
+    from ucsnet_deploy.models import save_checkpoint
+
+    path = tmp_path_factory.mktemp("checkpoint") / "ucsnet_peaked.pth"
+    save_checkpoint(build_peaked_model(), path, epoch=16)
+    return path
+
+
+@pytest.fixture(scope="session")
+def exported(peaked_checkpoint, tmp_path_factory) -> Path:
+    """``ucs-export`` of ``peaked_checkpoint`` with the default (published) configuration.
+
+    Treat it as read-only: copy it before modifying anything inside.
+    """
+    from ucsnet_deploy.export import export_checkpoint
+
+    out = tmp_path_factory.mktemp("export") / "ucsnet"
+    export_checkpoint(peaked_checkpoint, out, log=lambda *a, **k: None)
+    return out
