@@ -150,10 +150,52 @@ def adaptive_thin_volume(depth, interval, planes: int, h: int, w: int) -> np.nda
     return out
 
 
+@numba.njit(parallel=True, cache=True, nogil=True, fastmath=False)
+def _regression_kernel(logits, hyp, scale, depth, conf, interval):
+    D, h, w = logits.shape
+    for y in numba.prange(h):
+        prob = np.empty(D, np.float32)
+        for x in range(w):
+            m = logits[0, y, x]
+            for j in range(1, D):
+                m = max(m, logits[j, y, x])
+            total = _F32(0.0)
+            for j in range(D):
+                prob[j] = np.exp(logits[j, y, x] - m)
+                total += prob[j]
+            d = _F32(0.0)
+            idx = _F32(0.0)
+            for j in range(D):
+                prob[j] /= total
+                d += prob[j] * hyp[j, y, x]
+                idx += prob[j] * _F32(j)
+            var = _F32(0.0)
+            for j in range(D):
+                diff = hyp[j, y, x] - d
+                var += prob[j] * diff * diff
+            k = min(max(int(np.floor(idx)), 0), D - 1)
+            c = _F32(0.0)
+            for j in range(k - 1, k + 3):
+                if 0 <= j < D:
+                    c += prob[j]
+            depth[y, x] = d
+            conf[y, x] = c
+            interval[y, x] = scale * np.sqrt(var)
+
+
+def depth_regression(logits, hypotheses, interval_scale: float):
+    """Same contract as :func:`ucsnet_deploy.custom_ops.depth_regression.depth_regression`."""
+    D, h, w = logits.shape
+    depth, conf, interval = (np.empty((h, w), np.float32) for _ in range(3))
+    _regression_kernel(np.ascontiguousarray(logits, np.float32), np.ascontiguousarray(hypotheses, np.float32),
+                       _F32(interval_scale), depth, conf, interval)
+    return depth, conf, interval
+
+
 def set_threads(n: int | None) -> None:
     if n:
         numba.set_num_threads(max(1, min(int(n), numba.config.NUMBA_NUM_THREADS)))
 
 
-FAST_OPS = SimpleNamespace(name="fast", plane_sweep=plane_sweep,
-                           adaptive_thin_volume=adaptive_thin_volume, warp_variance=warp_variance)
+FAST_OPS = SimpleNamespace(name="fast", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
+                           warp_variance=warp_variance, depth_regression=depth_regression)

@@ -198,7 +198,8 @@ def depth_regression(logits, hypotheses, interval_scale):
 
 
 class StageHead(nn.Module):
-    """One stage's network: cost volume and hypotheses to depth, confidence, interval, probability.
+    """One stage's network: cost volume and hypotheses to depth, confidence, interval, probability
+    and the plane logits.
 
     This is what ``stage{1,2,3}.onnx`` holds; everything before it (warp, variance, hypotheses)
     runs as the runtime's custom operators.
@@ -211,7 +212,9 @@ class StageHead(nn.Module):
 
     def forward(self, cost_volume, hypotheses):
         logits = self.regularization(cost_volume).float()
-        return depth_regression(logits, hypotheses, self.interval_scale)
+        # The logits are an output too: a reduced-precision backend runs the network alone and
+        # does the regression in fp32 (custom op depth_regression).
+        return (*depth_regression(logits, hypotheses, self.interval_scale), logits)
 
 
 class UCSNet(nn.Module):

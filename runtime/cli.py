@@ -45,7 +45,11 @@ def build_parser():
     p.add_argument("--fuse-confidence", type=float, default=fs.min_confidence,
                    help="fusion: smallest stage-3 confidence kept (default %(default)s)")
     p.add_argument("--threads", type=int, default=None, help="threads for onnxruntime and the kernels (default: all cores)")
-    p.add_argument("--backend", default="onnxruntime", choices=["onnxruntime"], help="inference backend")
+    p.add_argument("--backend", default="onnxruntime", choices=["onnxruntime", "openvino"],
+                   help="inference backend (openvino: the optional extra)")
+    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"],
+                   help="precision of the convolution networks (reduced: openvino only; the warp, variance "
+                        "and depth regression stay fp32). Recorded in the report")
     p.add_argument("--providers", nargs="+", default=None,
                    help="onnxruntime execution providers in order, e.g. CUDAExecutionProvider CPUExecutionProvider")
     p.add_argument("--overwrite", action="store_true", help="redo views whose outputs are complete")
@@ -73,6 +77,6 @@ def main(argv=None):
                               max_relative_depth=args.fuse_relative_depth,
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))
     reports = run_scans(args.path, args.model, args.out, options, threads=args.threads,
-                        providers=args.providers, backend=args.backend,
+                        providers=args.providers, backend=args.backend, precision=args.precision,
                         command_line=["ucs-run", *(argv if argv is not None else sys.argv[1:])])
     return 1 if any(r["failed"] for r in reports) else 0

@@ -8,11 +8,12 @@ from types import SimpleNamespace
 import numpy as np
 
 from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_variance
+from ucsnet_deploy.custom_ops.depth_regression import depth_regression
 from ucsnet_deploy.custom_ops.projection import relative_projections
 
 #: The NumPy reference operators: the specification, slow.
-REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep,
-                                adaptive_thin_volume=adaptive_thin_volume, warp_variance=warp_variance)
+REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
+                                warp_variance=warp_variance, depth_regression=depth_regression)
 
 
 def get_ops(name: str):
@@ -48,7 +49,8 @@ def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, 
                timer: Timer | None = None, with_probability=False):
     """Depth, confidence and interval of every stage for reference ``views[0]``.
 
-    ``features``: the feature graph's three outputs for all views of the scan, (V, C_s, h_s, w_s);
+    ``features``: per stage, the features of all views of the scan: a (V, C_s, h_s, w_s) array or a
+    sequence of V (C_s, h_s, w_s) arrays;
     ``views``: indices into them, reference first; ``intrinsics`` (V, 3, 3) and ``extrinsics``
     (V, 4, 4) of the full-resolution images. Returns a list of three dicts of (h_s, w_s) arrays.
     """
@@ -59,7 +61,7 @@ def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, 
     out = []
     for s in range(3):
         feats = features[s]
-        h, w = feats.shape[-2:]
+        h, w = feats[views[0]].shape[-2:]
         name = f"stage{s + 1}"
         with timer(f"{name}.hypotheses"):
             if s == 0:

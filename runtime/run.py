@@ -62,13 +62,17 @@ def _record_path(out: Path, vid: int) -> Path:
     return out / "records" / f"{vid:08d}.json"
 
 
-def _completed_record(out: Path, vid: int, identity: dict):
+def _completed_record(out: Path, vid: int, identity: dict, sources=None):
+    """The view's record if its outputs are complete and were made with ``identity`` (and, where
+    given, all of ``sources``: a view that had to do without a bad source view is not done)."""
     path = _record_path(out, vid)
     try:
         rec = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
     if rec.get("identity") != identity or not all(p.is_file() for p in view_files(out, vid)):
+        return None
+    if sources is not None and rec.get("view", {}).get("sources") != list(sources):
         return None
     return rec
 
@@ -95,7 +99,7 @@ class _FeatureStore:
         self.maps[vid] = feats
 
     def stage(self, s, vids):
-        return np.stack([self.maps[v][s] for v in vids])
+        return [self.maps[v][s] for v in vids]
 
     def close(self):
         self.maps.clear()
@@ -124,7 +128,8 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
     ops = get_ops(options.ops)
     out = Path(out_root) / scan.name
     _check_writable(out)
-    identity = {"manifest_sha256": graphs.manifest_sha256, **options.record_key()}
+    identity = {"manifest_sha256": graphs.manifest_sha256, "backend": graphs.backend,
+                "precision": graphs.precision, **options.record_key()}
     notes, failed = [], []
     bad_views = {}
 
@@ -136,7 +141,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
         print(f"warning: view {vid:08d} skipped: {exc}", file=sys.stderr)
 
     plan = [scan_io.select_sources(entry, options.views) for entry in scan.pairs]
-    todo = [(r, s) for r, s in plan if options.overwrite or _completed_record(out, r, identity) is None]
+    todo = [(r, s) for r, s in plan if options.overwrite or _completed_record(out, r, identity, s) is None]
     todo_ids = {r for r, _ in todo}
     skipped = [r for r, _ in plan if r not in todo_ids]
     needed = sorted({v for r, s in todo for v in [r, *s]})
@@ -193,7 +198,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
                 dmax = cam.depth_min + cfg.depth_interval_factor * cam.depth_interval
             reset_peak_rss()
             timer = Timer()
-            feats = [store.stage(s, vids) for s in range(3)]
+            feats = [store.stage(s, vids) for s in range(3)]  # views, not copies
             K = np.stack([cams[v].intrinsic for v in vids])
             E = np.stack([cams[v].extrinsic for v in vids])
             stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer)
@@ -230,6 +235,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
         "summary": summarize([v for v in views_report if not v.get("from_earlier_run")]),
         "skipped": skipped, "failed": failed, "notes": notes,
         "backend": graphs.backend, "providers": list(graphs.providers), "threads": graphs.threads,
+        "precision": graphs.precision,
         "ops": ops.name, "versions": package_versions(), "command_line": command_line or sys.argv,
         "export": str(graphs.export_dir), "manifest_sha256": graphs.manifest_sha256,
         "model": {"planes": list(cfg.planes), "interval_scale": cfg.interval_scale, "sampling": cfg.sampling},
@@ -267,14 +273,12 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
 
 
 def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, providers=None,
-              backend="onnxruntime", command_line=None, log=print) -> list[dict]:
+              backend="onnxruntime", precision="fp32", command_line=None, log=print) -> list[dict]:
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``."""
-    if backend != "onnxruntime":
-        raise UcsError(f"--backend {backend}: not available (available: onnxruntime)")
     scans = scan_io.find_scans(path, strict=not options.keep_going)
-    from .graphs import OnnxRuntimeGraphs
+    from .graphs import open_graphs
 
-    graphs = OnnxRuntimeGraphs(export_dir, providers=providers, threads=threads)
+    graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 

@@ -1,0 +1,1 @@
+"""``ucs-bench``: PyTorch and the runtime's backends side by side (needs the ``export`` extra)."""

@@ -1,0 +1,215 @@
+"""``run_bench``: the PyTorch model and the runtime's backends side by side, in one process.
+
+Every repetition runs each contender once on the same reference view, alternating, so drift of
+the machine hits all of them alike; the figures are medians over the repetitions after warm-up.
+Peak memory is measured in a fresh child process per contender (one reference view, from
+process start), since one process cannot give back what another contender made resident.
+
+What "per view" means: the PyTorch contender is the published evaluation's way, which computes
+the features of all N views for every reference view; the runtime computes each view's features
+once per scan, so its per-view feature cost is one view's. ``stages_ms`` (everything after the
+features) compares the same work on both sides.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.runtime import scan as scan_io
+from ucsnet_deploy.runtime.pipeline import Timer, get_ops, infer_view
+
+STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.network",
+              "stage2.hypotheses", "stage2.cost_volume", "stage2.network",
+              "stage3.hypotheses", "stage3.cost_volume", "stage3.network")
+
+
+def load_view(scan_dir, views: int, max_size=(1600, 1184), ref_index: int = 0):
+    """The first reference view of ``scan_dir`` prepared as the runtime prepares it."""
+    scan = scan_io.open_scan(scan_dir)
+    ref, srcs = scan_io.select_sources(scan.pairs[ref_index], views)
+    ids = [ref, *srcs]
+    imgs, Ks, Es = [], [], []
+    for vid in ids:
+        cam = scan.camera(vid)
+        img, K = scan_io.resize_for_network(scan_io.load_image(scan.image_path(vid)), cam.intrinsic, *max_size)
+        imgs.append(img.transpose(2, 0, 1))
+        Ks.append(K)
+        Es.append(cam.extrinsic)
+    cam = scan.camera(ref)
+    return {"ids": ids, "images": np.stack(imgs).astype(np.float32), "intrinsics": np.stack(Ks),
+            "extrinsics": np.stack(Es), "depth_min": cam.depth_min, "depth_max": cam.published_depth_max}
+
+
+def torch_view(model, view, timer: Timer):
+    """The published evaluation's forward pass, timed step by step (same functions as UCSNet.forward)."""
+    import torch
+
+    from ucsnet_deploy.models import network as net
+
+    c = model.config
+    with torch.no_grad():
+        imgs = torch.from_numpy(view["images"])
+        K = torch.from_numpy(view["intrinsics"])[None]
+        E = torch.from_numpy(view["extrinsics"])[None]
+        with timer("features"):
+            feats = [f[None] for f in model.feature_extraction(imgs)]
+        depth = interval = None
+        out = []
+        for s in range(3):
+            f = feats[s]
+            h, w = f.shape[-2:]
+            name = f"stage{s + 1}"
+            with timer(f"{name}.hypotheses"):
+                if s == 0:
+                    hyp = net.plane_sweep(torch.tensor([view["depth_min"]], dtype=torch.float32),
+                                          torch.tensor([view["depth_max"]], dtype=torch.float32), c.planes[0], h, w)
+                else:
+                    hyp = net.adaptive_thin_volume(depth, interval, c.planes[s], h, w)
+            with timer(f"{name}.cost_volume"):
+                Ms = net.stage_projections(K, E, c.feature_scales[s])
+                cost = net.variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, f.shape[1])], Ms, hyp, c.sampling)
+            with timer(f"{name}.network"):
+                logits = model.cost_regularization[s](cost)
+                depth, conf, interval, _ = net.depth_regression(logits, hyp, c.interval_scale)
+            del cost
+            out.append(depth[0].numpy())
+    return out
+
+
+def runtime_view(graphs, ops, view, timer: Timer):
+    """What ``ucs-run`` does for one reference view (one view's features, as amortised per scan)."""
+    with timer("features"):
+        feats_ref = graphs.features(view["images"][:1])
+    # The sources' features come from the per-scan cache in ucs-run; computed here untimed.
+    feats_src = graphs.features(view["images"][1:])
+    feats = [np.concatenate([a, b]) for a, b in zip(feats_ref, feats_src)]
+    stages = infer_view(graphs, ops, feats, range(len(view["ids"])), view["intrinsics"], view["extrinsics"],
+                        view["depth_min"], view["depth_max"], timer)
+    return [s["depth"] for s in stages]
+
+
+def parity(actual, expected) -> dict:
+    rel = np.abs(actual.astype(np.float64) - expected) / np.abs(expected.astype(np.float64))
+    return {"median_rel": float(np.median(rel)), "p99_rel": float(np.percentile(rel, 99)),
+            "max_rel": float(rel.max())}
+
+
+def _summarize(runs: list[dict]) -> dict:
+    steps = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+    stage = {f"stage{s}": sum(v for k, v in steps.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
+    stages_ms = sum(stage.values())
+    totals = [sum(r.values()) for r in runs]
+    return {"steps_ms": steps, **{f"{k}_ms": v for k, v in stage.items()}, "features_ms": steps["features"],
+            "stages_ms": stages_ms, "total_ms": float(np.median(totals)),
+            "total_ms_all": [float(t) for t in totals]}
+
+
+def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, checkpoint) -> float | None:
+    """Peak RSS (MB) of a fresh process running one reference view with ``contender``."""
+    cmd = [sys.executable, "-m", "ucsnet_deploy.bench.memory", contender, str(export_dir), str(scan_dir),
+           str(views), str(threads), str(checkpoint)]
+    res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": str(threads)})
+    if res.returncode != 0:
+        print(f"warning: memory measurement of {contender} failed: {res.stderr.strip()[-300:]}", file=sys.stderr)
+        return None
+    return float(json.loads(res.stdout.strip().splitlines()[-1])["peak_rss_mb"])
+
+
+def make_contender(name: str, export_dir, threads):
+    """``onnxruntime:fp32`` / ``openvino:bf16`` / ... to a graphs object."""
+    from ucsnet_deploy.runtime.graphs import open_graphs
+
+    backend, _, precision = name.partition(":")
+    return open_graphs(export_dir, backend, threads=threads, precision=precision or "fp32")
+
+
+def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), reps=5, warmup=1,
+              threads=2, checkpoint=None, memory=True, work_dir=None, log=print) -> dict:
+    import torch
+
+    from ucsnet_deploy.custom_ops.fast import set_threads
+    from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
+    from ucsnet_deploy.export.exporter import export_checkpoint
+    from ucsnet_deploy.models import load_model
+    from ucsnet_deploy.synth.scene import synthesize
+
+    torch.set_num_threads(threads)
+    set_threads(threads)
+    checkpoint = Path(checkpoint) if checkpoint else bundled_checkpoint()
+    tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="ucs-bench-"))
+    scan_dir = tmp / f"scene_{width}x{height}_{views}"
+    if not (scan_dir / "pair.txt").is_file():
+        synthesize(scan_dir, seed=HELD_OUT_SEED, views=views, width=width, height=height)
+    export_dir = tmp / "export"
+    if not (export_dir / "manifest.json").is_file():
+        export_checkpoint(checkpoint, export_dir, verify=False, log=lambda m: None)
+    view = load_view(scan_dir, views, max_size=(width, height))
+    model = load_model(checkpoint)
+    ops = get_ops("fast")
+    contenders = {"pytorch-eager:fp32": None}
+    for b in backends:
+        contenders[b] = make_contender(b, export_dir, threads)
+    runs = {k: [] for k in contenders}
+    depth = {}
+    log(f"bench {width}x{height}, {views} views, {threads} threads, {reps} repetitions after {warmup} warm-up")
+    for rep in range(warmup + reps):
+        for name, graphs in contenders.items():
+            timer = Timer()
+            if graphs is None:
+                d = torch_view(model, view, timer)
+            else:
+                d = runtime_view(graphs, ops, view, timer)
+            if rep >= warmup:
+                runs[name].append({k: timer.ms.get(k, 0.0) for k in STEP_NAMES})
+            depth[name] = d
+        if rep >= warmup:
+            log(f"  repetition {rep - warmup + 1}/{reps}: " + ", ".join(
+                f"{k} {sum(runs[k][-1].values()):.0f} ms" for k in contenders))
+    base = "pytorch-eager:fp32"
+    result = {"size": [width, height], "views": views, "threads": threads, "reps": reps,
+              "checkpoint": str(checkpoint), "contenders": {}}
+    for name in contenders:
+        r = _summarize(runs[name])
+        r["parity_vs_pytorch"] = {f"stage{s + 1}": parity(depth[name][s], depth[base][s]) for s in range(3)}
+        result["contenders"][name] = r
+    b = result["contenders"][base]
+    for name, r in result["contenders"].items():
+        r["speedup_total"] = b["total_ms"] / r["total_ms"]
+        r["speedup_stages"] = b["stages_ms"] / r["stages_ms"]
+    if memory:
+        for name, r in result["contenders"].items():
+            r["peak_rss_mb"] = measure_peak_rss(name, export_dir, scan_dir, views, threads, checkpoint)
+        for name, r in result["contenders"].items():
+            if r["peak_rss_mb"] and b["peak_rss_mb"]:
+                r["memory_ratio"] = r["peak_rss_mb"] / b["peak_rss_mb"]
+    return result
+
+
+def format_table(result: dict) -> str:
+    w, h = result["size"]
+    lines = [f"{w}x{h}, {result['views']} views, {result['threads']} threads, median of {result['reps']} "
+             "(ms; PyTorch features cover all views, the runtime's one view, as each really runs)"]
+    cols = ["features", "stage1", "stage2", "stage3", "stages", "total", "x total", "x stages", "peak MB",
+            "x mem", "p50 rel", "p99 rel"]
+    lines.append(f"{'':22}" + "".join(f"{c:>10}" for c in cols))
+    for name, r in result["contenders"].items():
+        p = r["parity_vs_pytorch"]["stage3"]
+        mem = r.get("peak_rss_mb")
+        vals = [f"{r['features_ms']:.0f}", f"{r['stage1_ms']:.0f}", f"{r['stage2_ms']:.0f}", f"{r['stage3_ms']:.0f}",
+                f"{r['stages_ms']:.0f}", f"{r['total_ms']:.0f}", f"{r['speedup_total']:.2f}",
+                f"{r['speedup_stages']:.2f}", f"{mem:.0f}" if mem else "-",
+                f"{r['memory_ratio']:.2f}" if r.get("memory_ratio") else "-",
+                f"{p['median_rel']:.1e}", f"{p['p99_rel']:.1e}"]
+        lines.append(f"{name:22}" + "".join(f"{v:>10}" for v in vals))
+    lines.append("steps (ms): " + "; ".join(
+        f"{name}: " + ", ".join(f"{k} {v:.0f}" for k, v in r["steps_ms"].items())
+        for name, r in result["contenders"].items()))
+    return "\n".join(lines)

@@ -1,0 +1,34 @@
+"""Child process of the bench: one reference view with one contender, then its peak RSS as JSON.
+
+``python -m ucsnet_deploy.bench.memory CONTENDER EXPORT_DIR SCAN_DIR VIEWS THREADS CHECKPOINT``
+"""
+
+import json
+import sys
+
+from ucsnet_deploy.runtime.pipeline import Timer, get_ops
+from ucsnet_deploy.runtime.report import peak_rss_mb
+
+
+def main(argv):
+    contender, export_dir, scan_dir, views, threads, checkpoint = argv
+    from .bench import load_view, make_contender, runtime_view, torch_view
+
+    view = load_view(scan_dir, int(views))
+    if contender.startswith("pytorch"):
+        import torch
+
+        from ucsnet_deploy.models import load_model
+
+        torch.set_num_threads(int(threads))
+        torch_view(load_model(checkpoint), view, Timer())
+    else:
+        from ucsnet_deploy.custom_ops.fast import set_threads
+
+        set_threads(int(threads))
+        runtime_view(make_contender(contender, export_dir, int(threads)), get_ops("fast"), view, Timer())
+    print(json.dumps({"peak_rss_mb": peak_rss_mb()}))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
