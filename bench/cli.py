@@ -5,24 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 
+from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
 
-def _size(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    if w % 32 or h % 32 or w <= 0 or h <= 0:
-        raise argparse.ArgumentTypeError(f"{text}: both sides must be positive multiples of 32")
-    return w, h
 
 
 def build_parser():
     p = argparse.ArgumentParser(prog="ucs-bench", description="PyTorch eager and the runtime's backends side "
                                 "by side on a generated scan: per-step latency, peak memory, depth parity.")
-    p.add_argument("--size", type=_size, default=(640, 480))
+    p.add_argument("--size", type=size_type(32), default=(640, 480))
     p.add_argument("--views", type=int, default=5)
     p.add_argument("--backends", default="onnxruntime:fp32",
                    help="comma-separated BACKEND:PRECISION, e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16")

@@ -53,7 +53,7 @@ def main(argv=None):
     run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True),
               threads=args.threads, command_line=["ucs-demo", *(argv or [])])
     scan_out = run_dir / scene_dir.name
-    print(f"[4/4] evaluating against the generated ground truth")
+    print("[4/4] evaluating against the generated ground truth")
     result = evaluate_run(scan_out, scene_dir)
     write_json(scan_out / "eval.json", result)
     print(format_table(result))

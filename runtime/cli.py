@@ -5,19 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 from .fusion import FusionSettings
 
 
-def _size(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-        if w <= 0 or h <= 0:
-            raise ValueError
-        return w, h
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 1600x1184, got {text!r}") from None
 
 
 def build_parser():
@@ -30,7 +23,7 @@ def build_parser():
     p.add_argument("--model", required=True, help="export directory written by ucs-export")
     p.add_argument("--out", required=True, help="output root; results go to OUT/<scan name>/")
     p.add_argument("--views", type=int, default=5, help="views per reference view, itself included (default 5)")
-    p.add_argument("--max-size", type=_size, default=(1600, 1184),
+    p.add_argument("--max-size", type=size_type(), default=(1600, 1184),
                    help="largest processed image WIDTHxHEIGHT (default 1600x1184, the published DTU setting)")
     p.add_argument("--use-depth-max", action="store_true",
                    help="use the cam file's DEPTH_MAX when it has one (default: the published d_min + "

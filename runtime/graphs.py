@@ -36,6 +36,18 @@ def available_providers():
     return ort.get_available_providers()
 
 
+def _read_export(graphs, export_dir, manifest):
+    """Set ``export_dir``, ``manifest``, ``manifest_sha256`` and ``config`` on a graphs object;
+    ``manifest`` given: the exporter's own, before it is written (then no manifest sha256)."""
+    graphs.export_dir = Path(export_dir)
+    if manifest is None:
+        graphs.manifest = read_manifest(graphs.export_dir)
+        graphs.manifest_sha256 = sha256_file(graphs.export_dir / MANIFEST_NAME)
+    else:
+        graphs.manifest, graphs.manifest_sha256 = manifest, None
+    graphs.config = manifest_config(graphs.manifest)
+
+
 class OnnxRuntimeGraphs:
     """The four graphs of an export in onnxruntime sessions, created once and reused."""
 
@@ -46,13 +58,7 @@ class OnnxRuntimeGraphs:
         """``manifest``: the exporter's own, before it is written (then no manifest sha256)."""
         import onnxruntime as ort
 
-        self.export_dir = Path(export_dir)
-        if manifest is None:
-            self.manifest = read_manifest(self.export_dir)
-            self.manifest_sha256 = sha256_file(self.export_dir / MANIFEST_NAME)
-        else:
-            self.manifest, self.manifest_sha256 = manifest, None
-        self.config = manifest_config(self.manifest)
+        _read_export(self, export_dir, manifest)
         avail = ort.get_available_providers()
         providers = list(providers) if providers else ["CPUExecutionProvider"]
         unknown = [p for p in providers if p not in avail]
@@ -107,13 +113,7 @@ class OpenVinoGraphs:
                                  "(pip install 'ucsnet-deploy[openvino]')") from None
         if precision not in PRECISIONS:
             raise ExportDirError(f"--precision {precision}: expected one of {', '.join(PRECISIONS)}")
-        self.export_dir = Path(export_dir)
-        if manifest is None:
-            self.manifest = read_manifest(self.export_dir)
-            self.manifest_sha256 = sha256_file(self.export_dir / MANIFEST_NAME)
-        else:
-            self.manifest, self.manifest_sha256 = manifest, None
-        self.config = manifest_config(self.manifest)
+        _read_export(self, export_dir, manifest)
         self.precision = precision
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 
-from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.cliargs import size_type
+from ucsnet_deploy.common.errors import cli_entry
 
 #: Seeds of generated scenes: training uses [TRAIN_SEED_BASE, ...), validation [VAL_SEED_BASE, ...);
 #: the demo's held-out scene uses a seed outside both ranges.
@@ -13,12 +13,6 @@ TRAIN_SEED_BASE = 1_000
 VAL_SEED_BASE = 900_000
 
 
-def _size(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-        return w, h
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
 
 
 def build_parser():
@@ -31,7 +25,7 @@ def build_parser():
     p.add_argument("--steps-per-epoch", type=int, default=250, help="steps between validation and checkpoints")
     p.add_argument("--scenes", type=int, default=400, help="generated training scenes (default %(default)s)")
     p.add_argument("--val-scenes", type=int, default=8)
-    p.add_argument("--size", type=_size, default=(160, 128), help="training image size (default 160x128)")
+    p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size (default 160x128)")
     p.add_argument("--views", type=int, default=3, help="views per sample, reference included (default 3)")
     p.add_argument("--resume", default=None, help="checkpoint to resume from (model, optimizer, step)")
     p.add_argument("--seed", type=int, default=0)
@@ -44,8 +38,6 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     w, h = args.size
-    if w % 32 or h % 32 or w <= 0 or h <= 0:
-        raise UcsError(f"--size {w}x{h}: both sides must be positive multiples of 32")
     from .data import DtuSource, SyntheticSource
     from .train import TrainSettings, train
 
