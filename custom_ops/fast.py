@@ -29,6 +29,7 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
     D = hyp.shape[0]
     n = _F32(S + 1)
     one = _F32(1.0)
+    zero = _F32(0.0)
     sx = _F32(ws / (ws - 1)) if ws > 1 else _F32(1.0)
     sy = _F32(hs / (hs - 1)) if hs > 1 else _F32(1.0)
     half = _F32(0.5)
@@ -37,13 +38,14 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
         d = row // h
         y = row % h
         yf = _F32(y)
-        acc = np.empty((C, w), np.float32)
-        acc_sq = np.empty((C, w), np.float32)
-        for c in range(C):
-            for x in range(w):
+        # Row buffers channels last, so the per-pixel channel loop is contiguous and vectorises.
+        acc = np.empty((w, C), np.float32)
+        acc_sq = np.empty((w, C), np.float32)
+        for x in range(w):
+            for c in range(C):
                 r = ref[c, y, x]
-                acc[c, x] = r
-                acc_sq[c, x] = r * r
+                acc[x, c] = r
+                acc_sq[x, c] = r * r
         for s in range(S):
             m = Ms[s]
             for x in range(w):
@@ -64,30 +66,29 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
                 y0 = int(np.floor(v))
                 fx = u - _F32(x0)
                 fy = v - _F32(y0)
-                w00 = (one - fx) * (one - fy)
-                w01 = fx * (one - fy)
-                w10 = (one - fx) * fy
-                w11 = fx * fy
-                in_x0 = x0 >= 0
-                in_x1 = x0 + 1 < ws
-                in_y0 = y0 >= 0
-                in_y1 = y0 + 1 < hs
+                # A tap outside gets weight 0 on a clamped (valid) address: no branch per channel,
+                # and the sum is the reference's, where such a tap also adds 0.
+                ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
+                ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
+                w00 = (one - fx) * (one - fy) if ok_y0 and ok_x0 else zero
+                w01 = fx * (one - fy) if ok_y0 and ok_x1 else zero
+                w10 = (one - fx) * fy if ok_y1 and ok_x0 else zero
+                w11 = fx * fy if ok_y1 and ok_x1 else zero
+                xa = x0 if ok_x0 else 0
+                xb = x0 + 1 if ok_x1 else 0
+                ya = y0 if ok_y0 else 0
+                yb = y0 + 1 if ok_y1 else 0
                 for c in range(C):
-                    val = _F32(0.0)
-                    if in_y0 and in_x0:
-                        val += srcs[s, y0, x0, c] * w00
-                    if in_y0 and in_x1:
-                        val += srcs[s, y0, x0 + 1, c] * w01
-                    if in_y1 and in_x0:
-                        val += srcs[s, y0 + 1, x0, c] * w10
-                    if in_y1 and in_x1:
-                        val += srcs[s, y0 + 1, x0 + 1, c] * w11
-                    acc[c, x] += val
-                    acc_sq[c, x] += val * val
+                    val = zero + srcs[s, ya, xa, c] * w00
+                    val += srcs[s, ya, xb, c] * w01
+                    val += srcs[s, yb, xa, c] * w10
+                    val += srcs[s, yb, xb, c] * w11
+                    acc[x, c] += val
+                    acc_sq[x, c] += val * val
         for c in range(C):
             for x in range(w):
-                mean = acc[c, x] / n
-                out[c, d, y, x] = acc_sq[c, x] / n - mean * mean
+                mean = acc[x, c] / n
+                out[c, d, y, x] = acc_sq[x, c] / n - mean * mean
 
 
 def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", out=None) -> np.ndarray:
