@@ -111,15 +111,28 @@ def _summarize(runs: list[dict]) -> dict:
             "total_ms_all": [float(t) for t in totals]}
 
 
-def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, checkpoint) -> float | None:
-    """Peak RSS (MB) of a fresh process running one reference view with ``contender``."""
+def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, checkpoint,
+                     max_size=(1600, 1184)) -> float | None:
+    """Peak RSS (MB) of a fresh process running one reference view with ``contender``, the view
+    prepared as :func:`load_view` does with ``max_size`` (the bench's own size)."""
     cmd = [sys.executable, "-m", "ucsnet_deploy.bench.memory", contender, str(export_dir), str(scan_dir),
-           str(views), str(threads), str(checkpoint)]
+           str(views), str(threads), str(checkpoint), f"{max_size[0]}x{max_size[1]}"]
     res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": str(threads)})
     if res.returncode != 0:
         print(f"warning: memory measurement of {contender} failed: {res.stderr.strip()[-300:]}", file=sys.stderr)
         return None
     return float(json.loads(res.stdout.strip().splitlines()[-1])["peak_rss_mb"])
+
+
+def _export_is_of(export_dir: Path, checkpoint: Path) -> bool:
+    """Whether ``export_dir`` holds an export of exactly ``checkpoint`` (so it can be reused)."""
+    from ucsnet_deploy.common.fsutil import sha256_file
+
+    try:
+        manifest = json.loads((export_dir / "manifest.json").read_text(encoding="utf-8"))
+        return manifest["checkpoint"]["sha256"] == sha256_file(checkpoint)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def make_contender(name: str, export_dir, threads):
@@ -148,7 +161,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     if not (scan_dir / "pair.txt").is_file():
         synthesize(scan_dir, seed=HELD_OUT_SEED, views=views, width=width, height=height)
     export_dir = tmp / "export"
-    if not (export_dir / "manifest.json").is_file():
+    if not _export_is_of(export_dir, checkpoint):  # a work dir reused with another checkpoint re-exports
         export_checkpoint(checkpoint, export_dir, verify=False, log=lambda m: None)
     view = load_view(scan_dir, views, max_size=(width, height))
     model = load_model(checkpoint)
@@ -185,7 +198,8 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
         r["speedup_stages"] = b["stages_ms"] / r["stages_ms"]
     if memory:
         for name, r in result["contenders"].items():
-            r["peak_rss_mb"] = measure_peak_rss(name, export_dir, scan_dir, views, threads, checkpoint)
+            r["peak_rss_mb"] = measure_peak_rss(name, export_dir, scan_dir, views, threads, checkpoint,
+                                                 max_size=(width, height))
         for name, r in result["contenders"].items():
             if r["peak_rss_mb"] and b["peak_rss_mb"]:
                 r["memory_ratio"] = r["peak_rss_mb"] / b["peak_rss_mb"]

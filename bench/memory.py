@@ -1,6 +1,7 @@
 """Child process of the bench: one reference view with one contender, then its peak RSS as JSON.
 
-``python -m ucsnet_deploy.bench.memory CONTENDER EXPORT_DIR SCAN_DIR VIEWS THREADS CHECKPOINT``
+``python -m ucsnet_deploy.bench.memory CONTENDER EXPORT_DIR SCAN_DIR VIEWS THREADS CHECKPOINT WIDTHxHEIGHT``
+(the bench's maximum size; the JSON also gives the processed image size).
 """
 
 import json
@@ -11,10 +12,10 @@ from ucsnet_deploy.runtime.report import peak_rss_mb
 
 
 def main(argv):
-    contender, export_dir, scan_dir, views, threads, checkpoint = argv
+    contender, export_dir, scan_dir, views, threads, checkpoint, max_size = argv
     from .bench import load_view, make_contender, runtime_view, torch_view
 
-    view = load_view(scan_dir, int(views))
+    view = load_view(scan_dir, int(views), max_size=tuple(int(x) for x in max_size.split("x")))
     if contender.startswith("pytorch"):
         import torch
 
@@ -27,7 +28,8 @@ def main(argv):
 
         set_threads(int(threads))
         runtime_view(make_contender(contender, export_dir, int(threads)), get_ops("fast"), view, Timer())
-    print(json.dumps({"peak_rss_mb": peak_rss_mb()}))
+    size = [int(view["images"].shape[3]), int(view["images"].shape[2])]
+    print(json.dumps({"peak_rss_mb": peak_rss_mb(), "size": size}))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,286 @@
+"""``ucs-bench`` measures what it says: its parity figures equal an independent comparison with
+the PyTorch model, its totals and ratios add up, its table shows them, its peak memory comes
+from a child process per contender, and a size the network cannot take is refused."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+import ucsnet_deploy.bench.bench as bench_module
+from ucsnet_deploy.bench.bench import format_table, load_view, run_bench
+from ucsnet_deploy.bench.cli import main as bench_main
+from ucsnet_deploy.models import load_model, save_checkpoint
+from ucsnet_deploy.runtime.graphs import open_graphs
+from ucsnet_deploy.runtime.pipeline import get_ops, infer_view
+
+WIDTH, HEIGHT, VIEWS, REPS = 128, 96, 3, 2
+BACKENDS = ("onnxruntime:fp32", "openvino:bf16")
+PYTORCH = "pytorch-eager:fp32"
+STAGES = ("stage1", "stage2", "stage3")
+
+
+def close_enough(ours: float, theirs: float) -> bool:
+    """Within a factor 2, or 1e-7 apart (both near exact agreement)."""
+    if abs(ours - theirs) <= 1e-7:
+        return True
+    return ours > 0 and theirs > 0 and 0.5 <= ours / theirs <= 2.0
+
+
+@pytest.fixture
+def keep_threads():
+    """run_bench sets torch's and numba's thread counts for the whole process; put them back."""
+    import numba
+
+    before = torch.get_num_threads(), numba.get_num_threads()
+    yield
+    torch.set_num_threads(before[0])
+    numba.set_num_threads(before[1])
+
+
+def bench(checkpoint, work_dir, **kw):
+    args = dict(width=WIDTH, height=HEIGHT, views=VIEWS, backends=BACKENDS, reps=REPS, warmup=1, threads=1,
+                checkpoint=checkpoint, memory=False, work_dir=work_dir, log=lambda m: None)
+    args.update(kw)
+    return run_bench(**args)
+
+
+@pytest.fixture(scope="module")
+def bench_run(peaked_checkpoint, exported, tmp_path_factory):
+    pytest.importorskip("openvino", reason="the bench's openvino:bf16 contender needs the optional OpenVINO "
+                        "extra: pip install 'ucsnet-deploy[openvino]' (the 'test' extra installs it)")
+    import numba
+
+    before = torch.get_num_threads(), numba.get_num_threads()
+    work = tmp_path_factory.mktemp("bench")
+    # The suite's export of the same checkpoint, where the bench keeps its own: it is reused (an
+    # export takes 20 s here), which test_work_dir_export_is_reused_only_for_its_checkpoint checks.
+    shutil.copytree(exported, work / "export")
+    try:
+        result = bench(peaked_checkpoint, work)
+    finally:
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
+    scans = [p.parent for p in work.rglob("pair.txt")]
+    assert len(scans) == 1, f"expected one generated scan under the work dir, found {scans}"
+    return {"result": result, "work": work, "scan": scans[0]}
+
+
+@pytest.fixture(scope="module")
+def independent_depths(bench_run, peaked_checkpoint, exported):
+    """Every stage's depth of the bench's view from ``UCSNet.forward`` and from ``infer_view`` with
+    each backend on the test suite's own export, features computed one view at a time as ucs-run does."""
+    view = load_view(bench_run["scan"], VIEWS, max_size=(WIDTH, HEIGHT))
+    assert view["images"].shape == (VIEWS, 3, HEIGHT, WIDTH)
+    model = load_model(peaked_checkpoint)
+    with torch.no_grad():
+        out = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+                    torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_min"]]),
+                    torch.tensor([view["depth_max"]]))
+    depths = {PYTORCH: [o["depth"][0].numpy() for o in out]}
+    for name in BACKENDS:
+        backend, precision = name.split(":")
+        graphs = open_graphs(exported, backend, threads=1, precision=precision)
+        per_view = [graphs.features(view["images"][i:i + 1]) for i in range(VIEWS)]
+        feats = [np.concatenate([f[s] for f in per_view]) for s in range(3)]
+        stages = infer_view(graphs, get_ops("fast"), feats, range(VIEWS), view["intrinsics"], view["extrinsics"],
+                            view["depth_min"], view["depth_max"])
+        depths[name] = [s["depth"] for s in stages]
+    return depths
+
+
+# --------------------------------------------------------------------------------------------
+# (a) parity
+
+
+@pytest.mark.parametrize("contender", BACKENDS)
+def test_reported_parity_equals_an_independent_comparison_with_the_pytorch_forward(
+        bench_run, independent_depths, contender):
+    reported = bench_run["result"]["contenders"][contender]["parity_vs_pytorch"]
+    for s, stage in enumerate(STAGES):
+        expected = independent_depths[PYTORCH][s].astype(np.float64)
+        rel = np.abs(independent_depths[contender][s] - expected) / np.abs(expected)
+        ours = {"median_rel": float(np.median(rel)), "p99_rel": float(np.percentile(rel, 99))}
+        for key, value in ours.items():
+            assert close_enough(value, reported[stage][key]), (
+                f"{contender} {stage} {key}: bench reports {reported[stage][key]:.3g}, "
+                f"independent comparison {value:.3g}")
+
+
+def test_parity_figures_tell_fp32_from_bf16(bench_run):
+    """The comparison is not degenerate: fp32 agrees to rounding, bf16 measurably less."""
+    c = bench_run["result"]["contenders"]
+    fp32, bf16 = c["onnxruntime:fp32"]["parity_vs_pytorch"]["stage3"], c["openvino:bf16"]["parity_vs_pytorch"]["stage3"]
+    assert c[PYTORCH]["parity_vs_pytorch"]["stage3"]["max_rel"] == 0.0
+    assert fp32["p99_rel"] < 1e-4
+    assert bf16["median_rel"] > 10 * fp32["median_rel"]
+
+
+# --------------------------------------------------------------------------------------------
+# (b) the figures add up
+
+
+@pytest.mark.parametrize("contender", (PYTORCH, *BACKENDS))
+def test_stage_and_total_figures_are_sums_and_medians_of_the_measurements(bench_run, contender):
+    result = bench_run["result"]
+    assert result["reps"] == REPS and result["size"] == [WIDTH, HEIGHT] and result["views"] == VIEWS
+    r = result["contenders"][contender]
+    steps = r["steps_ms"]
+    assert all(v > 0 for v in steps.values()), f"a step was never timed: {steps}"
+    assert r["features_ms"] == pytest.approx(steps["features"])
+    for stage in STAGES:
+        parts = [v for k, v in steps.items() if k.startswith(stage + ".")]
+        assert len(parts) == 3, f"{stage}: steps {sorted(steps)}"
+        assert r[f"{stage}_ms"] == pytest.approx(sum(parts), rel=1e-9)
+    assert r["stages_ms"] == pytest.approx(sum(r[f"{s}_ms"] for s in STAGES), rel=1e-9)
+    assert len(r["total_ms_all"]) == REPS
+    assert r["total_ms"] == pytest.approx(float(np.median(r["total_ms_all"])), rel=1e-12)
+    # With two repetitions a median is a mean, and means add: the total is features + stages.
+    assert r["total_ms"] == pytest.approx(r["features_ms"] + r["stages_ms"], rel=1e-9)
+
+
+@pytest.mark.parametrize("contender", (PYTORCH, *BACKENDS))
+def test_speedups_are_pytorch_time_over_the_contenders(bench_run, contender):
+    c = bench_run["result"]["contenders"]
+    r = c[contender]
+    assert r["speedup_total"] == pytest.approx(c[PYTORCH]["total_ms"] / r["total_ms"], rel=1e-12)
+    assert r["speedup_stages"] == pytest.approx(c[PYTORCH]["stages_ms"] / r["stages_ms"], rel=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# (c) the table
+
+
+def numbers_in_row(table: str, name: str) -> list[float]:
+    rows = [line for line in table.splitlines() if line.split()[:1] == [name]]
+    assert len(rows) == 1, f"{name}: {len(rows)} table rows\n{table}"
+    return [float(t) for t in rows[0][len(name):].split() if t != "-"]
+
+
+def shown(value: float, numbers: list[float], rel: float, abs_: float) -> bool:
+    return any(abs(n - value) <= rel * abs(value) + abs_ for n in numbers)
+
+
+def test_table_shows_every_contender_with_its_ratios_and_parity(bench_run):
+    result = bench_run["result"]
+    table = format_table(result)
+    for name, r in result["contenders"].items():
+        nums = numbers_in_row(table, name)
+        for key in ("speedup_total", "speedup_stages"):
+            assert shown(r[key], nums, 0, 0.0051), f"{name}: {key} {r[key]:.3f} not in its row\n{table}"
+        for key in ("median_rel", "p99_rel"):
+            v = r["parity_vs_pytorch"]["stage3"][key]
+            assert shown(v, nums, 0.051, 1e-300), f"{name}: stage-3 {key} {v:.2e} not in its row\n{table}"
+        assert shown(r["total_ms"], nums, 0, 0.51)
+
+
+# --------------------------------------------------------------------------------------------
+# (d) peak memory
+
+
+@pytest.fixture
+def child_runs(monkeypatch):
+    """Records every child process the bench starts, with what it printed."""
+    calls = []
+
+    def spy(cmd, **kw):
+        res = subprocess.run(cmd, **kw)
+        calls.append({"cmd": [str(c) for c in cmd], "rc": res.returncode, "stdout": res.stdout, "stderr": res.stderr})
+        return res
+
+    monkeypatch.setattr(bench_module, "subprocess", SimpleNamespace(run=spy))
+    return calls
+
+
+def test_peak_memory_of_each_contender_comes_from_its_own_child_process(
+        bench_run, peaked_checkpoint, child_runs, keep_threads):
+    result = bench(peaked_checkpoint, bench_run["work"], memory=True, reps=1, warmup=0)
+    contenders = result["contenders"]
+    assert len(child_runs) == len(contenders), [c["cmd"] for c in child_runs]
+    for name, r in contenders.items():
+        (call,) = [c for c in child_runs if name in c["cmd"]]
+        assert "ucsnet_deploy.bench.memory" in call["cmd"], call["cmd"]
+        assert call["rc"] == 0, call["stderr"][-2000:]
+        printed = json.loads(call["stdout"].strip().splitlines()[-1])
+        assert r["peak_rss_mb"] == pytest.approx(printed["peak_rss_mb"])
+        assert printed["size"] == [WIDTH, HEIGHT], f"{name}: the child measured another image size"
+        assert r["peak_rss_mb"] > 0
+        assert r["memory_ratio"] == pytest.approx(r["peak_rss_mb"] / contenders[PYTORCH]["peak_rss_mb"])
+    assert contenders[PYTORCH]["peak_rss_mb"] > 100, "the PyTorch child loads torch: it cannot peak under 100 MB"
+    nums = numbers_in_row(format_table(result), "onnxruntime:fp32")
+    assert shown(contenders["onnxruntime:fp32"]["peak_rss_mb"], nums, 0, 0.51)
+
+
+def test_memory_child_processes_the_benchs_size_even_beyond_the_run_default(
+        exported, peaked_checkpoint, tmp_path, child_runs):
+    """A size wider than ucs-run's default maximum (1600) must not be shrunk in the child."""
+    from ucsnet_deploy.synth.scene import synthesize
+
+    scan = tmp_path / "wide"
+    synthesize(scan, seed=3, views=2, width=1632, height=64)
+    peak = bench_module.measure_peak_rss("onnxruntime:fp32", exported, scan, 2, 1, peaked_checkpoint,
+                                         max_size=(1632, 64))
+    assert peak and peak > 0
+    (call,) = child_runs
+    assert json.loads(call["stdout"].strip().splitlines()[-1])["size"] == [1632, 64]
+
+
+# --------------------------------------------------------------------------------------------
+# The work dir is reused only for what it was made from
+
+
+def test_work_dir_export_is_reused_only_for_its_checkpoint(bench_run, peaked_checkpoint, tmp_path, monkeypatch,
+                                                           keep_threads):
+    """The export kept in a work dir is of one checkpoint: benching another must export that one,
+    not compare the other PyTorch model with the first one's graphs."""
+    import ucsnet_deploy.export.exporter as exporter
+
+    class ExportRequested(Exception):
+        pass
+
+    exports = []
+
+    def spy(checkpoint, out_dir, **kw):
+        exports.append(Path(checkpoint))
+        raise ExportRequested
+
+    monkeypatch.setattr(exporter, "export_checkpoint", spy)
+    # Control: the same checkpoint reuses the kept export (and still gives fp32 parity).
+    same = bench(peaked_checkpoint, bench_run["work"], backends=("onnxruntime:fp32",), reps=1, warmup=0)
+    assert exports == []
+    assert same["contenders"]["onnxruntime:fp32"]["parity_vs_pytorch"]["stage3"]["p99_rel"] < 1e-4
+
+    model = load_model(peaked_checkpoint)
+    with torch.no_grad():
+        for reg in model.cost_regularization:
+            reg.prob.weight.neg_()  # other logits everywhere: other depths
+    other = tmp_path / "other.pth"
+    save_checkpoint(model, other, epoch=1)
+    with pytest.raises(ExportRequested):
+        bench(other, bench_run["work"], backends=("onnxruntime:fp32",), reps=1, warmup=0)
+    assert exports == [other]
+
+
+# --------------------------------------------------------------------------------------------
+# (e) the command line
+
+
+@pytest.mark.parametrize("size", ["100x96", "128x100", "0x96"])
+def test_size_not_a_multiple_of_32_is_refused_without_traceback(size, capsys, monkeypatch):
+    def must_not_run(*a, **k):
+        raise AssertionError("run_bench was called for a refused size")
+
+    monkeypatch.setattr(bench_module, "run_bench", must_not_run)
+    with pytest.raises(SystemExit) as info:
+        bench_main(["--size", size, "--no-memory"])
+    assert info.value.code not in (0, None)
+    err = capsys.readouterr().err
+    assert size in err and "32" in err, err
+    assert "Traceback" not in err
