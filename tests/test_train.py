@@ -1,0 +1,92 @@
+"""ucs-train: the published schedule and loss, checkpoints in the official format, resuming,
+and a DTU tree with missing files refused before training starts."""
+
+import numpy as np
+import pytest
+import torch
+
+from ucsnet_deploy.models import load_model
+from ucsnet_deploy.runtime.scan import Camera, write_cam, write_pair, write_pfm
+from ucsnet_deploy.training import cli as train_cli
+from ucsnet_deploy.training.train import STAGE_WEIGHTS, TrainSettings, learning_rate, stage_loss
+
+
+def test_learning_rate_warms_up_from_a_third_and_halves_three_times():
+    s = TrainSettings(steps=1600, batch=16, warmup=500)
+    assert learning_rate(0, s) == pytest.approx(0.0016 / 3)
+    assert learning_rate(499, s) < 0.0016 < learning_rate(499, s) * 1.01
+    assert learning_rate(600, s) == pytest.approx(0.0016)
+    # Halved after 10/16, 12/16 and 14/16 of the run, as after epochs 10, 12, 14 of 16.
+    assert learning_rate(1000, s) == pytest.approx(0.0008)
+    assert learning_rate(1200, s) == pytest.approx(0.0004)
+    assert learning_rate(1599, s) == pytest.approx(0.0002)
+    assert TrainSettings(batch=2).lr == pytest.approx(0.0016 * 2 / 16)
+
+
+def test_loss_weights_stages_and_ignores_ground_truth_outside_the_range():
+    gt = torch.full((1, 8, 8), 10.0)
+    gt[0, :, :4] = 100.0  # outside [d_min, d_max]: ignored
+    outs = [{"depth": torch.full((1, 8 // s, 8 // s), 12.0)} for s in (4, 2, 1)]
+    loss, per_stage = stage_loss(outs, gt, torch.tensor([5.0]), torch.tensor([20.0]))
+    # smooth L1 of an error of 2 is 1.5 at every counted pixel of every stage.
+    assert per_stage == pytest.approx([1.5, 1.5, 1.5])
+    assert float(loss) == pytest.approx(1.5 * sum(STAGE_WEIGHTS))
+
+
+def test_train_writes_official_checkpoints_and_resumes(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = [str(out), "--steps", "2", "--steps-per-epoch", "1", "--scenes", "2", "--val-scenes", "1",
+            "--size", "64x64", "--views", "3", "--threads", "1"]
+    assert train_cli.main(args) == 0
+    ckpt = out / "last.ckpt"
+    obj = torch.load(ckpt, weights_only=True)
+    assert {"epoch", "model", "optimizer"} <= set(obj) and obj["step"] == 2
+    assert [h["step"] for h in obj["history"]] == [1, 2]
+    assert all("median_rel" in h["val"] for h in obj["history"])
+    load_model(ckpt)  # strict official-format load
+    before = {k: v.clone() for k, v in obj["model"].items()}
+    assert train_cli.main([*args[:2], "4", *args[3:], "--resume", str(ckpt)]) == 0
+    again = torch.load(ckpt, weights_only=True)
+    assert again["step"] == 4 and [h["step"] for h in again["history"]] == [1, 2, 3, 4]
+    assert any(not torch.equal(before[k], again["model"][k]) for k in before)
+
+
+def _dtu_tree(root, drop=None):
+    """A minimal DTU training tree (Cameras/, Rectified/, Depths/) for views 0-2 of scan 1."""
+    cams = root / "Cameras" / "train"
+    K = np.array([[50.0, 0, 20], [0, 50.0, 16], [0, 0, 1]])
+    for v in range(3):
+        E = np.eye(4)
+        E[0, 3] = -10.0 * v
+        write_cam(cams / f"{v:08d}_cam.txt", Camera(E, K, 425.0, 2.5))
+    write_pair(root / "Cameras" / "pair.txt", [(v, [(s, 1.0) for s in range(3) if s != v]) for v in range(3)])
+    import cv2
+
+    for v in range(3):
+        img_dir = root / "Rectified" / "scan1_train"
+        img_dir.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(img_dir / f"rect_{v + 1:03d}_3_r5000.png"), np.full((128, 160, 3), 100, np.uint8))
+        write_pfm(root / "Depths" / "scan1_train" / f"depth_map_{v:04d}.pfm", np.full((128, 160), 500.0, np.float32))
+    if drop:
+        (root / drop).unlink()
+
+
+@pytest.mark.parametrize("drop", ["Depths/scan1_train/depth_map_0001.pfm", "Cameras/train/00000002_cam.txt"])
+def test_dtu_tree_with_a_missing_file_names_it_and_trains_nothing(tmp_path, capsys, drop):
+    _dtu_tree(tmp_path / "dtu", drop=drop)
+    out = tmp_path / "run"
+    assert train_cli.main([str(out), "--dtu", str(tmp_path / "dtu"), "--steps", "1"]) != 0
+    err = capsys.readouterr().err
+    assert drop.split("/")[-1] in err and "Traceback" not in err
+    assert not (out / "last.ckpt").exists()
+
+
+def test_dtu_samples_scale_quarter_resolution_intrinsics_to_the_images(tmp_path):
+    from ucsnet_deploy.training.data import DtuSource
+
+    _dtu_tree(tmp_path / "dtu")
+    src = DtuSource(tmp_path / "dtu", views=3)
+    s = src.sample(np.random.default_rng(0), 1)[0]
+    assert s["images"].shape == (3, 3, 128, 160) and s["depth_gt"].shape == (128, 160)
+    assert s["intrinsics"][0][0, 0] == pytest.approx(200.0) and s["intrinsics"][0][2, 2] == 1.0
+    assert s["depth_max"] == pytest.approx(425.0 + 1.06 * 191.5 * 2.5)
