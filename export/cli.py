@@ -37,6 +37,11 @@ def build_parser():
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="allow a checkpoint that needs code execution to load (only for files you trust)")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime threads for verification")
+    p.add_argument("--portable", action="store_true",
+                   help="also write ucsnet.onnx: the whole network, warp, variance and hypotheses "
+                        "included, in standard ONNX operators for any runtime (inputs: images, per-stage "
+                        "relative projections, depth range; see the manifest's 'portable' section), and "
+                        "ucsnet_functions.onnx (the custom operators as ONNX functions)")
     return p
 
 
@@ -52,7 +57,10 @@ def main(argv=None):
 
     manifest = export_checkpoint(args.checkpoint, args.out, config, opset=args.opset,
                                  verify=not args.no_verify, trust_checkpoint=args.trust_checkpoint,
-                                 threads=args.threads)
-    print(f"wrote {args.out}: {', '.join(g['file'] for g in manifest['graphs'].values())}, manifest.json "
+                                 threads=args.threads, portable=args.portable)
+    files = [g["file"] for g in manifest["graphs"].values()]
+    if manifest.get("portable"):
+        files += [manifest["portable"]["file"], manifest["portable"]["functions"]["file"]]
+    print(f"wrote {args.out}: {', '.join(files)}, manifest.json "
           f"({manifest['export_seconds']:.1f} s)")
     return 0

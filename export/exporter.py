@@ -36,8 +36,13 @@ def _is_previous_export(path: Path) -> bool:
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = 18,
                       verify: bool = True, trust_checkpoint: bool = False, cases=DEFAULT_CASES,
-                      threads: int | None = None, log=print) -> dict:
+                      threads: int | None = None, portable: bool = False, log=print) -> dict:
     """Export ``checkpoint`` to ``out_dir`` and return the manifest.
+
+    ``portable``: also write ``ucsnet.onnx``, the whole network in standard ONNX operators
+    (warp, variance and hypotheses included), and ``ucsnet_functions.onnx``, the custom
+    operators as ONNX functions; recorded in the manifest's ``portable`` section
+    (:mod:`.portable`). The split graphs and the format version are the same either way.
 
     ``out_dir`` is replaced as a whole, and only once every graph is written and verified: a
     failed or interrupted export leaves the previous export (or nothing).
@@ -99,6 +104,11 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
                 raise UcsError(f"{checkpoint}: export does not match PyTorch: {failure_summary(result)}")
         else:
             manifest["verification"] = None
+        if portable:
+            from .portable import write_portable
+
+            manifest["portable"] = write_portable(model, config, opset, tmp, manifest, verify=verify,
+                                                  cases=cases, threads=threads, log=log)
         manifest["export_seconds"] = round(time.perf_counter() - t0, 2)
         (tmp / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     return manifest

@@ -49,6 +49,10 @@ def build_parser():
     p.add_argument("--keep-going", action="store_true", help="report and skip bad views instead of stopping")
     p.add_argument("--ops", choices=["fast", "reference"], default="fast",
                    help="custom-operator implementation (reference: the slow NumPy specification)")
+    p.add_argument("--portable", action="store_true",
+                   help="run the export's portable graph ucsnet.onnx (ucs-export --portable) end to end per "
+                        "reference view instead of the split graphs + custom operators (onnxruntime, fp32; "
+                        "--ops does not apply)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -71,5 +75,6 @@ def main(argv=None):
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))
     reports = run_scans(args.path, args.model, args.out, options, threads=args.threads,
                         providers=args.providers, backend=args.backend, precision=args.precision,
+                        portable=args.portable,
                         command_line=["ucs-run", *(argv if argv is not None else sys.argv[1:])])
     return 1 if any(r["failed"] for r in reports) else 0

@@ -198,11 +198,14 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
                 dmax = cam.depth_min + cfg.depth_interval_factor * cam.depth_interval
             reset_peak_rss()
             timer = Timer()
-            feats = [store.stage(s, vids) for s in range(3)]  # views, not copies
             K = np.stack([cams[v].intrinsic for v in vids])
             E = np.stack([cams[v].extrinsic for v in vids])
-            stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer)
-            del feats
+            if getattr(graphs, "end_to_end", False):  # the portable graph: features inside, per view
+                stages = graphs.infer_view(store.stage(0, vids), K, E, dmin, dmax, timer)
+            else:
+                feats = [store.stage(s, vids) for s in range(3)]  # views, not copies
+                stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer)
+                del feats
             name = f"{ref:08d}"
             for kind in MAPS:
                 scan_io.write_pfm(out / kind / f"{name}.pfm", stages[2][kind])
@@ -213,7 +216,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
             write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
             lat = {f"stage{s}": sum(v for k, v in timer.ms.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
             lat["features"] = feature_ms[ref]
-            lat["total"] = lat["features"] + lat["stage1"] + lat["stage2"] + lat["stage3"]
+            lat["total"] = lat["features"] + sum(timer.ms.values())
             entry = {"id": ref, "sources": usable, "size": [int(images[ref].shape[1]), int(images[ref].shape[0])],
                      "depth_range": [float(dmin), float(dmax)], "latency_ms": lat,
                      "steps_ms": dict(timer.ms), "peak_rss_mb": peak_rss_mb()}
@@ -273,12 +276,22 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
 
 
 def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, providers=None,
-              backend="onnxruntime", precision="fp32", command_line=None, log=print) -> list[dict]:
-    """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``."""
+              backend="onnxruntime", precision="fp32", command_line=None, log=print,
+              portable: bool = False) -> list[dict]:
+    """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``.
+
+    ``portable``: run the export's ``ucsnet.onnx`` (``ucs-export --portable``) end to end per
+    reference view instead of the split graphs and custom operators (onnxruntime, fp32).
+    """
     scans = scan_io.find_scans(path, strict=not options.keep_going)
     from .graphs import open_graphs
 
-    graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision)
+    if portable:
+        from .portable import open_portable
+
+        graphs = open_portable(export_dir, backend, providers=providers, threads=threads, precision=precision)
+    else:
+        graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 

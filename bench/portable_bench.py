@@ -1,0 +1,136 @@
+"""The portable graph (``ucsnet.onnx``) against the split graphs + fast kernels, same process.
+
+    python -m ucsnet_deploy.bench.portable_bench EXPORT_DIR [--size 640x480] [--views 5]
+        [--threads 2] [--repeats 3] [--json OUT.json]
+
+One synthetic scan (``ucs-synth``'s renderer) at ``--size``, its first reference view prepared as
+``ucs-run`` prepares it (so 640x480 runs at 640x448). Every repetition runs each contender once,
+alternating, after one warm-up run each; the figures are medians. Both use onnxruntime on the
+CPU with the same intra-op threads (and the numba kernels the same count).
+
+Contenders, per reference view:
+- ``portable``: one run of ``ucsnet.onnx`` on all N images (features of every view included);
+- ``split_cold``: the feature graph on all N images, then the three stages with the fast
+  kernels: the same work as the portable graph;
+- ``split_amortised``: what ``ucs-run`` spends per view, which computes each view's features
+  once per scan: one view's features plus the three stages.
+Peak RSS is the process's peak during that contender's timed runs (the kernel's mark reset before
+each): approximate, since memory the allocator kept from an earlier run counts as resident; ``ucs-bench``
+measures peaks in fresh processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.bench.bench import load_view
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.runtime.report import peak_rss_mb, reset_peak_rss
+
+CONTENDERS = ("portable", "split_cold", "split_amortised")
+
+
+def bench_portable(export_dir, width: int = 640, height: int = 480, views: int = 5, threads: int = 2,
+                   repeats: int = 3, seed: int = 0, log=print) -> dict:
+    """Median latency (ms) and peak RSS (MB) of each contender; see the module docstring."""
+    from ucsnet_deploy.custom_ops.fast import FAST_OPS, set_threads
+    from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+    from ucsnet_deploy.runtime.pipeline import infer_view
+    from ucsnet_deploy.runtime.portable import PortableGraphs, portable_inputs
+    from ucsnet_deploy.synth.scene import synthesize
+
+    split = OnnxRuntimeGraphs(export_dir, threads=threads)
+    portable = PortableGraphs(export_dir, threads=threads)
+    set_threads(threads)
+    with tempfile.TemporaryDirectory(prefix="ucs-portable-bench-") as tmp:
+        synthesize(Path(tmp) / "scan", seed=seed, views=views, width=width, height=height, image_format="png")
+        view = load_view(Path(tmp) / "scan", views)
+    cfg = split.config
+    n = len(view["ids"])
+    args = (view["intrinsics"], view["extrinsics"], view["depth_min"], view["depth_max"])
+
+    runs = {c: [] for c in CONTENDERS}
+    peaks = {c: 0.0 for c in CONTENDERS}
+    depth = {}
+
+    def timed(contender):
+        reset_peak_rss()
+        t = time.perf_counter()
+        if contender == "portable":
+            depth[contender] = portable.infer(portable_inputs(view["images"], *args, cfg))[2]["depth"]
+            ms = (time.perf_counter() - t) * 1e3
+        elif contender == "split_cold":
+            feats = split.features(view["images"])
+            depth[contender] = infer_view(split, FAST_OPS, feats, range(n), *args)[2]["depth"]
+            ms = (time.perf_counter() - t) * 1e3
+        else:
+            feats = split.features(view["images"])  # the scan's features, computed beforehand
+            reset_peak_rss()
+            t = time.perf_counter()
+            split.features(view["images"][:1])  # this view's own share
+            depth[contender] = infer_view(split, FAST_OPS, feats, range(n), *args)[2]["depth"]
+            ms = (time.perf_counter() - t) * 1e3
+        peaks[contender] = max(peaks[contender], peak_rss_mb())
+        return ms
+
+    for c in CONTENDERS:  # warm-up: sessions' first runs, numba's compilation
+        timed(c)
+    peaks.update({c: 0.0 for c in CONTENDERS})
+    for r in range(repeats):
+        for c in CONTENDERS:
+            runs[c].append(timed(c))
+        log(f"repeat {r + 1}/{repeats}: " + ", ".join(f"{c} {runs[c][-1]:.0f} ms" for c in CONTENDERS))
+    rel = np.abs(depth["portable"].astype(np.float64) - depth["split_cold"]) / np.maximum(np.abs(depth["split_cold"]), 1e-6)
+    size = [int(view["images"].shape[3]), int(view["images"].shape[2])]
+    return {
+        "size": size, "requested_size": [width, height], "views": n, "threads": threads, "repeats": repeats,
+        "latency_ms_median": {c: statistics.median(runs[c]) for c in CONTENDERS},
+        "latency_ms_runs": runs, "peak_rss_mb": peaks,
+        "portable_vs_split_depth_rel": {"p99": float(np.percentile(rel, 99)), "max": float(rel.max())},
+    }
+
+
+def _size(text):
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+        return w, h
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+
+
+@cli_entry
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m ucsnet_deploy.bench.portable_bench",
+                                description="Latency of the portable graph against the split graphs + fast kernels.")
+    p.add_argument("export", help="export directory written by ucs-export --portable")
+    p.add_argument("--size", type=_size, default=(640, 480), help="scan size WIDTHxHEIGHT (default 640x480)")
+    p.add_argument("--views", type=int, default=5, help="views per reference view (default 5)")
+    p.add_argument("--threads", type=int, default=2, help="onnxruntime and kernel threads (default 2)")
+    p.add_argument("--repeats", type=int, default=3, help="timed repetitions per contender (default 3)")
+    p.add_argument("--json", default=None, help="also write the result here")
+    args = p.parse_args(argv)
+    if args.views < 2 or args.threads < 1 or args.repeats < 1:
+        raise UcsError("--views >= 2, --threads >= 1, --repeats >= 1")
+    result = bench_portable(args.export, *args.size, views=args.views, threads=args.threads, repeats=args.repeats,
+                            log=lambda m: print(m, file=sys.stderr))
+    w, h = result["size"]
+    print(f"{w}x{h}, {result['views']} views, {result['threads']} threads, median of {result['repeats']}:")
+    for c in CONTENDERS:
+        print(f"  {c:16} {result['latency_ms_median'][c]:9.0f} ms   peak RSS {result['peak_rss_mb'][c]:6.0f} MB")
+    e = result["portable_vs_split_depth_rel"]
+    print(f"  depth, portable vs split: relative difference p99 {e['p99']:.2e}, max {e['max']:.2e}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,106 @@
+'use strict';
+// Images as the published evaluation prepares them: RGB float32 = 8-bit value / 255, then resized
+// to the network size (each side floored to a multiple of 32, after scaling down to the maximum
+// size), bilinear like OpenCV's cv2.resize on a float32 image.
+//
+// PNG decodes bit-identically to OpenCV. JPEG does not: jpeg-js and OpenCV's libjpeg-turbo differ
+// in chroma upsampling and IDCT (measured: 86 % of the values of a synthetic scan, by up to 29
+// grey levels; the depth by 1.7 % at the 99th percentile). Use PNG scans for parity with Python.
+
+const fs = require('fs');
+const { PNG } = require('pngjs');
+const jpeg = require('jpeg-js');
+const { ScanError } = require('./scan');
+
+const f32 = Math.fround;
+
+// {width, height, data: Float32Array (h, w, 3) channels last, in [0, 1]}
+function loadImage(file) {
+  let buf;
+  try {
+    buf = fs.readFileSync(file);
+  } catch (e) {
+    throw new ScanError(`${file}: cannot read (${e.code})`);
+  }
+  let decoded;
+  try {
+    if (/\.png$/i.test(file)) decoded = PNG.sync.read(buf);
+    else decoded = jpeg.decode(buf, { useTArray: true, formatAsRGBA: true });
+  } catch (e) {
+    throw new ScanError(`${file}: not a readable image (${e.message})`);
+  }
+  const { width, height } = decoded;
+  const rgba = decoded.data;
+  if (rgba.length !== width * height * 4 || (decoded.depth && decoded.depth !== 8)) {
+    throw new ScanError(`${file}: expected an 8-bit image`);
+  }
+  const data = new Float32Array(width * height * 3);
+  for (let i = 0, j = 0; i < rgba.length; i += 4) {
+    // float32 division of exact integers: the double quotient rounded to float32 is the same.
+    data[j++] = f32(rgba[i] / 255);
+    data[j++] = f32(rgba[i + 1] / 255);
+    data[j++] = f32(rgba[i + 2] / 255);
+  }
+  return { width, height, data };
+}
+
+// The published rule (ucsnet_deploy.runtime.scan.network_size): scale an image that exceeds the
+// maximum by maxH / h, or by maxW / w where that still leaves it too wide; then floor each side
+// to a multiple of `multiple`.
+function networkSize(width, height, maxWidth, maxHeight, multiple, source) {
+  let scale = 1.0;
+  if (width > maxWidth || height > maxHeight) {
+    scale = maxHeight / height;
+    if (scale * width > maxWidth) scale = maxWidth / width;
+  }
+  const newW = Math.floor(scale * width / multiple) * multiple;
+  const newH = Math.floor(scale * height / multiple) * multiple;
+  if (newW < multiple || newH < multiple) {
+    throw new ScanError(`${source}: image ${width}x${height} is too small for the network after resizing ` +
+      `(max ${maxWidth}x${maxHeight}): ${newW}x${newH}, each side must be at least ${multiple}`);
+  }
+  return [newW, newH];
+}
+
+// Source taps and weights of one axis, as OpenCV's INTER_LINEAR computes them: half-pixel
+// centres, the position rounded to float32, taps clamped to the edge.
+function axisTaps(dst, src) {
+  const scale = src / dst;
+  const i0 = new Int32Array(dst), i1 = new Int32Array(dst), w1 = new Float32Array(dst);
+  for (let d = 0; d < dst; d++) {
+    let f = f32((d + 0.5) * scale - 0.5);
+    let s = Math.floor(f);
+    f = f32(f - s);
+    if (s < 0) { f = 0; s = 0; }
+    if (s >= src - 1) { f = 0; s = src - 1; }
+    i0[d] = s;
+    i1[d] = Math.min(s + 1, src - 1);
+    w1[d] = f;
+  }
+  return { i0, i1, w1 };
+}
+
+// Bilinear resize of a float32 (h, w, 3) image; the identity when the size is unchanged (as
+// cv2.resize). Horizontal pass, then vertical, in float32.
+function resizeBilinear(img, newW, newH) {
+  const { width: w, height: h, data } = img;
+  if (newW === w && newH === h) return img;
+  const tx = axisTaps(newW, w), ty = axisTaps(newH, h);
+  const rows = new Float32Array(h * newW * 3);
+  for (let y = 0; y < h; y++) {
+    for (let x = 0; x < newW; x++) {
+      const a = (y * w + tx.i0[x]) * 3, b = (y * w + tx.i1[x]) * 3;
+      const wb = tx.w1[x], wa = f32(1 - wb);
+      for (let c = 0; c < 3; c++) rows[(y * newW + x) * 3 + c] = f32(f32(data[a + c] * wa) + f32(data[b + c] * wb));
+    }
+  }
+  const out = new Float32Array(newH * newW * 3);
+  for (let y = 0; y < newH; y++) {
+    const a = ty.i0[y] * newW * 3, b = ty.i1[y] * newW * 3;
+    const wb = ty.w1[y], wa = f32(1 - wb);
+    for (let i = 0; i < newW * 3; i++) out[y * newW * 3 + i] = f32(f32(rows[a + i] * wa) + f32(rows[b + i] * wb));
+  }
+  return { width: newW, height: newH, data: out };
+}
+
+module.exports = { loadImage, networkSize, resizeBilinear };

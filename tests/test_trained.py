@@ -1,0 +1,57 @@
+"""The bundled trained checkpoint, end to end: export, run with fusion, evaluate on a held-out
+generated scene. These are the properties the demo shows, at a size that fits a test."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
+from ucsnet_deploy.runtime import cli as run_cli
+from ucsnet_deploy.runtime import eval_cli
+from ucsnet_deploy.runtime.fusion import read_ply
+from ucsnet_deploy.synth.scene import render_scene, synthesize
+
+from test_fusion import surface_error
+
+SEED = HELD_OUT_SEED + 1
+SIZE = (320, 256)
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    from ucsnet_deploy.export.exporter import export_checkpoint
+
+    ckpt = bundled_checkpoint()
+    assert ckpt.is_file(), f"{ckpt}: the bundled checkpoint is missing"
+    root = tmp_path_factory.mktemp("trained")
+    export_checkpoint(ckpt, root / "export", log=lambda m: None)
+    synthesize(root / "scene", seed=SEED, views=5, width=SIZE[0], height=SIZE[1])
+    assert run_cli.main([str(root / "scene"), "--model", str(root / "export"), "--out", str(root / "out"),
+                         "--fuse", "--no-progress"]) == 0
+    assert eval_cli.main([str(root / "out" / "scene"), "--gt", str(root / "scene")]) == 0
+    return root
+
+
+def test_bundled_checkpoint_is_small_and_official(tmp_path):
+    import torch
+
+    ckpt = bundled_checkpoint()
+    assert ckpt.stat().st_size <= 4 * 1024 * 1024
+    obj = torch.load(ckpt, weights_only=True)
+    assert {"epoch", "model"} <= set(obj)
+
+
+def test_held_out_depth_is_accurate_and_refines_stage_by_stage(trained_run):
+    stages = json.loads((trained_run / "out" / "scene" / "eval.json").read_text())["stages"]
+    med = [stages[s]["median_rel"] for s in ("stage1", "stage2", "stage3")]
+    assert med[2] < med[1] < med[0], med
+    assert med[2] < 0.02, med
+    assert stages["stage3"]["within_2pct"] > 0.6
+
+
+def test_fused_cloud_lies_on_the_generated_surfaces(trained_run):
+    points, colours = read_ply(trained_run / "out" / "scene" / "fused.ply")
+    assert len(points) > 10_000
+    err = surface_error(points, render_scene(SEED, views=5, width=SIZE[0], height=SIZE[1]))
+    assert np.median(err) < 0.01 and np.percentile(err, 90) < 0.03, (np.median(err), np.percentile(err, 90))
