@@ -231,9 +231,13 @@ class UCSNet(nn.Module):
         # Reduced precision, when set, covers the convolution networks only: the warp, the
         # variance and the regression stay fp32 (bf16 there moved depth by 2 % median).
         self.autocast_dtype = None
+        # Stages whose 3D U-Net stays fp32 under autocast. On this machine's AMX CPU, torch 2.13's
+        # bf16 backward of the stage-3 network segfaults at 320x256 (8 planes); training there
+        # keeps that one network in fp32.
+        self.fp32_stages: set[int] = set()
 
-    def _networks(self):
-        if self.autocast_dtype is None:
+    def _networks(self, stage: int | None = None):
+        if self.autocast_dtype is None or stage in self.fp32_stages:
             return contextlib.nullcontext()
         return torch.autocast("cpu", dtype=self.autocast_dtype)
 
@@ -265,7 +269,7 @@ class UCSNet(nn.Module):
                 hyp = adaptive_thin_volume(depth.detach(), interval.detach(), c.planes[s], h, w)
             Ms = stage_projections(intrinsics, extrinsics, c.feature_scales[s])
             cost = variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, c.sampling)
-            with self._networks():
+            with self._networks(s):
                 logits = self.cost_regularization[s](cost)
             depth, confidence, interval, prob = depth_regression(logits.float(), hyp, c.interval_scale)
             outputs.append({"depth": depth, "confidence": confidence, "interval": interval,

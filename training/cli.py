@@ -31,6 +31,8 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--fp32-stages", default="", help="comma-separated stages (1-3) whose 3D U-Net stays fp32 "
+                   "under bf16 (a workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
     return p
 
 
@@ -42,7 +44,8 @@ def main(argv=None):
     from .train import TrainSettings, train
 
     settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
-                             bf16=not args.no_bf16, seed=args.seed, threads=args.threads)
+                             bf16=not args.no_bf16, seed=args.seed, threads=args.threads,
+                             fp32_stages=tuple(int(x) - 1 for x in args.fp32_stages.split(",") if x.strip()))
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
         val = []

@@ -39,6 +39,7 @@ class TrainSettings:
     bf16: bool = True
     seed: int = 0
     threads: int | None = None
+    fp32_stages: tuple = ()  # stages (0-2) whose 3D U-Net stays fp32 under bf16 autocast
 
     @property
     def lr(self) -> float:
@@ -120,6 +121,7 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         rng = np.random.default_rng([settings.seed, step])
         log(f"resumed from {resume} at step {step}")
     model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
+    model.fp32_stages = set(settings.fp32_stages)
     model.train()
     t0 = time.perf_counter()
     losses = []
