@@ -24,12 +24,21 @@ def shared_dir() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[2] / "shared"
 
 
+#: A copy of the spec's key list, so that a clone without ``shared/`` beside it still tests.
+VENDORED_KEYS = Path(__file__).resolve().parent / "data" / "ucsnet_official_keys.tsv"
+
+
 @pytest.fixture(scope="session")
 def official_keys_tsv() -> Path:
     path = shared_dir() / "ucsnet_official_keys.tsv"
-    if not path.is_file():
-        pytest.fail(f"{path}: not found; set UCSNET_SHARED to the folder holding ucsnet_official_keys.tsv")
-    return path
+    if path.is_file():
+        # Where the spec's own copy is at hand, the vendored one must not have drifted from it.
+        assert path.read_bytes() == VENDORED_KEYS.read_bytes(), f"{VENDORED_KEYS} differs from {path}"
+        return path
+    if not VENDORED_KEYS.is_file():
+        pytest.fail(f"{path}: not found, nor {VENDORED_KEYS}; set UCSNET_SHARED to the folder holding "
+                    "ucsnet_official_keys.tsv")
+    return VENDORED_KEYS
 
 
 def build_peaked_model(seed: int = 1234):
