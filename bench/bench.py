@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.runtime import scan as scan_io
-from ucsnet_deploy.runtime.pipeline import Timer, get_ops, infer_view
+from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops, infer_view
 
 STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.network",
               "stage2.hypotheses", "stage2.cost_volume", "stage2.network",
@@ -83,7 +83,7 @@ def torch_view(model, view, timer: Timer):
     return out
 
 
-def runtime_view(graphs, ops, view, timer: Timer):
+def runtime_view(graphs, ops, view, timer: Timer, workspace=None):
     """What ``ucs-run`` does for one reference view (one view's features, as amortised per scan)."""
     with timer("features"):
         feats_ref = graphs.features(view["images"][:1])
@@ -91,7 +91,7 @@ def runtime_view(graphs, ops, view, timer: Timer):
     feats_src = graphs.features(view["images"][1:])
     feats = [np.concatenate([a, b]) for a, b in zip(feats_ref, feats_src)]
     stages = infer_view(graphs, ops, feats, range(len(view["ids"])), view["intrinsics"], view["extrinsics"],
-                        view["depth_min"], view["depth_max"], timer)
+                        view["depth_min"], view["depth_max"], timer, workspace=workspace)
     return [s["depth"] for s in stages]
 
 
@@ -170,6 +170,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     for b in backends:
         contenders[b] = make_contender(b, export_dir, threads)
     runs = {k: [] for k in contenders}
+    workspaces = {k: Workspace() for k in contenders}  # as ucs-run keeps one per scan
     depth = {}
     log(f"bench {width}x{height}, {views} views, {threads} threads, {reps} repetitions after {warmup} warm-up")
     for rep in range(warmup + reps):
@@ -178,7 +179,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
             if graphs is None:
                 d = torch_view(model, view, timer)
             else:
-                d = runtime_view(graphs, ops, view, timer)
+                d = runtime_view(graphs, ops, view, timer, workspaces[name])
             if rep >= warmup:
                 runs[name].append({k: timer.ms.get(k, 0.0) for k in STEP_NAMES})
             depth[name] = d

@@ -199,4 +199,4 @@ def set_threads(n: int | None) -> None:
 
 
 FAST_OPS = SimpleNamespace(name="fast", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
-                           warp_variance=warp_variance, depth_regression=depth_regression)
+                           warp_variance=warp_variance, depth_regression=depth_regression, reuses_output=True)

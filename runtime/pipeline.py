@@ -45,8 +45,26 @@ class Timer:
         return _Span()
 
 
+class Workspace:
+    """One float32 buffer reused for every stage's cost volume, view after view.
+
+    The three stage volumes are about the same size (the planes shrink as the maps grow), and a
+    fresh 157 MB array per stage costs its page faults every time: measured at 640x480 on two
+    cores, stage 1's warp took 304 ms into a new array and 190 ms into a reused one.
+    """
+
+    def __init__(self):
+        self._flat = np.empty(0, np.float32)
+
+    def volume(self, shape) -> np.ndarray:
+        n = int(np.prod(shape))
+        if self._flat.size < n:
+            self._flat = np.empty(n, np.float32)
+        return self._flat[:n].reshape(shape)
+
+
 def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, depth_max,
-               timer: Timer | None = None, with_probability=False):
+               timer: Timer | None = None, with_probability=False, workspace: Workspace | None = None):
     """Depth, confidence and interval of every stage for reference ``views[0]``.
 
     ``features``: per stage, the features of all views of the scan: a (V, C_s, h_s, w_s) array or a
@@ -70,7 +88,10 @@ def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, 
                 hyp = ops.adaptive_thin_volume(out[-1]["depth"], out[-1]["interval"], cfg.planes[s], h, w)
         with timer(f"{name}.cost_volume"):
             Ms = relative_projections(K, E, cfg.feature_scales[s])
-            cost = ops.warp_variance(feats[views[0]], [feats[i] for i in views[1:]], Ms, hyp, cfg.sampling)
+            extra = {}
+            if workspace is not None and getattr(ops, "reuses_output", False):
+                extra["out"] = workspace.volume((feats[views[0]].shape[0], len(hyp), h, w))
+            cost = ops.warp_variance(feats[views[0]], [feats[i] for i in views[1:]], Ms, hyp, cfg.sampling, **extra)
         with timer(f"{name}.network"):
             res = graphs.stage(s, cost[None], hyp[None], with_probability)
         del cost

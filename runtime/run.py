@@ -24,7 +24,7 @@ from ucsnet_deploy.common.fsutil import write_text_atomic
 
 from . import scan as scan_io
 from .fusion import FusionSettings, ViewMaps, fuse_views, write_ply
-from .pipeline import Timer, get_ops, infer_view
+from .pipeline import Timer, Workspace, get_ops, infer_view
 from .preview import preview_image, write_jpg, write_png
 from .report import format_table, package_versions, peak_rss_mb, reset_peak_rss, summarize
 
@@ -149,6 +149,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
     # Read, resize and featurise every needed view once. This is also where bad inputs show.
     cams, images, feature_ms = {}, {}, {}
     store = _FeatureStore()
+    workspace = Workspace()
     first_size = None
     try:
         for vid in needed:
@@ -204,7 +205,8 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
                 stages = graphs.infer_view(store.stage(0, vids), K, E, dmin, dmax, timer)
             else:
                 feats = [store.stage(s, vids) for s in range(3)]  # views, not copies
-                stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer)
+                stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer,
+                                    workspace=workspace)
                 del feats
             name = f"{ref:08d}"
             for kind in MAPS:
