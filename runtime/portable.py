@@ -18,16 +18,15 @@ for a consumer, more work per view (see ``bench/portable_bench.py`` for the meas
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.fsutil import sha256_file
-from ucsnet_deploy.common.manifest import MANIFEST_NAME, manifest_config, read_manifest
+from ucsnet_deploy.common.manifest import MANIFEST_NAME
 from ucsnet_deploy.custom_ops.projection import relative_projections
 
-from .graphs import _session_options
+from .graphs import _read_export, _session_options
 
 #: Output names of ``ucsnet.onnx`` per stage (stage 3's are the final maps).
 STAGE_SUFFIXES = ("_stage1", "_stage2", "")
@@ -72,13 +71,7 @@ class PortableGraphs:
         """``manifest``: the exporter's own, before it is written (then no manifest sha256)."""
         import onnxruntime as ort
 
-        self.export_dir = Path(export_dir)
-        if manifest is None:
-            self.manifest = read_manifest(self.export_dir)
-            self.manifest_sha256 = sha256_file(self.export_dir / MANIFEST_NAME)
-        else:
-            self.manifest, self.manifest_sha256 = manifest, None
-        self.config = manifest_config(self.manifest)
+        _read_export(self, export_dir, manifest)
         section = self.manifest.get("portable")
         mpath = self.export_dir / MANIFEST_NAME
         if not isinstance(section, dict) or not isinstance(section.get("file"), str):
