@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import datetime
 import json
-import platform
 import time
-from importlib import metadata
 from pathlib import Path
 
 import onnx
@@ -15,19 +13,14 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
 from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
+from ucsnet_deploy.runtime.report import package_versions
 
 from .graphs import MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
 from .verify import DEFAULT_CASES, failure_summary, verify_export
 
 
 def tool_versions() -> dict:
-    out = {"python": platform.python_version()}
-    for pkg in ("ucsnet-deploy", "torch", "onnx", "onnxruntime", "onnxscript", "numpy"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
+    return package_versions(("ucsnet-deploy", "torch", "onnx", "onnxruntime", "onnxscript", "numpy"))
 
 
 def _is_previous_export(path: Path) -> bool:

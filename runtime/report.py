@@ -31,9 +31,11 @@ def reset_peak_rss() -> bool:
         return False
 
 
-def package_versions() -> dict:
+def package_versions(packages=("ucsnet-deploy", "onnxruntime", "onnx", "numpy", "numba",
+                                "opencv-python-headless", "openvino")) -> dict:
+    """Python's and each package's version (None where it is not installed)."""
     out = {"python": platform.python_version()}
-    for pkg in ("ucsnet-deploy", "onnxruntime", "onnx", "numpy", "numba", "opencv-python-headless"):
+    for pkg in packages:
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
