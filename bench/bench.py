@@ -48,39 +48,15 @@ def load_view(scan_dir, views: int, max_size=(1600, 1184), ref_index: int = 0):
 
 
 def torch_view(model, view, timer: Timer):
-    """The published evaluation's forward pass, timed step by step (same functions as UCSNet.forward)."""
+    """The published evaluation's forward pass (``UCSNet.forward``), timed step by step."""
     import torch
 
-    from ucsnet_deploy.models import network as net
-
-    c = model.config
     with torch.no_grad():
-        imgs = torch.from_numpy(view["images"])
-        K = torch.from_numpy(view["intrinsics"])[None]
-        E = torch.from_numpy(view["extrinsics"])[None]
-        with timer("features"):
-            feats = [f[None] for f in model.feature_extraction(imgs)]
-        depth = interval = None
-        out = []
-        for s in range(3):
-            f = feats[s]
-            h, w = f.shape[-2:]
-            name = f"stage{s + 1}"
-            with timer(f"{name}.hypotheses"):
-                if s == 0:
-                    hyp = net.plane_sweep(torch.tensor([view["depth_min"]], dtype=torch.float32),
-                                          torch.tensor([view["depth_max"]], dtype=torch.float32), c.planes[0], h, w)
-                else:
-                    hyp = net.adaptive_thin_volume(depth, interval, c.planes[s], h, w)
-            with timer(f"{name}.cost_volume"):
-                Ms = net.stage_projections(K, E, c.feature_scales[s])
-                cost = net.variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, f.shape[1])], Ms, hyp, c.sampling)
-            with timer(f"{name}.network"):
-                logits = model.cost_regularization[s](cost)
-                depth, conf, interval, _ = net.depth_regression(logits, hyp, c.interval_scale)
-            del cost
-            out.append(depth[0].numpy())
-    return out
+        outs = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+                     torch.from_numpy(view["extrinsics"])[None],
+                     torch.tensor([view["depth_min"]], dtype=torch.float32),
+                     torch.tensor([view["depth_max"]], dtype=torch.float32), timer=timer)
+    return [o["depth"][0].numpy() for o in outs]
 
 
 def runtime_view(graphs, ops, view, timer: Timer, workspace=None):

@@ -244,17 +244,21 @@ class UCSNet(nn.Module):
     def stage_head(self, stage: int) -> StageHead:
         return StageHead(self.cost_regularization[stage], self.config.interval_scale)
 
-    def forward(self, images, intrinsics, extrinsics, depth_min, depth_max, return_cost_volume=False):
+    def forward(self, images, intrinsics, extrinsics, depth_min, depth_max, return_cost_volume=False,
+                timer=None):
         """Run all three stages.
 
         images ``(B, N, 3, H, W)``, intrinsics ``(B, N, 3, 3)``, extrinsics ``(B, N, 4, 4)``,
         depth_min / depth_max ``(B,)``. Returns a list of three dicts with ``depth``,
         ``confidence``, ``interval`` ``(B, h, w)`` and ``hypotheses``, ``probability``
-        ``(B, D, h, w)`` (and ``cost_volume`` with ``return_cost_volume``).
+        ``(B, D, h, w)`` (and ``cost_volume`` with ``return_cost_volume``). ``timer``, when given, is
+        called as a context manager around each step (``features``, ``stageN.hypotheses``,
+        ``stageN.cost_volume``, ``stageN.network``): the bench times this very pass.
         """
         c = self.config
+        span = timer or (lambda name: contextlib.nullcontext())
         B, N, _, H, W = images.shape
-        with self._networks():
+        with span("features"), self._networks():
             feats = self.feature_extraction(images.reshape(B * N, 3, H, W))
         feats = [f.float().reshape(B, N, *f.shape[1:]) for f in feats]
         outputs = []
@@ -262,16 +266,20 @@ class UCSNet(nn.Module):
         for s in range(3):
             f = feats[s]
             h, w = f.shape[-2:]
-            if s == 0:
-                hyp = plane_sweep(depth_min.float(), depth_max.float(), c.planes[0], h, w)
-            else:
-                # The published training detaches the ATV construction.
-                hyp = adaptive_thin_volume(depth.detach(), interval.detach(), c.planes[s], h, w)
-            Ms = stage_projections(intrinsics, extrinsics, c.feature_scales[s])
-            cost = variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, c.sampling)
-            with self._networks(s):
-                logits = self.cost_regularization[s](cost)
-            depth, confidence, interval, prob = depth_regression(logits.float(), hyp, c.interval_scale)
+            name = f"stage{s + 1}"
+            with span(f"{name}.hypotheses"):
+                if s == 0:
+                    hyp = plane_sweep(depth_min.float(), depth_max.float(), c.planes[0], h, w)
+                else:
+                    # The published training detaches the ATV construction.
+                    hyp = adaptive_thin_volume(depth.detach(), interval.detach(), c.planes[s], h, w)
+            with span(f"{name}.cost_volume"):
+                Ms = stage_projections(intrinsics, extrinsics, c.feature_scales[s])
+                cost = variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, c.sampling)
+            with span(f"{name}.network"):
+                with self._networks(s):
+                    logits = self.cost_regularization[s](cost)
+                depth, confidence, interval, prob = depth_regression(logits.float(), hyp, c.interval_scale)
             outputs.append({"depth": depth, "confidence": confidence, "interval": interval,
                             "hypotheses": hyp, "probability": prob})
             if return_cost_volume:

@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError, UcsError
@@ -261,8 +262,6 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
             continue
         name = f"{ref:08d}"
         cam = scan_io.read_cam(out / "cams" / f"{name}_cam.txt")
-        import cv2
-
         img = cv2.cvtColor(cv2.imread(str(out / "images" / f"{name}.jpg")), cv2.COLOR_BGR2RGB)
         maps[ref] = ViewMaps(scan_io.read_pfm(out / "depth" / f"{name}.pfm"),
                              scan_io.read_pfm(out / "confidence" / f"{name}.pfm"),

@@ -13,17 +13,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.runtime import scan as scan_io
 
-_FACTOR = UCSNetConfig().depth_interval_factor
 
 
 def _sample(images, K, E, depth_gt, depth_min, depth_interval):
     return {"images": np.ascontiguousarray(images, np.float32), "intrinsics": K.astype(np.float32),
             "extrinsics": E.astype(np.float32), "depth_gt": depth_gt.astype(np.float32),
-            "depth_min": float(depth_min), "depth_max": float(depth_min + _FACTOR * depth_interval)}
+            "depth_min": float(depth_min), "depth_max": float(scan_io.published_depth_max(depth_min, depth_interval))}
 
 
 class SyntheticSource:
