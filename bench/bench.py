@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.runtime import scan as scan_io
 from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops, infer_view
 
@@ -61,11 +62,13 @@ def torch_view(model, view, timer: Timer):
 
 def runtime_view(graphs, ops, view, timer: Timer, workspace=None):
     """What ``ucs-run`` does for one reference view (one view's features, as amortised per scan)."""
-    with timer("features"):
-        feats_ref = graphs.features(view["images"][:1])
-    # The sources' features come from the per-scan cache in ucs-run; computed here untimed.
-    feats_src = graphs.features(view["images"][1:])
-    feats = [np.concatenate([a, b]) for a, b in zip(feats_ref, feats_src)]
+    with timer("features"):  # the view's features and their channels-last form, as ucs-run pays per view
+        feats_ref = [ops.prepare_features(f[0]) for f in graphs.features(view["images"][:1])]
+    # The sources' features come from the per-scan cache in ucs-run, which computes them one
+    # view at a time as here; untimed, since each is paid once per scan.
+    per_view = [feats_ref] + [[ops.prepare_features(f[0]) for f in graphs.features(view["images"][i:i + 1])]
+                              for i in range(1, len(view["ids"]))]
+    feats = [[f[s] for f in per_view] for s in range(3)]  # per-view maps, as ucs-run holds them
     stages = infer_view(graphs, ops, feats, range(len(view["ids"])), view["intrinsics"], view["extrinsics"],
                         view["depth_min"], view["depth_max"], timer, workspace=workspace)
     return [s["depth"] for s in stages]
@@ -111,12 +114,22 @@ def _export_is_of(export_dir: Path, checkpoint: Path) -> bool:
         return False
 
 
+def parse_contender(name: str):
+    """``onnxruntime:fp32`` / ``openvino:bf16`` / ``openvino:bf16:keep`` (``ucs-run --keep-buffers``)
+    to ``(backend, precision, keep_buffers)``."""
+    backend, _, rest = name.partition(":")
+    precision, _, flag = rest.partition(":")
+    if backend not in ("onnxruntime", "openvino") or flag not in ("", "keep"):
+        raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep] with BACKEND onnxruntime or openvino")
+    return backend, precision or "fp32", flag == "keep"
+
+
 def make_contender(name: str, export_dir, threads):
-    """``onnxruntime:fp32`` / ``openvino:bf16`` / ... to a graphs object."""
+    """A contender's name (see :func:`parse_contender`) to a graphs object."""
     from ucsnet_deploy.runtime.graphs import open_graphs
 
-    backend, _, precision = name.partition(":")
-    return open_graphs(export_dir, backend, threads=threads, precision=precision or "fp32")
+    backend, precision, keep = parse_contender(name)
+    return open_graphs(export_dir, backend, threads=threads, precision=precision, keep_buffers=keep)
 
 
 def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), reps=5, warmup=1,

@@ -18,7 +18,8 @@ def build_parser():
     p.add_argument("--size", type=size_type(32), default=(640, 480))
     p.add_argument("--views", type=int, default=5)
     p.add_argument("--backends", default="onnxruntime:fp32",
-                   help="comma-separated BACKEND:PRECISION, e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16")
+                   help="comma-separated BACKEND:PRECISION[:keep], e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16 "
+                        "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers)")
     p.add_argument("--reps", type=int, default=5, help="measured repetitions (default 5), after --warmup")
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--threads", type=int, default=2)
@@ -36,9 +37,11 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     if args.reps < 1 or args.views < 2:
         raise UcsError("--reps must be >= 1 and --views >= 2")
-    from .bench import format_table, run_bench
+    from .bench import format_table, parse_contender, run_bench
 
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    for b in backends:
+        parse_contender(b)  # a misspelt contender fails before the scan and export are made
     result = run_bench(*args.size, views=args.views, backends=backends, reps=args.reps, warmup=args.warmup,
                        threads=args.threads, checkpoint=args.checkpoint, memory=not args.no_memory,
                        work_dir=args.work_dir)

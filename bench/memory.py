@@ -7,7 +7,7 @@
 import json
 import sys
 
-from ucsnet_deploy.runtime.pipeline import Timer, get_ops
+from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops
 from ucsnet_deploy.runtime.report import peak_rss_mb
 
 
@@ -27,7 +27,7 @@ def main(argv):
         from ucsnet_deploy.custom_ops.fast import set_threads
 
         set_threads(int(threads))
-        runtime_view(make_contender(contender, export_dir, int(threads)), get_ops("fast"), view, Timer())
+        runtime_view(make_contender(contender, export_dir, int(threads)), get_ops("fast"), view, Timer(), Workspace())
     size = [int(view["images"].shape[3]), int(view["images"].shape[2])]
     print(json.dumps({"peak_rss_mb": peak_rss_mb(), "size": size}))
 

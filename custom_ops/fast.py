@@ -3,10 +3,11 @@
 Each kernel computes exactly what its reference in this folder specifies, in the same order of
 float32 operations, so the two agree to rounding; ``tests/test_fast_ops.py`` holds them together.
 
-``warp_variance`` is fused: for every (plane, row) of the reference view it projects the row's
-pixels once, samples every source view from a channels-last copy (the four taps of a pixel are
-then contiguous over channels) and accumulates the sum and the sum of squares in a row buffer,
-so no temporary the size of a volume is ever made.
+``warp_variance`` is fused: for every row of the reference view and block of up to eight planes
+it projects each pixel's ray once, samples every source view from its channels-last map (the
+four taps of a pixel are then contiguous over channels, eight channels per vector operation)
+and accumulates the sum and the sum of squares in a row buffer, so no temporary the size of a
+volume is ever made. ``prepare_features`` makes those maps once per view and scan.
 """
 
 from __future__ import annotations
@@ -15,94 +16,205 @@ from types import SimpleNamespace
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from .plane_sweep import plane_sweep
 
 _F32 = np.float32
 
 
+class ChannelsLast:
+    """A (C, h, w) feature map held as a C-contiguous (h, w, C) array, the layout the warp reads.
+
+    ``prepare_features`` makes one per view and stage, once per scan; the warp then reads it
+    without a copy. ``shape`` is the logical (C, h, w) shape, so the pipeline's code that asks
+    a map for its size does not care which form it has.
+    """
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: np.ndarray):
+        self.data = data
+
+    @property
+    def shape(self):
+        h, w, c = self.data.shape
+        return (c, h, w)
+
+    @property
+    def nbytes(self):
+        return self.data.nbytes
+
+    @classmethod
+    def of(cls, f) -> "ChannelsLast":
+        if isinstance(f, cls):
+            return f
+        return cls(np.ascontiguousarray(np.asarray(f, np.float32).transpose(1, 2, 0)))
+
+
+def prepare_features(f) -> ChannelsLast:
+    """One view's (C, h, w) map in the form :func:`warp_variance` reads without a copy."""
+    return ChannelsLast.of(f)
+
+
+@intrinsic
+def _taps8(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
+    """Eight channels of one sample: ``val = 0 + s[o0:]*w0 + s[o1:]*w1 + s[o2:]*w2 + s[o3:]*w3``,
+    then ``acc[at:] += val`` and ``acc_sq[at:] += val * val``, as 8-wide vector operations.
+
+    The same float32 operations in the same order as the scalar loop (no fused multiply-add),
+    so the result is bit-identical; LLVM does not vectorise that loop itself because it cannot
+    prove the accumulators and the source map apart.
+    """
+    sig = types.void(acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3)
+
+    def codegen(context, builder, signature, args):
+        acc_v, sq_v, at_v, src_v, o0_v, o1_v, o2_v, o3_v, w0_v, w1_v, w2_v, w3_v = args
+        acc_ty, src_ty = signature.args[0], signature.args[3]
+        vec = ir.VectorType(ir.FloatType(), 8)
+        i32 = ir.IntType(32)
+
+        def ptr(array, array_ty, offset):
+            data = context.make_array(array_ty)(context, builder, array).data
+            return builder.bitcast(builder.gep(data, [offset]), vec.as_pointer())
+
+        def splat(x):
+            v = builder.insert_element(ir.Constant(vec, None), x, ir.Constant(i32, 0))
+            return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, 8), [0] * 8))
+
+        def tap(offset, weight):
+            return builder.fmul(builder.load(ptr(src_v, src_ty, offset), align=4), splat(weight))
+
+        val = builder.fadd(ir.Constant(vec, [0.0] * 8), tap(o0_v, w0_v))
+        val = builder.fadd(val, tap(o1_v, w1_v))
+        val = builder.fadd(val, tap(o2_v, w2_v))
+        val = builder.fadd(val, tap(o3_v, w3_v))
+        pa = ptr(acc_v, acc_ty, at_v)
+        builder.store(builder.fadd(builder.load(pa, align=4), val), pa, align=4)
+        ps = ptr(sq_v, acc_ty, at_v)
+        builder.store(builder.fadd(builder.load(ps, align=4), builder.fmul(val, val)), ps, align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: Planes accumulated together per task: a pixel's thin-volume planes land a few source pixels
+#: apart, so their taps share cache lines.
+_PLANE_BLOCK = 8
+
+
 @numba.njit(parallel=True, cache=True, nogil=True)
 def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
-    # ref (C, h, w); srcs (S, hs, ws, C) channels last; Ms (S, 4, 4); hyp (D, h, w); out (C, D, h, w)
-    C, h, w = ref.shape
-    S, hs, ws, _ = srcs.shape
+    # ref (h, w, C) and each of srcs (hs, ws, C) channels last; Ms (S, 4, 4); hyp (D, h, w);
+    # out (C, D, h, w). One task: one row y and a block of up to _PLANE_BLOCK planes.
+    h, w, C = ref.shape
+    S = len(srcs)
     D = hyp.shape[0]
     n = _F32(S + 1)
     one = _F32(1.0)
     zero = _F32(0.0)
-    sx = _F32(ws / (ws - 1)) if ws > 1 else _F32(1.0)
-    sy = _F32(hs / (hs - 1)) if hs > 1 else _F32(1.0)
     half = _F32(0.5)
-    lo_u, hi_u, lo_v, hi_v = _F32(-1.0), _F32(ws), _F32(-1.0), _F32(hs)
-    for row in numba.prange(D * h):
-        d = row // h
-        y = row % h
+    db = _PLANE_BLOCK
+    blocks = (D + db - 1) // db
+    vector = C % 8 == 0
+    for task in numba.prange(h * blocks):
+        y = task // blocks
+        d0 = (task % blocks) * db
+        nd = min(d0 + db, D) - d0
         yf = _F32(y)
-        # Row buffers channels last, so the per-pixel channel loop is contiguous and vectorises.
-        acc = np.empty((w, C), np.float32)
-        acc_sq = np.empty((w, C), np.float32)
-        for x in range(w):
-            for c in range(C):
-                r = ref[c, y, x]
-                acc[x, c] = r
-                acc_sq[x, c] = r * r
+        # Accumulators (plane, x, channel), flat: channels contiguous for the 8-wide taps.
+        acc = np.empty(nd * w * C, np.float32)
+        acc_sq = np.empty(nd * w * C, np.float32)
+        for j in range(nd):
+            for x in range(w):
+                for c in range(C):
+                    r = ref[y, x, c]
+                    acc[(j * w + x) * C + c] = r
+                    acc_sq[(j * w + x) * C + c] = r * r
         for s in range(S):
-            m = Ms[s]
+            src = srcs[s]
+            hs, ws = src.shape[0], src.shape[1]
+            flat = src.reshape(hs * ws * C)
+            sx = _F32(ws / (ws - 1)) if ws > 1 else _F32(1.0)
+            sy = _F32(hs / (hs - 1)) if hs > 1 else _F32(1.0)
+            hi_u, hi_v = _F32(ws), _F32(hs)
+            m00, m01, m02, m03 = Ms[s, 0, 0], Ms[s, 0, 1], Ms[s, 0, 2], Ms[s, 0, 3]
+            m10, m11, m12, m13 = Ms[s, 1, 0], Ms[s, 1, 1], Ms[s, 1, 2], Ms[s, 1, 3]
+            m20, m21, m22, m23 = Ms[s, 2, 0], Ms[s, 2, 1], Ms[s, 2, 2], Ms[s, 2, 3]
             for x in range(w):
                 xf = _F32(x)
-                depth = hyp[d, y, x]
-                q0 = (m[0, 0] * xf + m[0, 1] * yf + m[0, 2]) * depth + m[0, 3]
-                q1 = (m[1, 0] * xf + m[1, 1] * yf + m[1, 2]) * depth + m[1, 3]
-                q2 = (m[2, 0] * xf + m[2, 1] * yf + m[2, 2]) * depth + m[2, 3]
-                u = q0 / q2
-                v = q1 / q2
-                if half_pixel:
-                    u = u * sx - half
-                    v = v * sy - half
-                # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
-                if not (u > lo_u and u < hi_u and v > lo_v and v < hi_v):
-                    continue
-                x0 = int(np.floor(u))
-                y0 = int(np.floor(v))
-                fx = u - _F32(x0)
-                fy = v - _F32(y0)
-                # A tap outside gets weight 0 on a clamped (valid) address: no branch per channel,
-                # and the sum is the reference's, where such a tap also adds 0.
-                ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
-                ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
-                w00 = (one - fx) * (one - fy) if ok_y0 and ok_x0 else zero
-                w01 = fx * (one - fy) if ok_y0 and ok_x1 else zero
-                w10 = (one - fx) * fy if ok_y1 and ok_x0 else zero
-                w11 = fx * fy if ok_y1 and ok_x1 else zero
-                xa = x0 if ok_x0 else 0
-                xb = x0 + 1 if ok_x1 else 0
-                ya = y0 if ok_y0 else 0
-                yb = y0 + 1 if ok_y1 else 0
-                for c in range(C):
-                    val = zero + srcs[s, ya, xa, c] * w00
-                    val += srcs[s, ya, xb, c] * w01
-                    val += srcs[s, yb, xa, c] * w10
-                    val += srcs[s, yb, xb, c] * w11
-                    acc[x, c] += val
-                    acc_sq[x, c] += val * val
-        for c in range(C):
-            for x in range(w):
-                mean = acc[x, c] / n
-                out[c, d, y, x] = acc_sq[x, c] / n - mean * mean
+                # The reference's rotated ray, once per pixel for all its planes.
+                r0 = m00 * xf + m01 * yf + m02
+                r1 = m10 * xf + m11 * yf + m12
+                r2 = m20 * xf + m21 * yf + m22
+                for j in range(nd):
+                    depth = hyp[d0 + j, y, x]
+                    q0 = r0 * depth + m03
+                    q1 = r1 * depth + m13
+                    q2 = r2 * depth + m23
+                    u = q0 / q2
+                    v = q1 / q2
+                    if half_pixel:
+                        u = u * sx - half
+                        v = v * sy - half
+                    # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
+                    if not (u > -one and u < hi_u and v > -one and v < hi_v):
+                        continue
+                    x0 = int(np.floor(u))
+                    y0 = int(np.floor(v))
+                    fx = u - _F32(x0)
+                    fy = v - _F32(y0)
+                    # A tap outside gets weight 0 on a clamped (valid) address: no branch per
+                    # channel, and the sum is the reference's, where such a tap also adds 0.
+                    ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
+                    ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
+                    w00 = (one - fx) * (one - fy) if ok_y0 and ok_x0 else zero
+                    w01 = fx * (one - fy) if ok_y0 and ok_x1 else zero
+                    w10 = (one - fx) * fy if ok_y1 and ok_x0 else zero
+                    w11 = fx * fy if ok_y1 and ok_x1 else zero
+                    xa = x0 if ok_x0 else 0
+                    xb = x0 + 1 if ok_x1 else 0
+                    ya = (y0 if ok_y0 else 0) * ws
+                    yb = (y0 + 1 if ok_y1 else 0) * ws
+                    oa, ob, oc, od = (ya + xa) * C, (ya + xb) * C, (yb + xa) * C, (yb + xb) * C
+                    at = (j * w + x) * C
+                    if vector:
+                        for c in range(0, C, 8):
+                            _taps8(acc, acc_sq, at + c, flat, oa + c, ob + c, oc + c, od + c, w00, w01, w10, w11)
+                    else:
+                        for c in range(C):
+                            val = zero + flat[oa + c] * w00
+                            val += flat[ob + c] * w01
+                            val += flat[oc + c] * w10
+                            val += flat[od + c] * w11
+                            acc[at + c] += val
+                            acc_sq[at + c] += val * val
+        for j in range(nd):
+            for c in range(C):
+                for x in range(w):
+                    mean = acc[(j * w + x) * C + c] / n
+                    out[c, d0 + j, y, x] = acc_sq[(j * w + x) * C + c] / n - mean * mean
 
 
 def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", out=None) -> np.ndarray:
     """Same contract as :func:`ucsnet_deploy.custom_ops.warp_variance.warp_variance`.
 
-    ``out``, when given, is a float32 (C, D, h, w) array reused for the result.
+    ``ref`` and each of ``srcs`` is a (C, h, w) array or, without any copy, a map made by
+    :func:`prepare_features`; ``out``, when given, is a float32 (C, D, h, w) array reused for
+    the result.
     """
-    ref = np.ascontiguousarray(ref, np.float32)
-    C = ref.shape[0]
+    ref_cl = ChannelsLast.of(ref).data
+    srcs_cl = numba.typed.List([ChannelsLast.of(s).data for s in srcs])
     D, h, w = hypotheses.shape
-    srcs_cl = np.ascontiguousarray(np.stack([np.asarray(s, np.float32) for s in srcs]).transpose(0, 2, 3, 1))
+    C = ref_cl.shape[2]
     if out is None:
         out = np.empty((C, D, h, w), np.float32)
-    _warp_variance_kernel(ref, srcs_cl, np.ascontiguousarray(Ms, np.float32),
+    if not srcs_cl:  # no source: the variance of one view is 0
+        out[...] = 0.0
+        return out
+    _warp_variance_kernel(ref_cl, srcs_cl, np.ascontiguousarray(Ms, np.float32),
                           np.ascontiguousarray(hypotheses, np.float32), sampling == "half_pixel", out)
     return out
 
@@ -199,4 +311,5 @@ def set_threads(n: int | None) -> None:
 
 
 FAST_OPS = SimpleNamespace(name="fast", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
-                           warp_variance=warp_variance, depth_regression=depth_regression, reuses_output=True)
+                           warp_variance=warp_variance, depth_regression=depth_regression, reuses_output=True,
+                           prepare_features=prepare_features)

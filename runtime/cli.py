@@ -43,6 +43,9 @@ def build_parser():
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16", "fp16"],
                    help="precision of the convolution networks (reduced: openvino only; the warp, variance "
                         "and depth regression stay fp32). Recorded in the report")
+    p.add_argument("--keep-buffers", action="store_true",
+                   help="openvino: keep each graph's intermediate buffers between calls (about 15 %% faster per "
+                        "view; the process then holds every stage's working memory at once)")
     p.add_argument("--providers", nargs="+", default=None,
                    help="onnxruntime execution providers in order, e.g. CUDAExecutionProvider CPUExecutionProvider")
     p.add_argument("--overwrite", action="store_true", help="redo views whose outputs are complete")
@@ -64,6 +67,8 @@ def main(argv=None):
         raise UcsError(f"--views {args.views}: at least 2 (the reference and one source)")
     if args.threads is not None and args.threads < 1:
         raise UcsError(f"--threads {args.threads}: at least 1")
+    if args.keep_buffers and (args.portable or args.backend != "openvino"):
+        raise UcsError("--keep-buffers: applies to the split graphs on --backend openvino only")
     from .run import RunOptions, run_scans
 
     options = RunOptions(
@@ -75,6 +80,6 @@ def main(argv=None):
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))
     reports = run_scans(args.path, args.model, args.out, options, threads=args.threads,
                         providers=args.providers, backend=args.backend, precision=args.precision,
-                        portable=args.portable,
+                        portable=args.portable, keep_buffers=args.keep_buffers,
                         command_line=["ucs-run", *(argv if argv is not None else sys.argv[1:])])
     return 1 if any(r["failed"] for r in reports) else 0

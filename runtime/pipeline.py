@@ -13,7 +13,8 @@ from ucsnet_deploy.custom_ops.projection import relative_projections
 
 #: The NumPy reference operators: the specification, slow.
 REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
-                                warp_variance=warp_variance, depth_regression=depth_regression)
+                                warp_variance=warp_variance, depth_regression=depth_regression,
+                                prepare_features=lambda f: f)
 
 
 def get_ops(name: str):
@@ -68,7 +69,8 @@ def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, 
     """Depth, confidence and interval of every stage for reference ``views[0]``.
 
     ``features``: per stage, the features of all views of the scan: a (V, C_s, h_s, w_s) array or a
-    sequence of V (C_s, h_s, w_s) arrays;
+    sequence of V (C_s, h_s, w_s) maps, each an array or what ``ops.prepare_features`` made of one
+    (the form the ops read without a copy, made once per view and scan);
     ``views``: indices into them, reference first; ``intrinsics`` (V, 3, 3) and ``extrinsics``
     (V, 4, 4) of the full-resolution images. Returns a list of three dicts of (h_s, w_s) arrays.
     """

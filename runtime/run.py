@@ -91,9 +91,11 @@ class _FeatureStore:
                 self._dir = tempfile.mkdtemp(prefix="ucs-features-")
             stored = []
             for s, f in enumerate(feats):
-                mm = np.lib.format.open_memmap(os.path.join(self._dir, f"{vid}_{s}.npy"), "w+", f.dtype, f.shape)
-                mm[...] = f
-                stored.append(mm)
+                # A map prepared by the ops (not an ndarray) keeps its array in ``data``.
+                arr = f if isinstance(f, np.ndarray) else f.data
+                mm = np.lib.format.open_memmap(os.path.join(self._dir, f"{vid}_{s}.npy"), "w+", arr.dtype, arr.shape)
+                mm[...] = arr
+                stored.append(mm if isinstance(f, np.ndarray) else type(f)(mm))
             feats = stored
         else:
             self.used += size
@@ -172,7 +174,8 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
             t = time.perf_counter()
             feats = graphs.features(np.ascontiguousarray(img.transpose(2, 0, 1)[None]))
             feature_ms[vid] = (time.perf_counter() - t) * 1e3
-            store.put(vid, [f[0] for f in feats])
+            prepare = (lambda f: f) if getattr(graphs, "end_to_end", False) else ops.prepare_features
+            store.put(vid, [prepare(f[0]) for f in feats])
             cams[vid] = dataclasses.replace(cam, intrinsic=K)
             images[vid] = np.clip(np.rint(img * 255), 0, 255).astype(np.uint8)
 
@@ -241,7 +244,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
         "summary": summarize([v for v in views_report if not v.get("from_earlier_run")]),
         "skipped": skipped, "failed": failed, "notes": notes,
         "backend": graphs.backend, "providers": list(graphs.providers), "threads": graphs.threads,
-        "precision": graphs.precision,
+        "precision": graphs.precision, "keep_buffers": getattr(graphs, "keep_buffers", None),
         "ops": ops.name, "versions": package_versions(), "command_line": command_line or sys.argv,
         "export": str(graphs.export_dir), "manifest_sha256": graphs.manifest_sha256,
         "model": {"planes": list(cfg.planes), "interval_scale": cfg.interval_scale, "sampling": cfg.sampling},
@@ -278,7 +281,7 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
 
 def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, providers=None,
               backend="onnxruntime", precision="fp32", command_line=None, log=print,
-              portable: bool = False) -> list[dict]:
+              portable: bool = False, keep_buffers: bool = False) -> list[dict]:
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``.
 
     ``portable``: run the export's ``ucsnet.onnx`` (``ucs-export --portable``) end to end per
@@ -292,7 +295,8 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
 
         graphs = open_portable(export_dir, backend, providers=providers, threads=threads, precision=precision)
     else:
-        graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision)
+        graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision,
+                             keep_buffers=keep_buffers)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 

@@ -76,10 +76,12 @@ def random_intrinsics(rng, size):
                      [0, 0, 1]])
 
 
-def make_case(kind, size, src_size, views, seed):
-    """``(ref, srcs, Ms, hyp)`` for one regime of the warp."""
+def make_case(kind, size, src_size, views, seed, channels=None, planes=None):
+    """``(ref, srcs, Ms, hyp)`` for one regime of the warp (``channels`` and ``planes`` drawn
+    at random unless given)."""
     rng = np.random.default_rng(seed)
     C, D, S = int(rng.integers(1, 9)), int(rng.integers(1, 7)), views - 1
+    C, D = channels or C, planes or D
     feats = features(rng, C, size, 1) + features(rng, C, src_size, S)
     ref, srcs = feats[0], feats[1:]
     K = np.stack([random_intrinsics(rng, size)] + [random_intrinsics(rng, src_size)] * S)
@@ -226,6 +228,45 @@ def test_fast_warp_variance_writes_into_and_returns_out(sampling):
     assert got2 is out
     assert not np.array_equal(out, before)
     assert_rel_close(out, ref_warp_variance(ref2, srcs2, Ms, hyp2, sampling))
+
+
+#: The network's channel counts (32, 16, 8) take the kernel's 8-wide vector path, 12 and 5 its
+#: scalar loop; 19 planes make two full blocks of eight and a partial one.
+@pytest.mark.parametrize("sampling", SAMPLINGS)
+@pytest.mark.parametrize("kind", ("ring", "random_matrices", "q2_zero", "off_map"))
+@pytest.mark.parametrize("channels", (8, 16, 32, 12, 5))
+def test_fast_warp_variance_matches_reference_at_network_channel_counts(channels, kind, sampling):
+    ref, srcs, Ms, hyp = make_case(kind, (9, 14), (11, 13), 4, stable_seed(channels, kind, sampling),
+                                   channels=channels, planes=19)
+    assert ref.shape[0] == channels and hyp.shape[0] == 19
+    assert_rel_close(fast.warp_variance(ref, srcs, Ms, hyp, sampling), ref_warp_variance(ref, srcs, Ms, hyp, sampling))
+
+
+@pytest.mark.parametrize("channels", (8, 5))
+def test_prepared_channels_last_maps_give_the_same_volume_as_plain_arrays(channels):
+    ref, srcs, Ms, hyp = make_case("ring", (12, 19), (12, 19), 4, stable_seed("prepared", channels),
+                                   channels=channels, planes=10)
+    prepared = [fast.prepare_features(f) for f in [ref, *srcs]]
+    assert prepared[0].shape == ref.shape  # the logical (C, h, w) shape the pipeline asks for
+    assert prepared[0].data.shape == (12, 19, channels) and prepared[0].data.flags.c_contiguous
+    assert fast.prepare_features(prepared[0]) is prepared[0]  # preparing twice copies nothing
+    plain = fast.warp_variance(ref, srcs, Ms, hyp, "align_corners")
+    assert np.array_equal(fast.warp_variance(prepared[0], prepared[1:], Ms, hyp, "align_corners"), plain)
+    # Mixed forms are accepted too.
+    assert np.array_equal(fast.warp_variance(ref, prepared[1:], Ms, hyp, "align_corners"), plain)
+
+
+def test_fast_warp_variance_with_sources_of_different_sizes_matches_reference():
+    rng = np.random.default_rng(21)
+    C, size = 16, (10, 12)
+    ref = rng.standard_normal((C, *size)).astype(np.float32)
+    srcs = [rng.standard_normal((C, *s)).astype(np.float32) for s in ((10, 12), (7, 9), (13, 17))]
+    Ms = rng.standard_normal((3, 4, 4)).astype(np.float32)
+    Ms[:, :2] *= 10
+    hyp = hypotheses(rng, 9, size, 0.5, 3.0)
+    expected = ref_warp_variance(ref, srcs, Ms, hyp, "half_pixel")
+    assert inside_fraction(srcs, Ms, hyp, "half_pixel") > 0.05, "a broken test case: nothing samples the maps"
+    assert_rel_close(fast.warp_variance(ref, srcs, Ms, hyp, "half_pixel"), expected)
 
 
 def test_fast_warp_variance_accepts_non_contiguous_float64_inputs():

@@ -84,6 +84,55 @@ def test_bf16_really_runs_reduced_so_its_depth_differs_from_fp32(depths):
     assert median > 10 * fp32_rounding
 
 
+def test_graphs_compiled_per_shape_give_each_size_its_own_correct_result(exported):
+    """Each graph is compiled for the shapes it is called with: alternating two sizes, every call
+    gives what onnxruntime gives at that size, and a size seen before gives the same bits again."""
+    ov_graphs = OpenVinoGraphs(exported, threads=1, precision="fp32")
+    ort = OnnxRuntimeGraphs(exported, threads=1)
+    rng = np.random.default_rng(3)
+    images = {size: rng.uniform(0, 1, (1, 3, *size)).astype(np.float32) for size in ((64, 96), (96, 64))}
+    first = {}
+    for size in [(64, 96), (96, 64), (64, 96), (96, 64)]:
+        got = ov_graphs.features(images[size])
+        want = ort.features(images[size])
+        for g, w in zip(got, want):
+            assert g.shape == w.shape
+            assert np.abs(g - w).max() <= 1e-4 * max(1.0, np.abs(w).max())
+        if size in first:
+            assert all(np.array_equal(a, b) for a, b in zip(got, first[size]))
+        first[size] = got
+
+
+def test_keeping_buffers_changes_no_result(exported):
+    inputs = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
+    lean = run_view(OpenVinoGraphs(exported, threads=1, precision="fp32", release_memory=True), inputs)
+    kept = run_view(open_graphs(exported, "openvino", threads=1, keep_buffers=True), inputs)
+    for a, b in zip(lean, kept):
+        for kind in ("depth", "confidence", "interval"):
+            assert np.array_equal(a[kind], b[kind]), kind
+
+
+def test_fp32_probability_output_matches_onnxruntime(exported):
+    """The stage graphs are cut to the outputs asked for: asking for the probability volume too
+    still gives onnxruntime's, and a distribution over the planes."""
+    ort = OnnxRuntimeGraphs(exported, threads=1)
+    inputs = verification_inputs(64, 96, 3, ort.config)
+    images, K, E, dmin, dmax = inputs
+    ops = get_ops("fast")
+    ov_graphs = OpenVinoGraphs(exported, threads=1)
+    got = infer_view(ov_graphs, ops, ov_graphs.features(images), range(3), K, E, dmin, dmax, with_probability=True)
+    want = infer_view(ort, ops, ort.features(images), range(3), K, E, dmin, dmax, with_probability=True)
+    for g, w in zip(got, want):
+        assert g["probability"].shape == w["probability"].shape
+        assert np.allclose(g["probability"].sum(axis=0), 1.0, atol=1e-4)
+        assert np.abs(g["probability"] - w["probability"]).max() <= 1e-4
+
+
+def test_keep_buffers_is_refused_for_onnxruntime(exported):
+    with pytest.raises(ExportDirError, match="--keep-buffers"):
+        open_graphs(exported, backend="onnxruntime", keep_buffers=True)
+
+
 @pytest.mark.parametrize("precision", ["bf16", "fp16"])
 def test_onnxruntime_backend_refuses_reduced_precision_naming_the_option(exported, precision):
     with pytest.raises(ExportDirError, match="--precision") as info:
@@ -137,6 +186,16 @@ def test_ucs_run_openvino_bf16_writes_outputs_and_records_backend_and_precision(
     for r in refs:
         identity = json.loads((out / "records" / f"{r:08d}.json").read_text())["identity"]
         assert identity["backend"] == "openvino" and identity["precision"] == "bf16"
+
+
+def test_ucs_run_keep_buffers_is_recorded_and_refused_where_it_does_not_apply(tiny_scan, exported, tmp_path, capsys):
+    assert ucs_run(tiny_scan, exported, tmp_path / "a", "--backend", "openvino", "--keep-buffers") == 0
+    assert report_of(tmp_path / "a" / tiny_scan.name)["keep_buffers"] is True
+    capsys.readouterr()
+    assert ucs_run(tiny_scan, exported, tmp_path / "b", "--keep-buffers") == 2
+    err = capsys.readouterr().err
+    assert "--keep-buffers" in err and "openvino" in err and "Traceback" not in err
+    assert not (tmp_path / "b").exists()
 
 
 def test_rerun_with_other_precision_or_backend_redoes_the_views(bf16_run, tiny_scan, exported, tmp_path):

@@ -308,6 +308,31 @@ def test_fast_and_reference_ops_give_the_same_depth_maps(layout_run, base_scan, 
             assert rel.max() <= 1e-5, (name, rel.max())
 
 
+def test_features_spilled_to_disk_give_the_same_depth_maps(layout_run, base_scan, exported, tmp_path, monkeypatch):
+    """Past its memory budget the per-scan feature store keeps the maps (in the form the fast
+    ops read) in files on disk; the depth is bit-identical and the files are gone afterwards."""
+    stores = []
+
+    class NoBudget(run_module._FeatureStore):
+        def __init__(self):
+            super().__init__(budget_bytes=0)
+            stores.append(self)
+
+        def close(self):
+            stores.append(self._dir)
+            super().close()
+
+    monkeypatch.setattr(run_module, "_FeatureStore", NoBudget)
+    assert ucs_run(base_scan, exported, tmp_path, "--max-size", MAX_SIZE) == 0
+    spill_dir = stores[-1]
+    assert spill_dir is not None and not os.path.exists(spill_dir)
+    out = tmp_path / base_scan.name
+    for vid in ref_ids(base_scan):
+        for suffix in STAGE_SCALES:
+            name = f"{vid:08d}{suffix}.pfm"
+            assert np.array_equal(read_pfm(layout_run["out"] / "depth" / name), read_pfm(out / "depth" / name)), name
+
+
 # --------------------------------------------------------------------------------------------
 # Resume
 
