@@ -134,6 +134,11 @@ def make_contender(name: str, export_dir, threads):
 
 def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), reps=5, warmup=1,
               threads=2, checkpoint=None, memory=True, work_dir=None, log=print) -> dict:
+    """One side-by-side measurement; ``work_dir`` keeps the generated scan and export (reused),
+    without it they go to a scratch directory removed afterwards."""
+    if work_dir is None:
+        with tempfile.TemporaryDirectory(prefix="ucs-bench-") as scratch:
+            return run_bench(width, height, views, backends, reps, warmup, threads, checkpoint, memory, scratch, log)
     import torch
 
     from ucsnet_deploy.custom_ops.fast import set_threads
@@ -145,7 +150,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     torch.set_num_threads(threads)
     set_threads(threads)
     checkpoint = Path(checkpoint) if checkpoint else bundled_checkpoint()
-    tmp = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="ucs-bench-"))
+    tmp = Path(work_dir)
     scan_dir = tmp / f"scene_{width}x{height}_{views}"
     if not (scan_dir / "pair.txt").is_file():
         synthesize(scan_dir, seed=HELD_OUT_SEED, views=views, width=width, height=height)
@@ -216,3 +221,86 @@ def format_table(result: dict) -> str:
         f"{name}: " + ", ".join(f"{k} {v:.0f}" for k, v in r["steps_ms"].items())
         for name, r in result["contenders"].items()))
     return "\n".join(lines)
+
+
+#: The sweep: sizes at five views, and views at 640x480 (``ucs-bench --sweep``).
+SWEEP_SIZES = ((320, 256), (640, 480), (960, 704), (1280, 960))
+SWEEP_VIEWS = (3, 5, 9)
+
+
+def sweep_configs(sizes=SWEEP_SIZES, views=SWEEP_VIEWS, size_for_views=(640, 480), views_for_sizes=5):
+    """(width, height, views) of the sweep: every size at ``views_for_sizes`` views, and every
+    view count at ``size_for_views``; each configuration once."""
+    configs = [(w, h, views_for_sizes) for (w, h) in sizes]
+    configs += [(*size_for_views, v) for v in views if (*size_for_views, v) not in configs]
+    return configs
+
+
+def _slope(x, y) -> float:
+    """Least-squares slope of y over x."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    return float(((x - x.mean()) * (y - y.mean())).sum() / ((x - x.mean()) ** 2).sum())
+
+
+def scaling_summary(results: list[dict]) -> dict:
+    """How each contender's time grows, from sweep results (each a :func:`run_bench` result).
+
+    ``pixels``: at each size (the runs at the sweep's most common view count), the time per
+    megapixel and the growth exponent from the previous size, ``log(t2 / t1) / log(p2 / p1)``:
+    1 is linear, above 1 worse than linear. ``views``: at the size with most view counts, the
+    least-squares slope of the per-view total over the view count (what one more view costs)
+    and of the warp alone (``*.cost_volume``: the warp of one more source); their ratio is at
+    most 1 when a view costs no more than the warp of its source.
+    """
+    from collections import Counter
+
+    names = list(results[0]["contenders"])
+    common_views = Counter(r["views"] for r in results).most_common(1)[0][0]
+    by_size = sorted((r for r in results if r["views"] == common_views), key=lambda r: r["size"][0] * r["size"][1])
+    sizes = Counter(tuple(r["size"]) for r in results)
+    view_size = max(sizes, key=lambda k: (sizes[k], k == (640, 480)))
+    by_views = sorted((r for r in results if tuple(r["size"]) == view_size), key=lambda r: r["views"])
+    out = {"pixels": {"views": common_views, "contenders": {}}, "views": {"size": list(view_size), "contenders": {}}}
+    for name in names:
+        rows, prev = [], None
+        for r in by_size:
+            px = r["size"][0] * r["size"][1]
+            t = r["contenders"][name]["total_ms"]
+            row = {"size": r["size"], "total_ms": t, "ms_per_megapixel": t / px * 1e6}
+            if prev:
+                row["growth_exponent"] = float(np.log(t / prev[1]) / np.log(px / prev[0]))
+            rows.append(row)
+            prev = (px, t)
+        out["pixels"]["contenders"][name] = rows
+        if len(by_views) >= 2:
+            v = [r["views"] for r in by_views]
+            total = [r["contenders"][name]["total_ms"] for r in by_views]
+            warp = [sum(ms for k, ms in r["contenders"][name]["steps_ms"].items() if k.endswith(".cost_volume"))
+                    for r in by_views]
+            per_view, per_source = _slope(v, total), _slope(v, warp)
+            out["views"]["contenders"][name] = {
+                "views": v, "total_ms": total, "warp_ms": warp, "ms_per_view": per_view,
+                "warp_ms_per_source": per_source,
+                "view_over_source_warp": per_view / per_source if per_source > 0 else None}
+    return out
+
+
+def format_scaling(summary: dict) -> str:
+    px, vw = summary["pixels"], summary["views"]
+    lines = [f"growth with pixels ({px['views']} views): ms per megapixel, and the exponent from the previous "
+             "size (1 = linear)"]
+    for name, rows in px["contenders"].items():
+        cells = [f"{r['size'][0]}x{r['size'][1]} {r['ms_per_megapixel']:.0f}"
+                 + (f" (^{r['growth_exponent']:.2f})" if "growth_exponent" in r else "") for r in rows]
+        lines.append(f"  {name:22}" + "; ".join(cells))
+    if vw["contenders"]:
+        w, h = vw["size"]
+        lines.append(f"one more view at {w}x{h}: slope of the per-view total against the warp's slope "
+                     "(the warp of one more source)")
+        for name, r in vw["contenders"].items():
+            ratio = r["view_over_source_warp"]
+            lines.append(f"  {name:22}views {r['views']}: {r['ms_per_view']:.0f} ms per view, warp "
+                         f"{r['warp_ms_per_source']:.0f} ms per source, ratio "
+                         + (f"{ratio:.2f}" if ratio is not None else "-"))
+    return "\n".join(lines)
+

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 
 from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
@@ -26,7 +27,9 @@ def build_parser():
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")
     p.add_argument("--sweep", action="store_true",
-                   help="also run a sweep over sizes and view counts (runtime backends and PyTorch, fewer reps)")
+                   help="also run a sweep: 320x256 to 1280x960 at 5 views, and 3, 5 and 9 views at 640x480 "
+                        "(PyTorch and the backends), then print how time grows with pixels and views")
+    p.add_argument("--sweep-reps", type=int, default=3, help="measured repetitions per sweep configuration")
     p.add_argument("--work-dir", default=None, help="keep the generated scan and export here (reused)")
     p.add_argument("--json", default=None, help="write the results here")
     return p
@@ -37,25 +40,43 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     if args.reps < 1 or args.views < 2:
         raise UcsError("--reps must be >= 1 and --views >= 2")
-    from .bench import format_table, parse_contender, run_bench
+    from .bench import parse_contender
 
+    if args.sweep_reps < 1:
+        raise UcsError("--sweep-reps must be >= 1")
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:
         parse_contender(b)  # a misspelt contender fails before the scan and export are made
+    if args.work_dir:
+        return _bench(args, backends, args.work_dir)
+    # One scratch directory for every configuration (one export), removed afterwards.
+    with tempfile.TemporaryDirectory(prefix="ucs-bench-") as work_dir:
+        return _bench(args, backends, work_dir)
+
+
+def _bench(args, backends, work_dir) -> int:
+    from .bench import format_table, run_bench
+
     result = run_bench(*args.size, views=args.views, backends=backends, reps=args.reps, warmup=args.warmup,
                        threads=args.threads, checkpoint=args.checkpoint, memory=not args.no_memory,
-                       work_dir=args.work_dir)
+                       work_dir=work_dir)
     print(format_table(result))
     out = {"main": result}
     if args.sweep:
+        from .bench import format_scaling, scaling_summary, sweep_configs
+
         out["sweep"] = []
-        for (w, h) in ((320, 256), (640, 480), (960, 704)):
-            for v in (3, 5, 9):
-                r = run_bench(w, h, views=v, backends=backends, reps=max(1, args.reps // 2), warmup=1,
+        for (w, h, v) in sweep_configs():
+            if (w, h, v) == (*args.size, args.views):
+                r = result  # the main run is one of the sweep's configurations
+            else:
+                r = run_bench(w, h, views=v, backends=backends, reps=args.sweep_reps, warmup=1,
                               threads=args.threads, checkpoint=args.checkpoint, memory=False,
-                              work_dir=args.work_dir)
-                out["sweep"].append(r)
+                              work_dir=work_dir)
                 print(format_table(r))
+            out["sweep"].append(r)
+        out["scaling"] = scaling_summary(out["sweep"])
+        print(format_scaling(out["scaling"]))
     if args.json:
         write_text_atomic(args.json, json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")

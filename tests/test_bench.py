@@ -284,3 +284,62 @@ def test_size_not_a_multiple_of_32_is_refused_without_traceback(size, capsys, mo
     err = capsys.readouterr().err
     assert size in err and "32" in err, err
     assert "Traceback" not in err
+
+
+# --------------------------------------------------------------------------------------------
+# The sweep's summary of how time grows
+
+
+def fake_result(size, views, totals, warps):
+    """A run_bench-shaped result whose contenders took ``totals[name]`` ms per view, of which
+    ``warps[name]`` in the warp (split over the three stages)."""
+    contenders = {}
+    for name, total in totals.items():
+        steps = {f"stage{s}.cost_volume": warps[name] / 3 for s in (1, 2, 3)}
+        steps["stage1.network"] = total - warps[name]
+        contenders[name] = {"total_ms": total, "steps_ms": steps}
+    return {"size": list(size), "views": views, "contenders": contenders}
+
+
+def test_sweep_covers_every_size_at_five_views_and_every_view_count_at_640x480_once():
+    configs = bench_module.sweep_configs()
+    assert len(configs) == len(set(configs))
+    assert {(w, h) for w, h, v in configs if v == 5} == set(bench_module.SWEEP_SIZES)
+    assert {v for w, h, v in configs if (w, h) == (640, 480)} == set(bench_module.SWEEP_VIEWS)
+
+
+def test_scaling_summary_finds_the_growth_exponent_and_the_cost_of_one_more_view():
+    """Synthetic timings with known laws: A grows linearly in pixels, B as pixels^1.5; each view
+    costs A 40 ms of warp plus nothing else, B 40 ms of warp plus 60 ms more."""
+    sizes = [(320, 256), (640, 480), (1280, 960)]
+    results = []
+    for w, h in sizes:
+        mp = w * h / 1e6
+        results.append(fake_result((w, h), 5, {"A": 1000 * mp, "B": 1000 * mp ** 1.5}, {"A": 100 * mp, "B": 100 * mp}))
+    for v in (3, 9):
+        mp = 640 * 480 / 1e6
+        results.append(fake_result((640, 480), v, {"A": 1000 * mp + 40 * (v - 5), "B": 1000 * mp ** 1.5 + 100 * (v - 5)},
+                                   {"A": 100 * mp + 40 * (v - 5), "B": 100 * mp + 40 * (v - 5)}))
+    summary = bench_module.scaling_summary(results)
+    a, b = summary["pixels"]["contenders"]["A"], summary["pixels"]["contenders"]["B"]
+    assert [r["size"] for r in a] == [list(s) for s in sizes]
+    assert "growth_exponent" not in a[0]
+    assert all(abs(r["growth_exponent"] - 1.0) < 1e-9 for r in a[1:])
+    assert all(abs(r["growth_exponent"] - 1.5) < 1e-9 for r in b[1:])
+    assert abs(a[0]["ms_per_megapixel"] - 1000) < 1e-6
+    views = summary["views"]
+    assert views["size"] == [640, 480] and summary["pixels"]["views"] == 5
+    va, vb = views["contenders"]["A"], views["contenders"]["B"]
+    assert va["views"] == [3, 5, 9]
+    assert abs(va["ms_per_view"] - 40) < 1e-9 and abs(va["warp_ms_per_source"] - 40) < 1e-9
+    assert abs(va["view_over_source_warp"] - 1.0) < 1e-9
+    assert abs(vb["ms_per_view"] - 100) < 1e-9 and abs(vb["view_over_source_warp"] - 2.5) < 1e-9
+    text = bench_module.format_scaling(summary)
+    assert "^1.50" in text and "ratio 2.50" in text and "ratio 1.00" in text
+
+
+def test_misspelt_contender_is_refused_before_any_work(capsys, monkeypatch):
+    monkeypatch.setattr(bench_module, "run_bench", lambda *a, **k: pytest.fail("ran the bench"))
+    assert bench_main(["--backends", "openvino:bf16:fast"]) == 2
+    err = capsys.readouterr().err
+    assert "openvino:bf16:fast" in err and "BACKEND:PRECISION" in err and "Traceback" not in err
