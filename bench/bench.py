@@ -91,11 +91,11 @@ def _summarize(runs: list[dict]) -> dict:
 
 
 def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, checkpoint,
-                     max_size=(1600, 1184)) -> float | None:
+                     max_size=(1600, 1184), planes=(64, 32, 8)) -> float | None:
     """Peak RSS (MB) of a fresh process running one reference view with ``contender``, the view
     prepared as :func:`load_view` does with ``max_size`` (the bench's own size)."""
     cmd = [sys.executable, "-m", "ucsnet_deploy.bench.memory", contender, str(export_dir), str(scan_dir),
-           str(views), str(threads), str(checkpoint), f"{max_size[0]}x{max_size[1]}"]
+           str(views), str(threads), str(checkpoint), f"{max_size[0]}x{max_size[1]}", ",".join(map(str, planes))]
     res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": str(threads)})
     if res.returncode != 0:
         print(f"warning: memory measurement of {contender} failed: {res.stderr.strip()[-300:]}", file=sys.stderr)
@@ -103,43 +103,67 @@ def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, check
     return float(json.loads(res.stdout.strip().splitlines()[-1])["peak_rss_mb"])
 
 
-def _export_is_of(export_dir: Path, checkpoint: Path) -> bool:
-    """Whether ``export_dir`` holds an export of exactly ``checkpoint`` (so it can be reused)."""
+def _export_is_of(export_dir: Path, checkpoint: Path, planes=None) -> bool:
+    """Whether ``export_dir`` holds an export of exactly ``checkpoint`` (with ``planes``, or the
+    default planes) so it can be reused."""
+    from ucsnet_deploy.common.config import UCSNetConfig
     from ucsnet_deploy.common.fsutil import sha256_file
+    from ucsnet_deploy.common.manifest import manifest_config
 
     try:
         manifest = json.loads((export_dir / "manifest.json").read_text(encoding="utf-8"))
-        return manifest["checkpoint"]["sha256"] == sha256_file(checkpoint)
+        return (manifest["checkpoint"]["sha256"] == sha256_file(checkpoint)
+                and tuple(manifest_config(manifest).planes) == tuple(planes or UCSNetConfig().planes))
     except (OSError, ValueError, KeyError, TypeError):
         return False
 
 
+#: onnxruntime on a GPU: the execution providers, in order, of each such contender.
+GPU_CONTENDERS = {"onnxruntime-cuda": ["CUDAExecutionProvider", "CPUExecutionProvider"],
+                  "onnxruntime-tensorrt": ["TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"]}
+BACKENDS = ("onnxruntime", "openvino", *GPU_CONTENDERS)
+
+
 def parse_contender(name: str):
     """``onnxruntime:fp32`` / ``openvino:bf16`` / ``openvino:bf16:keep`` (``ucs-run --keep-buffers``)
-    to ``(backend, precision, keep_buffers)``."""
+    / ``onnxruntime-cuda:fp32`` / ``onnxruntime-tensorrt:fp32`` to
+    ``(backend, precision, keep_buffers, providers)``."""
     backend, _, rest = name.partition(":")
     precision, _, flag = rest.partition(":")
-    if backend not in ("onnxruntime", "openvino") or flag not in ("", "keep"):
-        raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep] with BACKEND onnxruntime or openvino")
-    return backend, precision or "fp32", flag == "keep"
+    if backend not in BACKENDS or flag not in ("", "keep"):
+        raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep] with BACKEND one of {', '.join(BACKENDS)}")
+    providers = GPU_CONTENDERS.get(backend)
+    return ("onnxruntime" if providers else backend), precision or "fp32", flag == "keep", providers
+
+
+def default_contenders(available_providers) -> list[str]:
+    """onnxruntime on the CPU, plus CUDA and TensorRT where this onnxruntime has them."""
+    out = ["onnxruntime:fp32"]
+    out += [f"{name}:fp32" for name, providers in GPU_CONTENDERS.items() if providers[0] in available_providers]
+    return out
 
 
 def make_contender(name: str, export_dir, threads):
     """A contender's name (see :func:`parse_contender`) to a graphs object."""
     from ucsnet_deploy.runtime.graphs import open_graphs
 
-    backend, precision, keep = parse_contender(name)
-    return open_graphs(export_dir, backend, threads=threads, precision=precision, keep_buffers=keep)
+    backend, precision, keep, providers = parse_contender(name)
+    return open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision,
+                       keep_buffers=keep)
 
 
 def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), reps=5, warmup=1,
-              threads=2, checkpoint=None, memory=True, work_dir=None, log=print) -> dict:
+              threads=2, checkpoint=None, memory=True, work_dir=None, log=print, planes=None) -> dict:
     """One side-by-side measurement; ``work_dir`` keeps the generated scan and export (reused),
-    without it they go to a scratch directory removed afterwards."""
+    without it they go to a scratch directory removed afterwards. ``planes``: per stage, for
+    both PyTorch and the export (default: the published 64, 32, 8)."""
     if work_dir is None:
         with tempfile.TemporaryDirectory(prefix="ucs-bench-") as scratch:
-            return run_bench(width, height, views, backends, reps, warmup, threads, checkpoint, memory, scratch, log)
+            return run_bench(width, height, views, backends, reps, warmup, threads, checkpoint, memory, scratch, log,
+                             planes)
     import torch
+
+    from ucsnet_deploy.common.config import UCSNetConfig
 
     from ucsnet_deploy.custom_ops.fast import set_threads
     from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
@@ -154,11 +178,12 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     scan_dir = tmp / f"scene_{width}x{height}_{views}"
     if not (scan_dir / "pair.txt").is_file():
         synthesize(scan_dir, seed=HELD_OUT_SEED, views=views, width=width, height=height)
-    export_dir = tmp / "export"
-    if not _export_is_of(export_dir, checkpoint):  # a work dir reused with another checkpoint re-exports
-        export_checkpoint(checkpoint, export_dir, verify=False, log=lambda m: None)
+    config = UCSNetConfig(planes=tuple(planes)) if planes else UCSNetConfig()
+    export_dir = tmp / ("export" if planes is None else "export_planes_" + "-".join(map(str, planes)))
+    if not _export_is_of(export_dir, checkpoint, planes):  # a work dir reused with another checkpoint re-exports
+        export_checkpoint(checkpoint, export_dir, config=config, verify=False, log=lambda m: None)
     view = load_view(scan_dir, views, max_size=(width, height))
-    model = load_model(checkpoint)
+    model = load_model(checkpoint, config)
     ops = get_ops("fast")
     contenders = {"pytorch-eager:fp32": None}
     for b in backends:
@@ -181,7 +206,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
             log(f"  repetition {rep - warmup + 1}/{reps}: " + ", ".join(
                 f"{k} {sum(runs[k][-1].values()):.0f} ms" for k in contenders))
     base = "pytorch-eager:fp32"
-    result = {"size": [width, height], "views": views, "threads": threads, "reps": reps,
+    result = {"size": [width, height], "views": views, "planes": list(config.planes), "threads": threads, "reps": reps,
               "checkpoint": str(checkpoint), "contenders": {}}
     for name in contenders:
         r = _summarize(runs[name])
@@ -194,7 +219,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     if memory:
         for name, r in result["contenders"].items():
             r["peak_rss_mb"] = measure_peak_rss(name, export_dir, scan_dir, views, threads, checkpoint,
-                                                 max_size=(width, height))
+                                                 max_size=(width, height), planes=config.planes)
         for name, r in result["contenders"].items():
             if r["peak_rss_mb"] and b["peak_rss_mb"]:
                 r["memory_ratio"] = r["peak_rss_mb"] / b["peak_rss_mb"]
@@ -223,17 +248,28 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-#: The sweep: sizes at five views, and views at 640x480 (``ucs-bench --sweep``).
+#: The sweep: sizes at five views; views, and planes per stage, at 640x480 (``ucs-bench --sweep``).
 SWEEP_SIZES = ((320, 256), (640, 480), (960, 704), (1280, 960))
 SWEEP_VIEWS = (3, 5, 9)
+SWEEP_PLANES = ((32, 16, 8), (64, 32, 8), (128, 64, 16))
+DEFAULT_PLANES = (64, 32, 8)
 
 
-def sweep_configs(sizes=SWEEP_SIZES, views=SWEEP_VIEWS, size_for_views=(640, 480), views_for_sizes=5):
-    """(width, height, views) of the sweep: every size at ``views_for_sizes`` views, and every
-    view count at ``size_for_views``; each configuration once."""
-    configs = [(w, h, views_for_sizes) for (w, h) in sizes]
-    configs += [(*size_for_views, v) for v in views if (*size_for_views, v) not in configs]
-    return configs
+def sweep_configs(sizes=SWEEP_SIZES, views=SWEEP_VIEWS, planes=SWEEP_PLANES, at=(640, 480), at_views=5):
+    """(width, height, views, planes) of the sweep: every size at ``at_views`` views and the
+    published planes, every view count at ``at``, every plane set at ``at`` and ``at_views``;
+    each configuration once."""
+    configs = [(w, h, at_views, DEFAULT_PLANES) for (w, h) in sizes]
+    configs += [(*at, v, DEFAULT_PLANES) for v in views]
+    configs += [(*at, at_views, tuple(p)) for p in planes]
+    return list(dict.fromkeys(configs))
+
+
+def plane_pixels(result: dict) -> int:
+    """Sum over the stages of planes x pixels of the stage's maps (scales 4, 2, 1)."""
+    w, h = result["size"]
+    planes = result.get("planes", DEFAULT_PLANES)
+    return sum(p * (w // s) * (h // s) for p, s in zip(planes, (4, 2, 1)))
 
 
 def _slope(x, y) -> float:
@@ -242,36 +278,60 @@ def _slope(x, y) -> float:
     return float(((x - x.mean()) * (y - y.mean())).sum() / ((x - x.mean()) ** 2).sum())
 
 
+def _growth(rows, work_key):
+    """Per row its time per unit of work and the exponent from the previous row; and overall."""
+    prev = None
+    for row in rows:
+        if prev:
+            row["growth_exponent"] = float(np.log(row["total_ms"] / prev["total_ms"])
+                                           / np.log(row[work_key] / prev[work_key]))
+        prev = row
+    first, last = rows[0], rows[-1]
+    if len(rows) < 2:
+        return None
+    return float(np.log(last["total_ms"] / first["total_ms"]) / np.log(last[work_key] / first[work_key]))
+
+
 def scaling_summary(results: list[dict]) -> dict:
     """How each contender's time grows, from sweep results (each a :func:`run_bench` result).
 
-    ``pixels``: at each size (the runs at the sweep's most common view count), the time per
-    megapixel and the growth exponent from the previous size, ``log(t2 / t1) / log(p2 / p1)``:
-    1 is linear, above 1 worse than linear. ``views``: at the size with most view counts, the
-    least-squares slope of the per-view total over the view count (what one more view costs)
-    and of the warp alone (``*.cost_volume``: the warp of one more source); their ratio is at
-    most 1 when a view costs no more than the warp of its source.
+    ``pixels``: at each size (runs with the sweep's most common view count and the published
+    planes), the time per megapixel and the growth exponent from the previous size,
+    ``log(t2 / t1) / log(p2 / p1)``: 1 is linear, above 1 worse than linear; ``overall`` is the
+    exponent from the smallest to the largest size. ``planes``: the same against planes x pixels
+    (summed over the stages) for the runs with other planes. ``views``: at the size with most
+    view counts, the least-squares slope of the per-view total over the view count (what one
+    more view costs) and of the warp alone (``*.cost_volume``: the warp of one more source);
+    their ratio is at most 1 when a view costs no more than the warp of its source.
     """
     from collections import Counter
 
     names = list(results[0]["contenders"])
-    common_views = Counter(r["views"] for r in results).most_common(1)[0][0]
-    by_size = sorted((r for r in results if r["views"] == common_views), key=lambda r: r["size"][0] * r["size"][1])
-    sizes = Counter(tuple(r["size"]) for r in results)
+    published = [r for r in results if tuple(r.get("planes", DEFAULT_PLANES)) == DEFAULT_PLANES]
+    common_views = Counter(r["views"] for r in published).most_common(1)[0][0]
+    by_size = sorted((r for r in published if r["views"] == common_views), key=lambda r: r["size"][0] * r["size"][1])
+    sizes = Counter(tuple(r["size"]) for r in published)
     view_size = max(sizes, key=lambda k: (sizes[k], k == (640, 480)))
-    by_views = sorted((r for r in results if tuple(r["size"]) == view_size), key=lambda r: r["views"])
-    out = {"pixels": {"views": common_views, "contenders": {}}, "views": {"size": list(view_size), "contenders": {}}}
+    by_views = sorted((r for r in published if tuple(r["size"]) == view_size), key=lambda r: r["views"])
+    by_planes = sorted((r for r in results if tuple(r["size"]) == view_size and r["views"] == common_views),
+                       key=plane_pixels)
+    out = {"pixels": {"views": common_views, "contenders": {}},
+           "planes": {"size": list(view_size), "views": common_views, "contenders": {}},
+           "views": {"size": list(view_size), "contenders": {}}}
     for name in names:
-        rows, prev = [], None
+        rows = []
         for r in by_size:
-            px = r["size"][0] * r["size"][1]
-            t = r["contenders"][name]["total_ms"]
-            row = {"size": r["size"], "total_ms": t, "ms_per_megapixel": t / px * 1e6}
-            if prev:
-                row["growth_exponent"] = float(np.log(t / prev[1]) / np.log(px / prev[0]))
-            rows.append(row)
-            prev = (px, t)
-        out["pixels"]["contenders"][name] = rows
+            px, t = r["size"][0] * r["size"][1], r["contenders"][name]["total_ms"]
+            rows.append({"size": r["size"], "pixels": px, "total_ms": t, "ms_per_megapixel": t / px * 1e6})
+        overall = _growth(rows, "pixels")
+        out["pixels"]["contenders"][name] = {"rows": rows, "overall_exponent": overall}
+        if len({tuple(r.get("planes", DEFAULT_PLANES)) for r in by_planes}) >= 2:
+            rows = [{"planes": list(r.get("planes", DEFAULT_PLANES)), "plane_pixels": plane_pixels(r),
+                     "total_ms": r["contenders"][name]["total_ms"]} for r in by_planes]
+            for row in rows:
+                row["ms_per_million_plane_pixels"] = row["total_ms"] / row["plane_pixels"] * 1e6
+            overall = _growth(rows, "plane_pixels")
+            out["planes"]["contenders"][name] = {"rows": rows, "overall_exponent": overall}
         if len(by_views) >= 2:
             v = [r["views"] for r in by_views]
             total = [r["contenders"][name]["total_ms"] for r in by_views]
@@ -286,13 +346,26 @@ def scaling_summary(results: list[dict]) -> dict:
 
 
 def format_scaling(summary: dict) -> str:
-    px, vw = summary["pixels"], summary["views"]
+    px, pl, vw = summary["pixels"], summary["planes"], summary["views"]
+
+    def exponent(r):
+        return f" (^{r['growth_exponent']:.2f})" if "growth_exponent" in r else ""
+
+    def overall(c):
+        return f"; overall ^{c['overall_exponent']:.2f}" if c["overall_exponent"] is not None else ""
+
     lines = [f"growth with pixels ({px['views']} views): ms per megapixel, and the exponent from the previous "
              "size (1 = linear)"]
-    for name, rows in px["contenders"].items():
-        cells = [f"{r['size'][0]}x{r['size'][1]} {r['ms_per_megapixel']:.0f}"
-                 + (f" (^{r['growth_exponent']:.2f})" if "growth_exponent" in r else "") for r in rows]
-        lines.append(f"  {name:22}" + "; ".join(cells))
+    for name, c in px["contenders"].items():
+        lines.append(f"  {name:22}" + "; ".join(f"{r['size'][0]}x{r['size'][1]} {r['ms_per_megapixel']:.0f}"
+                                                + exponent(r) for r in c["rows"]) + overall(c))
+    if pl["contenders"]:
+        w, h = pl["size"]
+        lines.append(f"growth with planes x pixels ({w}x{h}, {pl['views']} views): ms per million plane-pixels")
+        for name, c in pl["contenders"].items():
+            lines.append(f"  {name:22}" + "; ".join("/".join(map(str, r["planes"]))
+                                                    + f" {r['ms_per_million_plane_pixels']:.0f}" + exponent(r)
+                                                    for r in c["rows"]) + overall(c))
     if vw["contenders"]:
         w, h = vw["size"]
         lines.append(f"one more view at {w}x{h}: slope of the per-view total against the warp's slope "
@@ -303,4 +376,3 @@ def format_scaling(summary: dict) -> str:
                          f"{r['warp_ms_per_source']:.0f} ms per source, ratio "
                          + (f"{ratio:.2f}" if ratio is not None else "-"))
     return "\n".join(lines)
-

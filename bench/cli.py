@@ -18,17 +18,20 @@ def build_parser():
                                 "by side on a generated scan: per-step latency, peak memory, depth parity.")
     p.add_argument("--size", type=size_type(32), default=(640, 480))
     p.add_argument("--views", type=int, default=5)
-    p.add_argument("--backends", default="onnxruntime:fp32",
+    p.add_argument("--backends", default=None,
                    help="comma-separated BACKEND:PRECISION[:keep], e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16 "
-                        "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers)")
+                        "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers; "
+                        "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: onnxruntime "
+                        "on the CPU, and on CUDA and TensorRT where this onnxruntime has them")
     p.add_argument("--reps", type=int, default=5, help="measured repetitions (default 5), after --warmup")
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")
     p.add_argument("--sweep", action="store_true",
-                   help="also run a sweep: 320x256 to 1280x960 at 5 views, and 3, 5 and 9 views at 640x480 "
-                        "(PyTorch and the backends), then print how time grows with pixels and views")
+                   help="also run a sweep: 320x256 to 1280x960 at 5 views; 3, 5 and 9 views and planes 32/16/8 to "
+                        "128/64/16 at 640x480 (PyTorch and the backends); then print how time grows with "
+                        "pixels, planes x pixels and views")
     p.add_argument("--sweep-reps", type=int, default=3, help="measured repetitions per sweep configuration")
     p.add_argument("--work-dir", default=None, help="keep the generated scan and export here (reused)")
     p.add_argument("--json", default=None, help="write the results here")
@@ -44,7 +47,14 @@ def main(argv=None):
 
     if args.sweep_reps < 1:
         raise UcsError("--sweep-reps must be >= 1")
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    if args.backends is None:
+        from ucsnet_deploy.runtime.graphs import available_providers
+
+        from .bench import default_contenders
+
+        backends = default_contenders(available_providers())
+    else:
+        backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:
         parse_contender(b)  # a misspelt contender fails before the scan and export are made
     if args.work_dir:
@@ -63,16 +73,16 @@ def _bench(args, backends, work_dir) -> int:
     print(format_table(result))
     out = {"main": result}
     if args.sweep:
-        from .bench import format_scaling, scaling_summary, sweep_configs
+        from .bench import DEFAULT_PLANES, format_scaling, scaling_summary, sweep_configs
 
         out["sweep"] = []
-        for (w, h, v) in sweep_configs():
-            if (w, h, v) == (*args.size, args.views):
+        for (w, h, v, planes) in sweep_configs():
+            if (w, h, v, planes) == (*args.size, args.views, DEFAULT_PLANES):
                 r = result  # the main run is one of the sweep's configurations
             else:
                 r = run_bench(w, h, views=v, backends=backends, reps=args.sweep_reps, warmup=1,
                               threads=args.threads, checkpoint=args.checkpoint, memory=False,
-                              work_dir=work_dir)
+                              work_dir=work_dir, planes=None if planes == DEFAULT_PLANES else planes)
                 print(format_table(r))
             out["sweep"].append(r)
         out["scaling"] = scaling_summary(out["sweep"])

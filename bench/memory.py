@@ -1,7 +1,7 @@
 """Child process of the bench: one reference view with one contender, then its peak RSS as JSON.
 
-``python -m ucsnet_deploy.bench.memory CONTENDER EXPORT_DIR SCAN_DIR VIEWS THREADS CHECKPOINT WIDTHxHEIGHT``
-(the bench's maximum size; the JSON also gives the processed image size).
+``python -m ucsnet_deploy.bench.memory CONTENDER EXPORT_DIR SCAN_DIR VIEWS THREADS CHECKPOINT WIDTHxHEIGHT PLANES``
+(the bench's maximum size; PLANES as ``64,32,8``; the JSON also gives the processed image size).
 """
 
 import json
@@ -12,17 +12,19 @@ from ucsnet_deploy.runtime.report import peak_rss_mb
 
 
 def main(argv):
-    contender, export_dir, scan_dir, views, threads, checkpoint, max_size = argv
+    contender, export_dir, scan_dir, views, threads, checkpoint, max_size, planes = argv
     from .bench import load_view, make_contender, runtime_view, torch_view
 
     view = load_view(scan_dir, int(views), max_size=tuple(int(x) for x in max_size.split("x")))
     if contender.startswith("pytorch"):
         import torch
 
+        from ucsnet_deploy.common.config import UCSNetConfig
         from ucsnet_deploy.models import load_model
 
         torch.set_num_threads(int(threads))
-        torch_view(load_model(checkpoint), view, Timer())
+        config = UCSNetConfig(planes=tuple(int(p) for p in planes.split(",")))
+        torch_view(load_model(checkpoint, config), view, Timer())
     else:
         from ucsnet_deploy.custom_ops.fast import set_threads
 

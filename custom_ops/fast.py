@@ -7,7 +7,8 @@ float32 operations, so the two agree to rounding; ``tests/test_fast_ops.py`` hol
 it projects each pixel's ray once, samples every source view from its channels-last map (the
 four taps of a pixel are then contiguous over channels, eight channels per vector operation)
 and accumulates the sum and the sum of squares in a row buffer, so no temporary the size of a
-volume is ever made. ``prepare_features`` makes those maps once per view and scan.
+volume is ever made. ``prepare_features`` makes those maps once per view and scan. The
+sampling positions of a block are computed first in a vectorisable loop, then sampled.
 """
 
 from __future__ import annotations
@@ -127,6 +128,8 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
         # Accumulators (plane, x, channel), flat: channels contiguous for the 8-wide taps.
         acc = np.empty(nd * w * C, np.float32)
         acc_sq = np.empty(nd * w * C, np.float32)
+        us = np.empty(nd * w, np.float32)
+        vs = np.empty(nd * w, np.float32)
         for j in range(nd):
             for x in range(w):
                 for c in range(C):
@@ -143,22 +146,27 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
             m00, m01, m02, m03 = Ms[s, 0, 0], Ms[s, 0, 1], Ms[s, 0, 2], Ms[s, 0, 3]
             m10, m11, m12, m13 = Ms[s, 1, 0], Ms[s, 1, 1], Ms[s, 1, 2], Ms[s, 1, 3]
             m20, m21, m22, m23 = Ms[s, 2, 0], Ms[s, 2, 1], Ms[s, 2, 2], Ms[s, 2, 3]
-            for x in range(w):
-                xf = _F32(x)
-                # The reference's rotated ray, once per pixel for all its planes.
-                r0 = m00 * xf + m01 * yf + m02
-                r1 = m10 * xf + m11 * yf + m12
-                r2 = m20 * xf + m21 * yf + m22
-                for j in range(nd):
-                    depth = hyp[d0 + j, y, x]
-                    q0 = r0 * depth + m03
-                    q1 = r1 * depth + m13
-                    q2 = r2 * depth + m23
+            # Sampling positions of the whole block first: a branch-free loop over x that LLVM
+            # turns into vector operations (the division included).
+            for j in range(nd):
+                hyp_row = hyp[d0 + j, y]
+                for x in range(w):
+                    xf = _F32(x)
+                    depth = hyp_row[x]
+                    q0 = (m00 * xf + m01 * yf + m02) * depth + m03
+                    q1 = (m10 * xf + m11 * yf + m12) * depth + m13
+                    q2 = (m20 * xf + m21 * yf + m22) * depth + m23
                     u = q0 / q2
                     v = q1 / q2
                     if half_pixel:
                         u = u * sx - half
                         v = v * sy - half
+                    us[j * w + x] = u
+                    vs[j * w + x] = v
+            for x in range(w):
+                for j in range(nd):
+                    u = us[j * w + x]
+                    v = vs[j * w + x]
                     # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
                     if not (u > -one and u < hi_u and v > -one and v < hi_v):
                         continue

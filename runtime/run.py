@@ -132,6 +132,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
     out = Path(out_root) / scan.name
     _check_writable(out)
     identity = {"manifest_sha256": graphs.manifest_sha256, "backend": graphs.backend,
+                "providers": list(graphs.providers),
                 "precision": graphs.precision, **options.record_key()}
     notes, failed = [], []
     bad_views = {}

@@ -290,7 +290,7 @@ def test_size_not_a_multiple_of_32_is_refused_without_traceback(size, capsys, mo
 # The sweep's summary of how time grows
 
 
-def fake_result(size, views, totals, warps):
+def fake_result(size, views, totals, warps, planes=(64, 32, 8)):
     """A run_bench-shaped result whose contenders took ``totals[name]`` ms per view, of which
     ``warps[name]`` in the warp (split over the three stages)."""
     contenders = {}
@@ -298,35 +298,52 @@ def fake_result(size, views, totals, warps):
         steps = {f"stage{s}.cost_volume": warps[name] / 3 for s in (1, 2, 3)}
         steps["stage1.network"] = total - warps[name]
         contenders[name] = {"total_ms": total, "steps_ms": steps}
-    return {"size": list(size), "views": views, "contenders": contenders}
+    return {"size": list(size), "views": views, "planes": list(planes), "contenders": contenders}
 
 
-def test_sweep_covers_every_size_at_five_views_and_every_view_count_at_640x480_once():
+def test_sweep_covers_sizes_views_and_planes_each_once():
     configs = bench_module.sweep_configs()
     assert len(configs) == len(set(configs))
-    assert {(w, h) for w, h, v in configs if v == 5} == set(bench_module.SWEEP_SIZES)
-    assert {v for w, h, v in configs if (w, h) == (640, 480)} == set(bench_module.SWEEP_VIEWS)
+    published = bench_module.DEFAULT_PLANES
+    assert {(w, h) for w, h, v, p in configs if v == 5 and p == published} == set(bench_module.SWEEP_SIZES)
+    assert {v for w, h, v, p in configs if (w, h) == (640, 480) and p == published} == set(bench_module.SWEEP_VIEWS)
+    assert {p for w, h, v, p in configs if (w, h, v) == (640, 480, 5)} == set(bench_module.SWEEP_PLANES)
 
 
-def test_scaling_summary_finds_the_growth_exponent_and_the_cost_of_one_more_view():
-    """Synthetic timings with known laws: A grows linearly in pixels, B as pixels^1.5; each view
-    costs A 40 ms of warp plus nothing else, B 40 ms of warp plus 60 ms more."""
+def test_plane_pixels_sums_planes_times_pixels_over_the_stages():
+    r = {"size": [640, 480], "planes": [64, 32, 8]}
+    assert bench_module.plane_pixels(r) == 64 * 160 * 120 + 32 * 320 * 240 + 8 * 640 * 480
+
+
+def test_scaling_summary_finds_the_growth_exponents_and_the_cost_of_one_more_view():
+    """Synthetic timings with known laws: A grows linearly in pixels and in planes x pixels, B as
+    their 1.5th and 1.2th power; each view costs A 40 ms of warp and nothing else, B 40 ms of warp
+    and 60 ms more."""
     sizes = [(320, 256), (640, 480), (1280, 960)]
     results = []
     for w, h in sizes:
         mp = w * h / 1e6
         results.append(fake_result((w, h), 5, {"A": 1000 * mp, "B": 1000 * mp ** 1.5}, {"A": 100 * mp, "B": 100 * mp}))
+    mp = 640 * 480 / 1e6
     for v in (3, 9):
-        mp = 640 * 480 / 1e6
         results.append(fake_result((640, 480), v, {"A": 1000 * mp + 40 * (v - 5), "B": 1000 * mp ** 1.5 + 100 * (v - 5)},
                                    {"A": 100 * mp + 40 * (v - 5), "B": 100 * mp + 40 * (v - 5)}))
+    base = bench_module.plane_pixels({"size": [640, 480], "planes": [64, 32, 8]})
+    for planes in ((32, 16, 8), (128, 64, 16)):
+        k = bench_module.plane_pixels({"size": [640, 480], "planes": planes}) / base
+        results.append(fake_result((640, 480), 5, {"A": 1000 * mp * k, "B": 1000 * mp ** 1.5 * k ** 1.2},
+                                   {"A": 100 * mp, "B": 100 * mp}, planes))
     summary = bench_module.scaling_summary(results)
     a, b = summary["pixels"]["contenders"]["A"], summary["pixels"]["contenders"]["B"]
-    assert [r["size"] for r in a] == [list(s) for s in sizes]
-    assert "growth_exponent" not in a[0]
-    assert all(abs(r["growth_exponent"] - 1.0) < 1e-9 for r in a[1:])
-    assert all(abs(r["growth_exponent"] - 1.5) < 1e-9 for r in b[1:])
-    assert abs(a[0]["ms_per_megapixel"] - 1000) < 1e-6
+    assert [r["size"] for r in a["rows"]] == [list(s) for s in sizes]
+    assert "growth_exponent" not in a["rows"][0]
+    assert all(abs(r["growth_exponent"] - 1.0) < 1e-9 for r in a["rows"][1:])
+    assert all(abs(r["growth_exponent"] - 1.5) < 1e-9 for r in b["rows"][1:])
+    assert abs(a["overall_exponent"] - 1.0) < 1e-9 and abs(b["overall_exponent"] - 1.5) < 1e-9
+    assert abs(a["rows"][0]["ms_per_megapixel"] - 1000) < 1e-6
+    pa, pb = summary["planes"]["contenders"]["A"], summary["planes"]["contenders"]["B"]
+    assert [r["planes"] for r in pa["rows"]] == [[32, 16, 8], [64, 32, 8], [128, 64, 16]]
+    assert abs(pa["overall_exponent"] - 1.0) < 1e-9 and abs(pb["overall_exponent"] - 1.2) < 1e-9
     views = summary["views"]
     assert views["size"] == [640, 480] and summary["pixels"]["views"] == 5
     va, vb = views["contenders"]["A"], views["contenders"]["B"]
@@ -335,7 +352,7 @@ def test_scaling_summary_finds_the_growth_exponent_and_the_cost_of_one_more_view
     assert abs(va["view_over_source_warp"] - 1.0) < 1e-9
     assert abs(vb["ms_per_view"] - 100) < 1e-9 and abs(vb["view_over_source_warp"] - 2.5) < 1e-9
     text = bench_module.format_scaling(summary)
-    assert "^1.50" in text and "ratio 2.50" in text and "ratio 1.00" in text
+    assert "^1.50" in text and "overall ^1.20" in text and "ratio 2.50" in text and "ratio 1.00" in text
 
 
 def test_misspelt_contender_is_refused_before_any_work(capsys, monkeypatch):
@@ -343,3 +360,24 @@ def test_misspelt_contender_is_refused_before_any_work(capsys, monkeypatch):
     assert bench_main(["--backends", "openvino:bf16:fast"]) == 2
     err = capsys.readouterr().err
     assert "openvino:bf16:fast" in err and "BACKEND:PRECISION" in err and "Traceback" not in err
+
+
+def test_gpu_contenders_name_their_providers_and_join_the_default_where_available():
+    assert bench_module.parse_contender("onnxruntime-cuda:fp32") == (
+        "onnxruntime", "fp32", False, ["CUDAExecutionProvider", "CPUExecutionProvider"])
+    assert bench_module.parse_contender("openvino:bf16:keep") == ("openvino", "bf16", True, None)
+    assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["onnxruntime:fp32"]
+    assert bench_module.default_contenders(["TensorrtExecutionProvider", "CUDAExecutionProvider",
+                                            "CPUExecutionProvider"]) == [
+        "onnxruntime:fp32", "onnxruntime-cuda:fp32", "onnxruntime-tensorrt:fp32"]
+
+
+def test_gpu_contender_without_its_provider_is_refused_naming_it(exported):
+    import onnxruntime as ort
+
+    if "CUDAExecutionProvider" in ort.get_available_providers():
+        pytest.skip("this onnxruntime has CUDA: the refusal cannot be shown here")
+    from ucsnet_deploy.common.errors import ExportDirError
+
+    with pytest.raises(ExportDirError, match="CUDAExecutionProvider"):
+        bench_module.make_contender("onnxruntime-cuda:fp32", exported, 1)

@@ -198,6 +198,22 @@ def test_ucs_run_keep_buffers_is_recorded_and_refused_where_it_does_not_apply(ti
     assert not (tmp_path / "b").exists()
 
 
+def test_a_view_recorded_with_other_providers_is_redone(bf16_run, tiny_scan, exported, tmp_path):
+    """The record identity carries the execution providers: a view done on another device (here a
+    record edited to say CUDA) is redone, the others are found done."""
+    out_root = tmp_path / "out"
+    shutil.copytree(bf16_run["out"], out_root)
+    out = out_root / tiny_scan.name
+    refs = [r for r, _ in read_pair(tiny_scan / "pair.txt")]
+    path = out / "records" / f"{refs[0]:08d}.json"
+    record = json.loads(path.read_text())
+    assert record["identity"]["providers"] == ["openvino-CPU-bf16"]
+    record["identity"]["providers"] = ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    path.write_text(json.dumps(record))
+    assert ucs_run(tiny_scan, exported, out_root, "--backend", "openvino", "--precision", "bf16") == 0
+    assert report_of(out)["skipped"] == refs[1:]
+
+
 def test_rerun_with_other_precision_or_backend_redoes_the_views(bf16_run, tiny_scan, exported, tmp_path):
     out_root = tmp_path / "out"
     shutil.copytree(bf16_run["out"], out_root)
