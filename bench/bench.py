@@ -322,12 +322,14 @@ def scaling_summary(results: list[dict]) -> dict:
         rows = []
         for r in by_size:
             px, t = r["size"][0] * r["size"][1], r["contenders"][name]["total_ms"]
-            rows.append({"size": r["size"], "pixels": px, "total_ms": t, "ms_per_megapixel": t / px * 1e6})
+            rows.append({"size": r["size"], "pixels": px, "total_ms": t, "ms_per_megapixel": t / px * 1e6,
+                         "peak_rss_mb": r["contenders"][name].get("peak_rss_mb")})
         overall = _growth(rows, "pixels")
         out["pixels"]["contenders"][name] = {"rows": rows, "overall_exponent": overall}
         if len({tuple(r.get("planes", DEFAULT_PLANES)) for r in by_planes}) >= 2:
             rows = [{"planes": list(r.get("planes", DEFAULT_PLANES)), "plane_pixels": plane_pixels(r),
-                     "total_ms": r["contenders"][name]["total_ms"]} for r in by_planes]
+                     "total_ms": r["contenders"][name]["total_ms"],
+                     "peak_rss_mb": r["contenders"][name].get("peak_rss_mb")} for r in by_planes]
             for row in rows:
                 row["ms_per_million_plane_pixels"] = row["total_ms"] / row["plane_pixels"] * 1e6
             overall = _growth(rows, "plane_pixels")
@@ -340,6 +342,7 @@ def scaling_summary(results: list[dict]) -> dict:
             per_view, per_source = _slope(v, total), _slope(v, warp)
             out["views"]["contenders"][name] = {
                 "views": v, "total_ms": total, "warp_ms": warp, "ms_per_view": per_view,
+                "peak_rss_mb": [r["contenders"][name].get("peak_rss_mb") for r in by_views],
                 "warp_ms_per_source": per_source,
                 "view_over_source_warp": per_view / per_source if per_source > 0 else None}
     return out
@@ -351,21 +354,25 @@ def format_scaling(summary: dict) -> str:
     def exponent(r):
         return f" (^{r['growth_exponent']:.2f})" if "growth_exponent" in r else ""
 
+    def mb(r):
+        m = r.get("peak_rss_mb")
+        return f", {m:.0f} MB" if m else ""
+
     def overall(c):
         return f"; overall ^{c['overall_exponent']:.2f}" if c["overall_exponent"] is not None else ""
 
-    lines = [f"growth with pixels ({px['views']} views): ms per megapixel, and the exponent from the previous "
-             "size (1 = linear)"]
+    lines = [f"growth with pixels ({px['views']} views): ms per megapixel, the exponent from the previous "
+             "size (1 = linear), and peak memory"]
     for name, c in px["contenders"].items():
         lines.append(f"  {name:22}" + "; ".join(f"{r['size'][0]}x{r['size'][1]} {r['ms_per_megapixel']:.0f}"
-                                                + exponent(r) for r in c["rows"]) + overall(c))
+                                                + exponent(r) + mb(r) for r in c["rows"]) + overall(c))
     if pl["contenders"]:
         w, h = pl["size"]
         lines.append(f"growth with planes x pixels ({w}x{h}, {pl['views']} views): ms per million plane-pixels")
         for name, c in pl["contenders"].items():
             lines.append(f"  {name:22}" + "; ".join("/".join(map(str, r["planes"]))
                                                     + f" {r['ms_per_million_plane_pixels']:.0f}" + exponent(r)
-                                                    for r in c["rows"]) + overall(c))
+                                                    + mb(r) for r in c["rows"]) + overall(c))
     if vw["contenders"]:
         w, h = vw["size"]
         lines.append(f"one more view at {w}x{h}: slope of the per-view total against the warp's slope "
@@ -374,5 +381,7 @@ def format_scaling(summary: dict) -> str:
             ratio = r["view_over_source_warp"]
             lines.append(f"  {name:22}views {r['views']}: {r['ms_per_view']:.0f} ms per view, warp "
                          f"{r['warp_ms_per_source']:.0f} ms per source, ratio "
-                         + (f"{ratio:.2f}" if ratio is not None else "-"))
+                         + (f"{ratio:.2f}" if ratio is not None else "-")
+                         + ("; peak MB " + ", ".join(f"{m:.0f}" for m in r["peak_rss_mb"])
+                            if all(r["peak_rss_mb"]) else ""))
     return "\n".join(lines)

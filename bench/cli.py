@@ -31,7 +31,7 @@ def build_parser():
     p.add_argument("--sweep", action="store_true",
                    help="also run a sweep: 320x256 to 1280x960 at 5 views; 3, 5 and 9 views and planes 32/16/8 to "
                         "128/64/16 at 640x480 (PyTorch and the backends); then print how time grows with "
-                        "pixels, planes x pixels and views")
+                        "pixels, planes x pixels and views, and peak memory (unless --no-memory)")
     p.add_argument("--sweep-reps", type=int, default=3, help="measured repetitions per sweep configuration")
     p.add_argument("--work-dir", default=None, help="keep the generated scan and export here (reused)")
     p.add_argument("--json", default=None, help="write the results here")
@@ -81,7 +81,7 @@ def _bench(args, backends, work_dir) -> int:
                 r = result  # the main run is one of the sweep's configurations
             else:
                 r = run_bench(w, h, views=v, backends=backends, reps=args.sweep_reps, warmup=1,
-                              threads=args.threads, checkpoint=args.checkpoint, memory=False,
+                              threads=args.threads, checkpoint=args.checkpoint, memory=not args.no_memory,
                               work_dir=work_dir, planes=None if planes == DEFAULT_PLANES else planes)
                 print(format_table(r))
             out["sweep"].append(r)

@@ -297,7 +297,7 @@ def fake_result(size, views, totals, warps, planes=(64, 32, 8)):
     for name, total in totals.items():
         steps = {f"stage{s}.cost_volume": warps[name] / 3 for s in (1, 2, 3)}
         steps["stage1.network"] = total - warps[name]
-        contenders[name] = {"total_ms": total, "steps_ms": steps}
+        contenders[name] = {"total_ms": total, "steps_ms": steps, "peak_rss_mb": 100 + total / 10}
     return {"size": list(size), "views": views, "planes": list(planes), "contenders": contenders}
 
 
@@ -341,6 +341,7 @@ def test_scaling_summary_finds_the_growth_exponents_and_the_cost_of_one_more_vie
     assert all(abs(r["growth_exponent"] - 1.5) < 1e-9 for r in b["rows"][1:])
     assert abs(a["overall_exponent"] - 1.0) < 1e-9 and abs(b["overall_exponent"] - 1.5) < 1e-9
     assert abs(a["rows"][0]["ms_per_megapixel"] - 1000) < 1e-6
+    assert [r["peak_rss_mb"] for r in a["rows"]] == [100 + r["total_ms"] / 10 for r in a["rows"]]
     pa, pb = summary["planes"]["contenders"]["A"], summary["planes"]["contenders"]["B"]
     assert [r["planes"] for r in pa["rows"]] == [[32, 16, 8], [64, 32, 8], [128, 64, 16]]
     assert abs(pa["overall_exponent"] - 1.0) < 1e-9 and abs(pb["overall_exponent"] - 1.2) < 1e-9
