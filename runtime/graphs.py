@@ -126,7 +126,8 @@ class OpenVinoGraphs:
             raise ExportDirError(f"--precision {precision}: expected one of {', '.join(PRECISIONS)}")
         _read_export(self, export_dir, manifest)
         self.precision = precision
-        self.release_memory = bool(release_memory)
+        # An OpenVINO without CompiledModel.release_memory keeps its buffers, and says so.
+        self.release_memory = bool(release_memory) and hasattr(ov.CompiledModel, "release_memory")
         self.keep_buffers = not self.release_memory
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
