@@ -128,7 +128,6 @@ class OpenVinoGraphs:
         self.precision = precision
         # An OpenVINO without CompiledModel.release_memory keeps its buffers, and says so.
         self.release_memory = bool(release_memory) and hasattr(ov.CompiledModel, "release_memory")
-        self.keep_buffers = not self.release_memory
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
         self._core = ov.Core()
@@ -142,6 +141,11 @@ class OpenVinoGraphs:
             except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
                 raise ExportDirError(f"{path}: OpenVINO cannot load this graph ({str(exc).splitlines()[0][:200]})") from None
             self._models[name], self._paths[name], self._compiled[name] = model, path, []
+
+    @property
+    def keep_buffers(self) -> bool:
+        """Whether the graphs keep their intermediate buffers between calls (the report says so)."""
+        return not self.release_memory
 
     def _request(self, name, inputs, outputs):
         """The infer request of ``name`` cut to ``outputs`` and compiled for these inputs' shapes
