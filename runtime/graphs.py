@@ -93,6 +93,20 @@ class OnnxRuntimeGraphs:
 
 PRECISIONS = ("fp32", "bf16", "fp16")
 _OV_PRECISION = {"fp32": "f32", "bf16": "bf16", "fp16": "f16"}
+_OV_CAPABILITY = {"fp32": "FP32", "bf16": "BF16", "fp16": "FP16"}
+
+
+def check_precision(precision: str, capabilities=None, compiled_type: str | None = None) -> None:
+    """Refuse a precision the CPU cannot run, rather than let OpenVINO fall back to another one
+    silently: ``capabilities`` are the CPU plugin's OPTIMIZATION_CAPABILITIES, ``compiled_type``
+    the inference precision a compiled model reports (``f32``, ``bf16``, ``f16``); each is
+    checked when given."""
+    if capabilities is not None and _OV_CAPABILITY[precision] not in capabilities:
+        raise ExportDirError(f"--precision {precision}: this CPU has no {_OV_CAPABILITY[precision]} support in "
+                             f"OpenVINO (it offers {', '.join(capabilities)}); use --precision fp32")
+    if compiled_type is not None and compiled_type != _OV_PRECISION[precision]:
+        raise ExportDirError(f"--precision {precision}: OpenVINO compiled the graph for {compiled_type} "
+                             "instead; use --precision fp32")
 
 
 class OpenVinoGraphs:
@@ -131,6 +145,7 @@ class OpenVinoGraphs:
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
         self._core = ov.Core()
+        check_precision(precision, capabilities=self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"))
         self._props = {"INFERENCE_PRECISION_HINT": _OV_PRECISION[precision],
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}
@@ -163,10 +178,12 @@ class OpenVinoGraphs:
             params = [p for p in base.get_parameters() if p.get_friendly_name() in inputs]
             model = ov.Model([base.output(o).get_node() for o in outputs], params, f"{name}_cut").clone()
             model.reshape({k: list(v.shape) for k, v in inputs.items()})
-            req = self._core.compile_model(model, "CPU", self._props).create_infer_request()
+            compiled = self._core.compile_model(model, "CPU", self._props)
         except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
             raise ExportDirError(f"{self._paths[name]}: OpenVINO cannot compile this graph for inputs "
                                  f"{dict(key[0])} ({str(exc).splitlines()[0][:200]})") from None
+        check_precision(self.precision, compiled_type=compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name())
+        req = compiled.create_infer_request()
         cache.insert(0, (key, req))
         del cache[self.CACHE:]
         return req

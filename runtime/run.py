@@ -288,7 +288,8 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
     ``portable``: run the export's ``ucsnet.onnx`` (``ucs-export --portable``) end to end per
     reference view instead of the split graphs and custom operators (onnxruntime, fp32).
     """
-    scans = scan_io.find_scans(path, strict=not options.keep_going)
+    unopened = []
+    scans = scan_io.find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
     from .graphs import open_graphs
 
     if portable:
@@ -305,12 +306,22 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
     out_root = Path(out_root)
     _check_writable(out_root)
     reports = []
+
+    def scan_failed(root, exc):
+        """A scan skipped whole under --keep-going: said, and counted as a failure."""
+        print(f"warning: scan {root} skipped: {exc}", file=sys.stderr)
+        reports.append({"scan": Path(root).name, "path": str(root), "views": [], "skipped_scan": True,
+                        "failed": [{"scan": str(root), "error": str(exc)}]})
+
+    for root, exc in unopened:
+        scan_failed(root, exc)
     for scan in scans:
         try:
             rep = run_scan(scan, graphs, out_root, options, command_line, log)
-        except ScanError:
-            if not options.keep_going or len(scans) == 1:
+        except ScanError as exc:
+            if not options.keep_going or (len(scans) == 1 and not unopened):
                 raise
+            scan_failed(scan.root, exc)
             continue
         reports.append(rep)
         log(format_table(scan.name, rep))

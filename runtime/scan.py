@@ -479,9 +479,10 @@ def open_scan(path, strict: bool = True) -> Scan:
     return Scan(root=root, name=root.name, pairs=entries, view_ids=sorted(first_line), missing=missing)
 
 
-def find_scans(path, strict: bool = True) -> list[Scan]:
+def find_scans(path, strict: bool = True, failed: list | None = None) -> list[Scan]:
     """``[scan]`` where ``path`` is a scan (has ``pair.txt``), else the scans among its immediate
-    subdirectories, sorted by name."""
+    subdirectories, sorted by name. ``failed``: where given, a scan of a root that cannot be
+    opened is appended to it as ``(path, ScanError)`` instead of stopping the others."""
     root = Path(path)
     if not root.is_dir():
         raise ScanError(f"{root}: no such directory")
@@ -494,4 +495,12 @@ def find_scans(path, strict: bool = True) -> list[Scan]:
     if not subdirs:
         raise ScanError(f"{root}: neither a scan (no pair.txt) nor a folder of scans "
                         f"(no subdirectory has a pair.txt)")
-    return [open_scan(p, strict) for p in subdirs]
+    scans = []
+    for p in subdirs:
+        try:
+            scans.append(open_scan(p, strict))
+        except ScanError as exc:
+            if failed is None:
+                raise
+            failed.append((p, exc))
+    return scans

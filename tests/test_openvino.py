@@ -128,6 +128,19 @@ def test_fp32_probability_output_matches_onnxruntime(exported):
         assert np.abs(g["probability"] - w["probability"]).max() <= 1e-4
 
 
+def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
+    """On a CPU without bf16, OpenVINO's bf16 hint would run fp32 with nothing said."""
+    from ucsnet_deploy.runtime.graphs import check_precision
+
+    check_precision("bf16", capabilities=["FP32", "BF16"], compiled_type="bf16")  # what it should run
+    with pytest.raises(ExportDirError, match="--precision bf16: this CPU has no BF16"):
+        check_precision("bf16", capabilities=["FP32", "FP16", "INT8"])
+    with pytest.raises(ExportDirError, match="--precision fp16: OpenVINO compiled the graph for bf16"):
+        check_precision("fp16", compiled_type="bf16")
+    with pytest.raises(ExportDirError, match="compiled the graph for f32"):
+        check_precision("bf16", compiled_type="f32")
+
+
 def test_keep_buffers_is_refused_for_onnxruntime(exported):
     with pytest.raises(ExportDirError, match="--keep-buffers"):
         open_graphs(exported, backend="onnxruntime", keep_buffers=True)

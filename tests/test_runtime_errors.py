@@ -353,3 +353,28 @@ def test_keep_going_with_a_missing_view_processes_the_others(scan, exported, tmp
     rep = json.loads((out_root / scan.name / "report.json").read_text())
     assert [f["id"] for f in rep["failed"]] == [BAD]
     assert len(rep["views"]) == 4
+
+
+@pytest.mark.parametrize("broken", ["pair_txt", "cam"])
+def test_keep_going_over_a_root_skips_a_broken_scan_says_so_and_runs_the_others(base_scan, exported, tmp_path,
+                                                                                capsys, broken):
+    """A root of two scans, one with a broken file (its pair.txt: the scan cannot be opened; or a
+    camera: one view fails): with --keep-going the other scan is processed, the broken file is
+    named, and the exit code says something failed. Without it, the broken scan writes nothing."""
+    root = tmp_path / "root"
+    good, bad = (Path(shutil.copytree(base_scan, root / name)) for name in ("a_good", "b_bad"))
+    if broken == "pair_txt":
+        (bad / "pair.txt").write_text("garbage\n")
+        where = f"{bad / 'pair.txt'}:1"
+    else:
+        edit_line(cam(bad, 0), 1, "not a matrix row")
+        where = str(cam(bad, 0))
+    assert ucs_run(root, exported, tmp_path / "strict") == 2
+    assert not files_under(tmp_path / "strict" / "b_bad")
+    capsys.readouterr()
+    rc = ucs_run(root, exported, tmp_path / "out", "--keep-going")
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    assert "b_bad" in err and where in err
+    refs = [r for r, _ in read_pair(good / "pair.txt")]
+    assert all(all(p.is_file() for p in view_outputs(tmp_path / "out" / "a_good", r)) for r in refs)
