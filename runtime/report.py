@@ -51,14 +51,23 @@ def summarize(views: list[dict]) -> dict:
     done = [v for v in views if "latency_ms" in v]
     if not done:
         return {"views": 0}
-    lat = {k: [v["latency_ms"][k] for v in done] for k in LATENCY_KEYS}
+    # A step a backend does not time on its own (None: the portable graph's stages) stays None.
+    lat = {k: [v["latency_ms"][k] for v in done if v["latency_ms"].get(k) is not None] for k in LATENCY_KEYS}
+
+    def over(f):
+        return {k: float(f(x)) if x else None for k, x in lat.items()}
+
     return {
         "views": len(done),
-        "latency_ms_mean": {k: float(np.mean(x)) for k, x in lat.items()},
-        "latency_ms_median": {k: float(np.median(x)) for k, x in lat.items()},
-        "latency_ms_total": {k: float(np.sum(x)) for k, x in lat.items()},
+        "latency_ms_mean": over(np.mean),
+        "latency_ms_median": over(np.median),
+        "latency_ms_total": over(np.sum),
         "peak_rss_mb": float(max(v["peak_rss_mb"] for v in done)),
     }
+
+
+def _cell(ms) -> str:
+    return f"{'-':>10}" if ms is None else f"{ms:>10.1f}"
 
 
 def format_table(scan_name: str, report: dict) -> str:
@@ -68,7 +77,7 @@ def format_table(scan_name: str, report: dict) -> str:
     if s.get("views"):
         head = f"  {'':8}" + "".join(f"{k:>10}" for k in LATENCY_KEYS)
         lines += [head,
-                  f"  {'mean ms':8}" + "".join(f"{s['latency_ms_mean'][k]:>10.1f}" for k in LATENCY_KEYS),
-                  f"  {'median':8}" + "".join(f"{s['latency_ms_median'][k]:>10.1f}" for k in LATENCY_KEYS),
+                  f"  {'mean ms':8}" + "".join(_cell(s["latency_ms_mean"][k]) for k in LATENCY_KEYS),
+                  f"  {'median':8}" + "".join(_cell(s["latency_ms_median"][k]) for k in LATENCY_KEYS),
                   f"  peak RSS {s['peak_rss_mb']:.0f} MB"]
     return "\n".join(lines)

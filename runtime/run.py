@@ -221,9 +221,13 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
             scan_io.write_cam(out / "cams" / f"{name}_cam.txt", cam)
             write_jpg(out / "images" / f"{name}.jpg", images[ref])
             write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
-            lat = {f"stage{s}": sum(v for k, v in timer.ms.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
-            lat["features"] = feature_ms[ref]
-            lat["total"] = lat["features"] + sum(timer.ms.values())
+            # The portable graph runs features and stages as one: no time of their own exists
+            # (None, not 0); its total is the graph's.
+            whole = getattr(graphs, "end_to_end", False)
+            lat = {f"stage{s}": None if whole else
+                   sum(v for k, v in timer.ms.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
+            lat["features"] = None if whole else feature_ms[ref]
+            lat["total"] = (lat["features"] or 0.0) + sum(timer.ms.values())
             entry = {"id": ref, "sources": usable, "size": [int(images[ref].shape[1]), int(images[ref].shape[0])],
                      "depth_range": [float(dmin), float(dmax)], "latency_ms": lat,
                      "steps_ms": dict(timer.ms), "peak_rss_mb": peak_rss_mb()}

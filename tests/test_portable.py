@@ -260,6 +260,15 @@ def test_ucs_run_portable_writes_the_split_layout_and_matches_its_depth(scan, ex
     report = json.loads((got / "report.json").read_text())
     assert report["backend"] == "onnxruntime-portable" and not report["failed"]
     assert all(v["latency_ms"]["total"] > 0 and "end_to_end" in v["steps_ms"] for v in report["views"])
+    # The graph runs features and stages as one: no time of theirs is made up (None, "-" printed).
+    assert all(v["latency_ms"][k] is None for v in report["views"] for k in ("features", "stage1", "stage2", "stage3"))
+    assert report["summary"]["latency_ms_mean"]["stage1"] is None
+    assert report["summary"]["latency_ms_mean"]["total"] > 0
+    from ucsnet_deploy.runtime.report import format_table
+
+    mean_row = next(line for line in format_table("x", report).splitlines() if "mean ms" in line)
+    cells = mean_row.split()[2:]  # features, stage1, stage2, stage3, total
+    assert cells[:4] == ["-", "-", "-", "-"] and float(cells[4]) > 0
 
 
 def _copy(export_dir, dest):
