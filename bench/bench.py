@@ -22,9 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.runtime import scan as scan_io
 from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops, infer_view
+
+#: The published planes and stage scales, as the configuration states them.
+DEFAULT_PLANES = tuple(UCSNetConfig().planes)
+STAGE_SCALES = tuple(UCSNetConfig().feature_scales)
 
 STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.network",
               "stage2.hypotheses", "stage2.cost_volume", "stage2.network",
@@ -91,7 +96,7 @@ def _summarize(runs: list[dict]) -> dict:
 
 
 def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, checkpoint,
-                     max_size=(1600, 1184), planes=(64, 32, 8)) -> float | None:
+                     max_size=(1600, 1184), planes=DEFAULT_PLANES) -> float | None:
     """Peak RSS (MB) of a fresh process running one reference view with ``contender``, the view
     prepared as :func:`load_view` does with ``max_size`` (the bench's own size)."""
     cmd = [sys.executable, "-m", "ucsnet_deploy.bench.memory", contender, str(export_dir), str(scan_dir),
@@ -106,14 +111,13 @@ def measure_peak_rss(contender: str, export_dir, scan_dir, views, threads, check
 def _export_is_of(export_dir: Path, checkpoint: Path, planes=None) -> bool:
     """Whether ``export_dir`` holds an export of exactly ``checkpoint`` (with ``planes``, or the
     default planes) so it can be reused."""
-    from ucsnet_deploy.common.config import UCSNetConfig
     from ucsnet_deploy.common.fsutil import sha256_file
     from ucsnet_deploy.common.manifest import manifest_config
 
     try:
         manifest = json.loads((export_dir / "manifest.json").read_text(encoding="utf-8"))
         return (manifest["checkpoint"]["sha256"] == sha256_file(checkpoint)
-                and tuple(manifest_config(manifest).planes) == tuple(planes or UCSNetConfig().planes))
+                and tuple(manifest_config(manifest).planes) == tuple(planes or DEFAULT_PLANES))
     except (OSError, ValueError, KeyError, TypeError):
         return False
 
@@ -162,8 +166,6 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
             return run_bench(width, height, views, backends, reps, warmup, threads, checkpoint, memory, scratch, log,
                              planes)
     import torch
-
-    from ucsnet_deploy.common.config import UCSNetConfig
 
     from ucsnet_deploy.custom_ops.fast import set_threads
     from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
@@ -252,7 +254,6 @@ def format_table(result: dict) -> str:
 SWEEP_SIZES = ((320, 256), (640, 480), (960, 704), (1280, 960))
 SWEEP_VIEWS = (3, 5, 9)
 SWEEP_PLANES = ((32, 16, 8), (64, 32, 8), (128, 64, 16))
-DEFAULT_PLANES = (64, 32, 8)
 
 
 def sweep_configs(sizes=SWEEP_SIZES, views=SWEEP_VIEWS, planes=SWEEP_PLANES, at=(640, 480), at_views=5):
@@ -265,11 +266,15 @@ def sweep_configs(sizes=SWEEP_SIZES, views=SWEEP_VIEWS, planes=SWEEP_PLANES, at=
     return list(dict.fromkeys(configs))
 
 
+def _planes(result: dict) -> tuple:
+    """A result's planes per stage (results written before the sweep had planes: the published)."""
+    return tuple(result.get("planes", DEFAULT_PLANES))
+
+
 def plane_pixels(result: dict) -> int:
-    """Sum over the stages of planes x pixels of the stage's maps (scales 4, 2, 1)."""
+    """Sum over the stages of planes x pixels of the stage's maps (at the configuration's scales)."""
     w, h = result["size"]
-    planes = result.get("planes", DEFAULT_PLANES)
-    return sum(p * (w // s) * (h // s) for p, s in zip(planes, (4, 2, 1)))
+    return sum(p * (w // s) * (h // s) for p, s in zip(_planes(result), STAGE_SCALES))
 
 
 def _slope(x, y) -> float:
@@ -280,16 +285,12 @@ def _slope(x, y) -> float:
 
 def _growth(rows, work_key):
     """Per row its time per unit of work and the exponent from the previous row; and overall."""
-    prev = None
-    for row in rows:
-        if prev:
-            row["growth_exponent"] = float(np.log(row["total_ms"] / prev["total_ms"])
-                                           / np.log(row[work_key] / prev[work_key]))
-        prev = row
-    first, last = rows[0], rows[-1]
-    if len(rows) < 2:
-        return None
-    return float(np.log(last["total_ms"] / first["total_ms"]) / np.log(last[work_key] / first[work_key]))
+    def exponent(a, b):
+        return float(np.log(b["total_ms"] / a["total_ms"]) / np.log(b[work_key] / a[work_key]))
+
+    for prev, row in zip(rows, rows[1:]):
+        row["growth_exponent"] = exponent(prev, row)
+    return exponent(rows[0], rows[-1]) if len(rows) >= 2 else None
 
 
 def scaling_summary(results: list[dict]) -> dict:
@@ -307,7 +308,7 @@ def scaling_summary(results: list[dict]) -> dict:
     from collections import Counter
 
     names = list(results[0]["contenders"])
-    published = [r for r in results if tuple(r.get("planes", DEFAULT_PLANES)) == DEFAULT_PLANES]
+    published = [r for r in results if _planes(r) == DEFAULT_PLANES]
     common_views = Counter(r["views"] for r in published).most_common(1)[0][0]
     by_size = sorted((r for r in published if r["views"] == common_views), key=lambda r: r["size"][0] * r["size"][1])
     sizes = Counter(tuple(r["size"]) for r in published)
@@ -326,8 +327,8 @@ def scaling_summary(results: list[dict]) -> dict:
                          "peak_rss_mb": r["contenders"][name].get("peak_rss_mb")})
         overall = _growth(rows, "pixels")
         out["pixels"]["contenders"][name] = {"rows": rows, "overall_exponent": overall}
-        if len({tuple(r.get("planes", DEFAULT_PLANES)) for r in by_planes}) >= 2:
-            rows = [{"planes": list(r.get("planes", DEFAULT_PLANES)), "plane_pixels": plane_pixels(r),
+        if len({_planes(r) for r in by_planes}) >= 2:
+            rows = [{"planes": list(_planes(r)), "plane_pixels": plane_pixels(r),
                      "total_ms": r["contenders"][name]["total_ms"],
                      "peak_rss_mb": r["contenders"][name].get("peak_rss_mb")} for r in by_planes]
             for row in rows:

@@ -67,8 +67,6 @@ def main(argv=None):
         raise UcsError(f"--views {args.views}: at least 2 (the reference and one source)")
     if args.threads is not None and args.threads < 1:
         raise UcsError(f"--threads {args.threads}: at least 1")
-    if args.keep_buffers and (args.portable or args.backend != "openvino"):
-        raise UcsError("--keep-buffers: applies to the split graphs on --backend openvino only")
     from .run import RunOptions, run_scans
 
     options = RunOptions(

@@ -299,6 +299,9 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
     if portable:
         from .portable import open_portable
 
+        if keep_buffers:
+            raise UcsError("--keep-buffers: applies to the split graphs on the openvino backend, not --portable")
+
         graphs = open_portable(export_dir, backend, providers=providers, threads=threads, precision=precision)
     else:
         graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision,
