@@ -24,7 +24,8 @@ import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.runtime import scan as scan_io
+from ucsnet_deploy.formats import open_scan, select_sources
+from ucsnet_deploy.formats.images import load_image, resize_for_network
 from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops, infer_view
 
 #: The published planes and stage scales, as the configuration states them.
@@ -38,19 +39,19 @@ STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.net
 
 def load_view(scan_dir, views: int, max_size=(1600, 1184), ref_index: int = 0):
     """The first reference view of ``scan_dir`` prepared as the runtime prepares it."""
-    scan = scan_io.open_scan(scan_dir)
-    ref, srcs = scan_io.select_sources(scan.pairs[ref_index], views)
+    scan = open_scan(scan_dir)
+    ref, srcs = select_sources(scan.pairs[ref_index], views)
     ids = [ref, *srcs]
     imgs, Ks, Es = [], [], []
     for vid in ids:
         cam = scan.camera(vid)
-        img, K = scan_io.resize_for_network(scan_io.load_image(scan.image_path(vid)), cam.intrinsic, *max_size)
+        img, K = resize_for_network(load_image(scan.image_path(vid)), cam.intrinsic, *max_size, UCSNetConfig().size_multiple)
         imgs.append(img.transpose(2, 0, 1))
         Ks.append(K)
         Es.append(cam.extrinsic)
     cam = scan.camera(ref)
     return {"ids": ids, "images": np.stack(imgs).astype(np.float32), "intrinsics": np.stack(Ks),
-            "extrinsics": np.stack(Es), "depth_min": cam.depth_min, "depth_max": cam.published_depth_max}
+            "extrinsics": np.stack(Es), "depth_min": cam.depth_min, "depth_max": UCSNetConfig().depth_max(cam.depth_min, cam.depth_interval)}
 
 
 def torch_view(model, view, timer: Timer):

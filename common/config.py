@@ -51,6 +51,21 @@ class UCSNetConfig:
             )
         return self
 
+    def depth_max(self, depth_min: float, depth_interval: float) -> float:
+        """The published evaluation's ``d_max = d_min + depth_interval_factor * DEPTH_INTERVAL``."""
+        return depth_min + self.depth_interval_factor * depth_interval
+
+    def depth_interval(self, depth_min: float, depth_max: float) -> float:
+        """The ``DEPTH_INTERVAL`` for which :meth:`depth_max` gives ``depth_max``."""
+        return (depth_max - depth_min) / self.depth_interval_factor
+
+    def depth_range(self, camera, use_depth_max: bool = False) -> tuple[float, float]:
+        """``(d_min, d_max)`` of a view: the published rule, or with ``use_depth_max`` the
+        camera's own ``depth_max`` where it states one."""
+        if use_depth_max and camera.depth_max is not None:
+            return camera.depth_min, camera.depth_max
+        return camera.depth_min, self.depth_max(camera.depth_min, camera.depth_interval)
+
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
 
-from .scan import read_pfm
+from ucsnet_deploy.formats.pfm import read_pfm
 
 STAGE_SUFFIX = {"stage1": "_stage1", "stage2": "_stage2", "stage3": ""}
 THRESHOLDS = (0.01, 0.02, 0.05)

@@ -23,8 +23,13 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError, UcsError
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
-from . import scan as scan_io
-from .fusion import FusionSettings, ViewMaps, fuse_views, write_ply
+from ucsnet_deploy.formats import find_scans, select_sources
+from ucsnet_deploy.formats.images import load_image, resize_for_network
+from ucsnet_deploy.formats.mvsnet import read_cam, write_cam
+from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
+from ucsnet_deploy.formats.ply import write_ply
+
+from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import Timer, Workspace, get_ops, infer_view
 from .preview import preview_image, write_jpg, write_png
 from .report import format_table, package_versions, peak_rss_mb, reset_peak_rss, summarize
@@ -144,7 +149,7 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
         failed.append({"id": vid, "error": str(exc)})
         print(f"warning: view {vid:08d} skipped: {exc}", file=sys.stderr)
 
-    plan = [scan_io.select_sources(entry, options.views) for entry in scan.pairs]
+    plan = [select_sources(entry, options.views) for entry in scan.pairs]
     todo = [(r, s) for r, s in plan if options.overwrite or _completed_record(out, r, identity, s) is None]
     todo_ids = {r for r, _ in todo}
     skipped = [r for r, _ in plan if r not in todo_ids]
@@ -160,14 +165,14 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
             try:
                 cam = scan.camera(vid)
                 path = scan.image_path(vid)
-                img = scan_io.load_image(path)
+                img = load_image(path)
                 size = (img.shape[1], img.shape[0])
                 if first_size is None:
                     first_size = (size, path)
                 elif size != first_size[0]:
                     raise ScanError(f"{path}: image is {size[0]}x{size[1]}, but {first_size[1]} is "
                                     f"{first_size[0][0]}x{first_size[0][1]}; all views of a scan must be the same size")
-                img, K = scan_io.resize_for_network(img, cam.intrinsic, options.max_width, options.max_height,
+                img, K = resize_for_network(img, cam.intrinsic, options.max_width, options.max_height,
                                                     cfg.size_multiple, source=path)
             except ScanError as exc:
                 fail(vid, exc)
@@ -215,10 +220,10 @@ def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=Non
                 del feats
             name = f"{ref:08d}"
             for kind in MAPS:
-                scan_io.write_pfm(out / kind / f"{name}.pfm", stages[2][kind])
+                write_pfm(out / kind / f"{name}.pfm", stages[2][kind])
                 for s in (0, 1):
-                    scan_io.write_pfm(out / kind / f"{name}_stage{s + 1}.pfm", stages[s][kind])
-            scan_io.write_cam(out / "cams" / f"{name}_cam.txt", cam)
+                    write_pfm(out / kind / f"{name}_stage{s + 1}.pfm", stages[s][kind])
+            write_cam(out / "cams" / f"{name}_cam.txt", cam)
             write_jpg(out / "images" / f"{name}.jpg", images[ref])
             write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
             # The portable graph runs features and stages as one: no time of their own exists
@@ -269,10 +274,10 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
         if ref in bad_views or not _record_path(out, ref).is_file():
             continue
         name = f"{ref:08d}"
-        cam = scan_io.read_cam(out / "cams" / f"{name}_cam.txt")
+        cam = read_cam(out / "cams" / f"{name}_cam.txt")
         img = cv2.cvtColor(cv2.imread(str(out / "images" / f"{name}.jpg")), cv2.COLOR_BGR2RGB)
-        maps[ref] = ViewMaps(scan_io.read_pfm(out / "depth" / f"{name}.pfm"),
-                             scan_io.read_pfm(out / "confidence" / f"{name}.pfm"),
+        maps[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"),
+                             read_pfm(out / "confidence" / f"{name}.pfm"),
                              cam.intrinsic, cam.extrinsic, img)
     # Consistency is checked against pair.txt's sources, more of them than the network used.
     full = {entry[0]: [s for s, _ in entry[1]] for entry in scan.pairs}
@@ -293,7 +298,7 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
     reference view instead of the split graphs and custom operators (onnxruntime, fp32).
     """
     unopened = []
-    scans = scan_io.find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
+    scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
     from .graphs import open_graphs
 
     if portable:

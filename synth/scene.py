@@ -20,12 +20,14 @@ import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.fsutil import atomic_directory
-from ucsnet_deploy.runtime.scan import Camera, write_cam, write_pair, write_pfm
+from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.formats.pfm import write_pfm
 
 from .rig import ring_rig
 
-#: The published evaluation's ``d_max = d_min + factor * DEPTH_INTERVAL``.
-DEPTH_INTERVAL_FACTOR = UCSNetConfig().depth_interval_factor
+#: The published depth-range rule the written cams are made for.
+PUBLISHED = UCSNetConfig()
 FOV_X_DEG = 50.0
 #: Rig: a ring of cameras this far from the reference camera, converging at this depth.
 RING_RADIUS = 70.0
@@ -82,7 +84,7 @@ class Scene:
 
     @property
     def depth_max(self) -> np.ndarray:
-        return self.depth_min + DEPTH_INTERVAL_FACTOR * self.depth_interval
+        return PUBLISHED.depth_max(self.depth_min, self.depth_interval)
 
     def camera(self, i: int) -> Camera:
         return Camera(self.extrinsics[i].copy(), self.intrinsics[i].copy(),
@@ -333,7 +335,7 @@ def depth_range(depth, margin=0.03):
     lo, hi = float(valid.min()), float(valid.max())
     pad = max(margin * (hi - lo), 0.01 * lo)
     d_min = lo - pad
-    return d_min, (hi + pad - d_min) / DEPTH_INTERVAL_FACTOR
+    return d_min, PUBLISHED.depth_interval(d_min, hi + pad)
 
 
 def render_scene(seed: int, views: int = 5, width: int = 640, height: int = 480,

@@ -7,7 +7,7 @@ import pytest
 
 from ucsnet_deploy.runtime import eval_cli
 from ucsnet_deploy.runtime.evaluate import evaluate_run
-from ucsnet_deploy.runtime.scan import write_pfm
+from ucsnet_deploy.formats.pfm import write_pfm
 
 GT_DEPTH = 100.0
 

@@ -4,7 +4,8 @@ depth is filtered out, and a real run's fused.ply lies near the generated planes
 import numpy as np
 import pytest
 
-from ucsnet_deploy.runtime.fusion import FusionSettings, ViewMaps, fuse_views, read_ply, write_ply
+from ucsnet_deploy.formats.ply import read_ply, write_ply
+from ucsnet_deploy.runtime.fusion import FusionSettings, ViewMaps, fuse_views
 from ucsnet_deploy.synth.scene import render_scene
 
 

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from portable_support import DEPTH_P99_RTOL, STAGE_SUFFIXES, png_scan, portable_export, rel_diff, split_run
 
-from ucsnet_deploy.runtime.scan import read_pair, read_pfm
+from ucsnet_deploy.formats.mvsnet import read_pair
+from ucsnet_deploy.formats.pfm import read_pfm
 
 NODE_DIR = Path(__file__).resolve().parents[1] / "examples" / "node"
 #: Needs a resize by the published rule: 176x150 floors to 160x128.

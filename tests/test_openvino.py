@@ -19,7 +19,8 @@ from ucsnet_deploy.export.verify import verification_inputs  # noqa: E402
 from ucsnet_deploy.runtime.cli import main  # noqa: E402
 from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs, OpenVinoGraphs, open_graphs  # noqa: E402
 from ucsnet_deploy.runtime.pipeline import get_ops, infer_view  # noqa: E402
-from ucsnet_deploy.runtime.scan import read_pair, read_pfm  # noqa: E402
+from ucsnet_deploy.formats.mvsnet import read_pair  # noqa: E402
+from ucsnet_deploy.formats.pfm import read_pfm  # noqa: E402
 from ucsnet_deploy.synth.scene import synthesize  # noqa: E402
 
 VIEWS = 4

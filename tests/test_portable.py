@@ -24,7 +24,7 @@ from ucsnet_deploy.custom_ops.projection import relative_projections
 from ucsnet_deploy.export.verify import verification_inputs
 from ucsnet_deploy.models import load_model
 from ucsnet_deploy.runtime.portable import PortableGraphs, portable_inputs
-from ucsnet_deploy.runtime.scan import read_pfm
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.synth.rig import ring_rig
 
 MAPS = ("depth", "confidence", "interval")

@@ -19,8 +19,9 @@ import ucsnet_deploy.runtime.run as run_module
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.fsutil import atomic_path
 from ucsnet_deploy.runtime.cli import main
-from ucsnet_deploy.runtime.fusion import read_ply
-from ucsnet_deploy.runtime.scan import read_cam, read_pair, read_pfm, write_pair
+from ucsnet_deploy.formats.ply import read_ply
+from ucsnet_deploy.formats.mvsnet import read_cam, read_pair, write_pair
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.synth.scene import synthesize
 
 WIDTH, HEIGHT = 160, 128

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from ucsnet_deploy.runtime.cli import main
-from ucsnet_deploy.runtime.scan import read_pair, write_pair
+from ucsnet_deploy.formats.mvsnet import read_pair, write_pair
 from ucsnet_deploy.synth.scene import synthesize
 
 WIDTH, HEIGHT = 160, 128

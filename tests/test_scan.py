@@ -9,22 +9,12 @@ import numpy as np
 import pytest
 
 from ucsnet_deploy.common.errors import ScanError
-from ucsnet_deploy.runtime.scan import (
-    Camera,
-    find_image,
-    find_scans,
-    load_image,
-    network_size,
-    open_scan,
-    published_depth_max,
-    read_cam,
-    read_pair,
-    read_pfm,
-    resize_for_network,
-    select_sources,
-    write_cam,
-    write_pfm,
-)
+from ucsnet_deploy.formats import find_scans, open_scan, select_sources
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.images import load_image, network_size, resize_for_network
+from ucsnet_deploy.formats.mvsnet import find_image, read_cam, read_pair, write_cam
+from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 
 CAM_LINES = [
     "extrinsic",
@@ -122,7 +112,7 @@ def test_read_cam_parses_matrices_and_two_value_depth_line(tmp_path):
     assert cam.extrinsic.shape == (4, 4) and cam.extrinsic.dtype == np.float64
     assert cam.extrinsic[0, 3] == -191.02 and cam.intrinsic[1, 2] == 619.072
     assert (cam.depth_min, cam.depth_interval, cam.depth_num, cam.depth_max) == (425.0, 2.5, None, None)
-    assert cam.published_depth_max == pytest.approx(425 + 1.06 * 191.5 * 2.5)
+    assert UCSNetConfig().depth_range(cam) == pytest.approx((425, 425 + 1.06 * 191.5 * 2.5))
 
 
 def test_read_cam_parses_four_value_depth_line(tmp_path):
@@ -186,7 +176,7 @@ def test_write_cam_then_read_cam_gives_the_camera_back_exactly(tmp_path, depth_n
 
 
 def test_published_depth_max_is_the_published_formula():
-    assert published_depth_max(425.0, 2.5) == pytest.approx(425.0 + 1.06 * 191.5 * 2.5)
+    assert UCSNetConfig().depth_max(425.0, 2.5) == pytest.approx(425.0 + 1.06 * 191.5 * 2.5)
 
 
 # --------------------------------------------------------------------------------------------
@@ -276,30 +266,30 @@ def test_find_image_prefers_jpg_then_png_else_names_the_missing_file(tmp_path):
 
 def test_network_size_of_an_image_taller_than_the_maximum():
     # 1600x1200 into 1600x1184: scale = 1184/1200; width 1600 * 1184/1200 = 1578.67 -> 49 * 32
-    assert network_size(1600, 1200, 1600, 1184) == (1568, 1184)
+    assert network_size(1600, 1200, 1600, 1184, 32) == (1568, 1184)
 
 
 def test_network_size_falls_back_to_the_width_scale_when_still_too_wide():
     # 2000x1000 into 1600x1200: 1200/1000 leaves it 2400 wide, so 1600/2000 = 0.8 -> 1600x800
-    assert network_size(2000, 1000, 1600, 1200) == (1600, 800)
+    assert network_size(2000, 1000, 1600, 1200, 32) == (1600, 800)
 
 
 def test_network_size_of_images_within_bounds_only_floors():
-    assert network_size(1600, 1200, 1600, 1200) == (1600, 1184)  # DTU as published
-    assert network_size(1920, 1080, 1920, 1080) == (1920, 1056)  # Tanks and Temples
-    assert network_size(650, 490, 1600, 1200) == (640, 480)
+    assert network_size(1600, 1200, 1600, 1200, 32) == (1600, 1184)  # DTU as published
+    assert network_size(1920, 1080, 1920, 1080, 32) == (1920, 1056)  # Tanks and Temples
+    assert network_size(650, 490, 1600, 1200, 32) == (640, 480)
 
 
 def test_network_size_too_small_is_a_scan_error():
     with pytest.raises(ScanError, match="too small for the network after resizing"):
-        network_size(40, 31, 1600, 1200)
+        network_size(40, 31, 1600, 1200, 32)
 
 
 def test_resize_for_network_resizes_rather_than_crops_and_scales_intrinsics():
     h, w = 490, 650
     ramp = np.broadcast_to((np.arange(w, dtype=np.float32) / (w - 1))[None, :, None], (h, w, 3))
     K = np.array([[700.0, 0, 324.5], [0, 710.0, 244.5], [0, 0, 1]])
-    img, K2 = resize_for_network(np.ascontiguousarray(ramp), K, 1600, 1200)
+    img, K2 = resize_for_network(np.ascontiguousarray(ramp), K, 1600, 1200, 32)
     assert img.shape == (480, 640, 3) and img.dtype == np.float32
     assert img[0, -1, 0] > 0.995  # a crop would end at 639/649 = 0.985
     X = np.array([31.0, -17.0, 500.0])

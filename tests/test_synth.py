@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.runtime.scan import load_image, open_scan, read_cam, read_pfm
+from ucsnet_deploy.formats import open_scan
+from ucsnet_deploy.formats.images import load_image
+from ucsnet_deploy.formats.mvsnet import read_cam
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.synth import cli
 from ucsnet_deploy.synth.scene import fronto_parallel_plane, render_scene, write_scan
 

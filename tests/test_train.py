@@ -6,7 +6,9 @@ import pytest
 import torch
 
 from ucsnet_deploy.models import load_model
-from ucsnet_deploy.runtime.scan import Camera, write_cam, write_pair, write_pfm
+from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.formats.pfm import write_pfm
 from ucsnet_deploy.training import cli as train_cli
 from ucsnet_deploy.training.train import STAGE_WEIGHTS, TrainSettings, learning_rate, stage_loss
 

@@ -9,7 +9,7 @@ import pytest
 from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
 from ucsnet_deploy.runtime import eval_cli
-from ucsnet_deploy.runtime.fusion import read_ply
+from ucsnet_deploy.formats.ply import read_ply
 from ucsnet_deploy.synth.scene import render_scene, synthesize
 
 from test_fusion import surface_error

@@ -14,14 +14,17 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError
-from ucsnet_deploy.runtime import scan as scan_io
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.formats.images import load_image
+from ucsnet_deploy.formats.mvsnet import read_cam, read_pair
+from ucsnet_deploy.formats.pfm import read_pfm
 
 
 
 def _sample(images, K, E, depth_gt, depth_min, depth_interval):
     return {"images": np.ascontiguousarray(images, np.float32), "intrinsics": K.astype(np.float32),
             "extrinsics": E.astype(np.float32), "depth_gt": depth_gt.astype(np.float32),
-            "depth_min": float(depth_min), "depth_max": float(scan_io.published_depth_max(depth_min, depth_interval))}
+            "depth_min": float(depth_min), "depth_max": float(UCSNetConfig().depth_max(depth_min, depth_interval))}
 
 
 class SyntheticSource:
@@ -75,7 +78,7 @@ class DtuSource:
         for sub in ("Cameras", "Rectified", "Depths"):
             if not (root / sub).is_dir():
                 raise ScanError(f"{root / sub}: missing; a DTU training tree has Cameras/, Rectified/ and Depths/")
-        self.pairs = scan_io.read_pair(root / "Cameras" / "pair.txt")
+        self.pairs = read_pair(root / "Cameras" / "pair.txt")
         if scans is None:
             scans = sorted(int(m.group(1)) for p in (root / "Rectified").iterdir()
                            if (m := re.fullmatch(r"scan(\d+)_train", p.name)))
@@ -85,7 +88,7 @@ class DtuSource:
         self.cams = {}
         vids = sorted({v for ref, srcs in self.pairs for v in [ref, *[s for s, _ in srcs]]})
         for vid in vids:
-            self.cams[vid] = scan_io.read_cam(root / "Cameras" / "train" / f"{vid:08d}_cam.txt")
+            self.cams[vid] = read_cam(root / "Cameras" / "train" / f"{vid:08d}_cam.txt")
         for scan in self.scans:
             for vid in vids:
                 for p in (self._image(scan, vid), self._depth(scan, vid)):
@@ -104,12 +107,12 @@ class DtuSource:
             scan = self.scans[rng.integers(len(self.scans))]
             ref, srcs = self.pairs[rng.integers(len(self.pairs))]
             idx = [ref, *[s for s, _ in srcs[: self.views - 1]]]
-            imgs = np.stack([scan_io.load_image(self._image(scan, v)) for v in idx]).transpose(0, 3, 1, 2)
+            imgs = np.stack([load_image(self._image(scan, v)) for v in idx]).transpose(0, 3, 1, 2)
             h, w = imgs.shape[-2:]
             K = np.stack([self.cams[v].intrinsic for v in idx]).copy()
             K[:, :2] *= 4.0
             E = np.stack([self.cams[v].extrinsic for v in idx])
-            gt = scan_io.read_pfm(self._depth(scan, ref))
+            gt = read_pfm(self._depth(scan, ref))
             if gt.shape != (h, w):
                 gt = cv2.resize(gt, (w, h), interpolation=cv2.INTER_NEAREST)
             c = self.cams[ref]

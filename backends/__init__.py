@@ -1,0 +1,1 @@
+"""Inference backends: one module per backend behind one interface; the registry is in this file."""

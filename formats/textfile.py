@@ -1,0 +1,48 @@
+"""Reading numbers out of text files with the file and 1-based line in every message.
+
+Shared by the text formats (MVSNet cam files and pair.txt, COLMAP's text models): a value a
+user can get wrong is a :class:`ScanError` naming where it is and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ucsnet_deploy.common.errors import ScanError, where
+
+
+def read_lines(path) -> list[str]:
+    """The file's lines. A UTF-8 byte-order mark (as Notepad writes one) is dropped."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise ScanError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise ScanError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
+    return text.splitlines()
+
+
+def parse_int(token: str, path, line: int, what: str) -> int:
+    """A non-negative integer."""
+    try:
+        value = int(token)
+    except ValueError:
+        raise ScanError(f"{where(path, line)}: {what}: expected an integer, got {token!r}") from None
+    if value < 0:
+        raise ScanError(f"{where(path, line)}: {what}: expected a non-negative integer, got {value}")
+    return value
+
+
+def parse_float(token: str, path, line: int, what: str) -> float:
+    """A finite number."""
+    try:
+        value = float(token)
+    except ValueError:
+        raise ScanError(f"{where(path, line)}: {what}: expected a number, got {token!r}") from None
+    if not math.isfinite(value):
+        raise ScanError(f"{where(path, line)}: {what}: expected a finite number, got {token!r}")
+    return value
