@@ -13,6 +13,7 @@ features) compares the same work on both sides.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -22,11 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.backends import BackendOptions, open_backend
+from ucsnet_deploy.backends.export_dir import read_export
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import open_scan, select_sources
-from ucsnet_deploy.formats.images import load_image, resize_for_network
-from ucsnet_deploy.runtime.pipeline import Timer, Workspace, get_ops, infer_view
+from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
 
 #: The published planes and stage scales, as the configuration states them.
 DEFAULT_PLANES = tuple(UCSNetConfig().planes)
@@ -37,21 +40,19 @@ STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.net
               "stage3.hypotheses", "stage3.cost_volume", "stage3.network")
 
 
-def load_view(scan_dir, views: int, max_size=(1600, 1184), ref_index: int = 0):
-    """The first reference view of ``scan_dir`` prepared as the runtime prepares it."""
+def load_view(scan_dir, views: int, config: UCSNetConfig, max_size=(1600, 1184), ref_index: int = 0):
+    """The first reference view of ``scan_dir`` prepared as ``ucs-run`` prepares it (resized to
+    multiples of the export's ``config.size_multiple``)."""
     scan = open_scan(scan_dir)
     ref, srcs = select_sources(scan.pairs[ref_index], views)
     ids = [ref, *srcs]
-    imgs, Ks, Es = [], [], []
-    for vid in ids:
-        cam = scan.camera(vid)
-        img, K = resize_for_network(load_image(scan.image_path(vid)), cam.intrinsic, *max_size, UCSNetConfig().size_multiple)
-        imgs.append(img.transpose(2, 0, 1))
-        Ks.append(K)
-        Es.append(cam.extrinsic)
-    cam = scan.camera(ref)
-    return {"ids": ids, "images": np.stack(imgs).astype(np.float32), "intrinsics": np.stack(Ks),
-            "extrinsics": np.stack(Es), "depth_min": cam.depth_min, "depth_max": UCSNetConfig().depth_max(cam.depth_min, cam.depth_interval)}
+    inputs = {vid: load_view_input(scan, vid, max_size, config) for vid in ids}
+    cams = {vid: v.camera for vid, v in inputs.items()}
+    return {"ids": ids, "inputs": {vid: v.image for vid, v in inputs.items()}, "cameras": cams,
+            "images": np.stack([inputs[v].image.transpose(2, 0, 1) for v in ids]).astype(np.float32),
+            "intrinsics": np.stack([cams[v].intrinsic for v in ids]),
+            "extrinsics": np.stack([cams[v].extrinsic for v in ids]),
+            "depth_range": config.depth_range(cams[ref])}
 
 
 def torch_view(model, view, timer: Timer):
@@ -61,22 +62,22 @@ def torch_view(model, view, timer: Timer):
     with torch.no_grad():
         outs = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
                      torch.from_numpy(view["extrinsics"])[None],
-                     torch.tensor([view["depth_min"]], dtype=torch.float32),
-                     torch.tensor([view["depth_max"]], dtype=torch.float32), timer=timer)
+                     torch.tensor([view["depth_range"][0]], dtype=torch.float32),
+                     torch.tensor([view["depth_range"][1]], dtype=torch.float32), timer=timer)
     return [o["depth"][0].numpy() for o in outs]
 
 
-def runtime_view(graphs, ops, view, timer: Timer, workspace=None):
-    """What ``ucs-run`` does for one reference view (one view's features, as amortised per scan)."""
-    with timer("features"):  # the view's features and their channels-last form, as ucs-run pays per view
-        feats_ref = [ops.prepare_features(f[0]) for f in graphs.features(view["images"][:1])]
-    # The sources' features come from the per-scan cache in ucs-run, which computes them one
-    # view at a time as here; untimed, since each is paid once per scan.
-    per_view = [feats_ref] + [[ops.prepare_features(f[0]) for f in graphs.features(view["images"][i:i + 1])]
-                              for i in range(1, len(view["ids"]))]
-    feats = [[f[s] for f in per_view] for s in range(3)]  # per-view maps, as ucs-run holds them
-    stages = infer_view(graphs, ops, feats, range(len(view["ids"])), view["intrinsics"], view["extrinsics"],
-                        view["depth_min"], view["depth_max"], timer, workspace=workspace)
+def runtime_view(backend, ops, view, timer: Timer, workspace=None):
+    """What ``ucs-run`` does for one reference view: :func:`~ucsnet_deploy.runtime.pipeline.run_view`
+    after the scan's features, of which one view's are timed (``ucs-run`` computes each view's
+    features once per scan, so a view costs one view's features)."""
+    ref, *sources = view["ids"]
+    with ScanFeatures(backend, ops) as features:
+        timer.ms["features"] = features.add(ref, view["inputs"][ref])
+        for vid in sources:  # paid once per scan in ucs-run; untimed
+            features.add(vid, view["inputs"][vid])
+        stages = run_view(backend, ops, features, view["ids"], view["cameras"], view["depth_range"], timer,
+                          workspace=workspace)
     return [s["depth"] for s in stages]
 
 
@@ -123,38 +124,33 @@ def _export_is_of(export_dir: Path, checkpoint: Path, planes=None) -> bool:
         return False
 
 
-#: onnxruntime on a GPU: the execution providers, in order, of each such contender.
-GPU_CONTENDERS = {"onnxruntime-cuda": ["CUDAExecutionProvider", "CPUExecutionProvider"],
-                  "onnxruntime-tensorrt": ["TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"]}
-BACKENDS = ("onnxruntime", "openvino", *GPU_CONTENDERS)
-
-
 def parse_contender(name: str):
-    """``onnxruntime:fp32`` / ``openvino:bf16`` / ``openvino:bf16:keep`` (``ucs-run --keep-buffers``)
-    / ``onnxruntime-cuda:fp32`` / ``onnxruntime-tensorrt:fp32`` to
-    ``(backend, precision, keep_buffers, providers)``."""
+    """``BACKEND:PRECISION[:keep]`` (``:keep``: ``ucs-run --keep-buffers``), BACKEND a name of the
+    backend registry, to ``(backend, BackendOptions without threads)``."""
+    from ucsnet_deploy.backends import BACKENDS
+
     backend, _, rest = name.partition(":")
     precision, _, flag = rest.partition(":")
     if backend not in BACKENDS or flag not in ("", "keep"):
         raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep] with BACKEND one of {', '.join(BACKENDS)}")
-    providers = GPU_CONTENDERS.get(backend)
-    return ("onnxruntime" if providers else backend), precision or "fp32", flag == "keep", providers
+    return backend, BackendOptions(precision=precision or "fp32", keep_buffers=flag == "keep")
 
 
 def default_contenders(available_providers) -> list[str]:
-    """onnxruntime on the CPU, plus CUDA and TensorRT where this onnxruntime has them."""
+    """onnxruntime on the CPU, plus onnxruntime on CUDA and TensorRT where this onnxruntime has them."""
+    from ucsnet_deploy.backends import backend_class
+
     out = ["onnxruntime:fp32"]
-    out += [f"{name}:fp32" for name, providers in GPU_CONTENDERS.items() if providers[0] in available_providers]
+    for name in ("onnxruntime-cuda", "onnxruntime-tensorrt"):
+        if backend_class(name).default_providers[0] in available_providers:
+            out.append(f"{name}:fp32")
     return out
 
 
 def make_contender(name: str, export_dir, threads):
-    """A contender's name (see :func:`parse_contender`) to a graphs object."""
-    from ucsnet_deploy.runtime.graphs import open_graphs
-
-    backend, precision, keep, providers = parse_contender(name)
-    return open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision,
-                       keep_buffers=keep)
+    """A contender's name (see :func:`parse_contender`) to an opened backend."""
+    backend, options = parse_contender(name)
+    return open_backend(backend, export_dir, dataclasses.replace(options, threads=threads))
 
 
 def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), reps=5, warmup=1,
@@ -169,7 +165,8 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     import torch
 
     from ucsnet_deploy.custom_ops.fast import set_threads
-    from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
+    from ucsnet_deploy.models.bundled import bundled_checkpoint
+    from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
     from ucsnet_deploy.export.exporter import export_checkpoint
     from ucsnet_deploy.models import load_model
     from ucsnet_deploy.synth.scene import synthesize
@@ -185,7 +182,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     export_dir = tmp / ("export" if planes is None else "export_planes_" + "-".join(map(str, planes)))
     if not _export_is_of(export_dir, checkpoint, planes):  # a work dir reused with another checkpoint re-exports
         export_checkpoint(checkpoint, export_dir, config=config, verify=False, log=lambda m: None)
-    view = load_view(scan_dir, views, max_size=(width, height))
+    view = load_view(scan_dir, views, read_export(export_dir).config, max_size=(width, height))
     model = load_model(checkpoint, config)
     ops = get_ops("fast")
     contenders = {"pytorch-eager:fp32": None}
@@ -229,26 +226,24 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     return result
 
 
-def format_table(result: dict) -> str:
+def format_result(result: dict) -> str:
     w, h = result["size"]
-    lines = [f"{w}x{h}, {result['views']} views, {result['threads']} threads, median of {result['reps']} "
-             "(ms; PyTorch features cover all views, the runtime's one view, as each really runs)"]
+    title = (f"{w}x{h}, {result['views']} views, {result['threads']} threads, median of {result['reps']} "
+             "(ms; PyTorch features cover all views, the runtime's one view, as each really runs)")
     cols = ["features", "stage1", "stage2", "stage3", "stages", "total", "x total", "x stages", "peak MB",
             "x mem", "p50 rel", "p99 rel"]
-    lines.append(f"{'':22}" + "".join(f"{c:>10}" for c in cols))
+    rows = []
     for name, r in result["contenders"].items():
         p = r["parity_vs_pytorch"]["stage3"]
         mem = r.get("peak_rss_mb")
-        vals = [f"{r['features_ms']:.0f}", f"{r['stage1_ms']:.0f}", f"{r['stage2_ms']:.0f}", f"{r['stage3_ms']:.0f}",
-                f"{r['stages_ms']:.0f}", f"{r['total_ms']:.0f}", f"{r['speedup_total']:.2f}",
-                f"{r['speedup_stages']:.2f}", f"{mem:.0f}" if mem else "-",
-                f"{r['memory_ratio']:.2f}" if r.get("memory_ratio") else "-",
-                f"{p['median_rel']:.1e}", f"{p['p99_rel']:.1e}"]
-        lines.append(f"{name:22}" + "".join(f"{v:>10}" for v in vals))
-    lines.append("steps (ms): " + "; ".join(
-        f"{name}: " + ", ".join(f"{k} {v:.0f}" for k, v in r["steps_ms"].items())
-        for name, r in result["contenders"].items()))
-    return "\n".join(lines)
+        rows.append((name, [f"{r['features_ms']:.0f}", f"{r['stage1_ms']:.0f}", f"{r['stage2_ms']:.0f}",
+                            f"{r['stage3_ms']:.0f}", f"{r['stages_ms']:.0f}", f"{r['total_ms']:.0f}",
+                            f"{r['speedup_total']:.2f}", f"{r['speedup_stages']:.2f}", f"{mem:.0f}" if mem else None,
+                            f"{r['memory_ratio']:.2f}" if r.get("memory_ratio") else None,
+                            f"{p['median_rel']:.1e}", f"{p['p99_rel']:.1e}"]))
+    steps = "steps (ms): " + "; ".join(f"{name}: " + ", ".join(f"{k} {v:.0f}" for k, v in r["steps_ms"].items())
+                                       for name, r in result["contenders"].items())
+    return "\n".join([title, format_table(cols, rows, label_width=22), steps])
 
 
 #: The sweep: sizes at five views; views, and planes per stage, at 640x480 (``ucs-bench --sweep``).

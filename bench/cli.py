@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import tempfile
 
-from ucsnet_deploy.common.cliargs import size_type
+from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
@@ -14,18 +13,18 @@ from ucsnet_deploy.common.fsutil import write_text_atomic
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="ucs-bench", description="PyTorch eager and the runtime's backends side "
-                                "by side on a generated scan: per-step latency, peak memory, depth parity.")
-    p.add_argument("--size", type=size_type(32), default=(640, 480))
-    p.add_argument("--views", type=int, default=5)
+    p = make_parser("ucs-bench", "PyTorch eager and the runtime's backends side by side on a generated scan: "
+                                 "per-step latency, peak memory, depth parity.")
+    p.add_argument("--size", type=size_type(32), default=(640, 480), help="scan size WIDTHxHEIGHT, multiples of 32")
+    p.add_argument("--views", type=int, default=5, help="views per reference view, itself included")
     p.add_argument("--backends", default=None,
                    help="comma-separated BACKEND:PRECISION[:keep], e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16 "
                         "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers; "
                         "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: onnxruntime "
                         "on the CPU, and on CUDA and TensorRT where this onnxruntime has them")
-    p.add_argument("--reps", type=int, default=5, help="measured repetitions (default 5), after --warmup")
-    p.add_argument("--warmup", type=int, default=1)
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--reps", type=int, default=5, help="measured repetitions, after --warmup")
+    p.add_argument("--warmup", type=int, default=1, help="repetitions run first and not counted")
+    p.add_argument("--threads", type=int, default=2, help="threads of every contender (PyTorch, backends, kernels)")
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")
     p.add_argument("--sweep", action="store_true",
@@ -65,12 +64,12 @@ def main(argv=None):
 
 
 def _bench(args, backends, work_dir) -> int:
-    from .bench import format_table, run_bench
+    from .bench import format_result, run_bench
 
     result = run_bench(*args.size, views=args.views, backends=backends, reps=args.reps, warmup=args.warmup,
                        threads=args.threads, checkpoint=args.checkpoint, memory=not args.no_memory,
                        work_dir=work_dir)
-    print(format_table(result))
+    print(format_result(result))
     out = {"main": result}
     if args.sweep:
         from .bench import DEFAULT_PLANES, format_scaling, scaling_summary, sweep_configs
@@ -83,7 +82,7 @@ def _bench(args, backends, work_dir) -> int:
                 r = run_bench(w, h, views=v, backends=backends, reps=args.sweep_reps, warmup=1,
                               threads=args.threads, checkpoint=args.checkpoint, memory=not args.no_memory,
                               work_dir=work_dir, planes=None if planes == DEFAULT_PLANES else planes)
-                print(format_table(r))
+                print(format_result(r))
             out["sweep"].append(r)
         out["scaling"] = scaling_summary(out["sweep"])
         print(format_scaling(out["scaling"]))

@@ -15,7 +15,10 @@ def main(argv):
     contender, export_dir, scan_dir, views, threads, checkpoint, max_size, planes = argv
     from .bench import load_view, make_contender, runtime_view, torch_view
 
-    view = load_view(scan_dir, int(views), max_size=tuple(int(x) for x in max_size.split("x")))
+    from ucsnet_deploy.backends.export_dir import read_export
+
+    view = load_view(scan_dir, int(views), read_export(export_dir).config,
+                     max_size=tuple(int(x) for x in max_size.split("x")))
     if contender.startswith("pytorch"):
         import torch
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.bench.bench import load_view
+from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.runtime.report import peak_rss_mb, reset_peak_rss
 
@@ -42,20 +43,20 @@ def bench_portable(export_dir, width: int = 640, height: int = 480, views: int =
                    repeats: int = 3, seed: int = 0, log=print) -> dict:
     """Median latency (ms) and peak RSS (MB) of each contender; see the module docstring."""
     from ucsnet_deploy.custom_ops.fast import FAST_OPS, set_threads
-    from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+    from ucsnet_deploy.backends import BackendOptions, open_backend
+    from ucsnet_deploy.backends.portable import portable_inputs
     from ucsnet_deploy.runtime.pipeline import infer_view
-    from ucsnet_deploy.runtime.portable import PortableGraphs, portable_inputs
     from ucsnet_deploy.synth.scene import synthesize
 
-    split = OnnxRuntimeGraphs(export_dir, threads=threads)
-    portable = PortableGraphs(export_dir, threads=threads)
+    split = open_backend("onnxruntime", export_dir, BackendOptions(threads=threads))
+    portable = open_backend("portable", export_dir, BackendOptions(threads=threads))
     set_threads(threads)
     with tempfile.TemporaryDirectory(prefix="ucs-portable-bench-") as tmp:
         synthesize(Path(tmp) / "scan", seed=seed, views=views, width=width, height=height, image_format="png")
-        view = load_view(Path(tmp) / "scan", views)
+        view = load_view(Path(tmp) / "scan", views, split.config)
     cfg = split.config
     n = len(view["ids"])
-    args = (view["intrinsics"], view["extrinsics"], view["depth_min"], view["depth_max"])
+    args = (view["intrinsics"], view["extrinsics"], *view["depth_range"])
 
     runs = {c: [] for c in CONTENDERS}
     peaks = {c: 0.0 for c in CONTENDERS}
@@ -98,20 +99,12 @@ def bench_portable(export_dir, width: int = 640, height: int = 480, views: int =
     }
 
 
-def _size(text):
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-        return w, h
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-
-
 @cli_entry
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m ucsnet_deploy.bench.portable_bench",
                                 description="Latency of the portable graph against the split graphs + fast kernels.")
     p.add_argument("export", help="export directory written by ucs-export --portable")
-    p.add_argument("--size", type=_size, default=(640, 480), help="scan size WIDTHxHEIGHT (default 640x480)")
+    p.add_argument("--size", type=size_type(), default=(640, 480), help="scan size WIDTHxHEIGHT (default 640x480)")
     p.add_argument("--views", type=int, default=5, help="views per reference view (default 5)")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime and kernel threads (default 2)")
     p.add_argument("--repeats", type=int, default=3, help="timed repetitions per contender (default 3)")

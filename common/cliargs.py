@@ -19,3 +19,27 @@ def size_type(multiple: int = 1):
         return w, h
 
     return parse
+
+
+class _DefaultsFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless it states it already or has none."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+            return text
+        default = action.default
+        if isinstance(default, tuple) and len(default) == 2 and all(isinstance(v, int) for v in default):
+            default = f"{default[0]}x{default[1]}"  # a WIDTHxHEIGHT size
+        elif isinstance(default, (tuple, list)):
+            default = ",".join(map(str, default))
+        return f"{text} (default: {default})".strip()
+
+
+def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """The parser every ``ucs-*`` tool starts from: defaults shown, ``--version``."""
+    from ucsnet_deploy import __version__
+
+    p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_DefaultsFormatter)
+    p.add_argument("--version", action="version", version=f"%(prog)s (ucsnet-deploy) {__version__}")
+    return p

@@ -44,5 +44,7 @@ def cli_entry(main):
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130
+        except SystemExit as exc:  # argparse's usage errors (2), --help and --version (0)
+            return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
 
     return wrapper

@@ -2,28 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
+from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-
-#: A seed outside the ranges ucs-train draws training and validation scenes from.
-HELD_OUT_SEED = 7_000_000
-
-
-def bundled_checkpoint() -> Path:
-    return Path(__file__).resolve().parent.parent / "models" / "weights" / "ucsnet_synth.ckpt"
-
+from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="ucs-demo", description=__doc__)
-    p.add_argument("--out", default="demo_out", help="where everything is written (default %(default)s)")
+    p = make_parser("ucs-demo", __doc__)
+    p.add_argument("--out", default="demo_out", help="where everything is written")
     p.add_argument("--checkpoint", default=None, help="checkpoint to demo (default: the bundled one)")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="scene seed (default: held out from training)")
-    p.add_argument("--size", default="640x480")
-    p.add_argument("--views", type=int, default=5)
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--size", type=size_type(), default=(640, 480), help="scene size WIDTHxHEIGHT")
+    p.add_argument("--views", type=int, default=5, help="views of the scene, each a reference view")
+    p.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
     return p
 
 
@@ -33,13 +26,13 @@ def main(argv=None):
     from ucsnet_deploy.export.exporter import export_checkpoint
     from ucsnet_deploy.runtime.evaluate import evaluate_run, format_table, write_json
     from ucsnet_deploy.runtime.run import RunOptions, run_scans
-    from ucsnet_deploy.synth.cli import parse_size
+    from ucsnet_deploy.models.bundled import bundled_checkpoint
     from ucsnet_deploy.synth.scene import synthesize
 
     ckpt = Path(args.checkpoint) if args.checkpoint else bundled_checkpoint()
     if not ckpt.is_file():
         raise UcsError(f"{ckpt}: checkpoint not found")
-    w, h = parse_size(args.size)
+    w, h = args.size
     out = Path(args.out)
     t0 = time.perf_counter()
     scene_dir = out / "scene"

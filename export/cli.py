@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ucsnet_deploy.common.config import SAMPLING_CONVENTIONS, UCSNetConfig
+from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 from .graphs import DEFAULT_OPSET
@@ -19,20 +20,20 @@ def _int_list(text):
 
 def build_parser():
     defaults = UCSNetConfig()
-    p = argparse.ArgumentParser(
-        prog="ucs-export",
-        description="Export a UCS-Net checkpoint to ONNX: feature.onnx, stage1-3.onnx and manifest.json, "
+    p = make_parser(
+        "ucs-export",
+        "Export a UCS-Net checkpoint to ONNX: feature.onnx, stage1-3.onnx and manifest.json, "
                     "verified against PyTorch.")
     p.add_argument("checkpoint", help="checkpoint file: the official {'model': state_dict} format, "
                                       "a bare state_dict, or DataParallel ('module.') keys")
     p.add_argument("--out", required=True, help="export directory (replaced as a whole on success)")
     p.add_argument("--planes", type=_int_list, default=defaults.planes,
-                   help="planes per stage, multiples of 8 (default %(default)s, the published setting)")
+                   help="planes per stage, multiples of 8, the published setting")
     p.add_argument("--lambda", dest="interval_scale", type=float, default=defaults.interval_scale,
-                   help="interval scale lambda (default %(default)s)")
+                   help="interval scale lambda")
     p.add_argument("--sampling", choices=SAMPLING_CONVENTIONS, default=defaults.sampling,
-                   help="warp sampling convention (default %(default)s: the published weights')")
-    p.add_argument("--opset", type=int, default=DEFAULT_OPSET, help="ONNX opset (default %(default)s)")
+                   help="warp sampling convention (the published weights')")
+    p.add_argument("--opset", type=int, default=DEFAULT_OPSET, help="ONNX opset")
     p.add_argument("--no-verify", action="store_true", help="skip verification against PyTorch")
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="allow a checkpoint that needs code execution to load (only for files you trust)")

@@ -13,7 +13,7 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
 from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
-from ucsnet_deploy.runtime.report import package_versions
+from ucsnet_deploy.common.versions import package_versions
 
 from .graphs import MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
 from .verify import DEFAULT_CASES, failure_summary, verify_export
@@ -41,7 +41,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
     failed or interrupted export leaves the previous export (or nothing).
     """
     from ucsnet_deploy.models import load_model
-    from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+    from ucsnet_deploy.backends import BackendOptions, open_backend
 
     config = (config or UCSNetConfig()).validate()
     if int(opset) < MIN_OPSET:
@@ -86,7 +86,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
             log(f"exported {specs[name]['file']} in {time.perf_counter() - t:.1f} s")
         if verify:
             t = time.perf_counter()
-            graphs = OnnxRuntimeGraphs(tmp, threads=threads, manifest=manifest)
+            graphs = open_backend("onnxruntime", tmp, BackendOptions(threads=threads), manifest=manifest)
             result = verify_export(model, graphs, cases)
             result["seconds"] = round(time.perf_counter() - t, 2)
             manifest["verification"] = result

@@ -102,7 +102,7 @@ def _quiet():
         logger.setLevel(level)
 
 
-def _export(module, args, dynamic_shapes, spec, opset) -> onnx.ModelProto:
+def export_module(module, args, dynamic_shapes, spec, opset) -> onnx.ModelProto:
     with _quiet(), torch.no_grad():
         program = torch.onnx.export(
             module, args, dynamo=True, dynamic_shapes=dynamic_shapes, opset_version=opset,
@@ -123,7 +123,7 @@ def export_feature_graph(model, config: UCSNetConfig, opset: int) -> onnx.ModelP
     m = config.size_multiple
     views, h, w = Dim("views", min=1, max=256), Dim("hm", min=1, max=1024), Dim("wm", min=1, max=1024)
     x = torch.rand(3, 3, 2 * m, 3 * m)
-    return _export(model.feature_extraction, (x,), ({0: views, 2: m * h, 3: m * w},), spec, opset)
+    return export_module(model.feature_extraction, (x,), ({0: views, 2: m * h, 3: m * w},), spec, opset)
 
 
 def export_stage_graph(model, config: UCSNetConfig, stage: int, opset: int) -> onnx.ModelProto:
@@ -134,4 +134,4 @@ def export_stage_graph(model, config: UCSNetConfig, stage: int, opset: int) -> o
     cost = torch.rand(1, c, d, 2 * m, 3 * m)
     hyp = torch.sort(torch.rand(1, d, 2 * m, 3 * m) * 4 + 1, dim=1).values
     dyn = ({0: batch, 3: m * h, 4: m * w}, {0: batch, 2: m * h, 3: m * w})
-    return _export(model.stage_head(stage), (cost, hyp), dyn, spec, opset)
+    return export_module(model.stage_head(stage), (cost, hyp), dyn, spec, opset)

@@ -40,9 +40,10 @@ from torch.export import Dim
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.fsutil import sha256_file
 from ucsnet_deploy.models.network import adaptive_thin_volume, plane_sweep, warp_features
-from ucsnet_deploy.runtime.portable import STAGE_SUFFIXES, PortableGraphs
+from ucsnet_deploy.backends import BackendOptions, open_backend
+from ucsnet_deploy.common.names import STAGE_SUFFIXES
 
-from .graphs import _export
+from .graphs import export_module
 from .verify import DEFAULT_CASES, DEPTH_RTOL, STAGE_OUTPUTS, errors, verification_inputs
 
 PORTABLE_FILE = "ucsnet.onnx"
@@ -145,7 +146,7 @@ def portable_spec(config: UCSNetConfig) -> dict:
                                 "K that of the resized network input",
             "projection": "P = [[K_s, 0], [0, 1]] @ E, E the 4x4 world-to-camera extrinsic",
             "relative_projection": "M = P_src @ inverse(P_ref), computed in float64, then rounded to float32",
-            "python": "ucsnet_deploy.runtime.portable.portable_inputs (uses "
+            "python": "ucsnet_deploy.backends.portable.portable_inputs (uses "
                       "ucsnet_deploy.custom_ops.projection.relative_projections)",
             "warp": "reference pixel (x, y) at depth d maps to q = M[:3, :3] @ (x, y, 1) * d + M[:3, 3], "
                     "sampled at (q0 / q2, q1 / q2)",
@@ -173,7 +174,7 @@ def export_portable_graph(model, config: UCSNetConfig, opset: int) -> onnx.Model
     projections = torch.eye(4).expand(3, n - 1, 4, 4).contiguous()
     depth_range = torch.tensor([2.0, 6.0])
     dyn = ({0: sources + 1, 2: m * h, 3: m * w}, {1: sources}, None)
-    return _export(PortableUCSNet(model).eval(), (images, projections, depth_range), dyn, spec, opset)
+    return export_module(PortableUCSNet(model).eval(), (images, projections, depth_range), dyn, spec, opset)
 
 
 # --------------------------------------------------------------------------------------------
@@ -181,7 +182,7 @@ def export_portable_graph(model, config: UCSNetConfig, opset: int) -> onnx.Model
 
 
 def verify_portable(model, graphs, cases=DEFAULT_CASES) -> dict:
-    """Errors of ``graphs`` (a :class:`~ucsnet_deploy.runtime.portable.PortableGraphs`) against
+    """Errors of ``graphs`` (a :class:`~ucsnet_deploy.backends.portable.PortableGraphs`) against
     ``UCSNet.forward``, per stage and output, max over ``cases``.
 
     The portable graph chains all three stages, so its bound is the split export's chained one:
@@ -251,7 +252,7 @@ def write_portable(model, config: UCSNetConfig, opset: int, out_dir, manifest: d
     }
     if verify:
         t = time.perf_counter()
-        graphs = PortableGraphs(out_dir, threads=threads, manifest={**manifest, "portable": section})
+        graphs = open_backend("portable", out_dir, BackendOptions(threads=threads), manifest={**manifest, "portable": section})
         result = verify_portable(model, graphs, cases)
         result["seconds"] = round(time.perf_counter() - t, 2)
         section["verification"] = result

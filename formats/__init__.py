@@ -42,6 +42,8 @@ def open_scan(path, strict: bool = True) -> Scan:
     root = Path(path)
     if not root.is_dir():
         raise ScanError(f"{root}: no such directory")
+    # ``.`` and ``..`` become real names: a scan's name is its output folder's.
+    root = root.resolve()
     name = scan_format(root)
     if name is None:
         raise ScanError(f"{root}: not a scan in any known format ({', '.join(SCAN_FORMATS)}); "

@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import cli_entry
 
 from .evaluate import evaluate_run, format_table, write_json
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="ucs-eval", description="Depth errors and interval coverage of a "
+    p = make_parser("ucs-eval", "Depth errors and interval coverage of a "
                                 "ucs-run output against ground-truth depth maps, per stage.")
     p.add_argument("run", help="one scan's output directory, OUT/<scan name>")
     p.add_argument("--gt", required=True, help="ground truth: a folder of <id>.pfm, or a scan holding depth_gt/")

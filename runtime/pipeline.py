@@ -1,11 +1,23 @@
-"""Chaining the graphs and the custom operators: the three stages of one reference view."""
+"""Chaining the graphs and the custom operators: the three stages of one reference view.
+
+:func:`run_view` is the one per-view step: ``ucs-run`` calls it for every reference view of a scan,
+``ucs-bench`` for the view it times, the Python API for arrays in memory. :class:`ScanFeatures`
+holds each view's features, computed once per scan; :func:`load_view_input` reads and resizes a
+view as the published evaluation does.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import shutil
+import tempfile
 import time
 from types import SimpleNamespace
 
 import numpy as np
+
+from ucsnet_deploy.formats.images import load_image, resize_for_network
 
 from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_variance
 from ucsnet_deploy.custom_ops.depth_regression import depth_regression
@@ -102,3 +114,91 @@ def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, 
             r["probability"] = res[3][0]
         out.append(r)
     return out
+
+
+@dataclasses.dataclass
+class ViewInput:
+    """One view as the network reads it (see :func:`load_view_input`)."""
+
+    image: np.ndarray  # (H, W, 3) RGB float32 in [0, 1], resized
+    camera: object  # formats.base.Camera, intrinsic of the resized image
+    path: object  # the image file
+    original_size: tuple[int, int]  # (width, height) of the file's image
+
+
+def load_view_input(scan, view_id: int, max_size, config) -> ViewInput:
+    """One view as the network reads it: the image resized by the published rule to at most
+    ``max_size`` (width, height) and to multiples of the export's ``config.size_multiple``, the
+    camera with its intrinsic scaled to match."""
+    cam = scan.camera(view_id)
+    path = scan.image_path(view_id)
+    img = load_image(path)
+    size = (int(img.shape[1]), int(img.shape[0]))
+    img, K = resize_for_network(img, cam.intrinsic, max_size[0], max_size[1], config.size_multiple, source=path)
+    return ViewInput(img, dataclasses.replace(cam, intrinsic=K), path, size)
+
+
+class ScanFeatures:
+    """Each view's three feature maps in the form the backend reads, computed once per scan;
+    spilled to memory-mapped files past a budget."""
+
+    def __init__(self, backend, ops, budget_bytes=2 << 30):
+        self.backend, self.ops = backend, ops
+        self.budget, self.used, self.maps, self._dir = budget_bytes, 0, {}, None
+
+    def add(self, view_id, image) -> float:
+        """Compute view ``view_id``'s features from its (H, W, 3) image; returns the milliseconds."""
+        t = time.perf_counter()
+        feats = self.backend.features(np.ascontiguousarray(image.transpose(2, 0, 1)[None]))
+        ms = (time.perf_counter() - t) * 1e3
+        self._put(view_id, [self.backend.prepare_features(f[0], self.ops) for f in feats])
+        return ms
+
+    def _put(self, vid, feats):
+        size = sum(f.nbytes for f in feats)
+        if self.used + size > self.budget:
+            if self._dir is None:
+                self._dir = tempfile.mkdtemp(prefix="ucs-features-")
+            stored = []
+            for s, f in enumerate(feats):
+                # A map prepared by the ops (not an ndarray) keeps its array in ``data``.
+                arr = f if isinstance(f, np.ndarray) else f.data
+                mm = np.lib.format.open_memmap(os.path.join(self._dir, f"{vid}_{s}.npy"), "w+", arr.dtype, arr.shape)
+                mm[...] = arr
+                stored.append(mm if isinstance(f, np.ndarray) else type(f)(mm))
+            feats = stored
+        else:
+            self.used += size
+        self.maps[vid] = feats
+
+    def stages(self, view_ids):
+        """Per stage the maps of ``view_ids`` (views, not copies)."""
+        n = len(next(iter(self.maps.values()))) if self.maps else 0
+        return [[self.maps[v][s] for v in view_ids] for s in range(n)]
+
+    def close(self):
+        self.maps.clear()
+        if self._dir:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def run_view(backend, ops, features: ScanFeatures, view_ids, cameras, depth_range, timer: Timer | None = None,
+             workspace: Workspace | None = None, with_probability=False):
+    """The three stages of reference view ``view_ids[0]`` with sources ``view_ids[1:]``.
+
+    ``cameras``: view id to its :class:`~ucsnet_deploy.formats.base.Camera` of the processed image
+    (as :func:`load_view_input` returns it); ``depth_range``: ``(d_min, d_max)``. Returns per stage a
+    dict of (h_s, w_s) maps: depth, confidence, interval (and hypotheses, probability where the
+    backend gives them).
+    """
+    K = np.stack([cameras[v].intrinsic for v in view_ids])
+    E = np.stack([cameras[v].extrinsic for v in view_ids])
+    return backend.infer_view(features.stages(view_ids), K, E, depth_range[0], depth_range[1], ops, timer=timer,
+                              workspace=workspace, with_probability=with_probability)

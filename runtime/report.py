@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import platform
 import resource
-from importlib import metadata
 
 import numpy as np
+
+from ucsnet_deploy.common.tables import format_table
 
 
 def peak_rss_mb() -> float:
@@ -29,18 +29,6 @@ def reset_peak_rss() -> bool:
         return True
     except OSError:
         return False
-
-
-def package_versions(packages=("ucsnet-deploy", "onnxruntime", "onnx", "numpy", "numba",
-                                "opencv-python-headless", "openvino")) -> dict:
-    """Python's and each package's version (None where it is not installed)."""
-    out = {"python": platform.python_version()}
-    for pkg in packages:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
 
 
 LATENCY_KEYS = ("features", "stage1", "stage2", "stage3", "total")
@@ -66,18 +54,49 @@ def summarize(views: list[dict]) -> dict:
     }
 
 
-def _cell(ms) -> str:
-    return f"{'-':>10}" if ms is None else f"{ms:>10.1f}"
+def _ms(x) -> str | None:
+    return None if x is None else f"{x:.1f}"
 
 
-def format_table(scan_name: str, report: dict) -> str:
+def format_summary(report: dict) -> str:
+    """What ``ucs-run`` prints for a scan: counts, latency per step, peak memory, where the outputs are."""
     s = report["summary"]
-    lines = [f"scan {scan_name}: {s.get('views', 0)} views run, {len(report.get('skipped', []))} skipped "
+    lines = [f"scan {report['scan']}: {s.get('views', 0)} views run, {len(report.get('skipped', []))} skipped "
              f"as complete, {len(report.get('failed', []))} failed"]
     if s.get("views"):
-        head = f"  {'':8}" + "".join(f"{k:>10}" for k in LATENCY_KEYS)
-        lines += [head,
-                  f"  {'mean ms':8}" + "".join(_cell(s["latency_ms_mean"][k]) for k in LATENCY_KEYS),
-                  f"  {'median':8}" + "".join(_cell(s["latency_ms_median"][k]) for k in LATENCY_KEYS),
-                  f"  peak RSS {s['peak_rss_mb']:.0f} MB"]
+        lines.append(format_table([f"{k} ms" for k in LATENCY_KEYS],
+                                  [("mean", [_ms(s["latency_ms_mean"][k]) for k in LATENCY_KEYS]),
+                                   ("median", [_ms(s["latency_ms_median"][k]) for k in LATENCY_KEYS])],
+                                  indent="  "))
+        lines.append(f"  peak RSS {s['peak_rss_mb']:.0f} MB")
+    if report.get("notes"):
+        lines.append("  notes: " + "; ".join(report["notes"]))
+    if report.get("output"):
+        lines.append(f"  outputs: {report['output']} (depth/, confidence/, interval/, preview/, report.json)")
+    if report.get("fusion"):
+        lines.append(f"  fused.ply: {report['fusion']['points']} points")
     return "\n".join(lines)
+
+
+def write_json_report(out_scan_dir, report: dict) -> None:
+    """``OUT/<scan>/report.json``."""
+    import json
+
+    from ucsnet_deploy.common.fsutil import write_text_atomic
+
+    write_text_atomic(out_scan_dir / "report.json", json.dumps(report, indent=2) + "\n")
+
+
+#: The reports written beside a scan's outputs at the end of its run, each a function
+#: ``(out_scan_dir, report)`` given as ``module:function``. A new report is a new module plus one line here.
+REPORT_WRITERS = {
+    "report.json": "ucsnet_deploy.runtime.report:write_json_report",
+}
+
+
+def write_reports(out_scan_dir, report: dict) -> None:
+    import importlib
+
+    for target in REPORT_WRITERS.values():
+        module, _, func = target.partition(":")
+        getattr(importlib.import_module(module), func)(out_scan_dir, report)

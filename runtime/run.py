@@ -4,14 +4,16 @@ Everything a configuration value decides is read from the export's manifest. Eac
 features are computed once per scan; every file is written atomically, and a view counts as
 done only when its record (written last) matches this model and these options, so a rerun after
 an interruption redoes exactly the views that were not finished.
+
+This module is the bookkeeping around :func:`~.pipeline.run_view` (the per-view step, which the
+bench and the API call too): which views to do, their inputs, their files, the scan's products.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import json
-import os
-import shutil
 import sys
 import tempfile
 import time
@@ -20,21 +22,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.common.errors import ScanError, UcsError
 from ucsnet_deploy.common.fsutil import write_text_atomic
-
+from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
+from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
-from ucsnet_deploy.formats.images import load_image, resize_for_network
 from ucsnet_deploy.formats.mvsnet import read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
 
 from .fusion import FusionSettings, ViewMaps, fuse_views
-from .pipeline import Timer, Workspace, get_ops, infer_view
+from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
 from .preview import preview_image, write_jpg, write_png
-from .report import format_table, package_versions, peak_rss_mb, reset_peak_rss, summarize
-
-MAPS = ("depth", "confidence", "interval")
+from .report import format_summary, peak_rss_mb, reset_peak_rss, summarize, write_reports
 
 
 @dataclasses.dataclass
@@ -50,6 +51,10 @@ class RunOptions:
     ops: str = "fast"
     progress: bool = True
 
+    @property
+    def max_size(self) -> tuple[int, int]:
+        return self.max_width, self.max_height
+
     def record_key(self) -> dict:
         """The options a view's outputs depend on (a rerun with others redoes the view)."""
         return {"views": self.views, "max_size": [self.max_width, self.max_height],
@@ -58,9 +63,7 @@ class RunOptions:
 
 def view_files(out: Path, vid: int) -> list[Path]:
     name = f"{vid:08d}"
-    files = []
-    for kind in MAPS:
-        files += [out / kind / f"{name}.pfm", out / kind / f"{name}_stage1.pfm", out / kind / f"{name}_stage2.pfm"]
+    files = [out / kind / f"{name}{suffix}.pfm" for kind in MAPS for suffix in STAGE_SUFFIXES]
     return files + [out / "cams" / f"{name}_cam.txt", out / "images" / f"{name}.jpg", out / "preview" / f"{name}.png"]
 
 
@@ -83,38 +86,6 @@ def _completed_record(out: Path, vid: int, identity: dict, sources=None):
     return rec
 
 
-class _FeatureStore:
-    """Each view's three feature maps, computed once per scan; spilled to disk past a budget."""
-
-    def __init__(self, budget_bytes=2 << 30):
-        self.budget, self.used, self.maps, self._dir = budget_bytes, 0, {}, None
-
-    def put(self, vid, feats):
-        size = sum(f.nbytes for f in feats)
-        if self.used + size > self.budget:
-            if self._dir is None:
-                self._dir = tempfile.mkdtemp(prefix="ucs-features-")
-            stored = []
-            for s, f in enumerate(feats):
-                # A map prepared by the ops (not an ndarray) keeps its array in ``data``.
-                arr = f if isinstance(f, np.ndarray) else f.data
-                mm = np.lib.format.open_memmap(os.path.join(self._dir, f"{vid}_{s}.npy"), "w+", arr.dtype, arr.shape)
-                mm[...] = arr
-                stored.append(mm if isinstance(f, np.ndarray) else type(f)(mm))
-            feats = stored
-        else:
-            self.used += size
-        self.maps[vid] = feats
-
-    def stage(self, s, vids):
-        return [self.maps[v][s] for v in vids]
-
-    def close(self):
-        self.maps.clear()
-        if self._dir:
-            shutil.rmtree(self._dir, ignore_errors=True)
-
-
 def _check_writable(out: Path):
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -130,140 +101,153 @@ def _progress(total, desc, enabled):
     return tqdm(total=total, desc=desc, unit="view", disable=None if enabled else True, file=sys.stderr)
 
 
-def run_scan(scan, graphs, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
-    """Process every reference view of one scan; returns its report (also written as JSON)."""
-    cfg = graphs.config
-    ops = get_ops(options.ops)
-    out = Path(out_root) / scan.name
-    _check_writable(out)
-    identity = {"manifest_sha256": graphs.manifest_sha256, "backend": graphs.backend,
-                "providers": list(graphs.providers),
-                "precision": graphs.precision, **options.record_key()}
-    notes, failed = [], []
-    bad_views = {}
+def run_identity(backend, options: RunOptions) -> dict:
+    """What a view's outputs depend on: the export, the backend as it runs, the options."""
+    return {"manifest_sha256": backend.manifest_sha256, "backend": backend.name,
+            "providers": list(backend.providers), "precision": backend.precision, **options.record_key()}
 
-    def fail(vid, exc):
-        if not options.keep_going:
+
+class _ScanRun:
+    """The state of one scan's run: the views to do, their inputs, what failed, what was noted."""
+
+    def __init__(self, scan, backend, out: Path, options: RunOptions):
+        self.scan, self.backend, self.out, self.options = scan, backend, out, options
+        self.ops = get_ops(options.ops)
+        self.identity = run_identity(backend, options)
+        self.notes, self.failed, self.bad_views = [], [], {}
+        self.plan = [select_sources(entry, options.views) for entry in scan.pairs]
+        self.todo = [(r, s) for r, s in self.plan
+                     if options.overwrite or _completed_record(out, r, self.identity, s) is None]
+        done = {r for r, _ in self.todo}
+        self.skipped = [r for r, _ in self.plan if r not in done]
+        self.cams, self.images, self.feature_ms = {}, {}, {}
+
+    def fail(self, vid, exc):
+        if not self.options.keep_going:
             raise exc
-        bad_views[vid] = str(exc)
-        failed.append({"id": vid, "error": str(exc)})
+        self.bad_views[vid] = str(exc)
+        self.failed.append({"id": vid, "error": str(exc)})
         print(f"warning: view {vid:08d} skipped: {exc}", file=sys.stderr)
 
-    plan = [select_sources(entry, options.views) for entry in scan.pairs]
-    todo = [(r, s) for r, s in plan if options.overwrite or _completed_record(out, r, identity, s) is None]
-    todo_ids = {r for r, _ in todo}
-    skipped = [r for r, _ in plan if r not in todo_ids]
-    needed = sorted({v for r, s in todo for v in [r, *s]})
-
-    # Read, resize and featurise every needed view once. This is also where bad inputs show.
-    cams, images, feature_ms = {}, {}, {}
-    store = _FeatureStore()
-    workspace = Workspace()
-    first_size = None
-    try:
+    def load_inputs(self, features: ScanFeatures):
+        """Read, resize and featurise every view the planned views need, once. This is also where
+        bad inputs show."""
+        needed = sorted({v for r, s in self.todo for v in [r, *s]})
+        first = None
         for vid in needed:
             try:
-                cam = scan.camera(vid)
-                path = scan.image_path(vid)
-                img = load_image(path)
-                size = (img.shape[1], img.shape[0])
-                if first_size is None:
-                    first_size = (size, path)
-                elif size != first_size[0]:
-                    raise ScanError(f"{path}: image is {size[0]}x{size[1]}, but {first_size[1]} is "
-                                    f"{first_size[0][0]}x{first_size[0][1]}; all views of a scan must be the same size")
-                img, K = resize_for_network(img, cam.intrinsic, options.max_width, options.max_height,
-                                                    cfg.size_multiple, source=path)
+                view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config)
+                size = view.original_size
+                if first is None:
+                    first = (size, view.path)
+                elif size != first[0]:
+                    raise ScanError(f"{view.path}: image is {size[0]}x{size[1]}, but {first[1]} is "
+                                    f"{first[0][0]}x{first[0][1]}; all views of a scan must be the same size")
             except ScanError as exc:
-                fail(vid, exc)
+                self.fail(vid, exc)
                 continue
-            t = time.perf_counter()
-            feats = graphs.features(np.ascontiguousarray(img.transpose(2, 0, 1)[None]))
-            feature_ms[vid] = (time.perf_counter() - t) * 1e3
-            prepare = (lambda f: f) if getattr(graphs, "end_to_end", False) else ops.prepare_features
-            store.put(vid, [prepare(f[0]) for f in feats])
-            cams[vid] = dataclasses.replace(cam, intrinsic=K)
-            images[vid] = np.clip(np.rint(img * 255), 0, 255).astype(np.uint8)
+            self.feature_ms[vid] = features.add(vid, view.image)
+            self.cams[vid] = view.camera
+            self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
 
-        views_report = []
-        bar = _progress(len(todo), scan.name, options.progress)
-        for ref, srcs in todo:
-            if ref in bad_views:
+    def usable_sources(self, ref, srcs):
+        """The sources of ``ref`` that could be read (noted where some could not); None: skip ``ref``."""
+        if ref in self.bad_views:
+            return None
+        usable = [s for s in srcs if s not in self.bad_views]
+        if len(usable) < len(srcs):
+            self.notes.append(f"view {ref:08d}: sources {[s for s in srcs if s in self.bad_views]} skipped (bad input)")
+        if len(usable) < self.options.views - 1:
+            self.notes.append(f"view {ref:08d}: {len(usable)} sources used, fewer than --views {self.options.views} asks")
+        if not usable:
+            where = self.scan.pairs_source or self.scan.root
+            self.fail(ref, ScanError(f"{where}: view {ref:08d} has no usable source view"))
+            return None
+        return usable
+
+    def write_view(self, ref, stages):
+        name, out = f"{ref:08d}", self.out
+        for kind in MAPS:
+            for s, suffix in enumerate(STAGE_SUFFIXES):
+                write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
+        write_cam(out / "cams" / f"{name}_cam.txt", self.cams[ref])
+        write_jpg(out / "images" / f"{name}.jpg", self.images[ref])
+        write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
+
+    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool) -> dict:
+        # The portable graph runs features and stages as one: no time of their own exists
+        # (None, not 0); its total is the graph's.
+        whole = self.backend.end_to_end
+        lat = {f"stage{s}": None if whole else
+               sum(v for k, v in timer.ms.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
+        lat["features"] = None if whole else self.feature_ms[ref]
+        lat["total"] = (lat["features"] or 0.0) + sum(timer.ms.values())
+        img = self.images[ref]
+        entry = {"id": ref, "sources": usable, "size": [int(img.shape[1]), int(img.shape[0])],
+                 "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
+                 "steps_ms": dict(timer.ms), "peak_rss_mb": peak_rss_mb(),
+                 # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
+                 "warm_up": first_in_process}
+        write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry}))
+        return entry
+
+
+_PROCESS_VIEWS = [0]  # views run by this process so far (the first one is the warm-up)
+
+
+def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
+    """Process every reference view of one scan; returns its report (also written as JSON)."""
+    t_start = time.perf_counter()
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    out = Path(out_root).resolve() / scan.name
+    _check_writable(out)
+    scan = scan.materialize(out / "input")
+    run = _ScanRun(scan, backend, out, options)
+    views_report = []
+    workspace = Workspace()
+    with ScanFeatures(backend, run.ops) as features:
+        run.load_inputs(features)
+        bar = _progress(len(run.todo), scan.name, options.progress)
+        for ref, srcs in run.todo:
+            usable = run.usable_sources(ref, srcs)
+            if usable is None:
                 bar.update(1)
                 continue
-            usable = [s for s in srcs if s not in bad_views]
-            if len(usable) < len(srcs):
-                notes.append(f"view {ref:08d}: sources {[s for s in srcs if s in bad_views]} skipped (bad input)")
-            if len(usable) < options.views - 1:
-                notes.append(f"view {ref:08d}: {len(usable)} sources used, fewer than --views {options.views} asks")
-            if not usable:
-                fail(ref, ScanError(f"{scan.root / 'pair.txt'}: view {ref:08d} has no usable source view"))
-                bar.update(1)
-                continue
-            vids = [ref, *usable]
-            cam = cams[ref]
-            dmin = cam.depth_min
-            if options.use_depth_max and cam.depth_max is not None:
-                dmax = cam.depth_max
-            else:
-                dmax = cam.depth_min + cfg.depth_interval_factor * cam.depth_interval
+            depth_range = backend.config.depth_range(run.cams[ref], options.use_depth_max)
             reset_peak_rss()
             timer = Timer()
-            K = np.stack([cams[v].intrinsic for v in vids])
-            E = np.stack([cams[v].extrinsic for v in vids])
-            if getattr(graphs, "end_to_end", False):  # the portable graph: features inside, per view
-                stages = graphs.infer_view(store.stage(0, vids), K, E, dmin, dmax, timer)
-            else:
-                feats = [store.stage(s, vids) for s in range(3)]  # views, not copies
-                stages = infer_view(graphs, ops, feats, range(len(vids)), K, E, dmin, dmax, timer,
-                                    workspace=workspace)
-                del feats
-            name = f"{ref:08d}"
-            for kind in MAPS:
-                write_pfm(out / kind / f"{name}.pfm", stages[2][kind])
-                for s in (0, 1):
-                    write_pfm(out / kind / f"{name}_stage{s + 1}.pfm", stages[s][kind])
-            write_cam(out / "cams" / f"{name}_cam.txt", cam)
-            write_jpg(out / "images" / f"{name}.jpg", images[ref])
-            write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
-            # The portable graph runs features and stages as one: no time of their own exists
-            # (None, not 0); its total is the graph's.
-            whole = getattr(graphs, "end_to_end", False)
-            lat = {f"stage{s}": None if whole else
-                   sum(v for k, v in timer.ms.items() if k.startswith(f"stage{s}.")) for s in (1, 2, 3)}
-            lat["features"] = None if whole else feature_ms[ref]
-            lat["total"] = (lat["features"] or 0.0) + sum(timer.ms.values())
-            entry = {"id": ref, "sources": usable, "size": [int(images[ref].shape[1]), int(images[ref].shape[0])],
-                     "depth_range": [float(dmin), float(dmax)], "latency_ms": lat,
-                     "steps_ms": dict(timer.ms), "peak_rss_mb": peak_rss_mb()}
-            write_text_atomic(_record_path(out, ref), json.dumps({"identity": identity, "view": entry}))
-            views_report.append(entry)
+            stages = run_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
+                              workspace=workspace)
+            run.write_view(ref, stages)
+            views_report.append(run.record(ref, usable, depth_range, timer, _PROCESS_VIEWS[0] == 0))
+            _PROCESS_VIEWS[0] += 1
             bar.update(1)
         bar.close()
-    finally:
-        store.close()
 
     # Views done by an earlier run keep their figures in the report.
-    for r in skipped:
-        rec = _completed_record(out, r, identity)
+    for r in run.skipped:
+        rec = _completed_record(out, r, run.identity)
         if rec:
             views_report.append({**rec["view"], "from_earlier_run": True})
     views_report.sort(key=lambda v: v["id"])
+    cfg = backend.config
     report = {
-        "scan": scan.name, "path": str(scan.root), "views": views_report,
+        "scan": scan.name, "path": str(scan.root), "output": str(out), "started": started,
+        "views": views_report,
         "summary": summarize([v for v in views_report if not v.get("from_earlier_run")]),
-        "skipped": skipped, "failed": failed, "notes": notes,
-        "backend": graphs.backend, "providers": list(graphs.providers), "threads": graphs.threads,
-        "precision": graphs.precision, "keep_buffers": getattr(graphs, "keep_buffers", None),
-        "ops": ops.name, "versions": package_versions(), "command_line": command_line or sys.argv,
-        "export": str(graphs.export_dir), "manifest_sha256": graphs.manifest_sha256,
+        "skipped": run.skipped, "failed": run.failed, "notes": run.notes,
+        **backend.describe(),
+        "ops": run.ops.name, "versions": package_versions(), "cpu": cpu_description(),
+        "command_line": command_line or sys.argv,
+        "export": str(backend.export.export_dir), "manifest_sha256": backend.manifest_sha256,
         "model": {"planes": list(cfg.planes), "interval_scale": cfg.interval_scale, "sampling": cfg.sampling},
         "options": options.record_key(),
     }
     report["summary"]["peak_rss_mb_process"] = peak_rss_mb()
     if options.fuse:
-        report["fusion"] = _fuse(scan, out, plan, bad_views, options.fusion)
-    write_text_atomic(out / "report.json", json.dumps(report, indent=2) + "\n")
+        report["fusion"] = _fuse(scan, out, run.plan, run.bad_views, options.fusion)
+    report["wall_seconds"] = time.perf_counter() - t_start
+    write_reports(out, report)
     return report
 
 
@@ -276,10 +260,9 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
         name = f"{ref:08d}"
         cam = read_cam(out / "cams" / f"{name}_cam.txt")
         img = cv2.cvtColor(cv2.imread(str(out / "images" / f"{name}.jpg")), cv2.COLOR_BGR2RGB)
-        maps[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"),
-                             read_pfm(out / "confidence" / f"{name}.pfm"),
+        maps[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"), read_pfm(out / "confidence" / f"{name}.pfm"),
                              cam.intrinsic, cam.extrinsic, img)
-    # Consistency is checked against pair.txt's sources, more of them than the network used.
+    # Consistency is checked against the scan's ranked sources, more of them than the network used.
     full = {entry[0]: [s for s, _ in entry[1]] for entry in scan.pairs}
     for ref in maps:
         sources[ref] = full.get(ref, [])
@@ -289,32 +272,17 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
             "settings": dataclasses.asdict(settings), "seconds": time.perf_counter() - t}
 
 
-def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, providers=None,
-              backend="onnxruntime", precision="fp32", command_line=None, log=print,
-              portable: bool = False, keep_buffers: bool = False) -> list[dict]:
-    """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``.
-
-    ``portable``: run the export's ``ucsnet.onnx`` (``ucs-export --portable``) end to end per
-    reference view instead of the split graphs and custom operators (onnxruntime, fp32).
-    """
+def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "onnxruntime",
+              backend_options: BackendOptions = BackendOptions(), command_line=None, log=print) -> list[dict]:
+    """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``
+    in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""
     unopened = []
     scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
-    from .graphs import open_graphs
-
-    if portable:
-        from .portable import open_portable
-
-        if keep_buffers:
-            raise UcsError("--keep-buffers: applies to the split graphs on the openvino backend, not --portable")
-
-        graphs = open_portable(export_dir, backend, providers=providers, threads=threads, precision=precision)
-    else:
-        graphs = open_graphs(export_dir, backend, providers=providers, threads=threads, precision=precision,
-                             keep_buffers=keep_buffers)
+    opened = open_backend(backend, export_dir, backend_options)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 
-        set_threads(graphs.threads)
+        set_threads(opened.threads)
     out_root = Path(out_root)
     _check_writable(out_root)
     reports = []
@@ -329,16 +297,12 @@ def run_scans(path, export_dir, out_root, options: RunOptions, threads=None, pro
         scan_failed(root, exc)
     for scan in scans:
         try:
-            rep = run_scan(scan, graphs, out_root, options, command_line, log)
+            rep = run_scan(scan, opened, out_root, options, command_line, log)
         except ScanError as exc:
             if not options.keep_going or (len(scans) == 1 and not unopened):
                 raise
             scan_failed(scan.root, exc)
             continue
         reports.append(rep)
-        log(format_table(scan.name, rep))
-        if rep.get("notes"):
-            log("  notes: " + "; ".join(rep["notes"]))
-        if rep.get("fusion"):
-            log(f"  fused.ply: {rep['fusion']['points']} points")
+        log(format_summary(rep))
     return reports

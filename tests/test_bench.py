@@ -15,10 +15,11 @@ import pytest
 import torch
 
 import ucsnet_deploy.bench.bench as bench_module
-from ucsnet_deploy.bench.bench import format_table, load_view, run_bench
+from ucsnet_deploy.bench.bench import format_result, load_view, run_bench
 from ucsnet_deploy.bench.cli import main as bench_main
 from ucsnet_deploy.models import load_model, save_checkpoint
-from ucsnet_deploy.runtime.graphs import open_graphs
+from ucsnet_deploy.backends import backend_class
+from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.runtime.pipeline import get_ops, infer_view
 
 WIDTH, HEIGHT, VIEWS, REPS = 128, 96, 3, 2
@@ -77,21 +78,21 @@ def bench_run(peaked_checkpoint, exported, tmp_path_factory):
 def independent_depths(bench_run, peaked_checkpoint, exported):
     """Every stage's depth of the bench's view from ``UCSNet.forward`` and from ``infer_view`` with
     each backend on the test suite's own export, features computed one view at a time as ucs-run does."""
-    view = load_view(bench_run["scan"], VIEWS, max_size=(WIDTH, HEIGHT))
+    view = load_view(bench_run["scan"], VIEWS, UCSNetConfig(), max_size=(WIDTH, HEIGHT))
     assert view["images"].shape == (VIEWS, 3, HEIGHT, WIDTH)
     model = load_model(peaked_checkpoint)
     with torch.no_grad():
         out = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
-                    torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_min"]]),
-                    torch.tensor([view["depth_max"]]))
+                    torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_range"][0]]),
+                    torch.tensor([view["depth_range"][1]]))
     depths = {PYTORCH: [o["depth"][0].numpy() for o in out]}
     for name in BACKENDS:
         backend, precision = name.split(":")
-        graphs = open_graphs(exported, backend, threads=1, precision=precision)
+        graphs = backend_class(backend)(exported, threads=1, precision=precision)
         per_view = [graphs.features(view["images"][i:i + 1]) for i in range(VIEWS)]
         feats = [np.concatenate([f[s] for f in per_view]) for s in range(3)]
         stages = infer_view(graphs, get_ops("fast"), feats, range(VIEWS), view["intrinsics"], view["extrinsics"],
-                            view["depth_min"], view["depth_max"])
+                            *view["depth_range"])
         depths[name] = [s["depth"] for s in stages]
     return depths
 
@@ -170,7 +171,7 @@ def shown(value: float, numbers: list[float], rel: float, abs_: float) -> bool:
 
 def test_table_shows_every_contender_with_its_ratios_and_parity(bench_run):
     result = bench_run["result"]
-    table = format_table(result)
+    table = format_result(result)
     for name, r in result["contenders"].items():
         nums = numbers_in_row(table, name)
         for key in ("speedup_total", "speedup_stages"):
@@ -214,7 +215,7 @@ def test_peak_memory_of_each_contender_comes_from_its_own_child_process(
         assert r["peak_rss_mb"] > 0
         assert r["memory_ratio"] == pytest.approx(r["peak_rss_mb"] / contenders[PYTORCH]["peak_rss_mb"])
     assert contenders[PYTORCH]["peak_rss_mb"] > 100, "the PyTorch child loads torch: it cannot peak under 100 MB"
-    nums = numbers_in_row(format_table(result), "onnxruntime:fp32")
+    nums = numbers_in_row(format_result(result), "onnxruntime:fp32")
     assert shown(contenders["onnxruntime:fp32"]["peak_rss_mb"], nums, 0, 0.51)
 
 
@@ -364,9 +365,12 @@ def test_misspelt_contender_is_refused_before_any_work(capsys, monkeypatch):
 
 
 def test_gpu_contenders_name_their_providers_and_join_the_default_where_available():
-    assert bench_module.parse_contender("onnxruntime-cuda:fp32") == (
-        "onnxruntime", "fp32", False, ["CUDAExecutionProvider", "CPUExecutionProvider"])
-    assert bench_module.parse_contender("openvino:bf16:keep") == ("openvino", "bf16", True, None)
+    from ucsnet_deploy.backends import BackendOptions, backend_class
+
+    assert bench_module.parse_contender("onnxruntime-cuda:fp32") == ("onnxruntime-cuda", BackendOptions())
+    assert backend_class("onnxruntime-cuda").default_providers == ("CUDAExecutionProvider", "CPUExecutionProvider")
+    assert bench_module.parse_contender("openvino:bf16:keep") == (
+        "openvino", BackendOptions(precision="bf16", keep_buffers=True))
     assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["onnxruntime:fp32"]
     assert bench_module.default_contenders(["TensorrtExecutionProvider", "CUDAExecutionProvider",
                                             "CPUExecutionProvider"]) == [

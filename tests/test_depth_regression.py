@@ -228,7 +228,7 @@ def pytorch_stages(peaked_checkpoint):
 
 @pytest.fixture(scope="module")
 def onnx_graphs(exported):
-    from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+    from ucsnet_deploy.backends.onnxruntime import OnnxRuntimeGraphs
 
     return OnnxRuntimeGraphs(exported, threads=1)
 

@@ -24,7 +24,7 @@ import ucsnet_deploy.export.exporter as exporter
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.export import cli, export_checkpoint
 from ucsnet_deploy.models import load_model, network
-from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs
+from ucsnet_deploy.backends.onnxruntime import OnnxRuntimeGraphs
 from ucsnet_deploy.runtime.pipeline import REFERENCE_OPS, infer_view
 from ucsnet_deploy.synth.rig import ring_rig
 
@@ -290,7 +290,7 @@ def test_verification_beyond_tolerance_fails_export_and_keeps_previous_state(
     out = previous_export if before == "previous_export" else tmp_path / "fresh" / "ucsnet"
     state = snapshot(out) if out.exists() else None
     siblings = sorted(p.name for p in out.parent.iterdir()) if out.parent.exists() else None
-    import ucsnet_deploy.runtime.graphs as runtime_graphs
+    import ucsnet_deploy.backends.onnxruntime as runtime_graphs
 
     monkeypatch.setattr(runtime_graphs, "OnnxRuntimeGraphs", _OffGraphs)
     with pytest.raises(UcsError, match=r"(?i)depth"):
@@ -450,7 +450,7 @@ def test_runtime_imports_and_runs_an_export_without_torch(exported):
         import sys
         sys.modules["torch"] = None  # any import of torch now fails
         import numpy as np
-        import ucsnet_deploy.runtime.graphs as graphs_mod
+        import ucsnet_deploy.backends.onnxruntime as graphs_mod
         import ucsnet_deploy.runtime.pipeline as pipeline
         from ucsnet_deploy.synth.rig import ring_rig
         graphs = graphs_mod.OnnxRuntimeGraphs({str(exported)!r}, threads=1)

@@ -17,7 +17,9 @@ pytest.importorskip("openvino", reason="the OpenVINO backend is an optional extr
 from ucsnet_deploy.common.errors import ExportDirError  # noqa: E402
 from ucsnet_deploy.export.verify import verification_inputs  # noqa: E402
 from ucsnet_deploy.runtime.cli import main  # noqa: E402
-from ucsnet_deploy.runtime.graphs import OnnxRuntimeGraphs, OpenVinoGraphs, open_graphs  # noqa: E402
+from ucsnet_deploy.backends import open_backend  # noqa: E402
+from ucsnet_deploy.backends.onnxruntime import OnnxRuntimeGraphs  # noqa: E402
+from ucsnet_deploy.backends.openvino import OpenVinoGraphs  # noqa: E402
 from ucsnet_deploy.runtime.pipeline import get_ops, infer_view  # noqa: E402
 from ucsnet_deploy.formats.mvsnet import read_pair  # noqa: E402
 from ucsnet_deploy.formats.pfm import read_pfm  # noqa: E402
@@ -53,7 +55,7 @@ def depths(exported):
     out = {"onnxruntime": run_view(ort, inputs)}
     for precision in ("fp32", "bf16"):
         graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
-        assert graphs.backend == "openvino" and graphs.precision == precision
+        assert graphs.name == "openvino" and graphs.precision == precision
         out[precision] = run_view(graphs, inputs)
     return out
 
@@ -106,8 +108,8 @@ def test_graphs_compiled_per_shape_give_each_size_its_own_correct_result(exporte
 
 def test_keeping_buffers_changes_no_result(exported):
     inputs = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
-    lean = run_view(OpenVinoGraphs(exported, threads=1, precision="fp32", release_memory=True), inputs)
-    kept = run_view(open_graphs(exported, "openvino", threads=1, keep_buffers=True), inputs)
+    lean = run_view(OpenVinoGraphs(exported, threads=1, precision="fp32", keep_buffers=False), inputs)
+    kept = run_view(open_backend("openvino", exported, threads=1, keep_buffers=True), inputs)
     for a, b in zip(lean, kept):
         for kind in ("depth", "confidence", "interval"):
             assert np.array_equal(a[kind], b[kind]), kind
@@ -131,7 +133,7 @@ def test_fp32_probability_output_matches_onnxruntime(exported):
 
 def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
     """On a CPU without bf16, OpenVINO's bf16 hint would run fp32 with nothing said."""
-    from ucsnet_deploy.runtime.graphs import check_precision
+    from ucsnet_deploy.backends.openvino import check_precision
 
     check_precision("bf16", capabilities=["FP32", "BF16"], compiled_type="bf16")  # what it should run
     with pytest.raises(ExportDirError, match="--precision bf16: this CPU has no BF16"):
@@ -144,13 +146,13 @@ def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
 
 def test_keep_buffers_is_refused_for_onnxruntime(exported):
     with pytest.raises(ExportDirError, match="--keep-buffers"):
-        open_graphs(exported, backend="onnxruntime", keep_buffers=True)
+        OnnxRuntimeGraphs(exported, keep_buffers=True)
 
 
 @pytest.mark.parametrize("precision", ["bf16", "fp16"])
 def test_onnxruntime_backend_refuses_reduced_precision_naming_the_option(exported, precision):
     with pytest.raises(ExportDirError, match="--precision") as info:
-        open_graphs(exported, backend="onnxruntime", precision=precision)
+        OnnxRuntimeGraphs(exported, precision=precision)
     assert precision in str(info.value)
 
 

@@ -23,7 +23,7 @@ from ucsnet_deploy.custom_ops import onnx_functions
 from ucsnet_deploy.custom_ops.projection import relative_projections
 from ucsnet_deploy.export.verify import verification_inputs
 from ucsnet_deploy.models import load_model
-from ucsnet_deploy.runtime.portable import PortableGraphs, portable_inputs
+from ucsnet_deploy.backends.portable import PortableGraphs, portable_inputs
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.synth.rig import ring_rig
 
@@ -258,16 +258,16 @@ def test_ucs_run_portable_writes_the_split_layout_and_matches_its_depth(scan, ex
         diff = rel_diff(read_pfm(got / "depth" / p.name), read_pfm(p))
         assert np.percentile(diff, 99) <= DEPTH_P99_RTOL, f"{p.name}: p99 {np.percentile(diff, 99):.3g}"
     report = json.loads((got / "report.json").read_text())
-    assert report["backend"] == "onnxruntime-portable" and not report["failed"]
+    assert report["backend"] == "portable" and not report["failed"]
     assert all(v["latency_ms"]["total"] > 0 and "end_to_end" in v["steps_ms"] for v in report["views"])
     # The graph runs features and stages as one: no time of theirs is made up (None, "-" printed).
     assert all(v["latency_ms"][k] is None for v in report["views"] for k in ("features", "stage1", "stage2", "stage3"))
     assert report["summary"]["latency_ms_mean"]["stage1"] is None
     assert report["summary"]["latency_ms_mean"]["total"] > 0
-    from ucsnet_deploy.runtime.report import format_table
+    from ucsnet_deploy.runtime.report import format_summary
 
-    mean_row = next(line for line in format_table("x", report).splitlines() if "mean ms" in line)
-    cells = mean_row.split()[2:]  # features, stage1, stage2, stage3, total
+    mean_row = next(line for line in format_summary(report).splitlines() if line.split()[:1] == ["mean"])
+    cells = mean_row.split()[1:]  # features, stage1, stage2, stage3, total
     assert cells[:4] == ["-", "-", "-", "-"] and float(cells[4]) > 0
 
 

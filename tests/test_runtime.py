@@ -314,16 +314,16 @@ def test_features_spilled_to_disk_give_the_same_depth_maps(layout_run, base_scan
     ops read) in files on disk; the depth is bit-identical and the files are gone afterwards."""
     stores = []
 
-    class NoBudget(run_module._FeatureStore):
-        def __init__(self):
-            super().__init__(budget_bytes=0)
+    class NoBudget(run_module.ScanFeatures):
+        def __init__(self, backend, ops):
+            super().__init__(backend, ops, budget_bytes=0)
             stores.append(self)
 
         def close(self):
             stores.append(self._dir)
             super().close()
 
-    monkeypatch.setattr(run_module, "_FeatureStore", NoBudget)
+    monkeypatch.setattr(run_module, "ScanFeatures", NoBudget)
     assert ucs_run(base_scan, exported, tmp_path, "--max-size", MAX_SIZE) == 0
     spill_dir = stores[-1]
     assert spill_dir is not None and not os.path.exists(spill_dir)

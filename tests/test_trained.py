@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from ucsnet_deploy.demo.cli import HELD_OUT_SEED, bundled_checkpoint
+from ucsnet_deploy.models.bundled import bundled_checkpoint
+from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
 from ucsnet_deploy.runtime import cli as run_cli
 from ucsnet_deploy.runtime import eval_cli
 from ucsnet_deploy.formats.ply import read_ply

@@ -2,35 +2,27 @@
 
 from __future__ import annotations
 
-import argparse
-
-from ucsnet_deploy.common.cliargs import size_type
+from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import cli_entry
-
-#: Seeds of generated scenes: training uses [TRAIN_SEED_BASE, ...), validation [VAL_SEED_BASE, ...);
-#: the demo's held-out scene uses a seed outside both ranges.
-TRAIN_SEED_BASE = 1_000
-VAL_SEED_BASE = 900_000
-
-
+from ucsnet_deploy.synth.seeds import TRAIN_SEED_BASE, VAL_SEED_BASE
 
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="ucs-train", description="Train UCS-Net as published; writes "
-                                "checkpoints in the official format to OUT/last.ckpt.")
+    p = make_parser("ucs-train", "Train UCS-Net as published; writes checkpoints in the official format to "
+                                 "OUT/last.ckpt.")
     p.add_argument("out", help="output directory for checkpoints and train_log.json")
     p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
-    p.add_argument("--steps", type=int, default=6000)
-    p.add_argument("--batch", type=int, default=2)
+    p.add_argument("--steps", type=int, default=6000, help="optimizer steps in all")
+    p.add_argument("--batch", type=int, default=2, help="samples per step")
     p.add_argument("--steps-per-epoch", type=int, default=250, help="steps between validation and checkpoints")
-    p.add_argument("--scenes", type=int, default=400, help="generated training scenes (default %(default)s)")
-    p.add_argument("--val-scenes", type=int, default=8)
-    p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size (default 160x128)")
-    p.add_argument("--views", type=int, default=3, help="views per sample, reference included (default 3)")
+    p.add_argument("--scenes", type=int, default=400, help="generated training scenes")
+    p.add_argument("--val-scenes", type=int, default=8, help="generated validation scenes")
+    p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size")
+    p.add_argument("--views", type=int, default=3, help="views per sample, reference included")
     p.add_argument("--resume", default=None, help="checkpoint to resume from (model, optimizer, step)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="run seed: initialisation, sampling, training scenes")
     p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
     p.add_argument("--fp32-stages", default="", help="comma-separated stages (1-3) whose 3D U-Net stays fp32 "
                    "under bf16 (a workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
     return p

@@ -24,13 +24,12 @@ import numpy as np
 from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.fsutil import sha256_file
 from ucsnet_deploy.common.manifest import MANIFEST_NAME
+from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.custom_ops.projection import relative_projections
 
-from .graphs import _read_export, _session_options
-
-#: Output names of ``ucsnet.onnx`` per stage (stage 3's are the final maps).
-STAGE_SUFFIXES = ("_stage1", "_stage2", "")
-MAPS = ("depth", "confidence", "interval")
+from .base import Backend, BackendOptions
+from .export_dir import read_export
+from .onnxruntime import check_inputs, check_providers, create_session
 
 
 def portable_inputs(images, intrinsics, extrinsics, depth_min: float, depth_max: float, config) -> dict:
@@ -58,48 +57,33 @@ def portable_inputs(images, intrinsics, extrinsics, depth_min: float, depth_max:
             "depth_range": np.array([depth_min, depth_max], np.float32)}
 
 
-class PortableGraphs:
-    """``ucsnet.onnx`` of an export in one onnxruntime session (providers, threads as
-    :class:`~ucsnet_deploy.runtime.graphs.OnnxRuntimeGraphs`)."""
+class PortableGraphs(Backend):
+    """``ucsnet.onnx`` of an export in one onnxruntime session (providers and threads as
+    :class:`~.onnxruntime.OnnxRuntimeGraphs`); fp32."""
 
-    backend = "onnxruntime-portable"
-    precision = "fp32"
+    name = "portable"
+    supports_providers = True
     #: ``run_scan`` feeds each reference view's images to :meth:`infer_view` (no per-scan features).
     end_to_end = True
 
-    def __init__(self, export_dir, providers=None, threads: int | None = None, manifest: dict | None = None):
-        """``manifest``: the exporter's own, before it is written (then no manifest sha256)."""
-        import onnxruntime as ort
-
-        _read_export(self, export_dir, manifest)
-        section = self.manifest.get("portable")
-        mpath = self.export_dir / MANIFEST_NAME
+    def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
+        self.export = read_export(export_dir, manifest)
+        section = self.export.manifest.get("portable")
+        mpath = self.export.export_dir / MANIFEST_NAME
         if not isinstance(section, dict) or not isinstance(section.get("file"), str):
             raise ExportDirError(f"{mpath}: key 'portable': missing; this export has no portable graph "
                                  "(export again with ucs-export --portable)")
-        path = self.export_dir / section["file"]
+        path = self.export.export_dir / section["file"]
         if not path.is_file():
             raise ExportDirError(f"{path}: missing; the manifest names the portable graph in this file")
         if manifest is None and sha256_file(path) != section.get("sha256"):
             raise ExportDirError(f"{path}: does not match the manifest's key 'portable.sha256': "
                                  "truncated, modified or from another export")
-        avail = ort.get_available_providers()
-        providers = list(providers) if providers else ["CPUExecutionProvider"]
-        unknown = [p for p in providers if p not in avail]
-        if unknown:
-            raise ExportDirError(f"--providers: {', '.join(unknown)} not available in this onnxruntime "
-                                 f"(available: {', '.join(avail)})")
-        self.providers = providers
-        self.threads = threads or os.cpu_count()
-        try:
-            self.session = ort.InferenceSession(str(path), sess_options=_session_options(self.threads),
-                                                providers=providers)
-        except Exception as exc:  # onnxruntime raises its own untyped errors for bad graphs
-            raise ExportDirError(f"{path}: onnxruntime cannot load this graph ({str(exc).splitlines()[0][:200]})") from None
-        declared = [i["name"] for i in section.get("inputs", [])]
-        actual = [i.name for i in self.session.get_inputs()]
-        if declared and declared != actual:
-            raise ExportDirError(f"{path}: inputs {actual} do not match the manifest's {declared}")
+        requested = check_providers(options.providers or ["CPUExecutionProvider"])
+        self.threads = options.threads or os.cpu_count()
+        self.session = create_session(path, self.threads, requested)
+        check_inputs(self.session, [i["name"] for i in section.get("inputs", [])], path)
+        self.providers = list(self.session.get_providers())
         self.output_names = [o.name for o in self.session.get_outputs()]
 
     def infer(self, feeds: dict) -> list[dict]:
@@ -111,27 +95,21 @@ class PortableGraphs:
         """All three stages for reference ``images[0]`` (see :func:`portable_inputs`)."""
         return self.infer(portable_inputs(images, intrinsics, extrinsics, depth_min, depth_max, self.config))
 
-    # The two methods ``run_scan`` calls.
-
     def features(self, images: np.ndarray):
         """The graph computes the features itself: a view's "features" are its image (1, 3, H, W)."""
         return [np.ascontiguousarray(images, np.float32)]
 
-    def infer_view(self, images, intrinsics, extrinsics, depth_min, depth_max, timer=None) -> list[dict]:
-        """Like :func:`~ucsnet_deploy.runtime.pipeline.infer_view` for the views' ``images``
-        (a sequence of (3, H, W), reference first); the time goes to ``timer("end_to_end")``."""
-        feeds = portable_inputs(np.stack(images), intrinsics, extrinsics, depth_min, depth_max, self.config)
+    def prepare_features(self, feature, ops):
+        return feature
+
+    def infer_view(self, features, intrinsics, extrinsics, depth_min, depth_max, ops=None, timer=None,
+                   workspace=None, with_probability=False):
+        """The views' images (``features[0]``: a sequence of (3, H, W), reference first) through the
+        graph; the time goes to ``timer("end_to_end")``."""
+        if with_probability:
+            raise ExportDirError("the portable graph has no probability output")
+        feeds = portable_inputs(np.stack(features[0]), intrinsics, extrinsics, depth_min, depth_max, self.config)
         if timer is None:
             return self.infer(feeds)
         with timer("end_to_end"):
             return self.infer(feeds)
-
-
-def open_portable(export_dir, backend="onnxruntime", providers=None, threads=None, precision="fp32"):
-    """``ucs-run --portable``: the export's portable graph; onnxruntime and fp32 only."""
-    if backend != "onnxruntime":
-        raise ExportDirError(f"--portable: runs in onnxruntime only, not --backend {backend} "
-                             "(the split graphs run in OpenVINO)")
-    if precision != "fp32":
-        raise ExportDirError(f"--portable: runs fp32 only, not --precision {precision}")
-    return PortableGraphs(export_dir, providers=providers, threads=threads)

@@ -1,0 +1,125 @@
+"""The interface every inference backend offers, and what the split-graph backends share.
+
+A backend holds an export opened for inference. The runtime (``runtime/run.py``), the bench and
+the Python API use nothing else of it:
+
+- ``name``, ``precision``, ``threads``, ``keep_buffers``; ``providers``: what actually runs
+  (for onnxruntime the session's own ``get_providers()``, not the requested list);
+- ``export``: the :class:`~.export_dir.ExportInfo` (manifest, its sha256, the configuration);
+- :meth:`features` and :meth:`prepare_features`: a view's features, in the form kept per scan;
+- :meth:`infer_view`: the three stages of one reference view;
+- :meth:`describe`: what the report records of it.
+
+A new backend is a module of this package with a :class:`Backend` subclass and one line in the
+registry (``backends/__init__.py``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from ucsnet_deploy.common.errors import ExportDirError
+
+from .export_dir import ExportInfo
+
+
+@dataclass(frozen=True)
+class BackendOptions:
+    """What a user chooses about a backend (``ucs-run``, ``ucs-bench`` and the API share these)."""
+
+    providers: tuple[str, ...] | None = None
+    threads: int | None = None
+    precision: str = "fp32"
+    keep_buffers: bool = False
+
+
+class Backend:
+    """Base of all backends; see the module docstring for the interface."""
+
+    #: Registry name (``--backend``).
+    name = "base"
+    #: Precisions this backend runs (checked by :meth:`check_options`).
+    precisions = ("fp32",)
+    #: Whether ``--keep-buffers`` means anything here.
+    supports_keep_buffers = False
+    #: Whether ``--providers`` means anything here.
+    supports_providers = False
+    #: True where one graph runs features and stages as one (no per-step times, no per-scan features).
+    end_to_end = False
+
+    export: ExportInfo
+    precision: str = "fp32"
+    threads: int = 1
+    keep_buffers: bool = False
+    providers: list
+
+    @classmethod
+    def check_options(cls, options: BackendOptions) -> None:
+        """Refuse options this backend cannot honour, naming the flag."""
+        if options.precision not in cls.precisions:
+            others = [n for n in ("openvino",) if n != cls.name]
+            hint = f"; use --backend {others[0]} for reduced precision" if others and options.precision != "fp32" else ""
+            raise ExportDirError(f"--precision {options.precision}: the {cls.name} backend runs "
+                                 f"{', '.join(cls.precisions)} only{hint}")
+        if options.keep_buffers and not cls.supports_keep_buffers:
+            raise ExportDirError(f"--keep-buffers: does not apply to the {cls.name} backend (only openvino)")
+        if options.providers and not cls.supports_providers:
+            raise ExportDirError(f"--providers: does not apply to the {cls.name} backend (onnxruntime only)")
+        if options.threads is not None and int(options.threads) < 1:
+            raise ExportDirError(f"--threads {options.threads}: at least 1")
+
+    def __init__(self, export_dir, options: BackendOptions | None = None, manifest: dict | None = None, **kwargs):
+        """Open the export at ``export_dir``; ``options`` or their fields as keywords
+        (``threads=2``); ``manifest``: the exporter's own, before it is written (then no manifest
+        sha256). ``startup_ms`` records how long opening took."""
+        if options is None:
+            options = BackendOptions(**{k: tuple(v) if k == "providers" and v else v for k, v in kwargs.items()})
+        elif kwargs:
+            raise TypeError("give either options or their fields as keywords, not both")
+        self.check_options(options)
+        t = time.perf_counter()
+        self._open(export_dir, options, manifest)
+        self.startup_ms = (time.perf_counter() - t) * 1e3
+
+    def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
+        raise NotImplementedError
+
+    @property
+    def config(self):
+        return self.export.config
+
+    @property
+    def manifest_sha256(self):
+        return self.export.manifest_sha256
+
+    def features(self, images):
+        """(N, 3, H, W) float32 in [0, 1] to three arrays (N, C_s, H/s, W/s)."""
+        raise NotImplementedError
+
+    def stage(self, stage: int, cost_volume, hypotheses, with_probability=False):
+        """One stage's network on a (1, C, D, h, w) volume: depth, confidence, interval (1, h, w)
+        (and the (1, D, h, w) probability with ``with_probability``)."""
+        raise NotImplementedError
+
+    def prepare_features(self, feature, ops):
+        """One view's (C, h, w) feature map in the form :meth:`infer_view` reads, made once per scan."""
+        return ops.prepare_features(feature)
+
+    def infer_view(self, features, intrinsics, extrinsics, depth_min, depth_max, ops, timer=None,
+                   workspace=None, with_probability=False):
+        """The three stages of reference view 0: per stage a dict of (h_s, w_s) maps.
+
+        ``features``: per stage the prepared maps of the views, reference first;
+        ``intrinsics`` (V, 3, 3) of the processed images, ``extrinsics`` (V, 4, 4) world to camera.
+        """
+        from ucsnet_deploy.runtime.pipeline import infer_view
+
+        return infer_view(self, ops, features, range(len(intrinsics)), intrinsics, extrinsics, depth_min, depth_max,
+                          timer, with_probability=with_probability, workspace=workspace)
+
+    def describe(self) -> dict:
+        """What a report records of the backend."""
+        return {"backend": self.name, "providers": list(self.providers), "precision": self.precision,
+                "threads": self.threads, "keep_buffers": self.keep_buffers, "end_to_end": self.end_to_end,
+                "startup_ms": self.startup_ms}

@@ -1,0 +1,71 @@
+"""The README's Python API example runs as written and gives what ucs-run writes."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ucsnet_deploy.formats.pfm import read_pfm
+from ucsnet_deploy.synth.scene import synthesize
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def readme_api_example() -> str:
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Python API", 1)[1]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert blocks, "README.md: the Python API section has no python code block"
+    return blocks[0]
+
+
+@pytest.fixture(scope="module")
+def api_workdir(exported, tmp_path_factory):
+    work = tmp_path_factory.mktemp("api")
+    synthesize(work / "scan", seed=31, views=4, width=160, height=128)
+    os.symlink(exported, work / "export")
+    return work
+
+
+def test_readme_api_example_runs_and_matches_the_files_ucs_run_writes(api_workdir, monkeypatch, capsys):
+    monkeypatch.chdir(api_workdir)
+    namespace = {}
+    exec(compile(readme_api_example(), str(README), "exec"), namespace)
+    result, reports = namespace["result"], namespace["reports"]
+    assert result.depth.shape == (128, 160) and result.stages[0]["depth"].shape == (32, 40)
+    assert reports[0]["summary"]["views"] == 4 and Path(reports[0]["output"]) == api_workdir / "out" / "scan"
+    on_disk = read_pfm(api_workdir / "out" / "scan" / "depth" / "00000000.pfm")
+    # The in-memory view and the run's file are the same computation on the same inputs.
+    np.testing.assert_allclose(result.depth, on_disk, rtol=1e-6)
+    assert (api_workdir / "out" / "scan" / "fused.ply").is_file()
+    assert "(128, 160)" in capsys.readouterr().out
+
+
+def test_api_infer_on_arrays_equals_infer_view_on_the_same_scan(api_workdir):
+    from ucsnet_deploy import api
+    from ucsnet_deploy.formats import open_scan
+    from ucsnet_deploy.formats.images import load_image
+
+    model = api.open_export(api_workdir / "export", threads=1)
+    scan = open_scan(api_workdir / "scan")
+    by_view = model.infer_view(scan, ref=0, views=3)
+    ids = by_view.view_ids
+    cams = [scan.camera(v) for v in ids]
+    images = np.stack([load_image(scan.image_path(v)) for v in ids])
+    arrays = model.infer(images, [c.intrinsic for c in cams], [c.extrinsic for c in cams],
+                         model.config.depth_range(cams[0]))
+    for s in range(3):
+        np.testing.assert_array_equal(arrays.stages[s]["depth"], by_view.stages[s]["depth"])
+    np.testing.assert_array_equal(arrays.camera.intrinsic, by_view.camera.intrinsic)
+
+
+def test_api_refuses_a_view_that_is_not_a_reference_view(api_workdir):
+    from ucsnet_deploy import api
+
+    model = api.open_export(api_workdir / "export", threads=1)
+    with pytest.raises(ValueError, match="not a reference view"):
+        model.infer_view(api_workdir / "scan", ref=99)

@@ -1,0 +1,107 @@
+"""What a newcomer meets first: --version and defaults on every tool, and reports that say what ran."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import re
+
+import pytest
+
+import ucsnet_deploy
+from ucsnet_deploy.synth.scene import synthesize
+
+#: Every console script of pyproject.toml, and its parser.
+TOOLS = {
+    "ucs-export": "ucsnet_deploy.export.cli",
+    "ucs-run": "ucsnet_deploy.runtime.cli",
+    "ucs-synth": "ucsnet_deploy.synth.cli",
+    "ucs-train": "ucsnet_deploy.training.cli",
+    "ucs-eval": "ucsnet_deploy.runtime.eval_cli",
+    "ucs-demo": "ucsnet_deploy.demo.cli",
+    "ucs-bench": "ucsnet_deploy.bench.cli",
+}
+
+
+def test_every_console_script_is_covered_here():
+    import tomllib
+    from pathlib import Path
+
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(TOOLS) <= set(scripts), f"tools without a test here: {set(scripts) - set(TOOLS)}"
+
+
+@pytest.mark.parametrize("tool", sorted(TOOLS))
+def test_version_prints_the_package_version_and_exits_0(tool, capsys):
+    module = importlib.import_module(TOOLS[tool])
+    with pytest.raises(SystemExit) as exc:
+        module.build_parser().parse_args(["--version"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert tool in out and ucsnet_deploy.__version__ in out
+
+
+@pytest.mark.parametrize("tool", sorted(TOOLS))
+def test_every_option_with_a_value_shows_its_default(tool):
+    """An option that has a default value (not None, not a flag) says it in --help."""
+    parser = importlib.import_module(TOOLS[tool]).build_parser()
+    help_text = parser.format_help()
+    formatter = parser._get_formatter()
+    for action in parser._actions:
+        if not action.option_strings or action.default in (None, False, True) or action.help is None:
+            continue
+        if action.default == "==SUPPRESS==":
+            continue
+        flag = max(action.option_strings, key=len)
+        shown = formatter._get_help_string(action) % {**vars(action), "prog": parser.prog}
+        assert "default" in shown, f"{tool} {flag}: no default shown in {shown!r}"
+        assert flag in help_text
+
+
+def test_package_version_has_one_source():
+    from importlib import metadata
+
+    assert metadata.version("ucsnet-deploy") == ucsnet_deploy.__version__
+
+
+@pytest.fixture(scope="module")
+def small_run(exported, tmp_path_factory):
+    from ucsnet_deploy.runtime.cli import main
+
+    work = tmp_path_factory.mktemp("polish")
+    synthesize(work / "scan", seed=5, views=3, width=160, height=128)
+    return work
+
+
+def test_report_records_the_providers_onnxruntime_runs_not_the_requested_list(small_run, exported, monkeypatch):
+    import onnxruntime as ort
+
+    from ucsnet_deploy.runtime.cli import main
+
+    # An onnxruntime that falls back from what was asked: the report must say what ran.
+    monkeypatch.setattr(ort.InferenceSession, "get_providers", lambda self: ["CPUExecutionProvider", "FallbackEP"])
+    out = small_run / "out_providers"
+    assert main([str(small_run / "scan"), "--model", str(exported), "--out", str(out), "--no-progress",
+                 "--providers", "CPUExecutionProvider"]) == 0
+    report = json.loads((out / "scan" / "report.json").read_text())
+    assert report["providers"] == ["CPUExecutionProvider", "FallbackEP"]
+    assert report["requested_providers"] == ["CPUExecutionProvider"]
+
+
+def test_report_has_timestamp_cpu_wall_time_startup_and_marks_the_warm_up_view(small_run, exported, capsys):
+    import datetime
+
+    from ucsnet_deploy.runtime import run as run_module
+    from ucsnet_deploy.runtime.cli import main
+
+    run_module._PROCESS_VIEWS[0] = 0  # as in a fresh process
+    out = small_run / "out_report"
+    assert main([str(small_run / "scan"), "--model", str(exported), "--out", str(out), "--no-progress"]) == 0
+    report = json.loads((out / "scan" / "report.json").read_text())
+    started = datetime.datetime.fromisoformat(report["started"])
+    assert abs((datetime.datetime.now(datetime.timezone.utc) - started).total_seconds()) < 600
+    assert report["cpu"]["cores"] >= 1 and report["cpu"]["model"]
+    assert report["wall_seconds"] > 0 and report["startup_ms"] > 0
+    assert [v["warm_up"] for v in report["views"]] == [True, False, False]
+    printed = capsys.readouterr().out
+    assert str(out / "scan") in printed, "the summary must say where the outputs went"
