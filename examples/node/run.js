@@ -2,62 +2,58 @@
 'use strict';
 // Depth maps of a scan from a UCS-Net portable export, in Node.js with onnxruntime-node.
 //
-//   node run.js EXPORT_DIR SCAN_DIR OUT_DIR [--views 5] [--ref ID | --all]
-//               [--max-size 1600x1184] [--threads N] [--use-depth-max]
+//   node run.js EXPORT_DIR SCAN_DIR OUT_DIR [--views 5] [--ref ID | --all] ...   (--help: all options)
 //
 // EXPORT_DIR is written by `ucs-export CHECKPOINT --out EXPORT_DIR --portable`; its manifest.json
 // names the graph (portable.file), its inputs and outputs, and the configuration (model.*) this
 // script reads instead of repeating. For every reference view: read its image and those of its
 // first views-1 sources in pair.txt, resize them by the published rule, compute the relative
-// projections on the host (lib/camera.js), run ucsnet.onnx once, and write
-// OUT_DIR/{depth,confidence,interval}/<id 8 digits>{,_stage1,_stage2}.pfm.
+// projections on the host (lib/camera.js), run ucsnet.onnx once, and write the maps, the camera
+// and the image as processed. The output is laid out as ucs-run's, so that Python can fuse it:
+//
+//   OUT_DIR/<scan>/{depth,confidence,interval}/<id 8 digits>{,_stage1,_stage2}.pfm
+//   OUT_DIR/<scan>/cams/<id>_cam.txt      intrinsics of the resized image, as formats/mvsnet.py writes
+//   OUT_DIR/<scan>/images/<id>.png        the resized image, 8-bit (lossless: fusion colours exact)
+//   OUT_DIR/<scan>/report.json            per view: id, sources, size, depth_range, latency_ms
+//
+// Every file is written under a temporary name and renamed (lib/fsutil.js); report.json comes last.
 
 const crypto = require('crypto');
 const fs = require('fs');
 const path = require('path');
-const ort = require('onnxruntime-node');
 
-const { ScanError, readPair, readCam, camPath, imagePath, writePfm } = require('./lib/scan');
-const { loadImage, networkSize, resizeBilinear } = require('./lib/image');
-const { relativeProjections } = require('./lib/camera');
+const { UcsError, ScanError } = require('./lib/errors');
+const { writeFileAtomic } = require('./lib/fsutil');
+const { parseArgs, usage } = require('./lib/cli');
 
 const FORMAT = 'ucsnet-deploy/export';
+const BACKEND = 'onnxruntime-node';
+const PROVIDERS = ['cpu'];
 const MAPS = ['depth', 'confidence', 'interval'];
 const STAGE_SUFFIXES = ['_stage1', '_stage2', ''];
+// The keys of ucs-run's latency_ms (runtime/report.py LATENCY_KEYS). The portable graph runs
+// features and stages as one: they have no time of their own (null), the total is the graph's.
+const LATENCY_KEYS = ['features', 'stage1', 'stage2', 'stage3', 'total'];
+const MODEL_KEYS = { feature_scales: 'array', depth_interval_factor: 'number', size_multiple: 'number' };
 
-class UsageError extends Error {}
-
-function parseArgs(argv) {
-  const opts = { views: 5, ref: null, all: false, maxWidth: 1600, maxHeight: 1184, threads: 0, useDepthMax: false };
-  const positional = [];
-  for (let i = 0; i < argv.length; i++) {
-    const a = argv[i];
-    const value = () => {
-      if (i + 1 >= argv.length) throw new UsageError(`${a}: expected a value`);
-      return argv[++i];
-    };
-    const int = (text, min) => {
-      const v = Number(text);
-      if (!Number.isInteger(v) || v < min) throw new UsageError(`${a} ${text}: expected an integer >= ${min}`);
-      return v;
-    };
-    if (a === '--views') opts.views = int(value(), 2);
-    else if (a === '--ref') opts.ref = int(value(), 0);
-    else if (a === '--all') opts.all = true;
-    else if (a === '--threads') opts.threads = int(value(), 1);
-    else if (a === '--use-depth-max') opts.useDepthMax = true;
-    else if (a === '--max-size') {
-      const m = /^(\d+)x(\d+)$/i.exec(value());
-      if (!m) throw new UsageError(`--max-size: expected WIDTHxHEIGHT such as 1600x1184`);
-      [opts.maxWidth, opts.maxHeight] = [Number(m[1]), Number(m[2])];
-    } else if (a === '-h' || a === '--help') throw new UsageError('');
-    else if (a.startsWith('--')) throw new UsageError(`${a}: unknown option`);
-    else positional.push(a);
+// The packages, loaded only once the command line is known good: --help needs none of them.
+function requirePackages() {
+  try {
+    return { ort: require('onnxruntime-node'), ...require('./lib/scan'), ...require('./lib/image'),
+      ...require('./lib/camera') };
+  } catch (e) {
+    if (e.code !== 'MODULE_NOT_FOUND') throw e;
+    throw new UcsError(`${path.join(__dirname, 'node_modules')}: ${e.message.split('\n')[0]}; install the ` +
+      `example's packages with \`npm run setup\` in ${__dirname} (or \`node ${path.join(__dirname, 'setup.js')}\`)`);
   }
-  if (positional.length !== 3) throw new UsageError('expected EXPORT_DIR SCAN_DIR OUT_DIR');
-  if (opts.ref !== null && opts.all) throw new UsageError('--ref and --all: give one of them');
-  [opts.exportDir, opts.scanDir, opts.outDir] = positional;
-  return opts;
+}
+
+function packageVersion(name) {
+  try {
+    return require(`${name}/package.json`).version;
+  } catch (_) {
+    return null;
+  }
 }
 
 function sha256(file) {
@@ -70,44 +66,75 @@ function readExport(exportDir) {
   try {
     manifest = JSON.parse(fs.readFileSync(mpath, 'utf8'));
   } catch (e) {
-    throw new ScanError(`${mpath}: ${e.code === 'ENOENT' ? 'missing; expected the manifest written by ucs-export' : e.message}`);
+    throw new UcsError(`${mpath}: ${e.code === 'ENOENT' ? 'missing; expected the manifest written by ucs-export' : e.message}`);
   }
-  if (manifest.format !== FORMAT) throw new ScanError(`${mpath}: key 'format': expected '${FORMAT}', got ${JSON.stringify(manifest.format)}`);
+  if (manifest.format !== FORMAT) throw new UcsError(`${mpath}: key 'format': expected '${FORMAT}', got ${JSON.stringify(manifest.format)}`);
+  const model = manifest.model || {};
+  for (const [key, type] of Object.entries(MODEL_KEYS)) {
+    const ok = type === 'array' ? Array.isArray(model[key]) : typeof model[key] === type;
+    if (!ok) throw new UcsError(`${mpath}: key 'model.${key}': expected a${type === 'array' ? 'n' : ''} ${type}`);
+  }
   const portable = manifest.portable;
   if (!portable || typeof portable.file !== 'string') {
-    throw new ScanError(`${mpath}: key 'portable': missing; export again with ucs-export --portable`);
+    throw new UcsError(`${mpath}: key 'portable': missing; export again with ucs-export --portable`);
   }
   const graph = path.join(exportDir, portable.file);
-  if (!fs.existsSync(graph)) throw new ScanError(`${graph}: missing; the manifest names the portable graph in this file`);
+  if (!fs.existsSync(graph)) throw new UcsError(`${graph}: missing; the manifest names the portable graph in this file`);
   if (sha256(graph) !== portable.sha256) {
-    throw new ScanError(`${graph}: does not match the manifest's key 'portable.sha256': truncated, modified or from another export`);
+    throw new UcsError(`${graph}: does not match the manifest's key 'portable.sha256': truncated, modified or from another export`);
   }
-  return { manifest, graph };
+  return { manifest, graph, manifestSha256: sha256(mpath) };
 }
 
-// Reads, resizes and stacks the views' images as (N, 3, H, W); returns the scaled intrinsics too.
-function prepareViews(scanDir, ids, opts, model) {
+// The scan's directory and its name for OUT_DIR/<name>: `.`, `..` and relative paths resolved
+// against the current directory, so that `node run.js EXPORT . OUT` names the scan, not ".".
+function scanLocation(scanDir) {
+  const root = path.resolve(scanDir);
+  let stat;
+  try {
+    stat = fs.statSync(root);
+  } catch (_) {
+    throw new ScanError(`${scanDir}: no such directory`);
+  }
+  if (!stat.isDirectory()) throw new ScanError(`${scanDir}: not a directory; expected a scan (pair.txt, images/, cams/)`);
+  const name = path.basename(root);
+  if (!name) throw new UcsError(`${scanDir}: is ${root}, which has no name for OUT_DIR/<scan name>`);
+  return { root, name };
+}
+
+// OUT_DIR/<scan name>, refused where it is the scan itself (its images/ and cams/ are inputs).
+function outputLocation(outDir, scan) {
+  const out = path.join(path.resolve(outDir), scan.name);
+  if (fs.existsSync(out) && fs.realpathSync(out) === fs.realpathSync(scan.root)) {
+    throw new UcsError(`${outDir}: OUT_DIR/${scan.name} is the scan directory itself, whose images/ and cams/ ` +
+      'would be overwritten; give another OUT_DIR');
+  }
+  return out;
+}
+
+// Reads, resizes and stacks the views' images as (N, 3, H, W); returns the processed cameras
+// (intrinsics of the resized images) and the resized reference image too.
+function prepareViews(pkg, scanDir, ids, opts, model) {
   const cams = [], planes = [];
-  let size = null, first = null;
+  let first = null;
+  const [maxW, maxH] = opts.maxSize;
   for (const id of ids) {
-    const cam = readCam(camPath(scanDir, id));
-    const file = imagePath(scanDir, id);
-    const img = loadImage(file);
+    const cam = pkg.readCam(pkg.camPath(scanDir, id));
+    const file = pkg.imagePath(scanDir, id);
+    const img = pkg.loadImage(file);
     if (first === null) first = { w: img.width, h: img.height, file };
     else if (img.width !== first.w || img.height !== first.h) {
       throw new ScanError(`${file}: image is ${img.width}x${img.height}, but ${first.file} is ${first.w}x${first.h}; ` +
         'all views of a scan must be the same size');
     }
-    const [newW, newH] = networkSize(img.width, img.height, opts.maxWidth, opts.maxHeight, model.size_multiple, file);
-    const resized = resizeBilinear(img, newW, newH);
+    const [newW, newH] = pkg.networkSize(img.width, img.height, maxW, maxH, model.size_multiple, file);
     const K = cam.intrinsic.map((r) => r.slice());
     K[0] = K[0].map((v) => v * (newW / img.width));
     K[1] = K[1].map((v) => v * (newH / img.height));
     cams.push({ ...cam, intrinsic: K });
-    planes.push(resized);
-    size = [newW, newH];
+    planes.push(pkg.resizeBilinear(img, newW, newH));
   }
-  const [W, H] = size;
+  const { width: W, height: H } = planes[0];
   const images = new Float32Array(ids.length * 3 * H * W);
   planes.forEach((img, v) => {
     const base = v * 3 * H * W;
@@ -115,39 +142,72 @@ function prepareViews(scanDir, ids, opts, model) {
       for (let c = 0; c < 3; c++) images[base + c * H * W + i] = img.data[i * 3 + c];
     }
   });
-  return { images, cams, W, H };
+  return { images, cams, W, H, refImage: planes[0] };
+}
+
+function summarize(views) {
+  const mean = (x) => x.reduce((a, b) => a + b, 0) / x.length;
+  const total = (x) => x.reduce((a, b) => a + b, 0);
+  const median = (x) => {
+    const s = [...x].sort((a, b) => a - b), m = s.length >> 1;
+    return s.length % 2 ? s[m] : (s[m - 1] + s[m]) / 2;
+  };
+  const over = (f) => Object.fromEntries(LATENCY_KEYS.map((k) => {
+    const x = views.map((v) => v.latency_ms[k]).filter((ms) => ms !== null);
+    return [k, x.length ? f(x) : null];
+  }));
+  return { views: views.length, latency_ms_mean: over(mean), latency_ms_median: over(median),
+    latency_ms_total: over(total), peak_rss_mb_process: process.resourceUsage().maxRSS / 1024 };
 }
 
 async function main(argv) {
   const opts = parseArgs(argv);
-  const { manifest, graph } = readExport(opts.exportDir);
+  if (opts.help) {
+    process.stdout.write(usage());
+    return;
+  }
+  const pkg = requirePackages();
+  const { ort } = pkg;
+  const { manifest, graph, manifestSha256 } = readExport(opts.exportDir);
   const model = manifest.model;
-  const pairs = readPair(path.join(opts.scanDir, 'pair.txt'));
+  const scan = scanLocation(opts.scanDir);
+  const pairFile = path.join(scan.root, 'pair.txt');
+  const pairs = pkg.readPair(pairFile);
   let todo = pairs;
   if (opts.ref !== null) {
     todo = pairs.filter(([ref]) => ref === opts.ref);
-    if (!todo.length) throw new ScanError(`${path.join(opts.scanDir, 'pair.txt')}: view ${opts.ref} is not a reference view`);
+    if (!todo.length) throw new ScanError(`${pairFile}: view ${opts.ref} is not a reference view`);
   } else if (!opts.all) {
     todo = pairs.slice(0, 1);
   }
-  const sessionOptions = { graphOptimizationLevel: 'all', executionMode: 'sequential', enableCpuMemArena: false };
-  if (opts.threads) Object.assign(sessionOptions, { intraOpNumThreads: opts.threads, interOpNumThreads: 1 });
-  const session = await ort.InferenceSession.create(graph, sessionOptions);
+  const out = outputLocation(opts.outDir, scan);
+  const sessionOptions = { executionProviders: PROVIDERS, graphOptimizationLevel: 'all', executionMode: 'sequential',
+    enableCpuMemArena: false, intraOpNumThreads: opts.threads, interOpNumThreads: 1 };
+  let session;
+  try {
+    session = await ort.InferenceSession.create(graph, sessionOptions);
+  } catch (e) {
+    throw new UcsError(`${graph}: onnxruntime-node cannot load this graph (${String(e.message).split('\n')[0].slice(0, 200)})`);
+  }
 
+  const views = [], notes = [];
   for (const [ref, allSources] of todo) {
     const sources = allSources.slice(0, opts.views - 1);
-    if (!sources.length) throw new ScanError(`${path.join(opts.scanDir, 'pair.txt')}: view ${ref} has no source view`);
+    if (!sources.length) throw new ScanError(`${pairFile}: view ${ref} has no source view`);
+    const name = String(ref).padStart(8, '0');
     if (sources.length < opts.views - 1) {
-      console.error(`note: view ${ref}: ${sources.length} sources used, fewer than --views ${opts.views} asks`);
+      const note = `view ${name}: ${sources.length} sources used, fewer than --views ${opts.views} asks`;
+      notes.push(note);
+      console.error(`note: ${note}`);
     }
     const ids = [ref, ...sources];
     const t0 = process.hrtime.bigint();
-    const { images, cams, W, H } = prepareViews(opts.scanDir, ids, opts, model);
+    const { images, cams, W, H, refImage } = prepareViews(pkg, scan.root, ids, opts, model);
     const cam = cams[0];
     const dmin = cam.depthMin;
     const dmax = opts.useDepthMax && cam.depthMax !== undefined
       ? cam.depthMax : cam.depthMin + model.depth_interval_factor * cam.depthInterval;
-    const projections = relativeProjections(cams.map((c) => c.intrinsic), cams.map((c) => c.extrinsic),
+    const projections = pkg.relativeProjections(cams.map((c) => c.intrinsic), cams.map((c) => c.extrinsic),
       model.feature_scales);
     const feeds = {
       images: new ort.Tensor('float32', images, [ids.length, 3, H, W]),
@@ -155,39 +215,54 @@ async function main(argv) {
       depth_range: new ort.Tensor('float32', Float32Array.from([dmin, dmax]), [2]),
     };
     const t1 = process.hrtime.bigint();
-    const out = await session.run(feeds);
+    const result = await session.run(feeds);
     const t2 = process.hrtime.bigint();
-    const name = String(ref).padStart(8, '0');
     STAGE_SUFFIXES.forEach((suffix, s) => {
       const scale = model.feature_scales[s];
       for (const kind of MAPS) {
-        const t = out[`${kind}${suffix}`];
+        const t = result[`${kind}${suffix}`];
         const [h, w] = t.dims;
         if (h !== H / scale || w !== W / scale) throw new Error(`${kind}${suffix}: unexpected shape ${t.dims}`);
-        writePfm(path.join(opts.outDir, kind, `${name}${suffix}.pfm`), t.data, w, h);
+        pkg.writePfm(path.join(out, kind, `${name}${suffix}.pfm`), t.data, w, h);
       }
     });
-    const ms = (a, b) => (Number(b - a) / 1e6).toFixed(1);
+    pkg.writeCam(path.join(out, 'cams', `${name}_cam.txt`), cam);
+    pkg.writePng(path.join(out, 'images', `${name}.png`), refImage);
+    const ms = (a, b) => Number(b - a) / 1e6;
+    const latency = Object.fromEntries(LATENCY_KEYS.map((k) => [k, null]));
+    latency.total = ms(t1, t2);
+    views.push({ id: ref, sources, size: [W, H], depth_range: [dmin, dmax], latency_ms: latency,
+      steps_ms: { inputs: ms(t0, t1), end_to_end: ms(t1, t2) } });
     console.log(`view ${name}: ${W}x${H}, ${ids.length} views, depth range [${dmin}, ${dmax.toFixed(3)}]: ` +
-      `inputs ${ms(t0, t1)} ms, graph ${ms(t1, t2)} ms`);
+      `inputs ${ms(t0, t1).toFixed(1)} ms, graph ${ms(t1, t2).toFixed(1)} ms`);
   }
+
+  const report = {
+    scan: scan.name, path: scan.root, views, summary: summarize(views), skipped: [], failed: [], notes,
+    backend: BACKEND, providers: PROVIDERS, threads: opts.threads, precision: 'fp32',
+    versions: { node: process.versions.node, 'onnxruntime-node': ort.env.versions.node,
+      'onnxruntime-common': ort.env.versions.common, pngjs: packageVersion('pngjs'),
+      'jpeg-js': packageVersion('jpeg-js'), 'ucsnet-node-example': require('./package.json').version },
+    command_line: process.argv, export: path.resolve(opts.exportDir), manifest_sha256: manifestSha256,
+    model: { planes: model.planes, interval_scale: model.interval_scale, sampling: model.sampling },
+    options: { views: opts.views, max_size: opts.maxSize, use_depth_max: opts.useDepthMax },
+  };
+  writeFileAtomic(path.join(out, 'report.json'), `${JSON.stringify(report, null, 2)}\n`);
+  console.log(`wrote ${views.length} view${views.length === 1 ? '' : 's'} to ${out}`);
 }
 
 if (require.main === module) {
+  // Files are written synchronously, so a handler runs between two writes, never inside one: no
+  // temporary is left behind (without it Node would exit at once, wherever it was).
+  process.on('SIGINT', () => {
+    console.error('interrupted');
+    process.exit(130);
+  });
   main(process.argv.slice(2)).catch((e) => {
-    if (e instanceof UsageError) {
-      if (e.message) console.error(`error: ${e.message}`);
-      console.error('usage: node run.js EXPORT_DIR SCAN_DIR OUT_DIR [--views 5] [--ref ID | --all] ' +
-        '[--max-size 1600x1184] [--threads N] [--use-depth-max]');
-      process.exit(e.message ? 2 : 0);
-    }
-    if (e instanceof ScanError) {
-      console.error(`error: ${e.message}`);
-      process.exit(2);
-    }
-    console.error(e);
-    process.exit(1);
+    // One line, no stack: a user error exits 2 (as ucs-run's cli_entry), anything else 1.
+    console.error(`error: ${e instanceof UcsError ? e.message : `internal: ${e && e.message ? e.message : e}`}`);
+    process.exit(e instanceof UcsError ? 2 : 1);
   });
 }
 
-module.exports = { main, parseArgs };
+module.exports = { main };

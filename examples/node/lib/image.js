@@ -10,7 +10,8 @@
 const fs = require('fs');
 const { PNG } = require('pngjs');
 const jpeg = require('jpeg-js');
-const { ScanError } = require('./scan');
+const { ScanError } = require('./errors');
+const { writeFileAtomic } = require('./fsutil');
 
 const f32 = Math.fround;
 
@@ -103,4 +104,23 @@ function resizeBilinear(img, newW, newH) {
   return { width: newW, height: newH, data: out };
 }
 
-module.exports = { loadImage, networkSize, resizeBilinear };
+// NumPy's rint: halves to even.
+function rint(v) {
+  const r = Math.round(v);
+  return r - v === 0.5 && r % 2 !== 0 ? r - 1 : r;
+}
+
+// The processed image as the Python runtime keeps it for fusion colours:
+// clip(rint(image * 255), 0, 255) as 8-bit, the product in float32 (NumPy's float32 * int).
+// Written as an RGB PNG, lossless, so that a reader gets these exact values back.
+function writePng(file, img) {
+  const { width, height, data } = img;
+  const rgba = Buffer.alloc(width * height * 4);
+  for (let i = 0, j = 0; i < data.length; i += 3) {
+    for (let c = 0; c < 3; c++) rgba[j++] = Math.min(255, Math.max(0, rint(f32(data[i + c] * 255))));
+    rgba[j++] = 255;
+  }
+  writeFileAtomic(file, PNG.sync.write({ width, height, data: rgba }, { colorType: 2 }));
+}
+
+module.exports = { loadImage, networkSize, resizeBilinear, writePng };

@@ -1,11 +1,15 @@
 'use strict';
 // A scan directory in the published (MVSNet) layout: images/{id:08d}.png|.jpg,
-// cams/{id:08d}_cam.txt, pair.txt; and PFM output. Errors name the file and the 1-based line.
+// cams/{id:08d}_cam.txt, pair.txt, read as ucsnet_deploy.formats.mvsnet reads it; cam files and
+// PFM maps written as the Python runtime writes them. Errors name the file and the 1-based line.
+//
+// Convention: a cam file's extrinsic (4x4) maps world to camera, its intrinsic (3x3) belongs to
+// the image beside it, pixel (0, 0) the centre of the top-left pixel; matrices are arrays of rows.
 
 const fs = require('fs');
 const path = require('path');
-
-class ScanError extends Error {}
+const { ScanError } = require('./errors');
+const { writeFileAtomic } = require('./fsutil');
 
 function readLines(file) {
   let text;
@@ -14,7 +18,8 @@ function readLines(file) {
   } catch (e) {
     throw new ScanError(`${file}: ${e.code === 'ENOENT' ? 'no such file' : `cannot read (${e.code})`}`);
   }
-  return text.split(/\r?\n/);
+  // A UTF-8 byte-order mark (as Notepad writes one) is not part of line 1.
+  return text.replace(/^\uFEFF/, '').split(/\r?\n/);
 }
 
 function number(token, file, line, what) {
@@ -104,8 +109,18 @@ function readCam(file) {
   };
   if (!(cam.depthMin > 0)) throw new ScanError(`${file}:12: DEPTH_MIN must be > 0, got ${tokens[0]}`);
   if (!(cam.depthInterval > 0)) throw new ScanError(`${file}:12: DEPTH_INTERVAL must be > 0, got ${tokens[1]}`);
-  if (tokens.length >= 3) cam.depthNum = number(tokens[2], file, 12, 'DEPTH_NUM');
-  if (tokens.length === 4) cam.depthMax = number(tokens[3], file, 12, 'DEPTH_MAX');
+  if (tokens.length >= 3) {
+    cam.depthNum = number(tokens[2], file, 12, 'DEPTH_NUM');
+    if (!Number.isInteger(cam.depthNum) || cam.depthNum < 1) {
+      throw new ScanError(`${file}:12: DEPTH_NUM must be a positive integer, got ${tokens[2]}`);
+    }
+  }
+  if (tokens.length === 4) {
+    cam.depthMax = number(tokens[3], file, 12, 'DEPTH_MAX');
+    if (!(cam.depthMax > cam.depthMin)) {
+      throw new ScanError(`${file}:12: DEPTH_MAX (${tokens[3]}) must be greater than DEPTH_MIN (${tokens[0]})`);
+    }
+  }
   return cam;
 }
 
@@ -119,6 +134,49 @@ function imagePath(scanDir, id) {
   throw new ScanError(`${base}.jpg: no such file (nor .png)`);
 }
 
+// A float64 as Python's repr() writes it: the shortest digits that read back to the same value
+// (ECMAScript's Number-to-String picks the same digits), in repr's layout: '1.0' not '1',
+// exponent form below 1e-4 and from 1e16 on, with at least two exponent digits ('1e-05').
+function pythonRepr(x) {
+  if (Number.isNaN(x)) return 'nan';
+  if (!Number.isFinite(x)) return x > 0 ? 'inf' : '-inf';
+  if (x === 0) return Object.is(x, -0) ? '-0.0' : '0.0';
+  const sign = x < 0 ? '-' : '';
+  const [mantissa, expText] = String(Math.abs(x)).split('e');
+  const [whole, fraction = ''] = mantissa.split('.');
+  let digits = whole + fraction;
+  // exp: the power of ten of the first significant digit.
+  let exp = Number(expText || 0) + whole.length - 1;
+  const zeros = /^0*/.exec(digits)[0].length;
+  digits = digits.slice(zeros).replace(/0+$/, '');
+  exp -= zeros;
+  if (exp < -4 || exp >= 16) {
+    const m = digits.length > 1 ? `${digits[0]}.${digits.slice(1)}` : digits;
+    return `${sign}${m}e${exp < 0 ? '-' : '+'}${String(Math.abs(exp)).padStart(2, '0')}`;
+  }
+  if (exp < 0) return `${sign}0.${'0'.repeat(-exp - 1)}${digits}`;
+  if (digits.length <= exp + 1) return `${sign}${digits.padEnd(exp + 1, '0')}.0`;
+  return `${sign}${digits.slice(0, exp + 1)}.${digits.slice(exp + 1)}`;
+}
+
+// A camera (readCam's object) in the layout readCam reads and formats/mvsnet.py:write_cam writes,
+// with the same text: reading the file back gives the same float64 values.
+function camText(cam) {
+  if (cam.depthMax !== undefined && cam.depthNum === undefined) {
+    throw new Error('a camera with depthMax needs depthNum too (the file\'s 4-value form)');
+  }
+  const row = (r) => r.map(pythonRepr).join(' ');
+  const depth = [pythonRepr(cam.depthMin), pythonRepr(cam.depthInterval)];
+  if (cam.depthNum !== undefined) depth.push(String(Math.trunc(cam.depthNum)));
+  if (cam.depthMax !== undefined) depth.push(pythonRepr(cam.depthMax));
+  return ['extrinsic', ...cam.extrinsic.map(row), '', 'intrinsic', ...cam.intrinsic.map(row), '', depth.join(' ')]
+    .join('\n') + '\n';
+}
+
+function writeCam(file, cam) {
+  writeFileAtomic(file, camText(cam));
+}
+
 // Float32 (h, w), top row first, as a Pf file: little-endian (scale -1), rows bottom to top.
 function writePfm(file, data, width, height) {
   const header = Buffer.from(`Pf\n${width} ${height}\n-1\n`, 'ascii');
@@ -127,10 +185,7 @@ function writePfm(file, data, width, height) {
     const src = (height - 1 - y) * width;
     for (let x = 0; x < width; x++) body.writeFloatLE(data[src + x], (y * width + x) * 4);
   }
-  fs.mkdirSync(path.dirname(file), { recursive: true });
-  const tmp = `${file}.${process.pid}.tmp`;
-  fs.writeFileSync(tmp, Buffer.concat([header, body]));
-  fs.renameSync(tmp, file);
+  writeFileAtomic(file, Buffer.concat([header, body]));
 }
 
-module.exports = { ScanError, readPair, readCam, camPath, imagePath, writePfm };
+module.exports = { ScanError, readPair, readCam, camPath, imagePath, pythonRepr, camText, writeCam, writePfm };
