@@ -1,43 +1,60 @@
 """``examples/node/run.js``: the portable export in Node.js (onnxruntime-node) reproduces the Python
-runtime's depth, with the scan parsing, the published resize rule and the camera math in JS.
+runtime's depth, with the scan parsing, the published resize rule and the camera math in JS, and
+writes ``ucs-run``'s layout (maps, processed cameras and images, report) so that the Python fusion
+turns its output into the cloud ``ucs-run --portable --fuse`` makes.
 
-Skipped, with the reason, where ``node`` is absent or ``examples/node/node_modules`` is not
-installed (``scripts/node_setup.sh`` installs it).
+Skipped, with the reason, where ``node`` is absent; the tests that run a graph also where
+``examples/node/node_modules`` is not installed (``npm run setup`` there, or
+``scripts/node_setup.sh``, installs it). The command-line tests need node only: ``--help`` and
+usage errors work before the packages are installed.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from portable_support import DEPTH_P99_RTOL, STAGE_SUFFIXES, png_scan, portable_export, rel_diff, split_run
+from portable_support import DEPTH_P99_RTOL, STAGE_SUFFIXES, png_scan, portable_export, rel_diff, split_run, ucs_run
 
-from ucsnet_deploy.formats.mvsnet import read_pair
+from ucsnet_deploy.formats.images import load_image, resize_for_network
+from ucsnet_deploy.formats.mvsnet import find_image, read_cam, read_pair
 from ucsnet_deploy.formats.pfm import read_pfm
+from ucsnet_deploy.formats.ply import read_ply
+from ucsnet_deploy.runtime.fusion import ViewMaps, fuse_views
+from ucsnet_deploy.runtime.report import LATENCY_KEYS
 
 NODE_DIR = Path(__file__).resolve().parents[1] / "examples" / "node"
 #: Needs a resize by the published rule: 176x150 floors to 160x128.
 RESIZED = (176, 150)
+#: Fusion over Node's output and ucs-run's may differ by this fraction of points where the depth
+#: maps are not identical (thread counts, a different onnxruntime build).
+POINT_COUNT_RTOL = 0.03
 
 
-def _node() -> str:
+def _node_binary() -> str:
     node = shutil.which("node")
     if node is None:
         pytest.skip("node is not installed: the Node.js example cannot run")
-    for pkg in ("onnxruntime-node", "pngjs", "jpeg-js"):
-        if not (NODE_DIR / "node_modules" / pkg).is_dir():
-            pytest.skip(f"{NODE_DIR / 'node_modules' / pkg} is missing: run scripts/node_setup.sh "
-                        "to install the Node.js example's dependencies")
     return node
 
 
-def run_node(*args, check=True) -> subprocess.CompletedProcess:
-    proc = subprocess.run([_node(), str(NODE_DIR / "run.js"), *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
+def _node() -> str:
+    node = _node_binary()
+    for pkg in ("onnxruntime-node", "pngjs", "jpeg-js"):
+        if not (NODE_DIR / "node_modules" / pkg).is_dir():
+            pytest.skip(f"{NODE_DIR / 'node_modules' / pkg} is missing: run `npm run setup` in {NODE_DIR} "
+                        "(or scripts/node_setup.sh) to install the Node.js example's dependencies")
+    return node
+
+
+def run_node(*args, check=True, cwd=None, node=None) -> subprocess.CompletedProcess:
+    proc = subprocess.run([node or _node(), str(NODE_DIR / "run.js"), *map(str, args)], capture_output=True,
+                          text=True, timeout=300, cwd=cwd)
     if check:
         assert proc.returncode == 0, f"node run.js exited {proc.returncode}:\n{proc.stdout}\n{proc.stderr}"
     return proc
@@ -54,6 +71,23 @@ def scan(tmp_path_factory):
     return png_scan(tmp_path_factory)
 
 
+@pytest.fixture(scope="module")
+def node_out(export_dir, scan, tmp_path_factory) -> Path:
+    """Every reference view of ``scan`` through run.js, started in the scan with SCAN_DIR ``.``;
+    returns OUT_DIR/<scan name>."""
+    out = tmp_path_factory.mktemp("node-run")
+    run_node(export_dir, ".", out, "--all", "--views", 5, "--threads", 2, cwd=scan)
+    return out / scan.name
+
+
+@pytest.fixture(scope="module")
+def portable_out(export_dir, scan, tmp_path_factory) -> Path:
+    """``ucs-run --portable --fuse`` of ``scan``: OUT/<scan name>."""
+    out = tmp_path_factory.mktemp("portable-run")
+    assert ucs_run(scan, export_dir, out, "--portable", "--fuse") == 0
+    return out / scan.name
+
+
 def _compare_depth(node_out: Path, py_out: Path, ref: int):
     name = f"{ref:08d}"
     for suffix in STAGE_SUFFIXES:
@@ -64,26 +98,126 @@ def _compare_depth(node_out: Path, py_out: Path, ref: int):
         assert p99 <= DEPTH_P99_RTOL, f"{name}{suffix}.pfm: depth p99 relative difference {p99:.3g}"
 
 
-def test_node_runner_reproduces_python_runtime_depth_for_every_view(export_dir, scan, tmp_path, tmp_path_factory):
+def _processed(scan: Path, vid: int):
+    """The camera and 8-bit image of a view as the Python runtime processes them (default size)."""
+    cam = read_cam(scan / "cams" / f"{vid:08d}_cam.txt")
+    img, K = resize_for_network(load_image(find_image(scan, vid)), cam.intrinsic, 1600, 1184, 32)
+    return K, np.clip(np.rint(img * 255), 0, 255).astype(np.uint8)
+
+
+def _files(root: Path) -> set[str]:
+    return {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+
+
+# --------------------------------------------------------------------------------------------
+# Depth, cameras, images
+
+
+def test_node_runner_reproduces_python_runtime_depth_for_every_view(export_dir, scan, node_out, tmp_path_factory):
     py_out = split_run(scan, export_dir, tmp_path_factory)
-    run_node(export_dir, scan, tmp_path, "--all", "--views", 5, "--threads", 2)
     refs = [ref for ref, _ in read_pair(scan / "pair.txt")]
-    written = sorted(p.name for p in (tmp_path / "depth").iterdir())
+    written = sorted(p.name for p in (node_out / "depth").iterdir())
     assert written == sorted(f"{r:08d}{s}.pfm" for r in refs for s in STAGE_SUFFIXES)
     for kind in ("confidence", "interval"):
-        assert len(list((tmp_path / kind).glob("*.pfm"))) == len(written)
+        assert len(list((node_out / kind).glob("*.pfm"))) == len(written)
     for ref in refs:
-        _compare_depth(tmp_path, py_out, ref)
+        _compare_depth(node_out, py_out, ref)
 
 
 def test_node_runner_resizes_and_scales_intrinsics_like_python(export_dir, tmp_path, tmp_path_factory):
     scan = png_scan(tmp_path_factory, *RESIZED, views=4, seed=32)
     py_out = split_run(scan, export_dir, tmp_path_factory, "--views", 3)
     ref = read_pair(scan / "pair.txt")[1][0]
-    proc = run_node(export_dir, scan, tmp_path, "--ref", ref, "--views", 3, "--threads", 2)
+    # Started in a subfolder of the scan, SCAN_DIR "..": the output is still named after the scan.
+    proc = run_node(export_dir, "..", tmp_path, "--ref", ref, "--views", 3, "--threads", 2, cwd=scan / "cams")
+    out = tmp_path / scan.name
     assert "160x128" in proc.stdout
-    assert read_pfm(tmp_path / "depth" / f"{ref:08d}.pfm").shape == (128, 160)
-    _compare_depth(tmp_path, py_out, ref)
+    assert read_pfm(out / "depth" / f"{ref:08d}.pfm").shape == (128, 160)
+    _compare_depth(out, py_out, ref)
+    K, image = _processed(scan, ref)
+    assert np.array_equal(read_cam(out / "cams" / f"{ref:08d}_cam.txt").intrinsic, K)
+    png = np.rint(load_image(out / "images" / f"{ref:08d}.png") * 255).astype(np.int16)
+    assert png.shape == image.shape == (128, 160, 3)
+    # The JS bilinear resize and OpenCV's differ by ~2e-6, which can round a value the other way.
+    assert np.abs(png - image).max() <= 1
+
+
+def test_node_output_has_ucs_run_layout_named_after_the_scan(node_out, portable_out):
+    # ucs-run's previews, resume records and fused cloud are its own; the image is a PNG, not a
+    # JPEG. Everything else is the same file set, and no temporary is left behind.
+    own = ("preview/", "records/", "fused.ply")
+    expected = {re.sub(r"^images/(\d+)\.jpg$", r"images/\1.png", f)
+                for f in _files(portable_out) if not f.startswith(own)}
+    assert "report.json" in expected and any(f.startswith("cams/") for f in expected)
+    assert _files(node_out) == expected
+
+
+def test_node_cams_are_the_processed_cameras_ucs_run_writes_byte_for_byte(node_out, portable_out):
+    cams = sorted((portable_out / "cams").iterdir())
+    assert cams
+    for py in cams:
+        assert (node_out / "cams" / py.name).read_text() == py.read_text(), py.name
+
+
+def test_node_images_are_the_processed_images_exactly(scan, node_out):
+    for ref, _ in read_pair(scan / "pair.txt"):
+        _, image = _processed(scan, ref)
+        png = np.rint(load_image(node_out / "images" / f"{ref:08d}.png") * 255).astype(np.uint8)
+        assert np.array_equal(png, image), f"images/{ref:08d}.png"
+
+
+# --------------------------------------------------------------------------------------------
+# Fusion and report
+
+
+def _fuse_output(out: Path, pairs):
+    """The Python fusion over an output folder, read with the ``formats`` readers only."""
+    views = {}
+    for ref, _ in pairs:
+        name = f"{ref:08d}"
+        cam = read_cam(out / "cams" / f"{name}_cam.txt")
+        image = np.rint(load_image(find_image(out, ref)) * 255).astype(np.uint8)
+        views[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"), read_pfm(out / "confidence" / f"{name}.pfm"),
+                              cam.intrinsic, cam.extrinsic, image)
+    points, colours, _ = fuse_views(views, {ref: [s for s, _ in sources] for ref, sources in pairs})
+    return points, colours
+
+
+def test_node_output_fuses_to_the_ucs_run_portable_cloud(scan, node_out, portable_out):
+    pairs = read_pair(scan / "pair.txt")
+    points, colours = _fuse_output(node_out, pairs)
+    py_points, _ = read_ply(portable_out / "fused.ply")
+    pixels = sum(read_pfm(portable_out / "depth" / f"{ref:08d}.pfm").size for ref, _ in pairs)
+    assert len(py_points) > 0.005 * pixels, f"ucs-run fused {len(py_points)} of {pixels} pixels: the test is vacuous"
+    same_depth = all(np.array_equal(read_pfm(node_out / "depth" / f"{ref:08d}.pfm"),
+                                    read_pfm(portable_out / "depth" / f"{ref:08d}.pfm")) for ref, _ in pairs)
+    if same_depth:
+        # Same depth, same cameras (to the bit): the same cloud, point for point.
+        assert np.array_equal(points, py_points)
+    else:
+        assert abs(len(points) - len(py_points)) <= POINT_COUNT_RTOL * len(py_points), (len(points), len(py_points))
+    assert colours.shape == points.shape
+
+
+def test_node_report_has_ucs_run_view_fields_and_its_own_backend(node_out, portable_out, scan):
+    report = json.loads((node_out / "report.json").read_text())
+    py = json.loads((portable_out / "report.json").read_text())
+    assert report["backend"] == "onnxruntime-node" and report["scan"] == scan.name
+    assert report["versions"]["node"] and report["versions"]["onnxruntime-node"]
+    assert "run.js" in " ".join(report["command_line"]) and "--all" in report["command_line"]
+    assert [v["id"] for v in report["views"]] == [v["id"] for v in py["views"]]
+    for js, pv in zip(report["views"], py["views"]):
+        for key in ("sources", "size", "depth_range"):
+            assert js[key] == pv[key], (js["id"], key)
+        assert set(js["latency_ms"]) == set(LATENCY_KEYS)
+        assert js["latency_ms"]["total"] > 0
+        # The portable graph times features and stages only as a whole, as ucs-run --portable.
+        assert all((js["latency_ms"][k] is None) == (pv["latency_ms"][k] is None) for k in LATENCY_KEYS)
+    assert report["options"] == py["options"]
+
+
+# --------------------------------------------------------------------------------------------
+# Refusals
 
 
 def test_node_runner_refuses_an_export_without_portable_graph(export_dir, scan, tmp_path):
@@ -96,3 +230,83 @@ def test_node_runner_refuses_an_export_without_portable_graph(export_dir, scan, 
     assert proc.returncode == 2
     assert "'portable'" in proc.stderr and "--portable" in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_node_runner_refuses_to_write_into_the_scan_it_reads(export_dir, tmp_path, tmp_path_factory):
+    scan = tmp_path / "scan"
+    shutil.copytree(png_scan(tmp_path_factory), scan)
+    before = {f: (scan / f).read_bytes() for f in _files(scan)}
+    proc = run_node(export_dir, scan, tmp_path, check=False)  # OUT_DIR/<scan name> is the scan
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert "scan directory itself" in proc.stderr
+    assert {f: (scan / f).read_bytes() for f in _files(scan)} == before
+
+
+# --------------------------------------------------------------------------------------------
+# Command line (node only: run.js parses before it loads a package)
+
+
+def _help() -> str:
+    proc = run_node("--help", node=_node_binary())
+    assert proc.stderr == ""
+    return proc.stdout
+
+
+def _parse(*argvs) -> list[dict]:
+    """run.js's parseArgs on each argv: ``{"ok": options}`` or ``{"error": message}``."""
+    script = ("const { parseArgs } = require(process.argv[1]);"
+              "console.log(JSON.stringify(JSON.parse(process.argv[2]).map((a) => {"
+              "try { return { ok: parseArgs(a) }; } catch (e) { return { error: e.message }; } })));")
+    proc = subprocess.run([_node_binary(), "-e", script, str(NODE_DIR / "lib" / "cli.js"), json.dumps(argvs)],
+                          capture_output=True, text=True, timeout=60, check=True)
+    return json.loads(proc.stdout)
+
+
+#: Values to give an option, by the placeholder --help shows; the first unlike its default is used.
+SAMPLE_VALUES = {"N": ["3", "4"], "ID": ["1", "2"], "WxH": ["320x256", "640x512"]}
+POSITIONAL = ["export", "scan", "out"]
+
+
+def test_node_help_lists_every_option_with_its_real_default():
+    text = _help()
+    options = re.findall(r"^  (?:-\w, )?(--[a-z][a-z-]*)(?: (\S+))?\s+(.*(?:\n {10,}.*)*)", text, re.M)
+    flags = [flag for flag, _, _ in options]
+    section = (NODE_DIR / "README.md").read_text().split("\n## Options\n")[1].split("\n## ")[0]
+    readme = set(re.findall(r"`(--[a-z][a-z-]*)", section))
+    assert set(flags) - {"--help"} == readme - {"--help"}, "README.md's Options and --help list other options"
+    base = _parse(POSITIONAL)[0]["ok"]
+    for flag, metavar, description in options:
+        if flag == "--help":
+            continue
+        description = " ".join(description.split())
+        stated = re.search(r"\(default: ([^)]*)\)", description)
+        assert stated, f"{flag}: --help states no default"
+        stated = stated.group(1)
+        if not metavar:
+            assert stated == "off"
+            (on,) = _parse([flag, *POSITIONAL])
+            assert "ok" in on and on["ok"] != base, f"{flag}: accepted but changes nothing"
+            continue
+        literal = re.search(r"(\d+) here$", stated)
+        default = literal.group(1) if literal else stated
+        value = next(v for v in SAMPLE_VALUES[metavar] if v != default)
+        explicit, other = _parse([flag, default, *POSITIONAL], [flag, value, *POSITIONAL])
+        assert "ok" in other and other["ok"] != base, f"{flag} {value}: {other}"
+        if re.fullmatch(r"\d+|\d+x\d+", default):
+            assert explicit == {"ok": base}, f"{flag}: --help says the default is {default}, it is not"
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--bogus", *POSITIONAL], "--bogus"),
+    (["only-one"], "EXPORT_DIR SCAN_DIR OUT_DIR"),
+    ([], "EXPORT_DIR SCAN_DIR OUT_DIR"),
+    ([*POSITIONAL, "--views"], "--views"),
+    (["--views", "many", *POSITIONAL], "--views many"),
+    (["--max-size", "big", *POSITIONAL], "--max-size big"),
+])
+def test_node_usage_errors_are_one_line_exit_2_without_stack(argv, names, tmp_path):
+    proc = run_node(*argv, check=False, node=_node_binary(), cwd=tmp_path)
+    assert proc.returncode == 2, proc
+    assert proc.stdout == "" and len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith("error: ") and names in proc.stderr
+    assert not list(tmp_path.iterdir())
