@@ -296,6 +296,21 @@ def test_node_help_lists_every_option_with_its_real_default():
             assert explicit == {"ok": base}, f"{flag}: --help says the default is {default}, it is not"
 
 
+def test_node_cam_numbers_are_python_repr_for_any_float64():
+    rng = np.random.default_rng(7)
+    bits = rng.integers(0, 2**64, 3000, dtype=np.uint64).view(np.float64)
+    values = [float(v) for v in bits if np.isfinite(v)]
+    values += [float(v) for v in rng.normal(0, 1, 500) * 10.0 ** rng.integers(-8, 20, 500)]
+    values += [0.0, -0.0, 1.0, 1e16, 1e-4, 9.999999999999999e-05, 5e-324, 123456789.0, 0.1 + 0.2]
+    script = ("const { pythonRepr } = require(process.argv[1]);"
+              "console.log(JSON.stringify(JSON.parse(process.argv[2]).map((s) => pythonRepr(Number(s)))));")
+    proc = subprocess.run([_node_binary(), "-e", script, str(NODE_DIR / "lib" / "scan.js"),
+                           json.dumps([repr(v) for v in values])], capture_output=True, text=True, timeout=60, check=True)
+    got = json.loads(proc.stdout)
+    wrong = [(repr(v), g) for v, g in zip(values, got) if g != repr(v)]
+    assert not wrong, f"{len(wrong)} of {len(values)} differ, e.g. {wrong[:3]}"
+
+
 @pytest.mark.parametrize("argv, names", [
     (["--bogus", *POSITIONAL], "--bogus"),
     (["only-one"], "EXPORT_DIR SCAN_DIR OUT_DIR"),
