@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.common.names import STAGE_SUFFIXES  # noqa: F401  (the tests import it from here)
+
 WIDTH, HEIGHT = 160, 128
 SCAN_SEED = 31
 DEPTH_P99_RTOL = 1e-4
-STAGE_SUFFIXES = ("_stage1", "_stage2", "")
 
 _cache: dict = {}
 
