@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.fsutil import sha256_file
 from ucsnet_deploy.common.manifest import MANIFEST_NAME, manifest_config, read_manifest
 
@@ -31,4 +32,35 @@ def read_export(export_dir, manifest: dict | None = None) -> ExportInfo:
         digest = sha256_file(export_dir / MANIFEST_NAME)
     else:
         digest = None
-    return ExportInfo(export_dir, manifest, digest, manifest_config(manifest))
+    info = ExportInfo(export_dir, manifest, digest, manifest_config(manifest))
+    if digest is not None:
+        check_graph_shapes(info)
+    return info
+
+
+def _static_dims(path, input_name):
+    import onnx
+
+    model = onnx.load(str(path), load_external_data=False)
+    for inp in model.graph.input:
+        if inp.name == input_name:
+            return [d.dim_value if d.HasField("dim_value") else None for d in inp.type.tensor_type.shape.dim]
+    return None
+
+
+def check_graph_shapes(info: ExportInfo) -> None:
+    """The manifest's planes and channels must be the graphs': a manifest edited by hand (or
+    from another export) would otherwise fail inside the runtime, or silently mislead it."""
+    cfg, path = info.config, info.export_dir / MANIFEST_NAME
+    for s, name in enumerate(("stage1", "stage2", "stage3")):
+        dims = _static_dims(info.graph_path(name), "cost_volume")
+        if dims is None or len(dims) != 5:
+            raise ExportDirError(f"{info.graph_path(name)}: has no 5-dimensional input 'cost_volume': not a stage "
+                                 "graph of ucs-export")
+        channels, planes = dims[1], dims[2]
+        if planes is not None and planes != cfg.planes[s]:
+            raise ExportDirError(f"{path}: key 'model.planes': says {cfg.planes[s]} planes for {name}, but "
+                                 f"{info.graph_path(name).name} takes {planes}")
+        if channels is not None and channels != cfg.feature_channels[s]:
+            raise ExportDirError(f"{path}: key 'model.feature_channels': says {cfg.feature_channels[s]} for {name}, "
+                                 f"but {info.graph_path(name).name} takes {channels}")

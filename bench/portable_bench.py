@@ -14,8 +14,8 @@ Contenders, per reference view:
   kernels: the same work as the portable graph;
 - ``split_amortised``: what ``ucs-run`` spends per view, which computes each view's features
   once per scan: one view's features plus the three stages.
-Peak RSS is the process's peak during that contender's timed runs (the kernel's mark reset before
-each): approximate, since memory the allocator kept from an earlier run counts as resident; ``ucs-bench``
+Peak RSS is the largest resident memory sampled during that contender's timed runs
+(RssSampler): approximate, since memory the allocator kept from an earlier run counts as resident; ``ucs-bench``
 measures peaks in fresh processes.
 """
 
@@ -34,7 +34,7 @@ import numpy as np
 from ucsnet_deploy.bench.bench import load_view
 from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.runtime.report import peak_rss_mb, reset_peak_rss
+from ucsnet_deploy.runtime.report import RssSampler
 
 CONTENDERS = ("portable", "split_cold", "split_amortised")
 
@@ -63,7 +63,12 @@ def bench_portable(export_dir, width: int = 640, height: int = 480, views: int =
     depth = {}
 
     def timed(contender):
-        reset_peak_rss()
+        with RssSampler() as rss:
+            ms = _timed(contender)
+        peaks[contender] = max(peaks[contender], rss.peak_mb)
+        return ms
+
+    def _timed(contender):
         t = time.perf_counter()
         if contender == "portable":
             depth[contender] = portable.infer(portable_inputs(view["images"], *args, cfg))[2]["depth"]
@@ -74,12 +79,10 @@ def bench_portable(export_dir, width: int = 640, height: int = 480, views: int =
             ms = (time.perf_counter() - t) * 1e3
         else:
             feats = split.features(view["images"])  # the scan's features, computed beforehand
-            reset_peak_rss()
             t = time.perf_counter()
             split.features(view["images"][:1])  # this view's own share
             depth[contender] = infer_view(split, FAST_OPS, feats, range(n), *args)[2]["depth"]
             ms = (time.perf_counter() - t) * 1e3
-        peaks[contender] = max(peaks[contender], peak_rss_mb())
         return ms
 
     for c in CONTENDERS:  # warm-up: sessions' first runs, numba's compilation

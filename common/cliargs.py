@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def size_type(multiple: int = 1):
@@ -43,3 +44,24 @@ def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_DefaultsFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s (ucsnet-deploy) {__version__}")
     return p
+
+
+def number_type(kind=float, minimum=None, maximum=None, above=None):
+    """An argparse type for a finite number of ``kind`` within bounds (``above``: strictly greater)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        if minimum is not None and value < minimum:
+            raise argparse.ArgumentTypeError(f"expected at least {minimum}, got {text}")
+        if above is not None and value <= above:
+            raise argparse.ArgumentTypeError(f"expected more than {above}, got {text}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"expected at most {maximum}, got {text}")
+        return value
+
+    return parse

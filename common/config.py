@@ -38,13 +38,28 @@ class UCSNetConfig:
         if len(self.planes) != 3:
             raise UcsError(f"planes: expected 3 values (one per stage), got {list(self.planes)}")
         for p in self.planes:
-            if int(p) != p or p < 8 or p % 8:
+            if isinstance(p, bool) or not isinstance(p, int) or p < 8 or p % 8:
                 raise UcsError(
                     f"planes: every stage needs a positive multiple of 8 planes "
                     f"(the 3D U-Net halves the volume three times), got {list(self.planes)}"
                 )
-        if not (self.interval_scale > 0 and math.isfinite(self.interval_scale)):
-            raise UcsError(f"lambda (interval scale) must be finite and > 0, got {self.interval_scale}")
+        s = self.interval_scale
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (s > 0 and math.isfinite(s)):
+            raise UcsError(f"interval_scale (lambda) must be finite and > 0, got {self.interval_scale}")
+        f = self.depth_interval_factor
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
+            raise UcsError(f"depth_interval_factor: expected a finite number > 0 (published: 1.06 * 191.5), got {f!r}")
+        m = self.size_multiple
+        if isinstance(m, bool) or not isinstance(m, int) or m < 32 or m % 32:
+            raise UcsError(f"size_multiple: expected a positive multiple of 32 (stage 1 is at 1/4 size and its 3D "
+                           f"U-Net halves it three times), got {m!r}")
+        if tuple(self.feature_scales) != (4, 2, 1):
+            raise UcsError(f"feature_scales: the network's stages are at 1/4, 1/2 and full size: expected [4, 2, 1], "
+                           f"got {list(self.feature_scales)}")
+        b = self.feature_base_channels
+        if tuple(self.feature_channels) != (4 * b, 2 * b, b):
+            raise UcsError(f"feature_channels: with feature_base_channels {b} the stages' features have "
+                           f"{[4 * b, 2 * b, b]} channels, got {list(self.feature_channels)}")
         if self.sampling not in SAMPLING_CONVENTIONS:
             raise UcsError(
                 f"sampling: expected one of {', '.join(SAMPLING_CONVENTIONS)}, got {self.sampling!r}"

@@ -31,20 +31,56 @@ def where(path, line: int | None = None) -> str:
     return f"{path}:{line}" if line is not None else f"{path}"
 
 
+def _write_crash_log(prog: str) -> str | None:
+    """The current exception's traceback in a log file; its path (None if none can be written)."""
+    import datetime
+    import os
+    import tempfile
+    import traceback
+
+    folder = os.environ.get("UCSNET_LOG_DIR") or os.path.join(tempfile.gettempdir(), "ucsnet-deploy-logs")
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = os.path.join(folder, f"{prog}-{stamp}-{os.getpid()}.log")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(f"{prog} {' '.join(sys.argv[1:])}\n\n{traceback.format_exc()}")
+    except OSError:
+        return None
+    return path
+
+
 def cli_entry(main):
-    """Wrap a command-line ``main`` so user errors print one line and exit non-zero."""
+    """Wrap a command-line ``main`` so that no traceback reaches the user: user errors print one
+    line and exit 2; a file-system error names its path (exit 1); anything unexpected prints one
+    line and the path of a log file holding the traceback (exit 1)."""
 
     @functools.wraps(main)
     def wrapper(argv=None):
+        prog = main.__module__.rsplit(".", 2)[-2] if "." in main.__module__ else "ucsnet-deploy"
         try:
             return main(argv)
         except UcsError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
+        except OSError as exc:  # a full disk, a missing permission, a vanished file
+            name = exc.filename or "a file"
+            hint = " (the disk is full: free space and run again; finished views are kept)" if exc.errno == 28 else ""
+            print(f"error: {name}: {exc.strerror or exc}{hint}", file=sys.stderr)
+            return 1
+        except MemoryError:
+            print("error: out of memory; use a smaller --max-size or fewer --views", file=sys.stderr)
+            return 1
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
             return 130
         except SystemExit as exc:  # argparse's usage errors (2), --help and --version (0)
             return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        except Exception as exc:  # a bug of ours: one line for the user, the traceback in a log
+            log = _write_crash_log(prog)
+            where = f"; the traceback is in {log}" if log else ""
+            print(f"error: internal error ({type(exc).__name__}: {str(exc)[:200]}){where}; please report it",
+                  file=sys.stderr)
+            return 1
 
     return wrapper

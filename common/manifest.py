@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .config import UCSNetConfig
-from .errors import ExportDirError
+from .errors import ExportDirError, UcsError
 from .fsutil import sha256_file
 
 MANIFEST_NAME = "manifest.json"
@@ -29,6 +29,8 @@ def read_manifest(export_dir, check_files: bool = True) -> dict:
         raise ExportDirError(f"{path}: cannot read ({exc})") from None
     except json.JSONDecodeError as exc:
         raise ExportDirError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise ExportDirError(f"{path}: nested too deeply to be a manifest written by ucs-export") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise ExportDirError(f"{path}: key 'format': expected {FORMAT!r}, got {manifest.get('format') if isinstance(manifest, dict) else type(manifest).__name__!r}")
     if manifest.get("format_version") != FORMAT_VERSION:
@@ -38,7 +40,7 @@ def read_manifest(export_dir, check_files: bool = True) -> dict:
             raise ExportDirError(f"{path}: key {key!r}: missing or not an object")
     try:
         UCSNetConfig.from_dict(manifest["model"]).validate()
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, UcsError) as exc:
         raise ExportDirError(f"{path}: key 'model': {exc}") from None
     for name in GRAPH_NAMES:
         g = manifest["graphs"].get(name)

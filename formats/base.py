@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.common.errors import ScanError
+
 
 @dataclass(eq=False)
 class Camera:
@@ -33,6 +35,11 @@ class Camera:
     depth_interval: float
     depth_num: int | None = None
     depth_max: float | None = None
+    #: Where the depth bounds were read (``file:line``), for messages; not part of the camera's value.
+    depth_source: str | None = None
+    #: How many depth values the source gave (an MVSNet line has 2 or 4): 2 is ambiguous, see
+    #: :func:`check_depth_range`.
+    depth_values: int | None = None
 
     def __eq__(self, other):
         if not isinstance(other, Camera):
@@ -77,6 +84,79 @@ class Scan:
         """Raise the recorded error of a view that cannot be read."""
         if view_id in self.missing:
             raise self.missing[view_id]
+
+
+#: A rotation whose rows are farther than this from orthonormal is refused (cam files print six
+#: to nine digits: their rounding stays below 1e-5).
+ORTHONORMAL_TOLERANCE = 1e-3
+#: Depth ranges wider than this ratio (d_max / d_min) cannot be one MVS scene's.
+MAX_DEPTH_RATIO = 1e3
+#: Cameras farther apart than this many d_max see no point in common.
+MAX_BASELINE_OVER_DEPTH = 1e3
+
+
+def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) -> None:
+    """Refuse a camera no real capture has: a rotation that is not orthonormal, a non-positive
+    focal length, a translation beyond float range. ``rotation_at``
+    and ``intrinsic_at`` name where each was read (``file:line``)."""
+    R = np.asarray(extrinsic, np.float64)[:3, :3]
+    if abs(np.linalg.det(R)) < 1e-9:
+        raise ScanError(f"{rotation_at}: the extrinsic's rotation is singular: expected a world-to-camera rotation")
+    err = float(np.abs(R @ R.T - np.eye(3)).max())
+    if not err <= ORTHONORMAL_TOLERANCE:
+        scale = float(np.sqrt(abs(np.linalg.det(R)))) if np.isfinite(err) else float("nan")
+        raise ScanError(f"{rotation_at}: the extrinsic's rotation is not orthonormal (R R^T differs from the "
+                        f"identity by {err:.3g}; its scale is about {scale:.3g}): expected a world-to-camera "
+                        "rotation")
+    t = np.asarray(extrinsic, np.float64)[:3, 3]
+    if not np.all(np.abs(t) < 1e15):
+        raise ScanError(f"{rotation_at}: the extrinsic's translation {t.tolist()} is beyond any scene's size")
+    K = np.asarray(intrinsic, np.float64)
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise ScanError(f"{intrinsic_at}: the focal lengths (fx {K[0, 0]:g}, fy {K[1, 1]:g}) must be positive")
+    if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:
+        raise ScanError(f"{intrinsic_at}: expected an upper-triangular intrinsic (0 below the diagonal)")
+
+
+def check_depth_range(camera: Camera, depth_range, rule: str) -> None:
+    """Refuse a depth range that cannot be right: not finite, empty, negative, or spanning more
+    than :data:`MAX_DEPTH_RATIO`; and the ambiguous two-value line read as published that makes
+    one (``DEPTH_MIN DEPTH_MAX`` written where ``DEPTH_MIN DEPTH_INTERVAL`` is expected).
+    ``rule`` says how ``depth_range`` was made from the camera, for the message."""
+    at = camera.depth_source or "camera"
+    d_min, d_max = (float(v) for v in depth_range)
+    if camera.depth_values == 2 and camera.depth_interval >= camera.depth_min:
+        raise ScanError(
+            f"{at}: ambiguous depth line '{camera.depth_min:g} {camera.depth_interval:g}': read as DEPTH_MIN "
+            f"DEPTH_INTERVAL (the MVSNet convention, the reading taken) it gives d_max {d_max:.6g}, "
+            f"{d_max / d_min:.0f} x d_min, which no scene spans; if the second value is DEPTH_MAX, write the "
+            f"four-value form 'DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM DEPTH_MAX' and run with --use-depth-max")
+    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max < 3e38):
+        raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is not finite and positive in float32")
+    if not d_max > d_min * (1 + 1e-6):
+        raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is empty: the planes would coincide; "
+                        "expected a DEPTH_INTERVAL of a plane step")
+    if d_max / d_min > MAX_DEPTH_RATIO:
+        raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) spans {d_max / d_min:.3g} x d_min, "
+                        f"more than the {MAX_DEPTH_RATIO:g} x any scene spans")
+
+
+def camera_centre(extrinsic) -> np.ndarray:
+    E = np.asarray(extrinsic, np.float64)
+    return -E[:3, :3].T @ E[:3, 3]
+
+
+def check_baseline(reference: Camera, source: Camera, depth_max: float, ref_id: int, source_id: int, where) -> None:
+    """Refuse a source that cannot help: at the reference's centre (no parallax) or farther away
+    than :data:`MAX_BASELINE_OVER_DEPTH` x the depth range (no common point)."""
+    b = float(np.linalg.norm(camera_centre(source.extrinsic) - camera_centre(reference.extrinsic)))
+    if not b > 1e-9 * depth_max:
+        raise ScanError(f"{where}: source view {source_id} has the same camera centre as reference view {ref_id}: "
+                        "no parallax, no depth")
+    if not b <= MAX_BASELINE_OVER_DEPTH * depth_max:
+        raise ScanError(f"{where}: source view {source_id} is {b:.3g} from reference view {ref_id}, "
+                        f"{b / depth_max:.3g} x the largest depth {depth_max:.6g}: the cameras cannot see the same "
+                        "points (a translation in the wrong unit?)")
 
 
 def select_sources(pairs_entry, n_views: int) -> tuple[int, list[int]]:

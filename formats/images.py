@@ -6,27 +6,106 @@ belong to the image they come with, pixel (0, 0) the centre of the top-left pixe
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError
 
-def load_image(path) -> np.ndarray:
-    """RGB float32 (H, W, 3) in [0, 1]: the 8-bit image divided by 255."""
+#: Images above this many pixels are refused before decoding (``--max-pixels``): a crafted header
+#: would otherwise make the decoder allocate gigabytes.
+DEFAULT_MAX_PIXELS = 250_000_000
+
+
+def image_size(path) -> tuple[int, int] | None:
+    """``(width, height)`` from the file's header without decoding it (PNG, JPEG, BMP); None for
+    another format (its size is known only once decoded)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(32)
+            if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+                return struct.unpack(">II", head[16:24])
+            if head[:2] == b"BM" and len(head) >= 26:
+                w, h = struct.unpack("<ii", head[18:26])
+                return abs(w), abs(h)
+            if head[:2] == b"\xff\xd8":
+                return _jpeg_size(f)
+    except OSError as exc:
+        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
+    return None
+
+
+def _jpeg_size(f) -> tuple[int, int] | None:
+    """Walk the JPEG markers to the first start-of-frame (SOF0-SOF15 but DHT, JPG, DAC)."""
+    f.seek(2)
+    while True:
+        b = f.read(1)
+        while b and b != b"\xff":
+            b = f.read(1)
+        while b == b"\xff":
+            b = f.read(1)
+        if not b:
+            return None
+        marker = b[0]
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:
+            continue
+        seg = f.read(2)
+        if len(seg) < 2:
+            return None
+        length = struct.unpack(">H", seg)[0]
+        if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            data = f.read(5)
+            if len(data) < 5:
+                return None
+            h, w = struct.unpack(">HH", data[1:5])
+            return w, h
+        f.seek(length - 2, 1)
+
+
+def check_pixels(path, size, max_pixels: int | None) -> None:
+    if max_pixels and size is not None and size[0] * size[1] > max_pixels:
+        raise ScanError(f"{path}: image is {size[0]}x{size[1]} ({size[0] * size[1] / 1e6:.0f} megapixels), above the "
+                        f"limit of {max_pixels / 1e6:.0f} (--max-pixels): refused before decoding")
+
+
+def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 1) -> np.ndarray:
+    """RGB float32 (H, W, 3) in [0, 1]: the 8-bit image divided by 255.
+
+    ``reduce`` (1, 2, 4 or 8): decode at that fraction of the size (JPEG scales in its DCT, so
+    the full-size image is never held); ``max_pixels``: refuse larger images before decoding.
+    """
     import cv2
 
     path = Path(path)
+    check_pixels(path, image_size(path), max_pixels)
     try:
         raw = np.fromfile(path, np.uint8)
     except FileNotFoundError:
         raise ScanError(f"{path}: no such file") from None
     except OSError as exc:
         raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
-    bgr = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
+    flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
+            8: cv2.IMREAD_REDUCED_COLOR_8}[reduce]
+    try:
+        bgr = cv2.imdecode(raw, flag) if raw.size else None
+    except cv2.error as exc:
+        raise ScanError(f"{path}: cannot be decoded ({str(exc).strip().splitlines()[-1][:160]})") from None
     if bgr is None:
         raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).astype(np.float32) / np.float32(255.0)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    out = np.empty(rgb.shape, np.float32)
+    np.divide(rgb, np.float32(255.0), out=out, dtype=np.float32)
+    return out
+
+
+def reduction_for(size, target) -> int:
+    """The largest decode reduction (8, 4, 2) that still leaves the image at least twice the
+    ``target`` size on both sides, else 1: reduced decoding is for images far above the target."""
+    for r in (8, 4, 2):
+        if size[0] // r >= 2 * target[0] and size[1] // r >= 2 * target[1]:
+            return r
+    return 1
 
 
 def network_size(width: int, height: int, max_width: int, max_height: int,
@@ -55,16 +134,17 @@ def network_size(width: int, height: int, max_width: int, max_height: int,
 
 
 def resize_for_network(image: np.ndarray, intrinsic: np.ndarray, max_width: int, max_height: int,
-                       multiple: int, source=None):
+                       multiple: int, source=None, original_size=None):
     """``(image, intrinsic)`` resized to :func:`network_size`.
 
     Convention: ``image`` float32 (H, W, 3) already divided by 255 (resizing 8-bit data would
     round); bilinear ``cv2.resize``; row 0 of ``K`` scaled by ``new_w / W``, row 1 by
-    ``new_h / H``. Always resized, never cropped, even when only flooring.
+    ``new_h / H``. Always resized, never cropped, even when only flooring. ``original_size``
+    ``(W, H)``: the size ``intrinsic`` belongs to where ``image`` was decoded reduced.
     """
     import cv2
 
-    h, w = image.shape[:2]
+    w, h = original_size if original_size is not None else (image.shape[1], image.shape[0])
     new_w, new_h = network_size(w, h, max_width, max_height, multiple, source)
     K = np.array(intrinsic, np.float64)
     K[0] *= new_w / w

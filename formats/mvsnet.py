@@ -17,7 +17,7 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError, where
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
-from .base import Camera, Scan
+from .base import Camera, Scan, check_geometry
 from .textfile import parse_float, parse_int, read_lines
 
 IMAGE_EXTENSIONS = (".jpg", ".png")
@@ -77,6 +77,11 @@ def _parse_pair(path):
         for j in range(m):
             sid = parse_int(rest[2 * j], path, src_line, f"source view id #{j + 1}")
             score = parse_float(rest[2 * j + 1], path, src_line, f"score of source view {sid}")
+            if sid == ref:
+                raise ScanError(f"{where(path, src_line)}: view {ref} is listed as its own source "
+                                f"(#{j + 1}); a source must be another view")
+            if any(sid == s for s, _ in sources):
+                raise ScanError(f"{where(path, src_line)}: source view {sid} is listed twice for reference view {ref}")
             sources.append((sid, score))
         entries.append((ref, sources))
         lines_of.append((ref_line, src_line))
@@ -135,15 +140,12 @@ def read_cam(path) -> Camera:
     if not np.array_equal(E[3], [0.0, 0.0, 0.0, 1.0]):
         raise ScanError(f"{where(path, 5)}: the extrinsic is not rigid: expected its last row to be "
                         f"'0 0 0 1', got {' '.join(f'{v:g}' for v in E[3])}")
-    if abs(np.linalg.det(E[:3, :3])) < 1e-9:
-        raise ScanError(f"{where(path, 2)}: the extrinsic's rotation (lines 2-4) is singular")
     _keyword(lines, path, 6, "intrinsic")
     K = _matrix(lines, path, 7, 3, 3, "intrinsic")
     if not np.array_equal(K[2], [0.0, 0.0, 1.0]):
         raise ScanError(f"{where(path, 10)}: expected the intrinsic's last row to be '0 0 1', "
                         f"got {' '.join(f'{v:g}' for v in K[2])}")
-    if abs(np.linalg.det(K)) < 1e-12:
-        raise ScanError(f"{where(path, 8)}: the intrinsic (lines 8-10) is singular")
+    check_geometry(E, K, f"{where(path, 2)} (extrinsic, lines 2-5)", f"{where(path, 8)} (intrinsic, lines 8-10)")
     n = 12
     if len(lines) < n or not lines[n - 1].split():
         raise ScanError(f"{where(path, n)}: missing: expected 'DEPTH_MIN DEPTH_INTERVAL "
@@ -171,7 +173,7 @@ def read_cam(path) -> Camera:
         if dmax <= dmin:
             raise ScanError(f"{where(path, n)}: DEPTH_MAX ({tokens[3]}) must be greater than "
                             f"DEPTH_MIN ({tokens[0]})")
-    return Camera(E, K, dmin, dint, num, dmax)
+    return Camera(E, K, dmin, dint, num, dmax, depth_source=where(path, n), depth_values=len(tokens))
 
 
 def write_cam(path, camera: Camera) -> None:

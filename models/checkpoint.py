@@ -24,6 +24,16 @@ def _shape(t) -> str:
     return "x".join(str(s) for s in t.shape) if t.dim() else "scalar"
 
 
+def _torch_reason(exc) -> str:
+    """The first line of torch's message, without its advice to load with ``weights_only=False``
+    (which would run code from the file: not advice to pass on)."""
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    if "weights_only" in first:
+        first = first.split("weights_only")[0].rstrip(" ,.(`'\"") or type(exc).__name__
+    return first[:200]
+
+
 def read_checkpoint(path, trust: bool = False):
     """Return the raw object stored in ``path``."""
     path = Path(path)
@@ -32,20 +42,20 @@ def read_checkpoint(path, trust: bool = False):
     try:
         return torch.load(path, map_location="cpu", weights_only=not trust)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        first = _torch_reason(exc)
         # torch's message for a zip archive that is cut short is also an UnpicklingError.
         if "Weights only load failed" in str(exc) and "GLOBAL" in str(exc) or "Unsupported global" in str(exc):
             raise CheckpointError(
                 f"{path}: refused: loading it would execute code stored in the file "
-                f"(it holds objects other than tensors and plain containers: {first[:200]}). "
+                f"(it holds objects other than tensors and plain containers: {first}). "
                 f"Pass --trust-checkpoint only if you trust where it came from."
             ) from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first[:200]})") from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first})") from None
     except (RuntimeError, zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        msg = _torch_reason(exc)
         if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
-            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg[:200]})") from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg[:200]})") from None
+            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg})") from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg})") from None
 
 
 def extract_state_dict(obj, path="checkpoint") -> dict:

@@ -5,9 +5,11 @@ from __future__ import annotations
 import sys
 
 from ucsnet_deploy.backends.args import add_backend_arguments, backend_options
-from ucsnet_deploy.common.cliargs import make_parser, size_type
+from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS
 
 from .fusion import FusionSettings
 
@@ -26,13 +28,15 @@ def build_parser():
                    help="use the cam file's DEPTH_MAX when it has one (default: the published d_min + "
                         f"{cfg.depth_interval_factor:g} * DEPTH_INTERVAL, the factor read from the export's manifest)")
     p.add_argument("--fuse", action="store_true", help="also write fused.ply, fused by geometric consistency")
-    p.add_argument("--fuse-reprojection", type=float, default=fs.max_reprojection_px,
+    p.add_argument("--max-pixels", type=number_type(int, minimum=1), default=DEFAULT_MAX_PIXELS,
+                   help="refuse images with more pixels than this, from their header, before decoding")
+    p.add_argument("--fuse-reprojection", type=number_type(above=0), default=fs.max_reprojection_px,
                    help="fusion: largest reprojection error in pixels")
-    p.add_argument("--fuse-relative-depth", type=float, default=fs.max_relative_depth,
+    p.add_argument("--fuse-relative-depth", type=number_type(above=0), default=fs.max_relative_depth,
                    help="fusion: largest relative depth difference")
-    p.add_argument("--fuse-min-views", type=int, default=fs.min_consistent,
+    p.add_argument("--fuse-min-views", type=number_type(int, minimum=0), default=fs.min_consistent,
                    help="fusion: source views that must agree")
-    p.add_argument("--fuse-confidence", type=float, default=fs.min_confidence,
+    p.add_argument("--fuse-confidence", type=number_type(minimum=0, maximum=1), default=fs.min_confidence,
                    help="fusion: smallest stage-3 confidence kept")
     add_backend_arguments(p)
     p.add_argument("--portable", action="store_true", help="the same as --backend portable")
@@ -59,7 +63,7 @@ def main(argv=None):
     options = RunOptions(
         views=args.views, max_width=args.max_size[0], max_height=args.max_size[1],
         use_depth_max=args.use_depth_max, overwrite=args.overwrite, keep_going=args.keep_going,
-        fuse=args.fuse, ops=args.ops, progress=not args.no_progress,
+        fuse=args.fuse, ops=args.ops, progress=not args.no_progress, max_pixels=args.max_pixels,
         fusion=FusionSettings(max_reprojection_px=args.fuse_reprojection,
                               max_relative_depth=args.fuse_relative_depth,
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))

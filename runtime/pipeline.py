@@ -17,7 +17,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from ucsnet_deploy.formats.images import load_image, resize_for_network
+from ucsnet_deploy.formats.images import (DEFAULT_MAX_PIXELS, check_pixels, image_size, load_image, network_size,
+                                          reduction_for, resize_for_network)
 
 from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_variance
 from ucsnet_deploy.custom_ops.depth_regression import depth_regression
@@ -126,15 +127,26 @@ class ViewInput:
     original_size: tuple[int, int]  # (width, height) of the file's image
 
 
-def load_view_input(scan, view_id: int, max_size, config) -> ViewInput:
+def load_view_input(scan, view_id: int, max_size, config, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> ViewInput:
     """One view as the network reads it: the image resized by the published rule to at most
     ``max_size`` (width, height) and to multiples of the export's ``config.size_multiple``, the
-    camera with its intrinsic scaled to match."""
+    camera with its intrinsic scaled to match.
+
+    An image far larger than that (twice or more on both sides) is decoded at a reduced size
+    (JPEG scales while decoding), so that memory follows ``max_size`` rather than the file;
+    images above ``max_pixels`` are refused from their header, before decoding."""
     cam = scan.camera(view_id)
     path = scan.image_path(view_id)
-    img = load_image(path)
-    size = (int(img.shape[1]), int(img.shape[0]))
-    img, K = resize_for_network(img, cam.intrinsic, max_size[0], max_size[1], config.size_multiple, source=path)
+    size = image_size(path)
+    reduce = 1
+    if size is not None:
+        check_pixels(path, size, max_pixels)
+        reduce = reduction_for(size, network_size(*size, max_size[0], max_size[1], config.size_multiple, path))
+    img = load_image(path, max_pixels, reduce)
+    if reduce == 1:
+        size = (int(img.shape[1]), int(img.shape[0]))
+    img, K = resize_for_network(img, cam.intrinsic, max_size[0], max_size[1], config.size_multiple, source=path,
+                                original_size=size)
     return ViewInput(img, dataclasses.replace(cam, intrinsic=K), path, size)
 
 

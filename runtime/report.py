@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import resource
+import threading
 
 import numpy as np
 
@@ -10,7 +12,7 @@ from ucsnet_deploy.common.tables import format_table
 
 
 def peak_rss_mb() -> float:
-    """Peak resident memory of this process since the last :func:`reset_peak_rss`, in MB."""
+    """Peak resident memory of this process since it started (the kernel's high-water mark), in MB."""
     try:
         with open("/proc/self/status") as f:
             for line in f:
@@ -21,14 +23,45 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def reset_peak_rss() -> bool:
-    """Reset the kernel's peak-RSS mark (Linux); False where that is not possible."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
+class RssSampler:
+    """The largest resident memory seen while it runs, sampled by a thread every ``interval`` s.
+
+    Per-view peaks used to come from resetting the kernel's high-water mark before each view,
+    which also erased the process's true peak (an 8000x6400 scan peaked at 1089 MB while the
+    report said 498); the mark is left alone now and each view's peak is sampled instead.
+    """
+
+    def __init__(self, interval: float = 0.005):
+        self.interval, self.peak_bytes = interval, 0
+        self._stop = threading.Event()
+        self._page = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+    def _rss(self) -> int:
+        try:
+            with open("/proc/self/statm") as f:
+                return int(f.read().split()[1]) * self._page
+        except OSError:
+            return 0
+
+    def _loop(self):
+        while not self._stop.is_set():
+            self.peak_bytes = max(self.peak_bytes, self._rss())
+            self._stop.wait(self.interval)
+
+    def __enter__(self):
+        self.peak_bytes = self._rss()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.peak_bytes = max(self.peak_bytes, self._rss())
+
+    @property
+    def peak_mb(self) -> float:
+        return self.peak_bytes / 2**20
 
 
 LATENCY_KEYS = ("features", "stage1", "stage2", "stage3", "total")

@@ -28,6 +28,8 @@ from ucsnet_deploy.common.fsutil import write_text_atomic
 from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
+from ucsnet_deploy.formats.base import check_baseline, check_depth_range
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS
 from ucsnet_deploy.formats.mvsnet import read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
@@ -35,7 +37,8 @@ from ucsnet_deploy.formats.ply import write_ply
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
 from .preview import preview_image, write_jpg, write_png
-from .report import format_summary, peak_rss_mb, reset_peak_rss, summarize, write_reports
+from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
+from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
 
 @dataclasses.dataclass
@@ -50,6 +53,7 @@ class RunOptions:
     fusion: FusionSettings = dataclasses.field(default_factory=FusionSettings)
     ops: str = "fast"
     progress: bool = True
+    max_pixels: int | None = DEFAULT_MAX_PIXELS
 
     @property
     def max_size(self) -> tuple[int, int]:
@@ -136,7 +140,8 @@ class _ScanRun:
         first = None
         for vid in needed:
             try:
-                view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config)
+                view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config,
+                                       self.options.max_pixels)
                 size = view.original_size
                 if first is None:
                     first = (size, view.path)
@@ -165,8 +170,26 @@ class _ScanRun:
             return None
         return usable
 
+    def depth_range(self, ref, usable):
+        """The view's depth range by the export's rule, checked with its sources' baselines; None
+        (and the failure recorded) where it cannot be right."""
+        cam, cfg = self.cams[ref], self.backend.config
+        rule = ("DEPTH_MAX of the cam file" if self.options.use_depth_max and cam.depth_max is not None
+                else f"d_min + {cfg.depth_interval_factor:g} x DEPTH_INTERVAL")
+        depth_range = cfg.depth_range(cam, self.options.use_depth_max)
+        try:
+            check_depth_range(cam, depth_range, rule)
+            for s in usable:
+                check_baseline(cam, self.cams[s], depth_range[1], ref, s, self.scan.pairs_source or self.scan.root)
+        except ScanError as exc:
+            self.fail(ref, exc)
+            return None
+        return depth_range
+
     def write_view(self, ref, stages):
         name, out = f"{ref:08d}", self.out
+        # The record goes first and comes back last: a view caught half-rewritten is never "done".
+        _record_path(out, ref).unlink(missing_ok=True)
         for kind in MAPS:
             for s, suffix in enumerate(STAGE_SUFFIXES):
                 write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
@@ -174,7 +197,7 @@ class _ScanRun:
         write_jpg(out / "images" / f"{name}.jpg", self.images[ref])
         write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
 
-    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool) -> dict:
+    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool, peak_mb: float) -> dict:
         # The portable graph runs features and stages as one: no time of their own exists
         # (None, not 0); its total is the graph's.
         whole = self.backend.end_to_end
@@ -185,7 +208,7 @@ class _ScanRun:
         img = self.images[ref]
         entry = {"id": ref, "sources": usable, "size": [int(img.shape[1]), int(img.shape[0])],
                  "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
-                 "steps_ms": dict(timer.ms), "peak_rss_mb": peak_rss_mb(),
+                 "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
                  "warm_up": first_in_process}
         write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry}))
@@ -195,14 +218,45 @@ class _ScanRun:
 _PROCESS_VIEWS = [0]  # views run by this process so far (the first one is the warm-up)
 
 
+def _previous_identity(out: Path):
+    try:
+        return json.loads((out / "report.json").read_text()).get("identity")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspace):
+    """:func:`run_view`, with a failure inside the backend said in one line naming the export."""
+    try:
+        return run_view(backend, ops, features, ids, cams, depth_range, timer, workspace=workspace)
+    except (UcsError, MemoryError, KeyboardInterrupt):
+        raise
+    except Exception as exc:  # the backends' runtimes raise their own untyped errors
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise UcsError(f"{backend.export.export_dir}: the {backend.name} backend failed on view {ids[0]:08d} "
+                       f"({type(exc).__name__}: {first}); check that the export is complete (ucs-export again) "
+                       "and that the machine has the memory for this size (--max-size)") from None
+
+
 def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
     """Process every reference view of one scan; returns its report (also written as JSON)."""
+    out = Path(out_root).resolve() / scan.name
+    check_no_overlap(scan.root, out)
+    _check_writable(out)
+    with OutputLock(out):
+        clean_leftovers(out)
+        return _run_locked(scan, backend, out, options, command_line)
+
+
+def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> dict:
     t_start = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    out = Path(out_root).resolve() / scan.name
-    _check_writable(out)
     scan = scan.materialize(out / "input")
     run = _ScanRun(scan, backend, out, options)
+    # The scan's products describe the views as they were: a run that changes any view, or runs
+    # another model or options, takes them away first (and rebuilds those it is asked for).
+    if run.todo or _previous_identity(out) != run.identity:
+        remove_products(out)
     views_report = []
     workspace = Workspace()
     with ScanFeatures(backend, run.ops) as features:
@@ -213,13 +267,16 @@ def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=No
             if usable is None:
                 bar.update(1)
                 continue
-            depth_range = backend.config.depth_range(run.cams[ref], options.use_depth_max)
-            reset_peak_rss()
+            depth_range = run.depth_range(ref, usable)
+            if depth_range is None:
+                bar.update(1)
+                continue
             timer = Timer()
-            stages = run_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
-                              workspace=workspace)
+            with RssSampler() as rss:
+                stages = _guarded_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
+                                       workspace)
             run.write_view(ref, stages)
-            views_report.append(run.record(ref, usable, depth_range, timer, _PROCESS_VIEWS[0] == 0))
+            views_report.append(run.record(ref, usable, depth_range, timer, _PROCESS_VIEWS[0] == 0, rss.peak_mb))
             _PROCESS_VIEWS[0] += 1
             bar.update(1)
         bar.close()
@@ -232,7 +289,7 @@ def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=No
     views_report.sort(key=lambda v: v["id"])
     cfg = backend.config
     report = {
-        "scan": scan.name, "path": str(scan.root), "output": str(out), "started": started,
+        "scan": scan.name, "path": str(scan.root), "output": str(out), "started": started, "identity": run.identity,
         "views": views_report,
         "summary": summarize([v for v in views_report if not v.get("from_earlier_run")]),
         "skipped": run.skipped, "failed": run.failed, "notes": run.notes,

@@ -1,0 +1,93 @@
+"""An output scan folder (``OUT/<scan>/``) kept safe: one writer at a time, never an input, no
+leftovers of a killed run, no products describing maps that have changed.
+
+Convention: every file in it is written by :mod:`ucsnet_deploy.common.fsutil` under a temporary
+name ``.<name>.<random>.tmp`` (directories ``.<name>.<random>.partial``) and renamed, so any such
+name found when a run starts belongs to a run that was killed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+from pathlib import Path
+
+from ucsnet_deploy.common.errors import UcsError
+
+LOCK_NAME = ".ucs-run.lock"
+#: Files that describe the scan's views as a whole: stale as soon as any view changes.
+PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html")
+
+
+def check_no_overlap(scan_root: Path, out_scan: Path) -> None:
+    """Refuse an output folder that is, contains or lies inside the input scan (a run would
+    rewrite the scan's own images and cams)."""
+    scan_root, out_scan = Path(scan_root).resolve(), Path(out_scan).resolve()
+    if out_scan == scan_root or out_scan.is_relative_to(scan_root) or scan_root.is_relative_to(out_scan):
+        raise UcsError(f"--out: the output folder {out_scan} would overlap the input scan {scan_root}; "
+                       "choose an --out outside the scan (outputs go to OUT/<scan name>/)")
+
+
+class OutputLock:
+    """An exclusive lock on one output scan folder, held while a run writes into it; the kernel
+    releases it when the process ends, however it ends, so a killed run leaves no stale lock."""
+
+    def __init__(self, out_scan: Path):
+        self.path = Path(out_scan) / LOCK_NAME
+        self._fd = None
+
+    def __enter__(self):
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            except OSError as exc:
+                raise UcsError(f"{self.path}: cannot create the run's lock file ({exc.strerror})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+                os.close(fd)
+                raise UcsError(f"{self.path.parent}: another ucs-run ({holder}) is writing this output scan; "
+                               "wait for it to finish or stop it, then run again") from None
+            # The holder before us removes the file as it lets go: a lock on a removed file guards
+            # nothing, so take the one at the path now.
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+            os.close(self._fd)  # closing releases the lock
+            self._fd = None
+
+
+def clean_leftovers(out_scan: Path) -> list[Path]:
+    """Remove what a killed run left half-written: temporary files and partial folders (see the
+    module's convention), in the folder and its subfolders. Call it holding the lock."""
+    removed = []
+    for path in Path(out_scan).rglob(".*"):
+        name = path.name
+        if path.is_file() and (name.endswith(".tmp") or name.startswith(".write-test-")):
+            path.unlink(missing_ok=True)
+            removed.append(path)
+        elif path.is_dir() and (name.endswith(".partial") or name.endswith(".old")):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
+
+
+def remove_products(out_scan: Path) -> None:
+    for name in PRODUCTS:
+        (Path(out_scan) / name).unlink(missing_ok=True)
