@@ -1,0 +1,177 @@
+"""PLY vertices from any PLY file: ascii, binary little- or big-endian, any scalar properties.
+
+:mod:`.ply` reads back what this toolkit writes; this module reads the clouds others write, such
+as the DTU benchmark's STL reference clouds (binary little-endian, float ``x y z`` and more
+properties, sometimes a ``face`` element after the vertices). Only the ``vertex`` element is
+read; elements after it are ignored, elements before it are skipped (in a binary file only
+where their properties are scalars, so that their size is known).
+
+Convention: points are returned in the file's own frame and unit, float64 ``(N, 3)``, in file
+order. Header lines in messages are 1-based.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import UcsError, where
+
+#: PLY scalar type names (both spellings of the specification) and their NumPy codes.
+SCALAR_TYPES = {
+    "char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
+    "float": "f4", "double": "f8",
+    "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2", "int32": "i4", "uint32": "u4",
+    "float32": "f4", "float64": "f8",
+}
+FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
+#: A header longer than this is not a PLY header (protects against reading a huge wrong file).
+MAX_HEADER_LINES = 10_000
+
+
+class _Element:
+    def __init__(self, name: str, count: int, line: int):
+        self.name, self.count, self.line = name, count, line
+        self.properties: list[tuple[str, str | None]] = []  # (name, numpy code or None for a list)
+
+    @property
+    def has_lists(self) -> bool:
+        return any(code is None for _, code in self.properties)
+
+
+def _read_header(f, path):
+    """``(format, elements, header_lines)`` with ``f`` left at the first data byte."""
+    first = f.readline()
+    if first.rstrip(b"\r\n") != b"ply":
+        raise UcsError(f"{where(path, 1)}: not a PLY file: expected 'ply' on the first line, got {first[:40]!r}")
+    fmt, elements = None, []
+    for number in range(2, MAX_HEADER_LINES):
+        raw = f.readline()
+        if not raw:
+            raise UcsError(f"{path}: truncated PLY header: no 'end_header' line")
+        try:
+            tokens = raw.decode("ascii").split()
+        except UnicodeDecodeError:
+            raise UcsError(f"{where(path, number)}: the PLY header has non-ASCII bytes; "
+                           f"expected 'end_header' before the data") from None
+        if not tokens or tokens[0] in ("comment", "obj_info"):
+            continue
+        key = tokens[0]
+        if key == "end_header":
+            if fmt is None:
+                raise UcsError(f"{path}: the PLY header has no 'format' line")
+            return fmt, elements, number
+        if key == "format":
+            if len(tokens) != 3 or tokens[1] not in FORMATS:
+                raise UcsError(f"{where(path, number)}: expected 'format ascii|binary_little_endian|"
+                               f"binary_big_endian 1.0', got {' '.join(tokens)!r}")
+            fmt = tokens[1]
+        elif key == "element":
+            if len(tokens) != 3 or not tokens[2].isdigit():
+                raise UcsError(f"{where(path, number)}: expected 'element NAME COUNT', got {' '.join(tokens)!r}")
+            elements.append(_Element(tokens[1], int(tokens[2]), number))
+        elif key == "property":
+            if not elements:
+                raise UcsError(f"{where(path, number)}: a property before any 'element' line")
+            el = elements[-1]
+            if len(tokens) == 5 and tokens[1] == "list":
+                if tokens[2] not in SCALAR_TYPES or tokens[3] not in SCALAR_TYPES:
+                    raise UcsError(f"{where(path, number)}: unknown list types in {' '.join(tokens)!r}")
+                el.properties.append((tokens[4], None))
+            elif len(tokens) == 3 and tokens[1] in SCALAR_TYPES:
+                if any(name == tokens[2] for name, _ in el.properties):
+                    raise UcsError(f"{where(path, number)}: property {tokens[2]!r} of element "
+                                   f"{el.name!r} appears twice")
+                el.properties.append((tokens[2], SCALAR_TYPES[tokens[1]]))
+            else:
+                raise UcsError(f"{where(path, number)}: expected 'property TYPE NAME' with TYPE one of "
+                               f"{', '.join(sorted(set(SCALAR_TYPES)))}, or 'property list COUNT_TYPE "
+                               f"ITEM_TYPE NAME', got {' '.join(tokens)!r}")
+        else:
+            raise UcsError(f"{where(path, number)}: unexpected PLY header line {' '.join(tokens)!r}")
+    raise UcsError(f"{path}: no 'end_header' within the first {MAX_HEADER_LINES} lines: not a PLY header")
+
+
+def read_ply_vertices(path) -> dict[str, np.ndarray]:
+    """Every scalar property of the ``vertex`` element, by name, each an array of its length.
+
+    Raises :class:`UcsError` naming the file (and header line) for a file that is not a PLY,
+    has no ``vertex`` element, or is shorter than its header announces.
+    """
+    path = Path(path)
+    try:
+        f = open(path, "rb")
+    except FileNotFoundError:
+        raise UcsError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise UcsError(f"{path}: cannot read ({exc.strerror})") from None
+    with f:
+        fmt, elements, header_lines = _read_header(f, path)
+        names = [el.name for el in elements]
+        if "vertex" not in names:
+            raise UcsError(f"{path}: the PLY header declares no 'vertex' element (elements: "
+                           f"{', '.join(names) or 'none'})")
+        k = names.index("vertex")
+        vertex = elements[k]
+        if vertex.has_lists:
+            raise UcsError(f"{where(path, vertex.line)}: the 'vertex' element has list properties; "
+                           f"expected scalars only")
+        if fmt == "ascii":
+            return _read_ascii(f, path, elements[:k], vertex, header_lines)
+        return _read_binary(f, path, elements[:k], vertex, FORMATS[fmt])
+
+
+def _read_binary(f, path, before, vertex, endian):
+    offset = f.tell()
+    for el in before:
+        if el.has_lists:
+            raise UcsError(f"{where(path, el.line)}: element {el.name!r} (with list properties) comes "
+                           f"before 'vertex' in a binary PLY; expected 'vertex' first")
+        offset += el.count * np.dtype([(n, endian + c) for n, c in el.properties]).itemsize
+    dtype = np.dtype([(n, endian + c) for n, c in vertex.properties])
+    needed = offset + vertex.count * dtype.itemsize
+    size = os.fstat(f.fileno()).st_size
+    if size < needed:
+        raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices "
+                       f"({needed} bytes up to their end), the file has {size} bytes")
+    f.seek(offset)
+    rec = np.fromfile(f, dtype=dtype, count=vertex.count)
+    return {n: rec[n].astype(c) for n, c in vertex.properties}  # native byte order
+
+
+def _read_ascii(f, path, before, vertex, header_lines):
+    line_no = header_lines
+    for el in before:  # in ascii every row of every element is one line, lists included
+        for _ in range(el.count):
+            if not f.readline():
+                raise UcsError(f"{path}: truncated: the file ends inside element {el.name!r}")
+            line_no += 1
+    width = len(vertex.properties)
+    values = np.empty((vertex.count, width), np.float64)
+    for i in range(vertex.count):
+        raw = f.readline()
+        line_no += 1
+        if not raw:
+            raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices, "
+                           f"the file ends after {i}")
+        tokens = raw.split()
+        if len(tokens) != width:
+            raise UcsError(f"{where(path, line_no)}: expected {width} values for a vertex "
+                           f"({' '.join(n for n, _ in vertex.properties)}), got {len(tokens)}")
+        try:
+            values[i] = [float(t) for t in tokens]
+        except ValueError:
+            raise UcsError(f"{where(path, line_no)}: expected numbers, got {raw.strip()[:60]!r}") from None
+    return {n: values[:, j].astype(c) for j, (n, c) in enumerate(vertex.properties)}
+
+
+def read_ply_points(path) -> np.ndarray:
+    """The ``x y z`` of the ``vertex`` element as float64 ``(N, 3)``."""
+    props = read_ply_vertices(path)
+    missing = [a for a in "xyz" if a not in props]
+    if missing:
+        raise UcsError(f"{path}: the 'vertex' element has no {', '.join(missing)} property "
+                       f"(it has {', '.join(props) or 'none'}); expected float x, y, z")
+    return np.stack([props[a].astype(np.float64) for a in "xyz"], axis=1)
