@@ -1,29 +1,92 @@
-"""``ucs-eval OUT/<scan> --gt DIR``: a thin layer over :func:`evaluate_run`."""
+"""``ucs-eval OUT/<scan> [--gt DIR] [--points GT.ply] [--dtu DIR]``: a thin layer over
+:func:`.evaluate.evaluate_run` (depth maps) and :func:`.points_eval.evaluate_points` (the fused
+point cloud)."""
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
-from ucsnet_deploy.common.errors import cli_entry
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.formats import dtu_eval
 
 from .evaluate import evaluate_run, format_table, write_json
 
+EPILOG = f"""\
+point clouds: --points compares RUN/fused.ply (ucs-run --fuse) with a ground-truth cloud:
+accuracy (fused -> ground truth), completeness (ground truth -> fused) and overall (their
+mean), each the mean distance over the distances below --max-dist, as the DTU benchmark
+defines them; needs scipy (pip install 'ucsnet-deploy[eval]'). A ucs-synth scan has its
+ground-truth cloud in SCAN/gt_points.ply.
+
+DTU: --dtu DIR applies the benchmark's evaluation files for scan N (--scan-id N, default the
+number in a run folder named scanN); DIR is the benchmark's Points and SampleSet/MVS Data
+archives unpacked into one folder:
+  DIR/Points/stl/stlNNN_total.ply   reference cloud (the ground truth unless --points is given)
+  DIR/ObsMask/ObsMaskN_10.mat       observation mask: accuracy counts only fused points in it
+  DIR/ObsMask/PlaneN.mat            ground plane: completeness counts only points above it
+--max-dist defaults to {dtu_eval.MAX_DIST:g} and the unit to {dtu_eval.UNITS} there. The official evaluation first thins
+the fused cloud to points at least 0.2 mm apart; --downsample 0.2 (a voxel grid, applied
+to both clouds) is the nearest option here."""
+
 
 def build_parser():
-    p = argparse.ArgumentParser(prog="ucs-eval", description="Depth errors and interval coverage of a "
-                                "ucs-run output against ground-truth depth maps, per stage.")
+    p = argparse.ArgumentParser(
+        prog="ucs-eval", epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Depth errors and interval coverage of a ucs-run output against ground-truth\n"
+                    "depth maps, per stage; accuracy and completeness of its fused point cloud.")
     p.add_argument("run", help="one scan's output directory, OUT/<scan name>")
-    p.add_argument("--gt", required=True, help="ground truth: a folder of <id>.pfm, or a scan holding depth_gt/")
-    p.add_argument("--json", default=None, help="where to write the metrics (default RUN/eval.json)")
+    p.add_argument("--gt", default=None,
+                   help="ground-truth depth: a folder of <id>.pfm, or a scan holding depth_gt/ (views without "
+                        "a file are left out and listed)")
+    p.add_argument("--points", default=None, metavar="GT.ply", help="ground-truth point cloud (any PLY with x y z)")
+    p.add_argument("--dtu", default=None, metavar="DIR", help="DTU evaluation folder (see below)")
+    p.add_argument("--scan-id", type=int, default=None, metavar="N", help="DTU scan number for --dtu")
+    p.add_argument("--max-dist", type=float, default=None, metavar="D",
+                   help="distances at or beyond D are outliers, left out of the means (default: none; "
+                        f"{dtu_eval.MAX_DIST:g} with --dtu)")
+    p.add_argument("--downsample", type=float, default=None, metavar="V",
+                   help="first keep one point per voxel of size V in both clouds (default: no reduction)")
+    p.add_argument("--units", default=None,
+                   help="the scene's unit of depth, for the printed columns (e.g. mm; default unknown, "
+                        f"{dtu_eval.UNITS} with --dtu)")
+    p.add_argument("--json", default=None, help="where to write the metrics (default RUN/eval.json, replaced as a whole)")
     return p
+
+
+def _positive(name: str, value):
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UcsError(f"{name}: expected a positive number, got {value:g}")
 
 
 @cli_entry
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    result = evaluate_run(args.run, args.gt)
-    print(format_table(result))
+    clouds = args.points is not None or args.dtu is not None
+    if args.gt is None and not clouds:
+        raise UcsError("nothing to evaluate: give --gt DIR (depth maps), --points GT.ply and/or --dtu DIR "
+                       "(the fused point cloud)")
+    for flag, value in (("--max-dist", args.max_dist), ("--downsample", args.downsample)):
+        if value is not None and not clouds:
+            raise UcsError(f"{flag}: applies to the point-cloud evaluation; give --points or --dtu too")
+        _positive(flag, value)
+    if args.scan_id is not None and args.dtu is None:
+        raise UcsError("--scan-id: applies to --dtu")
+    units = args.units or (dtu_eval.UNITS if args.dtu else None)
+    if args.gt is not None:
+        result = evaluate_run(args.run, args.gt, units=units)
+    else:
+        result = {"run": str(args.run), "units": units}
+    if clouds:
+        from .points_eval import evaluate_points, format_points_table
+
+        result["points"] = evaluate_points(args.run, args.points, args.dtu, args.scan_id,
+                                           args.max_dist, args.downsample)
+    if "stages" in result:
+        print(format_table(result))
+    if clouds:
+        print(format_points_table(result))
     out = Path(args.json) if args.json else Path(args.run) / "eval.json"
     write_json(out, result)
     print(f"wrote {out}")

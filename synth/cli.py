@@ -1,9 +1,11 @@
-"""``ucs-synth OUT``: a thin layer over :func:`ucsnet_deploy.synth.scene.synthesize`."""
+"""``ucs-synth OUT``: a thin layer over :func:`ucsnet_deploy.synth.scene.synthesize`, which also
+writes the scene's ground-truth cloud ``OUT/gt_points.ply`` (for ``ucs-eval --points``)."""
 
 from __future__ import annotations
 
 import argparse
 import re
+from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
@@ -23,7 +25,8 @@ def build_parser():
     p = argparse.ArgumentParser(
         prog="ucs-synth",
         description="Render a synthetic scan with known depth (textured planes and boxes, "
-                    "millimetres) in the published layout: images/, cams/, pair.txt, depth_gt/.")
+                    "millimetres) in the published layout: images/, cams/, pair.txt, depth_gt/, and "
+                    "gt_points.ply, the ground-truth cloud that ucs-eval --points compares with.")
     p.add_argument("out", help="scan directory to write (replaced as a whole; only an empty "
                                "directory or a previous scan is replaced)")
     p.add_argument("--views", type=int, default=5, help="number of cameras (default %(default)s)")
@@ -42,8 +45,14 @@ def main(argv=None):
         raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
     from .scene import synthesize
 
+    from ucsnet_deploy.formats.ply import write_ply
+    from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
+
     info = synthesize(args.out, seed=args.seed, views=args.views, width=width, height=height,
                       image_format=args.format)
     print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
           f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
+    points, colours = ground_truth_cloud(args.out)
+    write_ply(Path(args.out) / "gt_points.ply", points, colours)
+    print(f"wrote {Path(args.out) / 'gt_points.ply'}: {len(points)} ground-truth points")
     return 0

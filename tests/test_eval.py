@@ -75,16 +75,74 @@ def test_cli_prints_table_and_writes_json(tmp_path, capsys):
     assert set(data["stages"]) == {"stage1", "stage2", "stage3"}
 
 
-def test_missing_ground_truth_names_the_view(tmp_path, capsys):
+def test_views_without_ground_truth_are_left_out_listed_and_noted(tmp_path, capsys):
     run, gt = _make_run(tmp_path, ids=(0, 3), depth_fn=_half_and_half)
     (gt / "depth_gt" / "00000003.pfm").unlink()
-    assert eval_cli.main([str(run), "--gt", str(gt)]) != 0
-    err = capsys.readouterr().err
-    assert "00000003" in err and "ground truth" in err and "Traceback" not in err
+    assert eval_cli.main([str(run), "--gt", str(gt)]) == 0
+    out = capsys.readouterr().out
+    assert "note:" in out and "00000003" in out
+    data = json.loads((run / "eval.json").read_text())
+    assert data["views_without_ground_truth"] == [3]
+    assert [v["id"] for v in data["views"]] == [0]
+    # Only view 0's 64 pixels are counted at stage 3.
+    assert data["stages"]["stage3"]["pixels"] == 64
 
 
-def test_mismatched_sizes_name_the_view(tmp_path, capsys):
-    run, gt = _make_run(tmp_path, ids=(5,), gt_size=(8, 24), depth_fn=_half_and_half)
+def test_a_run_without_any_ground_truth_is_refused_in_one_line(tmp_path, capsys):
+    run, gt = _make_run(tmp_path, ids=(0, 3), depth_fn=_half_and_half)
+    for vid in (0, 3):
+        (gt / "depth_gt" / f"{vid:08d}.pfm").unlink()
     assert eval_cli.main([str(run), "--gt", str(gt)]) != 0
     err = capsys.readouterr().err
-    assert "00000005" in err and "8" in err and "Traceback" not in err
+    assert "00000000.pfm" in err and "ground truth" in err and "Traceback" not in err
+    assert not (run / "eval.json").exists()
+
+
+def test_mismatched_sizes_give_the_runs_stage3_size_and_the_ground_truth_file(tmp_path, capsys):
+    # Stage 3 is 32x16 (stage 1 8x4); the ground truth is 16x16: a different aspect ratio.
+    run, gt = _make_run(tmp_path, size=(16, 32), ids=(5,), gt_size=(16, 16), depth_fn=_half_and_half)
+    assert eval_cli.main([str(run), "--gt", str(gt)]) != 0
+    err = capsys.readouterr().err
+    assert str(gt / "depth_gt" / "00000005.pfm") in err
+    assert "32x16" in err and "16x16" in err and "8x4" not in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_three_channel_ground_truth_is_refused_naming_the_file(tmp_path, capsys):
+    run, gt = _make_run(tmp_path, depth_fn=_half_and_half)
+    path = gt / "depth_gt" / "00000000.pfm"
+    write_pfm(path, np.full((8, 8, 3), GT_DEPTH, np.float32))
+    assert eval_cli.main([str(run), "--gt", str(gt)]) != 0
+    err = capsys.readouterr().err
+    assert str(path) in err and "3-channel" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("bad", [-5.0, np.nan, np.inf, -np.inf])
+def test_negative_and_non_finite_ground_truth_pixels_are_not_counted(tmp_path, bad):
+    run, gt = _make_run(tmp_path, depth_fn=lambda s: np.full(s, GT_DEPTH * 1.1, np.float32))
+    g = np.full((8, 8), GT_DEPTH, np.float32)
+    g[:2] = bad  # a quarter of the map
+    write_pfm(gt / "depth_gt" / "00000000.pfm", g)
+    m = evaluate_run(run, gt)["stages"]["stage3"]
+    assert m["pixels"] == 48
+    assert m["mean_rel"] == pytest.approx(0.1, rel=1e-5)
+
+
+def test_printed_columns_carry_units(tmp_path, capsys):
+    run, gt = _make_run(tmp_path, depth_fn=_half_and_half)
+    assert eval_cli.main([str(run), "--gt", str(gt)]) == 0
+    unknown = capsys.readouterr().out
+    assert eval_cli.main([str(run), "--gt", str(gt), "--units", "mm"]) == 0
+    known = capsys.readouterr().out
+    for out in (unknown, known):
+        names, units = out.splitlines()[:2]
+        # Each unit sits under its column: the unit line ends where the name line does.
+        assert len(names) == len(units)
+        assert units.split()[:2] == ["[%]", "[%]"]
+    assert "[depth units]" in unknown.splitlines()[1] and "[mm]" not in unknown
+    assert "[mm]" in known.splitlines()[1] and "[depth units]" not in known
+    # Relative errors are printed in percent: (0.5 % + 3 %) / 2 = 1.75 %.
+    stage3 = next(line for line in known.splitlines() if line.startswith("stage3"))
+    assert stage3.split()[1:3] == ["1.750", "1.750"]
+    assert json.loads((run / "eval.json").read_text())["units"] == "mm"

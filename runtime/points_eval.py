@@ -1,0 +1,269 @@
+"""Point-cloud accuracy and completeness as the DTU benchmark defines them, and a scan's
+ground-truth cloud.
+
+*Accuracy*: per fused point, the distance to the nearest ground-truth point. *Completeness*:
+per ground-truth point, the distance to the nearest fused point. Each is summarised by the mean
+(and median) of its distances below ``max_dist`` (outliers at or beyond it are not averaged;
+the fraction below is reported beside), *overall* is the mean of the two means. Both clouds may
+first be reduced to one point per voxel of size ``downsample``.
+
+With the DTU evaluation files (:mod:`ucsnet_deploy.formats.dtu_eval`), as the official
+evaluation applies them: accuracy counts only the fused points in an observed voxel of the
+observation mask, completeness only the reference points above the ground plane; the other
+cloud is used whole (accuracy is measured to the entire reference cloud, completeness to all
+fused points).
+
+Convention: both clouds in one world frame and unit (the cameras'); distances are Euclidean in
+that unit. Non-finite points are dropped. Voxel ``(i, j, k)`` of size ``v`` holds the points
+with ``floor(p / v) == (i, j, k)``; a reduced cloud keeps the first point of each voxel in
+input order (a real sample, so it stays on the surface it was measured on).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.formats import dtu_eval
+from ucsnet_deploy.formats.ply import read_ply
+from ucsnet_deploy.formats.ply_reader import read_ply_points
+
+from .evaluate import format_columns, has_ground_truth, read_depth_gt, units_label
+
+EXTRA = "eval"
+
+
+def require_scipy(what: str = "--points") -> None:
+    """Raise a :class:`UcsError` naming the extra to install where scipy is missing."""
+    try:
+        import scipy.io  # noqa: F401
+        import scipy.spatial  # noqa: F401
+    except ImportError:
+        raise UcsError(f"{what} needs scipy, which is not installed: pip install "
+                       f"'ucsnet-deploy[{EXTRA}]'") from None
+
+
+def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Ascending indices of one point per occupied voxel of size ``voxel`` (the first one)."""
+    if len(points) == 0:
+        return np.zeros(0, np.int64)
+    cells = np.floor(np.asarray(points, np.float64) / voxel).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0 ** 62:
+        # One integer per voxel: a 1D unique is several times faster than np.unique(axis=0).
+        keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, first = np.unique(keys, return_index=True)
+    else:
+        _, first = np.unique(cells, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _spread_bits(v: np.ndarray) -> np.ndarray:
+    """Each of the low 21 bits of ``v`` (uint64) moved to every third bit position."""
+    v = v & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def spatial_order(points: np.ndarray, bits: int = 10) -> np.ndarray:
+    """A permutation that puts ``points`` (N, 3) in Morton (Z-curve) order on a 2^bits grid."""
+    lo = points.min(axis=0)
+    extent = float((points.max(axis=0) - lo).max()) or 1.0
+    cells = ((points - lo) * ((2 ** bits - 1) / extent)).astype(np.uint64)
+    key = _spread_bits(cells[:, 0]) | (_spread_bits(cells[:, 1]) << np.uint64(1)) \
+        | (_spread_bits(cells[:, 2]) << np.uint64(2))
+    return np.argsort(key)
+
+
+def nearest_distances(query: np.ndarray, reference: np.ndarray, max_dist: float | None = None,
+                      workers: int = 1) -> np.ndarray:
+    """Per query point (N, 3), the distance to the nearest reference point (M, 3).
+
+    With ``max_dist``, distances at or beyond it may come back as ``inf`` (the tree stops
+    searching there, which makes outliers cheap); all distances below it are exact.
+    """
+    from scipy.spatial import cKDTree
+
+    if len(query) == 0:
+        return np.zeros(0)
+    if len(reference) == 0:
+        return np.full(len(query), np.inf)
+    # The bound is widened a hair so that a distance just below max_dist is never cut off by
+    # the tree's squared-distance rounding; callers compare against max_dist themselves.
+    bound = np.inf if max_dist is None else max_dist * (1 + 1e-9)
+    # Midpoint splits build in a third of the time of median splits (0.7 s against 2.0 s for
+    # 1.5M points) and queried as fast here.
+    tree = cKDTree(reference, balanced_tree=False, compact_nodes=False)
+    # Neighbouring queries walk the same branches: in Morton order 1M scattered queries took
+    # 3.2 s instead of 9.7 s (bench/points_bench.py).
+    order = spatial_order(query)
+    d = np.empty(len(query))
+    d[order], _ = tree.query(query[order], k=1, distance_upper_bound=bound, workers=workers)
+    return d
+
+
+def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
+    """Mean and median over the distances below ``max_dist`` (all where None), with counts."""
+    below = d[d < max_dist] if max_dist is not None else d
+    return {"points": int(d.size), "within_max_dist": int(below.size),
+            "fraction_within_max_dist": float(below.size / d.size) if d.size else None,
+            "mean": float(below.mean()) if below.size else None,
+            "median": float(np.median(below)) if below.size else None}
+
+
+def _finite(points) -> np.ndarray:
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    return p[np.isfinite(p).all(axis=1)]
+
+
+def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsample: float | None = None,
+                   fused_filter=None, ground_truth_filter=None, workers: int = 1) -> dict:
+    """Accuracy, completeness and overall of ``fused`` (N, 3) against ``ground_truth`` (M, 3).
+
+    ``fused_filter`` / ``ground_truth_filter``: functions of the (reduced) points returning a
+    bool per point; only the points they keep are measured for accuracy / completeness (DTU's
+    observation mask and ground plane).
+    """
+    require_scipy()
+    fused, gt = _finite(fused), _finite(ground_truth)
+    out = {"max_dist": max_dist, "downsample": downsample,
+           "fused_points": int(len(fused)), "ground_truth_points": int(len(gt))}
+    if downsample:
+        fused, gt = fused[voxel_downsample(fused, downsample)], gt[voxel_downsample(gt, downsample)]
+        out["fused_points_downsampled"], out["ground_truth_points_downsampled"] = int(len(fused)), int(len(gt))
+    acc_from = fused[fused_filter(fused)] if fused_filter is not None else fused
+    comp_from = gt[ground_truth_filter(gt)] if ground_truth_filter is not None else gt
+    out["accuracy"] = distance_summary(nearest_distances(acc_from, gt, max_dist, workers), max_dist)
+    out["completeness"] = distance_summary(nearest_distances(comp_from, fused, max_dist, workers), max_dist)
+    means = (out["accuracy"]["mean"], out["completeness"]["mean"])
+    out["overall"] = None if None in means else float(sum(means) / 2)
+    return out
+
+
+def _read_fused(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise UcsError(f"{path}: no such file; expected the fused cloud that ucs-run --fuse writes")
+    try:
+        return read_ply(path)[0]
+    except (ValueError, StopIteration) as exc:
+        raise UcsError(f"{path}: not a point cloud as ucs-run writes it ({exc})") from None
+
+
+def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = None,
+                    max_dist: float | None = None, downsample: float | None = None, workers: int = 1) -> dict:
+    """Accuracy and completeness of ``run_dir/fused.ply`` (for ``eval.json``'s ``points``).
+
+    ``points``: the ground-truth cloud (any PLY with x, y, z). ``dtu_dir``: a DTU evaluation
+    folder (layout in :mod:`ucsnet_deploy.formats.dtu_eval`); its observation mask and ground
+    plane for scan ``scan_id`` (default: the number in a run folder named ``scanN``) restrict
+    the measured points, its reference cloud is the ground truth unless ``points`` is given, and
+    ``max_dist`` defaults to the official threshold.
+    """
+    require_scipy("--points" if dtu_dir is None else "--dtu")
+    run_dir = Path(run_dir)
+    if points is None and dtu_dir is None:
+        raise ValueError("evaluate_points: give points, dtu_dir or both")
+    fused_path = run_dir / "fused.ply"
+    fused = _read_fused(fused_path)
+    fused_filter = gt_filter = None
+    dtu = None
+    if dtu_dir is not None:
+        if scan_id is None:
+            scan_id = dtu_eval.scan_id_from_name(run_dir.name)
+            if scan_id is None:
+                raise UcsError(f"{run_dir}: the DTU scan number (--scan-id) is needed: the run folder "
+                               f"is not named like DTU's scanN")
+        files = dtu_eval.dtu_files(dtu_dir, scan_id)
+        mask, plane = dtu_eval.read_obs_mask(files.obs_mask), dtu_eval.read_ground_plane(files.plane)
+        fused_filter, gt_filter = mask.contains, lambda p: dtu_eval.above_plane(p, plane)
+        points = files.reference_cloud if points is None else points
+        max_dist = dtu_eval.MAX_DIST if max_dist is None else max_dist
+        dtu = {"scan_id": scan_id, "obs_mask": str(files.obs_mask), "plane": str(files.plane)}
+    gt_path = Path(points)
+    gt = read_ply_points(gt_path)
+    if not np.isfinite(gt).all(axis=1).any():
+        raise UcsError(f"{gt_path}: no finite points; expected the ground-truth cloud")
+    out = {"fused": str(fused_path), "ground_truth": str(gt_path), **compare_clouds(
+        fused, gt, max_dist, downsample, fused_filter, gt_filter, workers)}
+    if dtu is not None:
+        out["dtu"] = dtu
+    return out
+
+
+def format_points_table(result: dict) -> str:
+    """The printed accuracy / completeness / overall table of ``result['points']``."""
+    p, unit = result["points"], units_label(result.get("units"))
+    cut = "none" if p["max_dist"] is None else f"{p['max_dist']:g} {unit}"
+    voxel = "none" if not p["downsample"] else f"{p['downsample']:g} {unit}"
+    lines = [f"points: {Path(p['fused']).name} ({p['fused_points']} points) against "
+             f"{p['ground_truth']} ({p['ground_truth_points']} points); max dist {cut}, voxel {voxel}"]
+    if "dtu" in p:
+        lines.append(f"  DTU scan {p['dtu']['scan_id']}: accuracy over the fused points in the observation "
+                     f"mask, completeness over the reference points above the ground plane")
+    show = lambda v, f, scale=1: "-" if v is None else f.format(scale * v)  # noqa: E731
+    rows = []
+    for name in ("accuracy", "completeness"):
+        s = p[name]
+        rows.append((name, [show(s["mean"], "{:.4f}"), show(s["median"], "{:.4f}"),
+                            show(s["fraction_within_max_dist"], "{:.1f}", 100), f"{s['points']}"]))
+    rows.append(("overall", [show(p["overall"], "{:.4f}"), "", "", ""]))
+    lines += format_columns([("mean", unit), ("median", unit), ("< max dist", "[%]"), ("points", "")],
+                            rows, first_width=12)
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# The ground-truth cloud of a scan
+
+
+def ground_truth_cloud(scan_dir, spacing: float | None = None):
+    """``(points (P, 3) float32, colours (P, 3) uint8)``: every view's ``depth_gt/<id>.pfm``
+    back-projected with the scan's cameras into one world cloud, one point per voxel of size
+    ``spacing``.
+
+    ``spacing`` None: the median over the views of one pixel's footprint at the view's median
+    depth (``depth / focal length``), so that the cloud is about as dense as one view's samples.
+    Views without a ``depth_gt`` file are left out; a scan with none is refused. Colours are the
+    pixels' in the view's image.
+    """
+    from ucsnet_deploy.formats.images import load_image
+    from ucsnet_deploy.formats.mvsnet import open_scan
+
+    from .fusion import _backproject
+
+    scan = open_scan(scan_dir)
+    points, colours, footprints = [], [], []
+    for vid in scan.view_ids:
+        gt_path = scan.root / "depth_gt" / f"{vid:08d}.pfm"
+        if not gt_path.is_file():
+            continue
+        depth = read_depth_gt(gt_path)
+        image_path = scan.image_path(vid)
+        image = load_image(image_path)
+        if image.shape[:2] != depth.shape:
+            raise UcsError(f"{gt_path}: ground truth is {depth.shape[1]}x{depth.shape[0]}, its image "
+                           f"{image_path} is {image.shape[1]}x{image.shape[0]}: expected depth_gt at the "
+                           f"image's size (the cameras belong to the image)")
+        cam = scan.camera(vid)
+        valid = has_ground_truth(depth)
+        if not valid.any():
+            continue
+        world = _backproject(np.where(valid, depth, 0.0).astype(np.float64), cam.intrinsic, cam.extrinsic)
+        points.append(world[:, valid.ravel()].T)
+        colours.append(np.rint(image[valid] * 255).astype(np.uint8))
+        K = cam.intrinsic
+        footprints.append(float(np.median(depth[valid])) / (0.5 * (abs(K[0, 0]) + abs(K[1, 1]))))
+    if not points:
+        raise UcsError(f"{scan.root / 'depth_gt'}: no ground-truth depth for any view "
+                       f"(expected depth_gt/<id>.pfm with positive depths)")
+    all_points, all_colours = np.concatenate(points), np.concatenate(colours)
+    spacing = float(np.median(footprints)) if spacing is None else float(spacing)
+    if not spacing > 0:
+        raise UcsError(f"spacing: expected a positive voxel size, got {spacing}")
+    keep = voxel_downsample(all_points, spacing)
+    return all_points[keep].astype(np.float32), all_colours[keep]
