@@ -99,8 +99,8 @@ def nearest_distances(query: np.ndarray, reference: np.ndarray, max_dist: float 
     # Midpoint splits build in a third of the time of median splits (0.7 s against 2.0 s for
     # 1.5M points) and queried as fast here.
     tree = cKDTree(reference, balanced_tree=False, compact_nodes=False)
-    # Neighbouring queries walk the same branches: in Morton order 1M scattered queries took
-    # 3.2 s instead of 9.7 s (bench/points_bench.py).
+    # Neighbouring queries walk the same branches: in Morton order the 1M scattered queries of
+    # bench/points_bench.py took 3.2 s instead of 9.7 s (shared 2-core machine, under load).
     order = spatial_order(query)
     d = np.empty(len(query))
     d[order], _ = tree.query(query[order], k=1, distance_upper_bound=bound, workers=workers)
