@@ -135,9 +135,7 @@ def read_ply(path) -> PointCloud:
     path = Path(path)
     try:
         data = path.read_bytes()
-    except FileNotFoundError:
-        raise UcsError(f"{path}: no such file") from None
-    except OSError as exc:
+    except OSError as exc:  # a missing file included: "cannot read (No such file or directory)"
         raise UcsError(f"{path}: cannot read ({exc.strerror})") from None
     fmt, n, props, offset, before = _parse_header(path, data)
     if before:

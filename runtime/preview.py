@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import atomic_path
+from ucsnet_deploy.common.fsutil import atomic_path, write_bytes_atomic
 from ucsnet_deploy.formats.images import load_image
 from ucsnet_deploy.formats.pfm import read_pfm
 
@@ -195,7 +195,8 @@ def render_scan_previews(out_scan_dir, view_ids, unit: str | None = None) -> tup
     ``images/<id>.jpg``, all on one :func:`preview_scale`; returns that scale ``(lo, hi)``.
 
     The maps are read twice, once for the scale and once to draw, so that memory holds one
-    view's maps at a time rather than the whole scan's.
+    view's maps at a time rather than the whole scan's. A preview whose bytes would not change
+    is not rewritten: a rerun that redoes no view leaves every file as it was.
     """
     out = Path(out_scan_dir)
     names = [f"{int(v):08d}" for v in view_ids]
@@ -213,16 +214,22 @@ def render_scan_previews(out_scan_dir, view_ids, unit: str | None = None) -> tup
     for name in names:
         depth, confidence = maps(name)
         image = np.rint(load_image(out / "images" / f"{name}.jpg") * 255).astype(np.uint8)
-        write_png(out / "preview" / f"{name}.png", preview_image(image, depth, confidence, depth_range, unit))
+        png = _encode_png(preview_image(image, depth, confidence, depth_range, unit))
+        path = out / "preview" / f"{name}.png"
+        if not (path.is_file() and path.read_bytes() == png):
+            write_bytes_atomic(path, png)
     return depth_range
 
 
-def write_png(path, bgr: np.ndarray) -> None:
+def _encode_png(bgr: np.ndarray) -> bytes:
     ok, buf = cv2.imencode(".png", bgr)
     if not ok:
         raise RuntimeError("PNG encoding failed")
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(buf.tobytes())
+    return buf.tobytes()
+
+
+def write_png(path, bgr: np.ndarray) -> None:
+    write_bytes_atomic(path, _encode_png(bgr))
 
 
 def write_jpg(path, rgb: np.ndarray, quality: int = 95) -> None:

@@ -1,6 +1,8 @@
 """Previews: one depth scale per scan (a colour means one depth in every view), colour bars whose
 ends are the colours of the range's ends, the input image beside, no depth shown as black."""
 
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -166,6 +168,15 @@ def test_render_scan_previews_draws_every_view_on_one_scale(tmp_path):
         assert np.array_equal(p, preview_image(image, d, c, scale, unit="mm"))
     assert np.array_equal(_depth_panel(previews[0])[10, 10], _depth_panel(previews[1])[20, 30])
     assert sorted(p.name for p in (tmp_path / "preview").iterdir()) == ["00000000.png", "00000001.png"]
+    # Drawn again from the same maps: nothing is rewritten. With one view's depth changed, the
+    # scan's scale moves and every preview is redrawn.
+    for p in (tmp_path / "preview").iterdir():
+        os.utime(p, ns=(1, 1))
+    assert render_scan_previews(tmp_path, [0, 1], unit="mm") == scale
+    assert all(p.stat().st_mtime_ns == 1 for p in (tmp_path / "preview").iterdir())
+    write_pfm(tmp_path / "depth" / "00000001.pfm", far * 2)
+    assert render_scan_previews(tmp_path, [0, 1], unit="mm")[1] > scale[1]
+    assert all(p.stat().st_mtime_ns != 1 for p in (tmp_path / "preview").iterdir())
 
 
 def test_render_scan_previews_names_a_missing_or_mismatched_map(tmp_path):
