@@ -43,8 +43,8 @@ def _has_depth(depth: np.ndarray) -> np.ndarray:
 def _scale_samples(depth: np.ndarray, confidence: np.ndarray | None, budget: int):
     """A fixed-seed random sample of one map's pixels with depth: (depths, confident or not)."""
     flat = depth.reshape(-1)
-    idx = np.random.default_rng(0).integers(0, flat.size, min(budget, flat.size)) \
-        if flat.size > budget else np.arange(flat.size)
+    # Random, not strided: a stride can fall in step with the image's width and see few columns.
+    idx = np.random.default_rng(0).integers(0, flat.size, budget) if flat.size > budget else np.arange(flat.size)
     values = flat[idx]
     ok = _has_depth(values)
     confident = np.ones(int(ok.sum()), bool) if confidence is None else \
