@@ -92,9 +92,11 @@ _CONFIDENCE_LUT = _colour_lut(cv2.COLORMAP_VIRIDIS)
 def _colourise(values: np.ndarray, lo: float, hi: float, lut: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """BGR uint8 of ``values`` over [lo, hi] (clipped), black where not ``valid``."""
     with np.errstate(invalid="ignore"):
-        t = np.clip((values - lo) / (hi - lo), 0.0, 1.0)
-    idx = np.rint(np.where(valid, t, 0.0) * 255).astype(np.uint8)
-    return np.where(valid[..., None], lut[idx], np.uint8(0)).astype(np.uint8)
+        t = np.clip((np.asarray(values, np.float32) - np.float32(lo)) * np.float32(255 / (hi - lo)), 0, 255)
+    idx = np.rint(np.where(valid, t, 0)).astype(np.uint8)
+    bgr = lut[idx]
+    bgr[~valid] = 0
+    return bgr
 
 
 class _Font:
