@@ -37,11 +37,17 @@ class _DefaultsFormatter(argparse.HelpFormatter):
         return f"{text} (default: {default})".strip()
 
 
-def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """The parser every ``ucs-*`` tool starts from: defaults shown, ``--version``."""
+class _RawDefaultsFormatter(argparse.RawDescriptionHelpFormatter, _DefaultsFormatter):
+    """Defaults shown, description and epilog kept as written (for texts laid out by hand)."""
+
+
+def make_parser(prog: str, description: str, epilog: str | None = None, raw: bool = False) -> argparse.ArgumentParser:
+    """The parser every ``ucs-*`` tool starts from: defaults shown, ``--version``; ``raw``: the
+    description and epilog keep their line breaks."""
     from ucsnet_deploy import __version__
 
-    p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_DefaultsFormatter)
+    p = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
+                                formatter_class=_RawDefaultsFormatter if raw else _DefaultsFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s (ucsnet-deploy) {__version__}")
     return p
 

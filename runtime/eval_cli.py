@@ -4,19 +4,12 @@ point cloud)."""
 
 from __future__ import annotations
 
-<<<<<<< HEAD
-from pathlib import Path
-
-from ucsnet_deploy.common.cliargs import make_parser
-from ucsnet_deploy.common.errors import cli_entry
-=======
-import argparse
 import math
 from pathlib import Path
 
+from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.formats import dtu_eval
->>>>>>> h4-eval
 
 from .evaluate import evaluate_run, format_table, write_json
 
@@ -39,15 +32,9 @@ to both clouds) is the nearest option here."""
 
 
 def build_parser():
-<<<<<<< HEAD
-    p = make_parser("ucs-eval", "Depth errors and interval coverage of a "
-                                "ucs-run output against ground-truth depth maps, per stage.")
-=======
-    p = argparse.ArgumentParser(
-        prog="ucs-eval", epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Depth errors and interval coverage of a ucs-run output against ground-truth\n"
-                    "depth maps, per stage; accuracy and completeness of its fused point cloud.")
->>>>>>> h4-eval
+    p = make_parser("ucs-eval", "Depth errors and interval coverage of a ucs-run output against ground-truth\n"
+                                "depth maps, per stage; accuracy and completeness of its fused point cloud.",
+                    epilog=EPILOG, raw=True)
     p.add_argument("run", help="one scan's output directory, OUT/<scan name>")
     p.add_argument("--gt", default=None,
                    help="ground-truth depth: a folder of <id>.pfm, or a scan holding depth_gt/ (views without "

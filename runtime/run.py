@@ -36,7 +36,7 @@ from ucsnet_deploy.formats.ply import write_ply
 
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
-from .preview import preview_image, write_jpg, write_png
+from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
@@ -195,7 +195,10 @@ class _ScanRun:
                 write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
         write_cam(out / "cams" / f"{name}_cam.txt", self.cams[ref])
         write_jpg(out / "images" / f"{name}.jpg", self.images[ref])
-        write_png(out / "preview" / f"{name}.png", preview_image(stages[2]["depth"], stages[2]["confidence"]))
+        # Until the scan is done, a preview on the view's own scale (redrawn on the scan's at the end).
+        depth, confidence = stages[2]["depth"], stages[2]["confidence"]
+        write_png(out / "preview" / f"{name}.png",
+                  preview_image(self.images[ref], depth, confidence, preview_scale([depth], [confidence])))
 
     def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool, peak_mb: float) -> dict:
         # The portable graph runs features and stages as one: no time of their own exists
@@ -281,6 +284,10 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
             bar.update(1)
         bar.close()
 
+    # One depth scale for the whole scan's previews, so that a colour is one depth in all of them.
+    done = [r for r, _ in run.plan if r not in run.bad_views and _record_path(out, r).is_file()]
+    preview_range = render_scan_previews(out, done) if done else None
+
     # Views done by an earlier run keep their figures in the report.
     for r in run.skipped:
         rec = _completed_record(out, r, run.identity)
@@ -299,6 +306,7 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
         "export": str(backend.export.export_dir), "manifest_sha256": backend.manifest_sha256,
         "model": {"planes": list(cfg.planes), "interval_scale": cfg.interval_scale, "sampling": cfg.sampling},
         "options": options.record_key(),
+        "preview_depth_range": None if preview_range is None else [float(v) for v in preview_range],
     }
     report["summary"]["peak_rss_mb_process"] = peak_rss_mb()
     if options.fuse:
@@ -323,9 +331,10 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
     full = {entry[0]: [s for s, _ in entry[1]] for entry in scan.pairs}
     for ref in maps:
         sources[ref] = full.get(ref, [])
-    points, colours, kept = fuse_views(maps, sources, settings)
-    write_ply(out / "fused.ply", points, colours)
-    return {"points": int(len(points)), "kept_per_view": {f"{k:08d}": v for k, v in kept.items()},
+    fusion = fuse_views(maps, sources, settings)
+    cloud = fusion.cloud
+    write_ply(out / "fused.ply", cloud.points, cloud.colours, cloud.normals, cloud.confidence)
+    return {"points": len(cloud), "kept_per_view": {f"{k:08d}": v for k, v in fusion.kept.items()},
             "settings": dataclasses.asdict(settings), "seconds": time.perf_counter() - t}
 
 
