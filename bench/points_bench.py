@@ -75,7 +75,7 @@ def main(argv=None):
         write_ply(Path(tmp) / "gt.ply", gt, colours(len(gt)))
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            f, g = read_ply(run / "fused.ply")[0], read_ply_points(Path(tmp) / "gt.ply")
+            f, g = read_ply(run / "fused.ply").points, read_ply_points(Path(tmp) / "gt.ply")
             t1 = time.perf_counter()
             compare_clouds(f, g, args.max_dist, args.downsample, workers=args.workers)
             t2 = time.perf_counter()

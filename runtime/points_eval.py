@@ -149,7 +149,7 @@ def _read_fused(path: Path) -> np.ndarray:
     if not path.is_file():
         raise UcsError(f"{path}: no such file; expected the fused cloud that ucs-run --fuse writes")
     try:
-        return read_ply(path)[0]
+        return read_ply(path).points
     except (ValueError, StopIteration) as exc:
         raise UcsError(f"{path}: not a point cloud as ucs-run writes it ({exc})") from None
 
