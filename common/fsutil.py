@@ -1,4 +1,10 @@
-"""Atomic writes: nothing this toolkit writes is ever left half-written."""
+"""Atomic writes: nothing this toolkit writes is ever left half-written.
+
+*Convention*: what these functions publish has the modes an ordinary ``open``/``mkdir`` would
+give it, ``0o666 & ~umask`` for a file and ``0o777 & ~umask`` for a directory (``0644``/``0755``
+under the usual umask ``022``), not the ``0600``/``0700`` of the ``tempfile`` entries they are
+staged in: outputs are meant to be shared like any other file the user writes.
+"""
 
 from __future__ import annotations
 
@@ -12,9 +18,32 @@ from pathlib import Path
 from .errors import UcsError
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux shows it (``/proc/self/status``,
+    Linux 4.7+); elsewhere set and restored, which another thread could observe in between."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)  # restrictive meanwhile: what another thread creates is private, not open
+    os.umask(mask)
+    return mask
+
+
+def _chmod_as_created(path: Path, mode: int) -> None:
+    """Give ``path`` the mode ``open``/``mkdir`` would have: ``mode`` (0o666, 0o777) less the umask."""
+    os.chmod(path, mode & ~current_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
+
+    The file published has mode ``0o666 & ~umask`` whatever the writer left on the temporary.
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -25,6 +54,7 @@ def atomic_path(path):
     tmp = Path(tmp)
     try:
         yield tmp
+        _chmod_as_created(tmp, 0o666)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -47,7 +77,8 @@ def atomic_directory(path, is_replaceable=lambda p: True):
 
     A failure (or interruption) at any point leaves either the previous ``path`` untouched or,
     where there was none, nothing. ``is_replaceable(path)`` guards against replacing a
-    directory that is not ours to replace.
+    directory that is not ours to replace. The directory published has mode
+    ``0o777 & ~umask``; what the caller creates inside it keeps the modes it was created with.
     """
     path = Path(path).absolute()
     if path.exists() and not path.is_dir():
@@ -61,6 +92,7 @@ def atomic_directory(path, is_replaceable=lambda p: True):
         raise UcsError(f"{path.parent}: cannot write here ({exc.strerror})") from None
     try:
         yield tmp
+        _chmod_as_created(tmp, 0o777)
         old = None
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))

@@ -1,0 +1,105 @@
+"""``common.fsutil``: what the atomic writers publish has the modes the umask gives ordinary
+files and directories (0644/0755 under umask 022), not the tempfile's private 0600/0700."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+
+import pytest
+
+import ucsnet_deploy.common.fsutil as fsutil
+from ucsnet_deploy.common.fsutil import (atomic_directory, atomic_path, current_umask, write_bytes_atomic,
+                                         write_text_atomic)
+
+# (umask, file mode, directory mode): the usual one, the private one, a group-shared one.
+UMASKS = [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700), (0o002, 0o664, 0o775)]
+IDS = ["022", "077", "002"]
+
+
+def mode(path) -> int:
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+@pytest.fixture(params=UMASKS, ids=IDS)
+def umask(request):
+    """Run the test under the umask of ``request.param[0]``; yield (file mode, directory mode)."""
+    mask, file_mode, dir_mode = request.param
+    previous = os.umask(mask)
+    try:
+        yield file_mode, dir_mode
+    finally:
+        os.umask(previous)
+
+
+def _no_proc_status(real_open):
+    def fake_open(file, *args, **kwargs):
+        if str(file) == "/proc/self/status":
+            raise FileNotFoundError(2, "No such file or directory", file)
+        return real_open(file, *args, **kwargs)
+
+    return fake_open
+
+
+@pytest.mark.parametrize("source", ["proc", "fallback"])
+@pytest.mark.parametrize("mask", [0o022, 0o077, 0o002, 0o027])
+def test_current_umask_is_the_umask_and_leaves_it_unchanged(monkeypatch, source, mask):
+    if source == "fallback":
+        monkeypatch.setattr(fsutil, "open", _no_proc_status(open), raising=False)
+    previous = os.umask(mask)
+    try:
+        assert current_umask() == mask
+        assert os.umask(mask) == mask, "current_umask changed the umask"
+    finally:
+        os.umask(previous)
+
+
+def test_write_bytes_and_text_atomic_files_follow_the_umask(tmp_path, umask):
+    file_mode, _ = umask
+    write_bytes_atomic(tmp_path / "a.bin", b"\x00\x01")
+    write_text_atomic(tmp_path / "b.txt", "text\n")
+    assert mode(tmp_path / "a.bin") == file_mode
+    assert mode(tmp_path / "b.txt") == file_mode
+
+
+def test_atomic_path_file_follows_the_umask_whatever_the_writer_left(tmp_path, umask):
+    file_mode, _ = umask
+    executable = tmp_path / "tool.sh"
+    executable.write_text("#!/bin/sh\n")
+    executable.chmod(0o700)
+    with atomic_path(tmp_path / "plain.txt") as tmp:
+        tmp.write_text("written in place")
+    with atomic_path(tmp_path / "copied.sh") as tmp:
+        shutil.copy(executable, tmp)  # copies the source's 0700 onto the temporary
+    assert mode(tmp_path / "plain.txt") == file_mode
+    assert mode(tmp_path / "copied.sh") == file_mode
+
+
+def test_atomic_path_creates_missing_parents_with_the_umask_modes(tmp_path, umask):
+    file_mode, dir_mode = umask
+    write_text_atomic(tmp_path / "a" / "b" / "c.txt", "x")
+    assert mode(tmp_path / "a") == mode(tmp_path / "a" / "b") == dir_mode
+    assert mode(tmp_path / "a" / "b" / "c.txt") == file_mode
+
+
+@pytest.mark.parametrize("before", ["nothing", "previous_directory"])
+def test_atomic_directory_and_its_files_follow_the_umask(tmp_path, umask, before):
+    file_mode, dir_mode = umask
+    out = tmp_path / "parent" / "out"
+    if before == "previous_directory":
+        out.mkdir(parents=True)
+        out.chmod(0o700)
+        (out / "old.txt").write_text("old")
+    with atomic_directory(out) as tmp:
+        (tmp / "opened.txt").write_text("by open()")
+        write_text_atomic(tmp / "atomic.txt", "by write_text_atomic")
+        (tmp / "sub").mkdir()
+        write_bytes_atomic(tmp / "sub" / "deep.bin", b"1")
+    assert sorted(p.name for p in out.iterdir()) == ["atomic.txt", "opened.txt", "sub"]
+    assert mode(out) == dir_mode
+    assert mode(out.parent) == dir_mode
+    assert mode(out / "sub") == dir_mode
+    for f in ("opened.txt", "atomic.txt", "sub/deep.bin"):
+        assert mode(out / f) == file_mode, f
+
