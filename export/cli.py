@@ -61,6 +61,5 @@ def main(argv=None):
     files = [g["file"] for g in manifest["graphs"].values()]
     if manifest.get("portable"):
         files += [manifest["portable"]["file"], manifest["portable"]["functions"]["file"]]
-    print(f"wrote {args.out}: {', '.join(files)}, manifest.json "
-          f"({manifest['export_seconds']:.1f} s)")
+    print(f"wrote {args.out}: {', '.join(files)}, manifest.json")
     return 0

@@ -1,8 +1,13 @@
-"""``export_checkpoint``: a checkpoint to four verified ONNX graphs and their manifest."""
+"""``export_checkpoint``: a checkpoint to four verified ONNX graphs and their manifest.
+
+An export is byte-reproducible: the same checkpoint, options and tool versions give the same
+bytes in every file, so the manifest's sha256 identifies the export and a re-export does not
+make ``ucs-run`` redo its views. Hence no creation time and no timings in the manifest; the
+durations are logged instead.
+"""
 
 from __future__ import annotations
 
-import datetime
 import json
 import time
 from pathlib import Path
@@ -15,7 +20,7 @@ from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
 from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
 from ucsnet_deploy.runtime.report import package_versions
 
-from .graphs import MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
+from .graphs import DEFAULT_OPSET, MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
 from .verify import DEFAULT_CASES, failure_summary, verify_export
 
 
@@ -27,7 +32,7 @@ def _is_previous_export(path: Path) -> bool:
     return (path / MANIFEST_NAME).is_file()
 
 
-def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = 18,
+def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
                       verify: bool = True, trust_checkpoint: bool = False, cases=DEFAULT_CASES,
                       threads: int | None = None, portable: bool = False, log=print) -> dict:
     """Export ``checkpoint`` to ``out_dir`` and return the manifest.
@@ -52,7 +57,6 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
     specs = graph_specs(config)
     manifest = {
         "format": FORMAT, "format_version": FORMAT_VERSION,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "model": config.to_dict(),
         "checkpoint": {"file": checkpoint.name, "sha256": sha256_file(checkpoint)},
         "opset": int(opset),
@@ -88,9 +92,8 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
             t = time.perf_counter()
             graphs = OnnxRuntimeGraphs(tmp, threads=threads, manifest=manifest)
             result = verify_export(model, graphs, cases)
-            result["seconds"] = round(time.perf_counter() - t, 2)
             manifest["verification"] = result
-            log(f"verified against PyTorch in {result['seconds']:.1f} s: depth relative error of the graphs "
+            log(f"verified against PyTorch in {time.perf_counter() - t:.1f} s: depth relative error of the graphs "
                 f"{result['worst_depth_max_rel']:.2e} (max), of the chain {result['worst_chained_depth_p99_rel']:.2e} "
                 f"(99th percentile); tolerance {result['depth_rtol']:.0e}")
             if not result["passed"]:
@@ -102,6 +105,6 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
 
             manifest["portable"] = write_portable(model, config, opset, tmp, manifest, verify=verify,
                                                   cases=cases, threads=threads, log=log)
-        manifest["export_seconds"] = round(time.perf_counter() - t0, 2)
         (tmp / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+    log(f"exported {checkpoint} to {out_dir} in {time.perf_counter() - t0:.1f} s")
     return manifest

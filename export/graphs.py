@@ -2,6 +2,12 @@
 
 The graphs hold the convolution networks and the depth regression; the warp, the variance and
 the hypotheses stay outside them, as the runtime's custom operators.
+
+Reproducibility: one checkpoint exported twice with the same options and tools gives the same
+bytes. The dynamo exporter annotates the graph, its nodes and values with tracing provenance
+(``metadata_props``: stack traces with absolute source paths, FX node reprs, and the exported
+program's range constraints printed from a hash-ordered dict, whose order changes with
+``PYTHONHASHSEED`` from one process to the next); :func:`drop_trace_metadata` removes it.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import warnings
 
 import onnx
 import torch
+from google.protobuf.message import Message
 from torch.export import Dim
 
 from ucsnet_deploy.common.config import UCSNetConfig
@@ -88,6 +95,30 @@ def _rename_dims(model: onnx.ModelProto, spec: dict) -> None:
                 dim.dim_param = mapping[dim.dim_param]
 
 
+def drop_trace_metadata(model: onnx.ModelProto) -> None:
+    """Remove the ``metadata_props`` of everything in ``model`` (graph, nodes, values,
+    initializers, functions, subgraphs); the model's own ``metadata_props`` are kept.
+
+    The fields are walked generically, so that provenance a newer exporter attaches to another
+    kind of entry goes too.
+    """
+    for message in _child_messages(model):
+        _drop_metadata(message)
+
+
+def _child_messages(message):
+    for field, value in message.ListFields():
+        if field.message_type is not None:
+            yield from ((value,) if isinstance(value, Message) else value)
+
+
+def _drop_metadata(message) -> None:
+    if "metadata_props" in message.DESCRIPTOR.fields_by_name:
+        message.ClearField("metadata_props")
+    for child in _child_messages(message):
+        _drop_metadata(child)
+
+
 @contextlib.contextmanager
 def _quiet():
     """The dynamo exporter reports progress on stdout and warnings for absent torchvision."""
@@ -111,6 +142,7 @@ def _export(module, args, dynamic_shapes, spec, opset) -> onnx.ModelProto:
             external_data=False, verbose=False, optimize=True,
         )
     model = program.model_proto
+    drop_trace_metadata(model)
     _rename_dims(model, spec)
     model.doc_string = spec.get("doc", "")
     inferred = onnx.shape_inference.infer_shapes(model, check_type=True, strict_mode=True)

@@ -253,9 +253,8 @@ def write_portable(model, config: UCSNetConfig, opset: int, out_dir, manifest: d
         t = time.perf_counter()
         graphs = PortableGraphs(out_dir, threads=threads, manifest={**manifest, "portable": section})
         result = verify_portable(model, graphs, cases)
-        result["seconds"] = round(time.perf_counter() - t, 2)
         section["verification"] = result
-        log(f"verified {spec['file']} against PyTorch in {result['seconds']:.1f} s: depth relative error "
+        log(f"verified {spec['file']} against PyTorch in {time.perf_counter() - t:.1f} s: depth relative error "
             f"{result['worst_depth_p99_rel']:.2e} (99th percentile), {result['worst_depth_max_rel']:.2e} (max); "
             f"tolerance {DEPTH_RTOL:.0e} at the 99th percentile")
         if not result["passed"]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -19,6 +20,7 @@ import onnxruntime
 import pytest
 import torch
 import torch.nn.functional as F
+from portable_support import portable_export
 
 import ucsnet_deploy.export.exporter as exporter
 from ucsnet_deploy.common.errors import UcsError
@@ -400,6 +402,53 @@ def test_export_replaces_previous_export_as_a_whole(tmp_path, peaked_checkpoint,
     assert manifest_of(previous_export) == manifest and manifest["verification"] is None
     assert old_manifest["verification"] is not None
     assert [p.name for p in previous_export.parent.iterdir()] == [previous_export.name]
+
+
+# --------------------------------------------------------------------------- reproducibility, file modes
+
+
+def test_reexport_with_the_same_options_is_byte_identical_in_every_file(peaked_checkpoint, tmp_path_factory,
+                                                                         tmp_path):
+    """``ucs-export --portable`` run again, in a fresh process with another hash seed, writes the
+    same bytes in every file (graphs, portable graphs, manifest with its verification), so the
+    manifest's sha256 still identifies the export."""
+    first = portable_export(peaked_checkpoint, tmp_path_factory)  # export_checkpoint(portable=True, threads=2)
+    second = tmp_path / "again"
+    seed = os.environ.get("PYTHONHASHSEED", "")
+    env = {**os.environ, "PYTHONHASHSEED": str(int(seed) + 1) if seed.isdigit() else "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from ucsnet_deploy.export.cli import main; sys.exit(main())",
+         str(peaked_checkpoint), "--out", str(second), "--portable", "--threads", "2"],
+        capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    a, b = snapshot(first), snapshot(second)
+    assert sorted(a) == sorted(b)
+    assert {"manifest.json", "ucsnet.onnx", "ucsnet_functions.onnx", *GRAPH_FILES} <= set(a), sorted(a)
+    differing = [name for name in a if a[name] != b[name]]
+    assert not differing, f"files that differ between two exports: {differing}"
+
+
+@pytest.mark.parametrize("name", GRAPH_FILES)
+def test_exported_graph_holds_no_path_of_the_machine_it_was_exported_on(exported, name):
+    """A graph traced from another checkout or environment must not differ by its source paths."""
+    data = (exported / name).read_bytes()
+    for folder in (REPO, Path(torch.__file__).resolve().parent):
+        assert str(folder).encode() not in data, f"{name} holds the path {folder}"
+
+
+@pytest.mark.parametrize("mask,file_mode,dir_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700)],
+                         ids=["umask022", "umask077"])
+def test_export_directory_and_files_follow_the_umask(tmp_path, peaked_checkpoint, cached_graph_export,
+                                                     mask, file_mode, dir_mode):
+    out = tmp_path / "ucsnet"
+    previous = os.umask(mask)
+    try:
+        export_checkpoint(peaked_checkpoint, out, verify=False, log=quiet)
+    finally:
+        os.umask(previous)
+    assert oct(out.stat().st_mode & 0o777) == oct(dir_mode)
+    modes = {p.name: oct(p.stat().st_mode & 0o777) for p in out.iterdir()}
+    assert modes == {n: oct(file_mode) for n in GRAPH_FILES + ("manifest.json",)}
 
 
 # --------------------------------------------------------------------------- options refused up front
