@@ -9,6 +9,7 @@ staged in: outputs are meant to be shared like any other file the user writes.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
@@ -56,6 +57,12 @@ def atomic_path(path):
         yield tmp
         _chmod_as_created(tmp, 0o666)
         os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        # Named by the file meant, not its temporary; nothing was published under that name.
+        hint = "; free space and run again (what is complete is kept)" if exc.errno == errno.ENOSPC else ""
+        raise UcsError(f"{path}: cannot be written ({exc.strerror or exc}){hint}") from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()

@@ -90,7 +90,8 @@ def _read_header(f, path):
                                f"{', '.join(sorted(set(SCALAR_TYPES)))}, or 'property list COUNT_TYPE "
                                f"ITEM_TYPE NAME', got {' '.join(tokens)!r}")
         else:
-            raise UcsError(f"{where(path, number)}: unexpected PLY header line {' '.join(tokens)!r}")
+            raise UcsError(f"{where(path, number)}: unexpected PLY header line {' '.join(tokens)!r}: expected "
+                           "'format', 'element', 'property', 'comment' or 'end_header'")
     raise UcsError(f"{path}: no 'end_header' within the first {MAX_HEADER_LINES} lines: not a PLY header")
 
 

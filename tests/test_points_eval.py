@@ -225,7 +225,7 @@ def test_ply_reader_reads_ascii_and_what_write_ply_writes(tmp_path):
     assert np.array_equal(read_ply_points(tmp_path / "a.ply"), [[1, 2, 3], [-4, 5.5, 600], [7, 8, 9]])
     pts = np.random.default_rng(6).normal(0, 1, (50, 3)).astype(np.float32)
     write_ply(tmp_path / "b.ply", pts, np.zeros((50, 3), np.uint8))
-    assert np.array_equal(read_ply_points(tmp_path / "b.ply"), read_ply(tmp_path / "b.ply")[0])
+    assert np.array_equal(read_ply_points(tmp_path / "b.ply"), read_ply(tmp_path / "b.ply").points)
 
 
 def test_ply_reader_refuses_a_truncated_file_naming_it(tmp_path):
