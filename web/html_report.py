@@ -185,7 +185,7 @@ def _ground_truth(evaluation: dict | None, vid: int):
     return gt if gt.ndim == 2 else None
 
 
-def _fused_points(path: Path):
+def read_fused_points(path: Path):
     """``(points (P, 3) float32, colours (P, 3) uint8)`` of a fused.ply, or None without one."""
     if not path.is_file():
         return None
@@ -231,7 +231,7 @@ def frustum_lines(intrinsic, extrinsic, width: int, height: int, depth: float) -
 
 
 def _viewer_data(out: Path, views: list[dict], depth_medians: dict) -> dict:
-    fused = _fused_points(out / "fused.ply")
+    fused = read_fused_points(out / "fused.ply")
     cams = {}
     for v in views:
         path = out / "cams" / f"{v['id']:08d}_cam.txt"
