@@ -1,0 +1,129 @@
+"""``ucs-web EXPORT --out DIR``: a static site that runs the portable graph in a web browser.
+
+The site holds the page (``index.html``, ``app.js``, ``style.css``), onnxruntime-web
+(``vendor/``, from this package's vendored copy), the export's ``ucsnet.onnx`` and manifest
+(``model/``), the colour maps and settings the page shares with the Python runtime
+(``site.json``), and optional sample scans (``samples/<name>/`` and ``samples/index.json``).
+The page does on the host what ``runtime/portable.py`` does in Python: the published resize rule
+with the intrinsics scaled, and per stage the relative projections ``P_src @ inv(P_ref)`` in
+float64, rounded to float32; everything else runs in the graph.
+
+Convention: as :mod:`ucsnet_deploy.runtime.portable`'s (images RGB / 255, reference first;
+extrinsics world to camera; pixel (0, 0) the centre of the top-left pixel).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import ExportDirError, UcsError
+from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
+from ucsnet_deploy.formats.mvsnet import cam_path, find_image, read_pair
+from ucsnet_deploy.runtime.fusion import FusionSettings
+
+from .html_report import COLOUR_MAPS, colourize
+
+#: Marks a directory as a site of ucs-web, which a later build may replace as a whole.
+MARKER = ".ucs-web-site"
+VENDOR_FILES = ("ort.min.mjs", "ort-wasm-simd-threaded.jsep.mjs", "ort-wasm-simd-threaded.jsep.wasm", "LICENSE")
+PAGE_FILES = ("index.html", "app.js", "style.css")
+#: WebAssembly (wasm32) gives a page at most 4 GiB of memory.
+WASM_MEMORY_MB = 4096
+#: Working memory of the portable graph per pixel and view: ``ucs-run --portable`` peaked at
+#: 1419 MB RSS for 5 views at 320x256, about 1100 MB above the interpreter and the session, so
+#: 1100e6 / (5 * 320 * 256) = 2.7 kB; rounded up, since onnxruntime-web's arena adds to it.
+BYTES_PER_PIXEL_VIEW = 3000
+
+
+def _package_file(name: str):
+    return resources.files("ucsnet_deploy.web").joinpath(name)
+
+
+def read_portable_export(export_dir) -> tuple[dict, Path]:
+    """``(manifest, path of ucsnet.onnx)``, checked: the manifest names a portable graph whose
+    file is there and matches its sha256."""
+    export = Path(export_dir)
+    mpath = export / "manifest.json"
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExportDirError(f"{mpath}: missing; expected an export directory written by ucs-export") from None
+    except (OSError, ValueError) as exc:
+        raise ExportDirError(f"{mpath}: cannot be read as JSON ({exc})") from None
+    section = manifest.get("portable")
+    if not isinstance(section, dict) or not isinstance(section.get("file"), str):
+        raise ExportDirError(f"{mpath}: key 'portable': missing; this export has no portable graph "
+                             "(export again with ucs-export --portable)")
+    if not isinstance(manifest.get("model"), dict):
+        raise ExportDirError(f"{mpath}: key 'model': missing; expected the configuration the exporter writes")
+    graph = export / section["file"]
+    if not graph.is_file():
+        raise ExportDirError(f"{graph}: missing; the manifest names the portable graph in this file")
+    if sha256_file(graph) != section.get("sha256"):
+        raise ExportDirError(f"{graph}: does not match the manifest's key 'portable.sha256': "
+                             "truncated, modified or from another export")
+    return manifest, graph
+
+
+def colour_tables() -> dict:
+    """Per map kind, the 256 RGB colours :func:`~.html_report.colourize` uses, low value first,
+    so that the page draws maps in the colours of ``report.html``."""
+    ramp = np.linspace(0.0, 1.0, 256)[None]
+    return {kind: colourize(ramp, 0.0, 1.0, kind)[0, :, ::-1].astype(int).tolist() for kind in COLOUR_MAPS}
+
+
+def _copy_sample(scan_dir: Path, dest: Path) -> dict:
+    """The files of a scan the page reads (pair.txt, each named view's cam and image) copied to
+    ``dest``; a view whose cam or image is missing is copied without it (the page reports it)."""
+    pair = scan_dir / "pair.txt"
+    if not pair.is_file():
+        raise UcsError(f"{pair}: no such file; --sample expects a scan directory (pair.txt, images/, cams/)")
+    ids = sorted({v for ref, sources in read_pair(pair) for v in [ref, *(s for s, _ in sources)]})
+    files = ["pair.txt"]
+    for vid in ids:
+        found = [cam_path(scan_dir, vid)]
+        try:
+            found.append(find_image(scan_dir, vid))
+        except UcsError:
+            pass
+        for path in found:
+            if path.is_file():
+                files.append(str(path.relative_to(scan_dir)))
+    for rel in files:
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(scan_dir / rel, dest / rel)
+    return {"name": scan_dir.name, "files": files}
+
+
+def build_site(export_dir, out_dir, samples=()) -> Path:
+    """Write the site for the portable graph of ``export_dir`` to ``out_dir`` (replaced as a whole,
+    atomically; only an empty directory or an earlier site is replaced). ``samples``: scan
+    directories bundled for the page's sample list. Returns ``out_dir``."""
+    manifest, graph = read_portable_export(export_dir)
+    out = Path(out_dir)
+    names = [Path(s).name for s in samples]
+    if len(set(names)) != len(names):
+        raise UcsError(f"--sample: two samples have the same folder name ({', '.join(names)})")
+    with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file()) as tmp:
+        for name in PAGE_FILES:
+            (tmp / name).write_bytes(_package_file(f"templates/site/{name}").read_bytes())
+        (tmp / "vendor").mkdir()
+        for name in VENDOR_FILES:
+            (tmp / "vendor" / name).write_bytes(_package_file(f"vendor/onnxruntime-web/{name}").read_bytes())
+        (tmp / "model").mkdir()
+        shutil.copyfile(graph, tmp / "model" / graph.name)
+        (tmp / "model" / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+        settings = {"graph": f"model/{graph.name}", "model": manifest["model"], "portable": manifest["portable"],
+                    "colours": colour_tables(), "min_confidence": FusionSettings().min_confidence,
+                    "wasm_memory_mb": WASM_MEMORY_MB, "bytes_per_pixel_view": BYTES_PER_PIXEL_VIEW}
+        (tmp / "site.json").write_text(json.dumps(settings) + "\n", encoding="utf-8")
+        index = [_copy_sample(Path(s), tmp / "samples" / Path(s).name) for s in samples]
+        (tmp / "samples").mkdir(exist_ok=True)
+        (tmp / "samples" / "index.json").write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
+        (tmp / MARKER).write_text("written by ucs-web; a later ucs-web --out here replaces this folder\n")
+    return out
