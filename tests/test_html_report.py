@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from portable_support import png_scan, split_run
+from portable_support import png_scan, portable_export, split_run
 
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.formats.mvsnet import read_cam
@@ -69,11 +69,15 @@ def _chromium():
 
 
 @pytest.fixture(scope="module")
-def run_dir(exported, tmp_path_factory):
-    """OUT/<scan> of a real split-graph ``ucs-run --fuse`` and ``ucs-eval``, with report.html written."""
+def run_dir(peaked_checkpoint, tmp_path_factory):
+    """OUT/<scan> of a real split-graph ``ucs-run --fuse`` and ``ucs-eval``, with report.html written.
+
+    The export is the portable one that test_web.py, test_portable.py and test_node.py share (it
+    holds the split graphs too): one export for all of them in a session."""
+    export = portable_export(peaked_checkpoint, tmp_path_factory)
     scan = png_scan(tmp_path_factory)
     out = tmp_path_factory.mktemp("html-report") / scan.name
-    shutil.copytree(split_run(scan, exported, tmp_path_factory, "--fuse"), out)
+    shutil.copytree(split_run(scan, export, tmp_path_factory, "--fuse"), out)
     assert eval_main([str(out), "--gt", str(scan)]) == 0
     write_html_report(out)
     return out

@@ -49,6 +49,17 @@ class IsolatedHandler(http.server.SimpleHTTPRequestHandler):
             super().log_message(format, *args)
 
 
+class _Server(http.server.ThreadingHTTPServer):
+    daemon_threads = True
+
+    def handle_error(self, request, client_address):
+        # A browser that closes a tab mid-download is not an error of the server.
+        import sys
+
+        if not isinstance(sys.exc_info()[1], ConnectionError):
+            super().handle_error(request, client_address)
+
+
 def make_server(site_dir, port: int = 0, handler=IsolatedHandler, verbose: bool = True):
     """An ``http.server.ThreadingHTTPServer`` for ``site_dir`` on 127.0.0.1:``port`` (0: any free).
 
@@ -58,10 +69,9 @@ def make_server(site_dir, port: int = 0, handler=IsolatedHandler, verbose: bool 
     if not (site / "index.html").is_file():
         raise UcsError(f"{site / 'index.html'}: missing; expected a site written by ucs-web EXPORT --out DIR")
     try:
-        server = http.server.ThreadingHTTPServer((HOST, port), functools.partial(handler, directory=str(site)))
+        server = _Server((HOST, port), functools.partial(handler, directory=str(site)))
     except OSError as exc:
         raise UcsError(f"--serve {port}: cannot listen on {HOST}:{port} ({exc.strerror})") from None
-    server.daemon_threads = True
     server.verbose = verbose
     return server
 
