@@ -16,13 +16,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from browser_support import require_chromium
 from portable_support import png_scan, portable_export, split_run
 
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.ply import write_ply
 from ucsnet_deploy.runtime.eval_cli import main as eval_main
-from ucsnet_deploy.web.headless import Chromium, find_chromium
+from ucsnet_deploy.web.headless import Chromium
 from ucsnet_deploy.web.html_report import (MAX_VIEWER_POINTS, frustum_lines, read_fused_points, render_html,
                                            subsample, write_html_report)
 
@@ -62,12 +63,6 @@ def parse(text: str) -> _Page:
     return page
 
 
-def _chromium():
-    if find_chromium() is None:
-        pytest.skip("no Chromium installed (scripts/ensure_chromium.sh installs it): report.html is not "
-                    "checked in a browser")
-
-
 @pytest.fixture(scope="module")
 def run_dir(peaked_checkpoint, tmp_path_factory):
     """OUT/<scan> of a real split-graph ``ucs-run --fuse`` and ``ucs-eval``, with report.html written.
@@ -96,7 +91,7 @@ def evaluation(run_dir):
 @pytest.fixture(scope="module")
 def browser_page(run_dir):
     """``(outerHTML after the scripts ran, PNG of the viewer's canvas, viewer state)`` at 1400 px."""
-    _chromium()
+    require_chromium("report.html")
     with Chromium() as browser:
         page = browser.open((run_dir / "report.html").as_uri(), 1400, 1000)
         state = page.wait_for("document.body.dataset.viewer", timeout=60)
@@ -187,7 +182,7 @@ def test_point_cloud_viewer_draws_the_cloud_not_a_blank_canvas(browser_page, run
 
 
 def test_report_fits_a_phone_screen_without_sideways_scrolling(run_dir):
-    _chromium()
+    require_chromium("report.html")
     with Chromium() as browser:
         page = browser.open((run_dir / "report.html").as_uri(), 390, 844, mobile=True)
         page.wait_for("document.body.dataset.viewer", timeout=60)

@@ -16,12 +16,13 @@ import urllib.request
 
 import numpy as np
 import pytest
+from browser_support import require_chromium
 from portable_support import DEPTH_P99_RTOL, png_scan, portable_export, rel_diff, ucs_run
 
 from ucsnet_deploy.formats.mvsnet import read_pair
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.web.cli import main as web_main
-from ucsnet_deploy.web.headless import Chromium, find_chromium
+from ucsnet_deploy.web.headless import Chromium
 from ucsnet_deploy.web.serve import ISOLATION_HEADERS, make_server, serve_in_thread, url_of
 from ucsnet_deploy.web.site import build_site
 
@@ -31,28 +32,29 @@ SERVER_LIFETIME_S = 900
 PAGE_TIMEOUT_S = 300
 
 
-def _chromium():
-    if find_chromium() is None:
-        pytest.skip("no Chromium installed (scripts/ensure_chromium.sh installs it): ucs-web is not "
-                    "checked in a browser")
-
-
 @pytest.fixture(scope="module")
 def export_dir(peaked_checkpoint, tmp_path_factory):
-    _chromium()  # skip before the export costs anything
     return portable_export(peaked_checkpoint, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
-def scan(tmp_path_factory):
-    return png_scan(tmp_path_factory, WIDTH, HEIGHT, views=VIEWS, seed=31)
+def scan_and_run(export_dir, tmp_path_factory):
+    """A PNG scan at 320x256 and OUT/<scan> of ``ucs-run --portable`` on it."""
+    require_chromium("ucs-web")  # skip before the run costs anything
+    scan = png_scan(tmp_path_factory, WIDTH, HEIGHT, views=VIEWS, seed=31)
+    out = tmp_path_factory.mktemp("web-portable-run")
+    assert ucs_run(scan, export_dir, out, "--portable", "--views", VIEWS) == 0
+    return scan, out / scan.name
 
 
 @pytest.fixture(scope="module")
-def portable_out(scan, export_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("web-portable-run")
-    assert ucs_run(scan, export_dir, out, "--portable", "--views", VIEWS) == 0
-    return out / scan.name
+def scan(scan_and_run):
+    return scan_and_run[0]
+
+
+@pytest.fixture(scope="module")
+def portable_out(scan_and_run):
+    return scan_and_run[1]
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +84,6 @@ def server(site):
 
 @pytest.fixture(scope="module")
 def browser(server):
-    _chromium()
     with Chromium() as b:
         yield b
 
@@ -154,12 +155,11 @@ def test_graph_too_large_for_the_page_memory_is_a_message_not_a_blank_page(brows
     assert f"{WIDTH}x{HEIGHT}" in message
 
 
-def test_ucs_web_refuses_an_export_without_portable_graph(export_dir, tmp_path, capsys):
+def test_ucs_web_refuses_an_export_without_portable_graph(tmp_path, capsys):
     split_only = tmp_path / "export"
-    shutil.copytree(export_dir, split_only)
-    manifest = json.loads((split_only / "manifest.json").read_text())
-    del manifest["portable"]
-    (split_only / "manifest.json").write_text(json.dumps(manifest))
+    split_only.mkdir()
+    # A split-graph export's manifest: the configuration, no 'portable' section.
+    (split_only / "manifest.json").write_text(json.dumps({"format": "ucsnet-deploy/export", "model": {}}))
     assert web_main([str(split_only), "--out", str(tmp_path / "site")]) == 2
     err = capsys.readouterr().err
     assert "manifest.json: key 'portable': missing" in err and "Traceback" not in err

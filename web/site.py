@@ -126,4 +126,6 @@ def build_site(export_dir, out_dir, samples=()) -> Path:
         (tmp / "samples").mkdir(exist_ok=True)
         (tmp / "samples" / "index.json").write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
         (tmp / MARKER).write_text("written by ucs-web; a later ucs-web --out here replaces this folder\n")
+        # A temporary directory is private (0700); a site is for a web server to read.
+        tmp.chmod(0o755)
     return out

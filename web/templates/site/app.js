@@ -104,6 +104,7 @@ function parseCam(text, rel) {
   const rows = (first, n, cols) => Array.from({ length: n }, (_, r) => numbersOf(lines[first + r] || '', rel, first + r + 1, cols));
   expect(0, 'extrinsic');
   const E = rows(1, 4, 4);
+  if (E[3].join(' ') !== '0 0 0 1') throw new InputError(`${rel}:5: the extrinsic is not rigid: expected its last row to be '0 0 0 1'`);
   expect(6, 'intrinsic');
   const K = rows(7, 3, 3);
   const depth = numbersOf(lines[11] || '', rel, 12);
@@ -201,31 +202,25 @@ function resize(img, nw, nh) {
 
 const mul = (A, B) => A.map((row) => B[0].map((_, j) => row.reduce((s, v, k) => s + v * B[k][j], 0)));
 
-function invert4(M) {
-  // Gauss-Jordan on [M | I] with the largest pivot of each column.
-  const a = M.map((row, i) => row.concat([0, 1, 2, 3].map((j) => +(i === j))));
-  for (let col = 0; col < 4; col++) {
-    let best = col;
-    for (let r = col + 1; r < 4; r++) if (Math.abs(a[r][col]) > Math.abs(a[best][col])) best = r;
-    if (a[best][col] === 0) throw new InputError('a camera is degenerate: its projection matrix is singular');
-    [a[col], a[best]] = [a[best], a[col]];
-    const pivot = a[col][col];
-    a[col] = a[col].map((v) => v / pivot);
-    for (let r = 0; r < 4; r++) {
-      if (r !== col && a[r][col] !== 0) {
-        const f = a[r][col];
-        a[r] = a[r].map((v, j) => v - f * a[col][j]);
-      }
-    }
-  }
-  return a.map((row) => row.slice(4));
+function invertProjection(P) {
+  // P = [[A, b], [0, 0, 0, 1]] (rigid extrinsics, as parseCam checks): the inverse is
+  // [[A^-1, -A^-1 b], [0, 1]], with A^-1 the adjugate of A over its determinant.
+  const [[a, b, c], [d, e, f], [g, h, i]] = P;
+  const adj = [[e * i - f * h, c * h - b * i, b * f - c * e],
+    [f * g - d * i, a * i - c * g, c * d - a * f],
+    [d * h - e * g, b * g - a * h, a * e - b * d]];
+  const det = a * adj[0][0] + b * adj[1][0] + c * adj[2][0];
+  if (det === 0) throw new InputError('a camera is degenerate: its projection matrix is singular');
+  const inv = adj.map((row) => row.map((v) => v / det));
+  const t = [P[0][3], P[1][3], P[2][3]];
+  return [...inv.map((row) => [...row, -(row[0] * t[0] + row[1] * t[1] + row[2] * t[2])]), [0, 0, 0, 1]];
 }
 
 function projections(views, scales) {
   const n = views.length, out = new Float32Array(scales.length * (n - 1) * 16);
   scales.forEach((scale, s) => {
     const P = views.map(({ K, E }) => [...mul(K.map((row, i) => (i < 2 ? row.map((v) => v / scale) : row)), E.slice(0, 3)), E[3]]);
-    const refInv = invert4(P[0]);
+    const refInv = invertProjection(P[0]);
     for (let i = 1; i < n; i++) out.set(mul(P[i], refInv).flat(), (s * (n - 1) + i - 1) * 16);
   });
   return out;
