@@ -44,6 +44,10 @@ MAX_IMAGE_WIDTH = 640
 MAP_JPEG_QUALITY = 90
 #: Robust range of a scan's maps: these percentiles of all finite values.
 SCALE_PERCENTILES = (1.0, 99.0)
+#: Error maps are scaled from 0 to this percentile of the scan's relative errors.
+ERROR_PERCENTILES = (0.0, 98.0)
+#: Values per map that the scan's scales are estimated from.
+SCALE_SAMPLE = 200_000
 #: Frusta are drawn this fraction of the view's median depth deep.
 FRUSTUM_DEPTH_FRACTION = 0.12
 
@@ -111,7 +115,7 @@ def _shrink(bgr: np.ndarray) -> np.ndarray:
     return cv2.resize(bgr, (MAX_IMAGE_WIDTH, round(h * MAX_IMAGE_WIDTH / w)), interpolation=cv2.INTER_AREA)
 
 
-def robust_range(maps, percentiles=SCALE_PERCENTILES, sample: int = 1_000_000) -> tuple[float, float]:
+def robust_range(maps, percentiles=SCALE_PERCENTILES, sample: int = 4_000_000) -> tuple[float, float]:
     """``(lo, hi)``: percentiles of the finite values of all ``maps`` together (one scale per scan)."""
     values = np.concatenate([np.asarray(m, np.float32)[np.isfinite(m)].ravel() for m in maps] or [np.zeros(0)])
     if values.size == 0:
@@ -401,51 +405,72 @@ def _figure(kind: str, stage: str, uri: str, pixelated: bool) -> str:
             f'<figcaption>{kind} {stage}</figcaption></figure>')
 
 
+def _sample(values: np.ndarray, limit: int = SCALE_SAMPLE) -> np.ndarray:
+    flat = values.ravel()
+    return flat[:: max(1, flat.size // limit)]
+
+
+def _scan_scales(out: Path, views: list[dict], evaluation: dict | None) -> dict:
+    """Per map kind the scan's ``(lo, hi)``, from a strided sample of every view's maps (a scan of
+    49 views at 1600x1184 holds 3 GB of maps: they are read twice rather than held)."""
+    samples = {"depth": [], "interval": [], "error": []}
+    for v in views:
+        maps = _stage_maps(out, v["id"])
+        gt = _ground_truth(evaluation, v["id"])
+        for stage, _ in STAGES:
+            samples["depth"].append(_sample(maps["depth"][stage]))
+            samples["interval"].append(_sample(maps["interval"][stage]))
+            if gt is not None:
+                samples["error"].append(_sample(_relative_error(maps["depth"][stage], gt)))
+    scales = {"depth": robust_range(samples["depth"]), "confidence": (0.0, 1.0),
+              "interval": robust_range(samples["interval"])}
+    if samples["error"]:
+        scales["error"] = (0.0, robust_range(samples["error"], ERROR_PERCENTILES)[1])
+    return scales
+
+
+def _view_block(out: Path, v: dict, scales: dict, evaluation: dict | None) -> tuple[str, float]:
+    """One view's HTML and its median stage-3 depth (for its frustum)."""
+    vid = v["id"]
+    maps = _stage_maps(out, vid)
+    gt = _ground_truth(evaluation, vid) if "error" in scales else None
+    d3 = maps["depth"]["stage3"]
+    finite = d3[np.isfinite(d3)]
+    median = float(np.median(finite)) if finite.size else float(v["depth_range"][0])
+    image_path = out / "images" / f"{vid:08d}.jpg"
+    figures = []
+    if image_path.is_file():
+        figures.append(f'<figure data-kind="image"><img alt="input {vid:08d}" src="'
+                       f'{_data_uri("image/jpeg", image_path.read_bytes())}"><figcaption>input</figcaption></figure>')
+    rows = []
+    for stage, _ in STAGES:
+        shown = {kind: maps[kind][stage] for kind in ("depth", "confidence", "interval")}
+        if gt is not None:
+            shown["error"] = _relative_error(maps["depth"][stage], gt)
+        cells = [_figure(kind, stage, _map_uri(_shrink(colourize(values, *scales[kind], kind))), stage != "stage3")
+                 for kind, values in shown.items()]
+        rows.append(f'<div class="stage" data-stage="{stage}"><h4>{stage}</h4><div class="maps">'
+                    f'{"".join(cells)}</div></div>')
+    lat = v.get("latency_ms") or {}
+    sources = " ".join(f"{s:08d}" for s in v.get("sources", []))
+    facts = (f'<dl class="facts"><dt>sources</dt><dd class="sources">{_esc(sources)}</dd>'
+             f'<dt>size</dt><dd>{v["size"][0]}x{v["size"][1]}</dd><dt>depth range</dt>'
+             f'<dd>{_num(v["depth_range"][0])} - {_num(v["depth_range"][1])}</dd>'
+             f'<dt>total</dt><dd class="total" data-value="{lat.get("total")!r}">{_ms(lat.get("total"))} ms</dd>'
+             f'<dt>peak memory</dt><dd>{v.get("peak_rss_mb", 0):.0f} MB</dd></dl>')
+    return (f'<section class="view" id="view-{vid:08d}" data-view-id="{vid}"><h3>view {vid:08d}</h3>'
+            f'{facts}<div class="maps">{"".join(figures)}</div>{"".join(rows)}</section>'), median
+
+
 def _views_section(out: Path, report: dict, evaluation: dict | None):
     """The per-view HTML and each view's median stage-3 depth (for the frusta)."""
     views = report.get("views", [])
-    maps = {v["id"]: _stage_maps(out, v["id"]) for v in views}
-    depth_rng = robust_range([m for vm in maps.values() for m in vm["depth"].values()])
-    interval_rng = robust_range([m for vm in maps.values() for m in vm["interval"].values()])
-    errors = {}
-    for vid, vm in maps.items():
-        gt = _ground_truth(evaluation, vid)
-        if gt is not None:
-            errors[vid] = {stage: _relative_error(vm["depth"][stage], gt) for stage, _ in STAGES}
-    error_rng = (0.0, robust_range([e for ve in errors.values() for e in ve.values()], (0.0, 98.0))[1]) if errors else None
-    ranges = {"depth": depth_rng, "confidence": (0.0, 1.0), "interval": interval_rng}
-    bars = [colour_bar_html("depth", *depth_rng), colour_bar_html("confidence", 0.0, 1.0),
-            colour_bar_html("interval", *interval_rng)]
-    if error_rng:
-        bars.append(colour_bar_html("error", *error_rng, percent=True))
+    scales = _scan_scales(out, views, evaluation)
+    bars = [colour_bar_html(kind, *scales[kind], percent=kind == "error") for kind in COLOUR_MAPS if kind in scales]
     medians, blocks = {}, []
     for v in views:
-        vid, vm = v["id"], maps[v["id"]]
-        d3 = vm["depth"]["stage3"]
-        finite = d3[np.isfinite(d3)]
-        medians[vid] = float(np.median(finite)) if finite.size else float(v["depth_range"][0])
-        image_path = out / "images" / f"{vid:08d}.jpg"
-        figures = []
-        if image_path.is_file():
-            figures.append(f'<figure data-kind="image"><img alt="input {vid:08d}" src="'
-                           f'{_data_uri("image/jpeg", image_path.read_bytes())}"><figcaption>input</figcaption></figure>')
-        rows = []
-        for stage, _ in STAGES:
-            cells = [_figure(kind, stage, _map_uri(_shrink(colourize(vm[kind][stage], *ranges[kind], kind))),
-                             stage != "stage3") for kind in ("depth", "confidence", "interval")]
-            if vid in errors:
-                cells.append(_figure("error", stage, _map_uri(_shrink(colourize(errors[vid][stage], *error_rng,
-                                                                                 "error"))), stage != "stage3"))
-            rows.append(f'<div class="stage" data-stage="{stage}"><h4>{stage}</h4><div class="maps">'
-                        f'{"".join(cells)}</div></div>')
-        lat = v.get("latency_ms") or {}
-        facts = (f'<dl class="facts"><dt>sources</dt><dd class="sources">{_esc(" ".join(f"{s:08d}" for s in v.get("sources", [])))}'
-                 f'</dd><dt>size</dt><dd>{v["size"][0]}x{v["size"][1]}</dd><dt>depth range</dt>'
-                 f'<dd>{_num(v["depth_range"][0])} - {_num(v["depth_range"][1])}</dd>'
-                 f'<dt>total</dt><dd class="total" data-value="{lat.get("total")!r}">{_ms(lat.get("total"))} ms</dd>'
-                 f'<dt>peak memory</dt><dd>{v.get("peak_rss_mb", 0):.0f} MB</dd></dl>')
-        blocks.append(f'<section class="view" id="view-{vid:08d}" data-view-id="{vid}"><h3>view {vid:08d}</h3>'
-                      f'{facts}<div class="maps">{"".join(figures)}</div>{"".join(rows)}</section>')
+        block, medians[v["id"]] = _view_block(out, v, scales, evaluation)
+        blocks.append(block)
     legend = f'<div class="bars" id="scales">{"".join(bars)}</div>'
     body = (f'<section id="views"><h2>Views</h2><p class="muted">one colour scale per scan, shared by all views and '
             f'stages; stage 1 and 2 maps are 1/4 and 1/2 size, drawn enlarged</p>{legend}{"".join(blocks)}</section>')
