@@ -89,4 +89,9 @@ def main(argv=None):
     out = Path(args.json) if args.json else Path(args.run) / "eval.json"
     write_json(out, result)
     print(f"wrote {out}")
+    run = Path(args.run)
+    if out == run / "eval.json" and (run / "report.json").is_file():
+        from ucsnet_deploy.web.html_report import write_html_report
+
+        print(f"wrote {write_html_report(run)} (with the metrics)")
     return 0

@@ -124,6 +124,7 @@ def write_json_report(out_scan_dir, report: dict) -> None:
 #: ``(out_scan_dir, report)`` given as ``module:function``. A new report is a new module plus one line here.
 REPORT_WRITERS = {
     "report.json": "ucsnet_deploy.runtime.report:write_json_report",
+    "report.html": "ucsnet_deploy.web.html_report:write_html_report",
 }
 
 

@@ -4,6 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EXTRAS="export,test" . scripts/venv.sh
+# Headless Chromium for the browser tests (report.html, ucs-web): Debian's package, where missing.
+bash scripts/ensure_chromium.sh >/dev/null || echo "warning: chromium could not be installed; the browser tests will say so" >&2
 if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
   bash scripts/node_setup.sh >/dev/null
 fi

@@ -517,8 +517,11 @@ def render_html(out_scan_dir) -> str:
     return page
 
 
-def write_html_report(out_scan_dir) -> Path:
+def write_html_report(out_scan_dir, report: dict | None = None) -> Path:
     """Write ``report.html`` beside ``report.json`` in ``out_scan_dir`` (``OUT/<scan>``), atomically.
+
+    ``report``: the run's report as just written (a writer of ``REPORT_WRITERS``); the page reads
+    ``report.json`` itself either way.
 
     Reads ``report.json``, ``eval.json`` where ``ucs-eval`` wrote one, the views' maps, images and
     cams, and ``fused.ply`` where there is one (README "Output layout"). Returns the page's path.
