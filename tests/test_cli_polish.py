@@ -20,6 +20,7 @@ TOOLS = {
     "ucs-eval": "ucsnet_deploy.runtime.eval_cli",
     "ucs-demo": "ucsnet_deploy.demo.cli",
     "ucs-bench": "ucsnet_deploy.bench.cli",
+    "ucs-web": "ucsnet_deploy.web.cli",
 }
 
 

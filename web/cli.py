@@ -3,24 +3,23 @@
 
 from __future__ import annotations
 
-import argparse
-
+from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 from .serve import make_server, url_of
 
 
 def build_parser():
-    p = argparse.ArgumentParser(
-        prog="ucs-web",
-        description="Write a static web site that runs a portable UCS-Net export (ucs-export --portable) in the "
+    p = make_parser(
+        "ucs-web",
+        "Write a static web site that runs a portable UCS-Net export (ucs-export --portable) in the "
                     "browser with onnxruntime-web: drop a scan folder or pick a sample, see depth and confidence, "
                     "download PFM and PLY. Serve it with cross-origin isolation (COOP/COEP) for threads: --serve.")
     p.add_argument("export", nargs="?", help="export directory with ucsnet.onnx (ucs-export --portable)")
     p.add_argument("--out", required=True, help="site directory to write (replaced as a whole: only an empty "
                                                 "directory or an earlier site), or with --serve alone, to serve")
     p.add_argument("--sample", action="append", default=[], metavar="SCAN",
-                   help="a scan directory to bundle as a sample (repeatable)")
+                   help="a scan directory to bundle as a sample (repeatable; default: none)")
     p.add_argument("--serve", type=int, default=None, metavar="PORT",
                    help="then serve the site on http://127.0.0.1:PORT/ with the COOP/COEP headers "
                         "(until Ctrl-C); without EXPORT, serve an existing site")
