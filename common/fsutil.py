@@ -94,7 +94,9 @@ def atomic_directory(path, is_replaceable=lambda p: True):
         raise UcsError(f"{path}: exists, is not empty and is not a previous output; refusing to replace it")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+        clean_stale_directories(path)
+        # The writer's pid in the name tells a later run which leftovers belong to a dead process.
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".partial", dir=path.parent))
     except OSError as exc:
         raise UcsError(f"{path.parent}: cannot write here ({exc.strerror})") from None
     try:
@@ -102,7 +104,7 @@ def atomic_directory(path, is_replaceable=lambda p: True):
         _chmod_as_created(tmp, 0o777)
         old = None
         if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".old", dir=path.parent))
             os.rmdir(old)
             os.replace(path, old)
         os.replace(tmp, path)
@@ -111,6 +113,36 @@ def atomic_directory(path, is_replaceable=lambda p: True):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_directories(path) -> list[Path]:
+    """Remove what a killed :func:`atomic_directory` of ``path`` left beside it: ``.partial``
+    folders of dead writers; a ``.old`` folder (the previous ``path``, moved aside just before the
+    new one took its place) is put back where the new one never arrived, else removed."""
+    path = Path(path)
+    done = []
+    for entry in path.parent.glob(f".{path.name}.*"):
+        parts = entry.name[len(path.name) + 2:].split(".")
+        if len(parts) < 3 or not parts[0].isdigit() or parts[-1] not in ("partial", "old") or not entry.is_dir():
+            continue
+        if _pid_alive(int(parts[0])) and int(parts[0]) != os.getpid():
+            continue
+        if parts[-1] == "old" and not path.exists():
+            os.replace(entry, path)
+        else:
+            shutil.rmtree(entry, ignore_errors=True)
+        done.append(entry)
+    return done
 
 
 def sha256_file(path, chunk: int = 1 << 20) -> str:

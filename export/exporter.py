@@ -28,6 +28,15 @@ def tool_versions() -> dict:
     return package_versions(("ucsnet-deploy", "torch", "onnx", "onnxruntime", "onnxscript", "numpy"))
 
 
+def check_opset(graph, opset: int, name: str) -> None:
+    """The graph's standard-domain opset must be the one asked for: the exporter may write
+    another (it converts only where it can), and the manifest must not claim what is not so."""
+    written = next((o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")), None)
+    if written != int(opset):
+        raise UcsError(f"--opset {opset}: the exporter wrote {name} with opset {written}; "
+                       f"choose --opset {written} (or one the installed torch exports)")
+
+
 def _is_previous_export(path: Path) -> bool:
     return (path / MANIFEST_NAME).is_file()
 
@@ -51,6 +60,9 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
     config = (config or UCSNetConfig()).validate()
     if int(opset) < MIN_OPSET:
         raise UcsError(f"--opset {opset}: too old; the graphs need opset {MIN_OPSET} or newer")
+    if int(opset) > onnx.defs.onnx_opset_version():
+        raise UcsError(f"--opset {opset}: newer than this onnx knows ({onnx.defs.onnx_opset_version()}); "
+                       f"expected {MIN_OPSET} to {onnx.defs.onnx_opset_version()}")
     checkpoint = Path(checkpoint)
     t0 = time.perf_counter()
     model = load_model(checkpoint, config, trust=trust_checkpoint)
@@ -83,6 +95,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         for i, name in enumerate(GRAPH_NAMES):
             t = time.perf_counter()
             graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)
+            check_opset(graph, opset, specs[name]["file"])
             path = tmp / specs[name]["file"]
             onnx.save_model(graph, path)
             manifest["graphs"][name] = {**specs[name], "sha256": sha256_file(path),

@@ -231,6 +231,9 @@ def write_portable(model, config: UCSNetConfig, opset: int, out_dir, manifest: d
     t = time.perf_counter()
     spec = portable_spec(config)
     graph = export_portable_graph(model, config, opset)
+    from .exporter import check_opset
+
+    check_opset(graph, opset, spec["file"])
     path = out_dir / spec["file"]
     onnx.save_model(graph, path)
     section = {**spec, "sha256": sha256_file(path), "bytes": path.stat().st_size, "opset": int(opset)}

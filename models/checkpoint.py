@@ -104,10 +104,34 @@ def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> 
     model.load_state_dict(state, strict=True)
 
 
+#: A weight this large in magnitude is no trained network's (BatchNorm variances included).
+ABSURD_WEIGHT = 1e8
+
+
+def check_weights(state_dict: dict, path) -> None:
+    """Refuse non-finite or absurd floating-point tensors, naming them: such a network gives
+    all-NaN depth (or an index error in the regression) instead of an error."""
+    bad = []
+    for key, t in state_dict.items():
+        if not t.is_floating_point() or t.numel() == 0:
+            continue
+        finite = torch.isfinite(t)
+        if not bool(finite.all()):
+            bad.append(f"{key} ({int((~finite).sum())} non-finite)")
+        elif float(t.abs().max()) > ABSURD_WEIGHT:
+            bad.append(f"{key} (|w| up to {float(t.abs().max()):.3g})")
+    if bad:
+        shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise CheckpointError(f"{path}: {len(bad)} tensor(s) with non-finite or absurd values (above "
+                              f"{ABSURD_WEIGHT:g}): {shown}; the training that wrote it diverged or the file is damaged")
+
+
 def load_model(path, config: UCSNetConfig | None = None, trust: bool = False) -> UCSNet:
-    """A UCS-Net in eval mode with the weights of ``path``."""
+    """A UCS-Net in eval mode with the weights of ``path`` (checked: finite, not absurd)."""
     model = UCSNet(config)
-    match_state_dict(model, extract_state_dict(read_checkpoint(path, trust), path), path)
+    state = extract_state_dict(read_checkpoint(path, trust), path)
+    check_weights(state, path)
+    match_state_dict(model, state, path)
     return model.eval()
 
 
