@@ -26,7 +26,11 @@ def main(argv=None):
     from ucsnet_deploy.export.exporter import export_checkpoint
     from ucsnet_deploy.runtime.evaluate import evaluate_run, format_table, write_json
     from ucsnet_deploy.runtime.run import RunOptions, run_scans
+    from ucsnet_deploy.backends import BackendOptions
+    from ucsnet_deploy.formats.ply import write_ply
     from ucsnet_deploy.models.bundled import bundled_checkpoint
+    from ucsnet_deploy.runtime.points_eval import evaluate_points, format_points_table, ground_truth_cloud
+    from ucsnet_deploy.web.html_report import write_html_report
     from ucsnet_deploy.synth.scene import synthesize
 
     ckpt = Path(args.checkpoint) if args.checkpoint else bundled_checkpoint()
@@ -44,15 +48,24 @@ def main(argv=None):
     run_dir = out / "run"
     print(f"[3/4] ucs-run with fusion -> {run_dir}")
     run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True),
-              threads=args.threads, command_line=["ucs-demo", *(argv or [])])
+              backend_options=BackendOptions(threads=args.threads), command_line=["ucs-demo", *(argv or [])])
     scan_out = run_dir / scene_dir.name
     print("[4/4] evaluating against the generated ground truth")
-    result = evaluate_run(scan_out, scene_dir)
-    write_json(scan_out / "eval.json", result)
+    result = evaluate_run(scan_out, scene_dir, units="mm")  # the generated scenes are in millimetres
     print(format_table(result))
+    try:
+        points, colours = ground_truth_cloud(scene_dir)
+        write_ply(scene_dir / "gt_points.ply", points, colours)
+        result["points"] = evaluate_points(scan_out, scene_dir / "gt_points.ply", max_dist=20.0)
+        print(format_points_table(result))
+    except UcsError as exc:  # scipy (the eval extra) is optional
+        print(f"      point-cloud metrics skipped: {exc}")
+    write_json(scan_out / "eval.json", result)
+    write_html_report(scan_out)
     print(f"\ndone in {time.perf_counter() - t0:.0f} s")
     print(f"  depth maps:  {scan_out / 'depth'}")
     print(f"  previews:    {scan_out / 'preview'}")
     print(f"  point cloud: {scan_out / 'fused.ply'}")
-    print(f"  report:      {scan_out / 'report.json'}, metrics: {scan_out / 'eval.json'}")
+    print(f"  report:      {scan_out / 'report.html'} (open it in a browser), {scan_out / 'report.json'}, "
+          f"metrics: {scan_out / 'eval.json'}")
     return 0
