@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.tables import format_table as format_table_text
 
 from ucsnet_deploy.formats.pfm import read_pfm
 
@@ -132,23 +133,6 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
             "views_without_ground_truth": without, "stages": stages}
 
 
-def format_columns(columns, rows, first_width: int = 8) -> list[str]:
-    """A table whose header gives each column's name and, below it, its unit.
-
-    ``columns``: ``(name, unit)`` pairs; ``rows``: ``(label, cells)`` with ``cells`` strings (or
-    one string, printed after the label as a remark).
-    """
-    widths = [max(10, len(name) + 2, len(unit) + 2) for name, unit in columns]
-    lines = [f"{'':{first_width}}" + "".join(f"{n:>{w}}" for (n, _), w in zip(columns, widths)),
-             f"{'':{first_width}}" + "".join(f"{u:>{w}}" for (_, u), w in zip(columns, widths))]
-    for label, cells in rows:
-        if isinstance(cells, str):
-            lines.append(f"{label:{first_width}}  {cells}")
-        else:
-            lines.append(f"{label:{first_width}}" + "".join(f"{c:>{w}}" for c, w in zip(cells, widths)))
-    return lines
-
-
 def format_table(result: dict) -> str:
     """The per-stage table: relative errors and fractions in %, the rest in the depth unit."""
     depth = units_label(result.get("units"))
@@ -163,10 +147,11 @@ def format_table(result: dict) -> str:
     rows = []
     for stage, m in result["stages"].items():
         if not m.get("pixels"):
-            rows.append((stage, "no pixels with ground truth"))
+            rows.append((stage, "  no pixels with ground truth"))
         else:
             rows.append((stage, [fmt(m[k]) for k, _, _, fmt in cols]))
-    lines = format_columns([(name, unit) for _, name, unit, _ in cols], rows)
+    lines = [format_table_text([name for _, name, _, _ in cols], rows, label_width=8,
+                               units=[unit for _, _, unit, _ in cols])]
     without = result.get("views_without_ground_truth") or []
     if without:
         total = len(without) + len(result["views"])

@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import dtu_eval
 from ucsnet_deploy.formats.ply import read_ply
 from ucsnet_deploy.formats.ply_reader import read_ply_points
 
-from .evaluate import format_columns, has_ground_truth, read_depth_gt, units_label
+from .evaluate import has_ground_truth, read_depth_gt, units_label
 
 EXTRA = "eval"
 
@@ -212,8 +213,8 @@ def format_points_table(result: dict) -> str:
         rows.append((name, [show(s["mean"], "{:.4f}"), show(s["median"], "{:.4f}"),
                             show(s["fraction_within_max_dist"], "{:.1f}", 100), f"{s['points']}"]))
     rows.append(("overall", [show(p["overall"], "{:.4f}"), "", "", ""]))
-    lines += format_columns([("mean", unit), ("median", unit), ("< max dist", "[%]"), ("points", "")],
-                            rows, first_width=12)
+    lines.append(format_table(["mean", "median", "< max dist", "points"], rows, label_width=12,
+                              units=[unit, unit, "[%]", ""]))
     return "\n".join(lines)
 
 
