@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def size_type(multiple: int = 1):
@@ -36,10 +37,37 @@ class _DefaultsFormatter(argparse.HelpFormatter):
         return f"{text} (default: {default})".strip()
 
 
-def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """The parser every ``ucs-*`` tool starts from: defaults shown, ``--version``."""
+class _RawDefaultsFormatter(argparse.RawDescriptionHelpFormatter, _DefaultsFormatter):
+    """Defaults shown, description and epilog kept as written (for texts laid out by hand)."""
+
+
+def make_parser(prog: str, description: str, epilog: str | None = None, raw: bool = False) -> argparse.ArgumentParser:
+    """The parser every ``ucs-*`` tool starts from: defaults shown, ``--version``; ``raw``: the
+    description and epilog keep their line breaks."""
     from ucsnet_deploy import __version__
 
-    p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_DefaultsFormatter)
+    p = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
+                                formatter_class=_RawDefaultsFormatter if raw else _DefaultsFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s (ucsnet-deploy) {__version__}")
     return p
+
+
+def number_type(kind=float, minimum=None, maximum=None, above=None):
+    """An argparse type for a finite number of ``kind`` within bounds (``above``: strictly greater)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}, got {text!r}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        if minimum is not None and value < minimum:
+            raise argparse.ArgumentTypeError(f"expected at least {minimum}, got {text}")
+        if above is not None and value <= above:
+            raise argparse.ArgumentTypeError(f"expected more than {above}, got {text}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"expected at most {maximum}, got {text}")
+        return value
+
+    return parse

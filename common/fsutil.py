@@ -1,8 +1,15 @@
-"""Atomic writes: nothing this toolkit writes is ever left half-written."""
+"""Atomic writes: nothing this toolkit writes is ever left half-written.
+
+*Convention*: what these functions publish has the modes an ordinary ``open``/``mkdir`` would
+give it, ``0o666 & ~umask`` for a file and ``0o777 & ~umask`` for a directory (``0644``/``0755``
+under the usual umask ``022``), not the ``0600``/``0700`` of the ``tempfile`` entries they are
+staged in: outputs are meant to be shared like any other file the user writes.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
@@ -12,9 +19,32 @@ from pathlib import Path
 from .errors import UcsError
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where Linux shows it (``/proc/self/status``,
+    Linux 4.7+); elsewhere set and restored, which another thread could observe in between."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)  # restrictive meanwhile: what another thread creates is private, not open
+    os.umask(mask)
+    return mask
+
+
+def _chmod_as_created(path: Path, mode: int) -> None:
+    """Give ``path`` the mode ``open``/``mkdir`` would have: ``mode`` (0o666, 0o777) less the umask."""
+    os.chmod(path, mode & ~current_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success."""
+    """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
+
+    The file published has mode ``0o666 & ~umask`` whatever the writer left on the temporary.
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -25,7 +55,14 @@ def atomic_path(path):
     tmp = Path(tmp)
     try:
         yield tmp
+        _chmod_as_created(tmp, 0o666)
         os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        # Named by the file meant, not its temporary; nothing was published under that name.
+        hint = "; free space and run again (what is complete is kept)" if exc.errno == errno.ENOSPC else ""
+        raise UcsError(f"{path}: cannot be written ({exc.strerror or exc}){hint}") from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -47,7 +84,8 @@ def atomic_directory(path, is_replaceable=lambda p: True):
 
     A failure (or interruption) at any point leaves either the previous ``path`` untouched or,
     where there was none, nothing. ``is_replaceable(path)`` guards against replacing a
-    directory that is not ours to replace.
+    directory that is not ours to replace. The directory published has mode
+    ``0o777 & ~umask``; what the caller creates inside it keeps the modes it was created with.
     """
     path = Path(path).absolute()
     if path.exists() and not path.is_dir():
@@ -56,14 +94,17 @@ def atomic_directory(path, is_replaceable=lambda p: True):
         raise UcsError(f"{path}: exists, is not empty and is not a previous output; refusing to replace it")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+        clean_stale_directories(path)
+        # The writer's pid in the name tells a later run which leftovers belong to a dead process.
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".partial", dir=path.parent))
     except OSError as exc:
         raise UcsError(f"{path.parent}: cannot write here ({exc.strerror})") from None
     try:
         yield tmp
+        _chmod_as_created(tmp, 0o777)
         old = None
         if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".old", dir=path.parent))
             os.rmdir(old)
             os.replace(path, old)
         os.replace(tmp, path)
@@ -72,6 +113,36 @@ def atomic_directory(path, is_replaceable=lambda p: True):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_directories(path) -> list[Path]:
+    """Remove what a killed :func:`atomic_directory` of ``path`` left beside it: ``.partial``
+    folders of dead writers; a ``.old`` folder (the previous ``path``, moved aside just before the
+    new one took its place) is put back where the new one never arrived, else removed."""
+    path = Path(path)
+    done = []
+    for entry in path.parent.glob(f".{path.name}.*"):
+        parts = entry.name[len(path.name) + 2:].split(".")
+        if len(parts) < 3 or not parts[0].isdigit() or parts[-1] not in ("partial", "old") or not entry.is_dir():
+            continue
+        if _pid_alive(int(parts[0])) and int(parts[0]) != os.getpid():
+            continue
+        if parts[-1] == "old" and not path.exists():
+            os.replace(entry, path)
+        else:
+            shutil.rmtree(entry, ignore_errors=True)
+        done.append(entry)
+    return done
 
 
 def sha256_file(path, chunk: int = 1 << 20) -> str:

@@ -24,6 +24,16 @@ def _shape(t) -> str:
     return "x".join(str(s) for s in t.shape) if t.dim() else "scalar"
 
 
+def _torch_reason(exc) -> str:
+    """The first line of torch's message, without its advice to load with ``weights_only=False``
+    (which would run code from the file: not advice to pass on)."""
+    text = str(exc).strip()
+    first = text.splitlines()[0] if text else type(exc).__name__
+    if "weights_only" in first:
+        first = first.split("weights_only")[0].rstrip(" ,.(`'\"") or type(exc).__name__
+    return first[:200]
+
+
 def read_checkpoint(path, trust: bool = False):
     """Return the raw object stored in ``path``."""
     path = Path(path)
@@ -32,20 +42,20 @@ def read_checkpoint(path, trust: bool = False):
     try:
         return torch.load(path, map_location="cpu", weights_only=not trust)
     except pickle.UnpicklingError as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        first = _torch_reason(exc)
         # torch's message for a zip archive that is cut short is also an UnpicklingError.
         if "Weights only load failed" in str(exc) and "GLOBAL" in str(exc) or "Unsupported global" in str(exc):
             raise CheckpointError(
                 f"{path}: refused: loading it would execute code stored in the file "
-                f"(it holds objects other than tensors and plain containers: {first[:200]}). "
+                f"(it holds objects other than tensors and plain containers: {first}). "
                 f"Pass --trust-checkpoint only if you trust where it came from."
             ) from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first[:200]})") from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first})") from None
     except (RuntimeError, zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        msg = _torch_reason(exc)
         if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
-            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg[:200]})") from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg[:200]})") from None
+            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg})") from None
+        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg})") from None
 
 
 def extract_state_dict(obj, path="checkpoint") -> dict:
@@ -94,10 +104,34 @@ def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> 
     model.load_state_dict(state, strict=True)
 
 
+#: A weight this large in magnitude is no trained network's (BatchNorm variances included).
+ABSURD_WEIGHT = 1e8
+
+
+def check_weights(state_dict: dict, path) -> None:
+    """Refuse non-finite or absurd floating-point tensors, naming them: such a network gives
+    all-NaN depth (or an index error in the regression) instead of an error."""
+    bad = []
+    for key, t in state_dict.items():
+        if not t.is_floating_point() or t.numel() == 0:
+            continue
+        finite = torch.isfinite(t)
+        if not bool(finite.all()):
+            bad.append(f"{key} ({int((~finite).sum())} non-finite)")
+        elif float(t.abs().max()) > ABSURD_WEIGHT:
+            bad.append(f"{key} (|w| up to {float(t.abs().max()):.3g})")
+    if bad:
+        shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
+        raise CheckpointError(f"{path}: {len(bad)} tensor(s) with non-finite or absurd values (above "
+                              f"{ABSURD_WEIGHT:g}): {shown}; the training that wrote it diverged or the file is damaged")
+
+
 def load_model(path, config: UCSNetConfig | None = None, trust: bool = False) -> UCSNet:
-    """A UCS-Net in eval mode with the weights of ``path``."""
+    """A UCS-Net in eval mode with the weights of ``path`` (checked: finite, not absurd)."""
     model = UCSNet(config)
-    match_state_dict(model, extract_state_dict(read_checkpoint(path, trust), path), path)
+    state = extract_state_dict(read_checkpoint(path, trust), path)
+    check_weights(state, path)
+    match_state_dict(model, state, path)
     return model.eval()
 
 

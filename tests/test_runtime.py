@@ -150,7 +150,7 @@ def test_output_images_and_previews_have_the_processed_size(layout_run, base_sca
         img = cv2.imread(str(out / "images" / f"{vid:08d}.jpg"), cv2.IMREAD_UNCHANGED)
         assert img.shape == (h, w, 3)
         preview = cv2.imread(str(out / "preview" / f"{vid:08d}.png"), cv2.IMREAD_UNCHANGED)
-        assert preview.shape == (h, 2 * w, 3)  # depth beside confidence
+        assert preview.shape[0] == h and preview.shape[1] > 3 * w  # image | depth, bar | confidence, bar
 
 
 def test_output_image_is_the_input_resized(layout_run, base_scan):
@@ -366,7 +366,8 @@ def test_interrupted_run_resumes_to_the_same_files_and_reruns_skip_or_redo_exact
     assert ucs_run(base_scan, exported, tmp_path, *args) == 0
     rep = report_of(out)
     assert rep["skipped"] == refs[:2]
-    assert all(t == OLD_NS for vid in refs[:2] for t in view_mtimes(out, vid))
+    # The previews of the skipped views are redrawn on the whole scan's depth scale (the last file).
+    assert all(t == OLD_NS for vid in refs[:2] for t in view_mtimes(out, vid)[:-1])
     assert compared_files(out) == compared_files(layout_run["out"])
     assert (out / "fused.ply").read_bytes() == (layout_run["out"] / "fused.ply").read_bytes()
 
