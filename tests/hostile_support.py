@@ -457,7 +457,7 @@ def comparable_outputs(out_scan: Path) -> dict[str, object]:
     """What a run left in ``OUT/<scan>`` that must be the same after an interrupted-and-resumed
     run as after an uninterrupted one: every file by its bytes (maps, cams, images, previews,
     leftovers of any kind), the records by their view, sources and identity, report.json by its
-    results. Lock files are left out."""
+    results, report.html by its presence. Lock files are left out."""
     out_scan = Path(out_scan)
     result = {}
     for rel, digest in tree_state(out_scan).items():
@@ -465,6 +465,8 @@ def comparable_outputs(out_scan: Path) -> dict[str, object]:
             continue
         if rel == "report.json":
             result[rel] = _report_essentials(json.loads((out_scan / rel).read_text()))
+        elif rel == "report.html":
+            result[rel] = "present"  # the page shows the run's times: its bytes are the run's
         elif rel.startswith("records/") and rel.endswith(".json") and not rel.split("/")[-1].startswith("."):
             result[rel] = _record_essentials(json.loads((out_scan / rel).read_text()))
         else:

@@ -235,7 +235,7 @@ def test_a_foreign_checkpoint_is_one_line_naming_it_without_torchs_advice(case, 
     line = assert_one_line_error(rc, err, str(bad))
     # torch's advice (pass weights_only=False, allow-list globals) is the wrong advice for a
     # file of unknown origin, and its terminal escapes do not belong in a one-line message.
-    assert not re.search(r"(?i)weights[ _]only|two options|add_safe_globals", line), line
+    assert not re.search(r"weights_only|two options|safe_globals|In PyTorch 2\.6|trust the source", line), line
     assert "\x1b[" not in line, line
 
 

@@ -70,9 +70,10 @@ def checked_run(capsys, tmp_path, scan, export, *extra, out=None):
     return rc, printed, err, out
 
 
-def assert_clean_refusal(rc, err, out: Path, *needles) -> str:
-    """One line, exit 2, no traceback; under ``out`` nothing half-written and no temporary left."""
-    line = assert_one_line_error(rc, err, *needles)
+def assert_clean_refusal(rc, err, out: Path, *needles, code: int | None = 2) -> str:
+    """One line, exit ``code`` (2: a user's error; None: any failure), no traceback; under ``out``
+    nothing half-written and no temporary left."""
+    line = assert_one_line_error(rc, err, *needles, code=code)
     assert_every_final_file_is_whole(out)
     assert leftover_temporaries(out) == [], "a failed run left temporary files"
     return line
@@ -475,7 +476,8 @@ def test_a_full_disk_is_one_line_naming_the_path_leaves_nothing_half_written_and
     with tiny_disk(tmp_path / "disk", "512k") as disk:
         out = disk / "out"
         rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)
-        assert_clean_refusal(rc, err, out, str(out), re.compile(r"(?i)no space|ENOSPC|disk.*full"))
+        # A full disk is the machine's state, not a bad input: any failing exit code will do.
+        assert_clean_refusal(rc, err, out, str(out), re.compile(r"(?i)no space|ENOSPC|disk.*full"), code=None)
         subprocess.run(["mount", "-o", "remount,size=16m", str(disk)], check=True)
         rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)
         assert rc == 0, err
@@ -489,7 +491,8 @@ def test_a_file_size_limit_is_one_line_naming_the_path_and_a_rerun_completes(sca
     # 40 kB: the records and cams fit, a stage-3 map (160 x 128 float32, 80 kB) does not.
     result = run_child("ucs-run", run_argv(scan, exported, out), logs, env={"HOSTILE_FSIZE": "40000"})
     watch.check()
-    assert_clean_refusal(result.rc, result.stderr, out, str(out), re.compile(r"(?i)too large|EFBIG|size limit"))
+    assert_clean_refusal(result.rc, result.stderr, out, str(out), re.compile(r"(?i)too large|EFBIG|size limit"),
+                         code=None)
     rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)
     assert rc == 0, err
     assert_same_outputs(out / scan.name, reference_run)
@@ -510,7 +513,7 @@ def test_a_read_only_output_directory_is_one_line_naming_it(scan, exported, tmp_
             pytest.skip("running as root, which writes into a 0555 directory anyway; "
                         "test_a_file_where_a_directory_is_expected covers the error path")
         rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)
-        assert_clean_refusal(rc, err, out, str(out))
+        assert_clean_refusal(rc, err, out, str(out), code=None)
     finally:
         out.chmod(0o755)
 
@@ -523,7 +526,7 @@ def test_a_file_where_a_directory_is_expected_is_one_line_naming_it_and_a_rerun_
     blocker.parent.mkdir(parents=True)
     blocker.write_text("in the way\n")
     rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)
-    assert_clean_refusal(rc, err, out, str(blocker))
+    assert_clean_refusal(rc, err, out, str(blocker), code=None)
     assert blocker.read_text() == "in the way\n"
     blocker.unlink()
     rc, _, err, _ = checked_run(capsys, tmp_path, scan, exported, out=out)

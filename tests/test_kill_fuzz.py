@@ -35,6 +35,9 @@ CONFIGS = {
     "A2": ("A", ("--views", "2")),
     "B3": ("B", ("--views", "3")),
 }
+#: Every run here processes the 160 x 128 images at 128 x 96 (resized): about 40 runs make the
+#: fuzz, and this takes a third off each.
+PROCESSED = ("--max-size", "128x96")
 #: The first map any run writes for view 0 (whichever of the nine its step writes first).
 VIEW0_MAP = r"/00000000[^/]*\.pfm$"
 KILLS = int(os.environ.get("HOSTILE_KILLS", "20"))
@@ -59,7 +62,7 @@ def exports(exported, tmp_path_factory) -> dict:
 
 def config_argv(name, scan, exports, out, *extra):
     export, options = CONFIGS[name]
-    return run_argv(scan, exports[export], out, *options, *extra)
+    return run_argv(scan, exports[export], out, *PROCESSED, *options, *extra)
 
 
 @pytest.fixture(scope="module")
@@ -238,6 +241,10 @@ def test_a_second_run_into_an_output_scan_in_use_refuses_or_waits_naming_the_hol
         pid = str(holder.pid)
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and second.poll() is None and pid not in second.stderr_so_far():
+            time.sleep(0.05)
+        # Having named the holder, a refusing run exits at once; a waiting one is still there later.
+        grace = time.monotonic() + 10
+        while time.monotonic() < grace and second.poll() is None:
             time.sleep(0.05)
         result = second.poll()
         if result is not None:
