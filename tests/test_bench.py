@@ -279,9 +279,8 @@ def test_size_not_a_multiple_of_32_is_refused_without_traceback(size, capsys, mo
         raise AssertionError("run_bench was called for a refused size")
 
     monkeypatch.setattr(bench_module, "run_bench", must_not_run)
-    with pytest.raises(SystemExit) as info:
-        bench_main(["--size", size, "--no-memory"])
-    assert info.value.code not in (0, None)
+    # main returns argparse's exit status (the console script exits with it)
+    assert bench_main(["--size", size, "--no-memory"]) == 2
     err = capsys.readouterr().err
     assert size in err and "32" in err, err
     assert "Traceback" not in err
