@@ -18,6 +18,7 @@ from .base import Camera, Scan, select_sources
 #: Scan formats by name: the module that reads each (``detect``, ``open_scan``), tried in order.
 SCAN_FORMATS = {
     "mvsnet": "ucsnet_deploy.formats.mvsnet",
+    "colmap": "ucsnet_deploy.formats.colmap_workspace",
 }
 
 
@@ -45,7 +46,8 @@ def open_scan(path, strict: bool = True) -> Scan:
     name = scan_format(root)
     if name is None:
         raise ScanError(f"{root}: not a scan in any known format ({', '.join(SCAN_FORMATS)}); "
-                        "an MVSNet scan has pair.txt, images/ and cams/")
+                        "an MVSNet scan has pair.txt, images/ and cams/; a COLMAP workspace has "
+                        "images/ and sparse/")
     return importlib.import_module(SCAN_FORMATS[name]).open_scan(root, strict)
 
 

@@ -1,0 +1,202 @@
+"""COLMAP cameras as this toolkit's pinhole cameras: the projection of every model, and the
+undistortion of an image to the model's own pinhole part.
+
+Each model maps a point on the normalised image plane ``(x, y) = (X / Z, Y / Z)`` of the camera
+frame to a pixel; the formulas are those of COLMAP's camera-model documentation (perspective
+models distort ``(x, y)`` radially and tangentially; fisheye models use the angle
+``theta = atan(r)`` from the axis; ``FOV``, the division models and ``EUCM`` as named). The
+tests hold every one of them to pycolmap's ``Camera.img_from_cam``.
+
+An image is undistorted to the pinhole camera of the same size with the model's focal lengths
+and principal point (``f`` for both axes where the model has one). Each output pixel samples
+the input where the distorting model projects its ray (bilinear); rays that land outside the
+input are black. With barrel distortion and fisheye lenses this keeps the centre's scale and
+crops the periphery, with pincushion distortion the corners go black -- a stated choice that
+makes the undistorted camera exactly predictable from the model.
+
+Convention: COLMAP pixels put ``(0.5, 0.5)`` at the centre of the top-left pixel; this toolkit
+(:mod:`ucsnet_deploy.formats.base`) puts ``(0, 0)`` there. :func:`intrinsic_matrix` makes that
+half-pixel shift, once, for every camera that becomes a :class:`~ucsnet_deploy.formats.base.Camera`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.formats.colmap_model import MODELS_BY_NAME, ColmapCamera
+
+#: Models whose projection is a pinhole: their images are used as they are.
+PINHOLE_MODELS = ("SIMPLE_PINHOLE", "PINHOLE")
+
+
+def focal_and_centre(camera: ColmapCamera) -> tuple[float, float, float, float]:
+    """``(fx, fy, cx, cy)`` in COLMAP pixels: the model's own (``f`` for both where it has one)."""
+    names = MODELS_BY_NAME[camera.model].params
+    p = [float(v) for v in camera.params]
+    if names[0] == "f":
+        return p[0], p[0], p[1], p[2]
+    if names[:4] == ("fx", "fy", "cx", "cy"):
+        return p[0], p[1], p[2], p[3]
+    raise ScanError(f"camera {camera.camera_id}: model {camera.model} has no pinhole equivalent "
+                    "(an equirectangular panorama cannot be undistorted to one); use perspective photos")
+
+
+def distortion(camera: ColmapCamera) -> np.ndarray:
+    """The model's parameters after its focal lengths and principal point."""
+    names = MODELS_BY_NAME[camera.model].params
+    return np.asarray(camera.params[3 if names[0] == "f" else 4:], np.float64)
+
+
+def needs_undistortion(camera: ColmapCamera) -> bool:
+    """Whether the model projects other than its pinhole part (every distortion parameter zero
+    is a pinhole; the fisheye models never are)."""
+    if camera.model in PINHOLE_MODELS:
+        return False
+    if camera.model in _PERSPECTIVE_WITH_ZERO_IDENTITY:
+        return bool(np.any(distortion(camera) != 0))
+    return True
+
+
+def intrinsic_matrix(camera: ColmapCamera) -> np.ndarray:
+    """(3, 3) K of the undistorted image, in this toolkit's convention (pixel centres at integers)."""
+    fx, fy, cx, cy = focal_and_centre(camera)
+    return np.array([[fx, 0.0, cx - 0.5], [0.0, fy, cy - 0.5], [0.0, 0.0, 1.0]])
+
+
+def _radial_tangential(x, y, k1, k2, p1, p2, k3=0.0, k4=0.0, k5=0.0, k6=0.0):
+    r2 = x * x + y * y
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xy = x * y
+    return (x * radial + 2 * p1 * xy + p2 * (r2 + 2 * x * x),
+            y * radial + 2 * p2 * xy + p1 * (r2 + 2 * y * y))
+
+
+def _theta_over_r(x, y):
+    """``(theta / r, r)`` of normalised points: ``theta = atan(r)`` (1 at the axis)."""
+    r = np.hypot(x, y)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(r > 1e-12, np.arctan(r) / np.where(r > 1e-12, r, 1.0), 1.0)
+    return ratio, r
+
+
+def _fisheye_poly(x, y, ks):
+    """Equidistant fisheye with ``theta_d = theta * (1 + k1 theta^2 + k2 theta^4 + ...)``."""
+    ratio, r = _theta_over_r(x, y)
+    theta2 = (ratio * r) ** 2
+    poly = np.ones_like(theta2)
+    power = np.ones_like(theta2)
+    for k in ks:
+        power = power * theta2
+        poly = poly + k * power
+    return x * ratio * poly, y * ratio * poly
+
+
+def _fov(x, y, omega):
+    if abs(omega) < 1e-8:
+        return x, y
+    r = np.hypot(x, y)
+    t = 2 * np.tan(omega / 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        factor = np.where(r > 1e-12, np.arctan(r * t) / (omega * np.where(r > 1e-12, r, 1.0)), t / omega)
+    return x * factor, y * factor
+
+
+def _division(x, y, k):
+    """The division model ``undistorted = distorted / (1 + k r_d^2)`` solved for the distorted
+    radius: ``k r_u r_d^2 - r_d + r_u = 0``, the root nearest ``r_u``."""
+    ru = np.hypot(x, y)
+    if abs(k) < 1e-12:
+        return x, y
+    disc = 1 - 4 * k * ru * ru
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rd = np.where(ru > 1e-12, (1 - np.sqrt(np.maximum(disc, 0))) / (2 * k * np.where(ru > 1e-12, ru, 1.0)), 0.0)
+        scale = np.where(ru > 1e-12, rd / np.where(ru > 1e-12, ru, 1.0), 1.0)
+    scale = np.where(disc >= 0, scale, np.nan)
+    return x * scale, y * scale
+
+
+def _thin_prism_fisheye(x, y, k1, k2, p1, p2, k3, k4, sx1, sy1):
+    ratio, _ = _theta_over_r(x, y)
+    u, v = x * ratio, y * ratio
+    r2 = u * u + v * v
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * (k3 + r2 * k4)))
+    uv = u * v
+    return (u * radial + 2 * p1 * uv + p2 * (r2 + 2 * u * u) + sx1 * r2,
+            v * radial + 2 * p2 * uv + p1 * (r2 + 2 * v * v) + sy1 * r2)
+
+
+def _rad_tan_thin_prism_fisheye(x, y, k0, k1, k2, k3, k4, k5, p0, p1, s0, s1, s2, s3):
+    u, v = _fisheye_poly(x, y, (k0, k1, k2, k3, k4, k5))
+    r2 = u * u + v * v
+    r4 = r2 * r2
+    uv = u * v
+    return (u + 2 * p1 * uv + p0 * (r2 + 2 * u * u) + s0 * r2 + s1 * r4,
+            v + 2 * p0 * uv + p1 * (r2 + 2 * v * v) + s2 * r2 + s3 * r4)
+
+
+def _eucm(x, y, alpha, beta):
+    d = np.sqrt(beta * (x * x + y * y) + 1)
+    denom = alpha * d + (1 - alpha)
+    return x / denom, y / denom
+
+
+# Each model's distortion of the normalised plane, given its parameters after f / cx / cy.
+_DISTORT = {
+    "SIMPLE_PINHOLE": lambda x, y: (x, y),
+    "PINHOLE": lambda x, y: (x, y),
+    "SIMPLE_RADIAL": lambda x, y, k: _radial_tangential(x, y, k, 0.0, 0.0, 0.0),
+    "RADIAL": lambda x, y, k1, k2: _radial_tangential(x, y, k1, k2, 0.0, 0.0),
+    "OPENCV": lambda x, y, k1, k2, p1, p2: _radial_tangential(x, y, k1, k2, p1, p2),
+    "FULL_OPENCV": _radial_tangential,
+    "OPENCV_FISHEYE": lambda x, y, *ks: _fisheye_poly(x, y, ks),
+    "SIMPLE_RADIAL_FISHEYE": lambda x, y, *ks: _fisheye_poly(x, y, ks),
+    "RADIAL_FISHEYE": lambda x, y, *ks: _fisheye_poly(x, y, ks),
+    "SIMPLE_FISHEYE": lambda x, y: _fisheye_poly(x, y, ()),
+    "FISHEYE": lambda x, y: _fisheye_poly(x, y, ()),
+    "FOV": _fov,
+    "THIN_PRISM_FISHEYE": _thin_prism_fisheye,
+    "RAD_TAN_THIN_PRISM_FISHEYE": _rad_tan_thin_prism_fisheye,
+    "SIMPLE_DIVISION": _division,
+    "DIVISION": _division,
+    "EUCM": _eucm,
+}
+#: Perspective models that are exactly a pinhole when their distortion parameters are all zero.
+_PERSPECTIVE_WITH_ZERO_IDENTITY = ("SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV", "FOV",
+                                   "SIMPLE_DIVISION", "DIVISION")
+
+
+def project(camera: ColmapCamera, x, y):
+    """COLMAP pixel coordinates ``(u, v)`` of normalised camera-plane points ``(x, y)`` (arrays)."""
+    fn = _DISTORT.get(camera.model)
+    if fn is None:
+        focal_and_centre(camera)  # names the models without a pinhole equivalent
+        raise ScanError(f"camera {camera.camera_id}: model {camera.model}: no projection known")
+    fx, fy, cx, cy = focal_and_centre(camera)
+    xd, yd = fn(np.asarray(x, np.float64), np.asarray(y, np.float64), *distortion(camera))
+    return fx * xd + cx, fy * yd + cy
+
+
+def undistortion_maps(camera: ColmapCamera):
+    """``(map_x, map_y)`` float32 (H, W) for ``cv2.remap``: where in the distorted image (pixel
+    centres at integers, OpenCV's convention) each pixel of the undistorted one samples."""
+    fx, fy, cx, cy = focal_and_centre(camera)
+    u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64) + 0.5,
+                       np.arange(camera.height, dtype=np.float64) + 0.5)
+    us, vs = project(camera, (u - cx) / fx, (v - cy) / fy)
+    bad = ~(np.isfinite(us) & np.isfinite(vs))
+    us[bad], vs[bad] = -1e6, -1e6  # outside: black
+    return (us - 0.5).astype(np.float32), (vs - 0.5).astype(np.float32)
+
+
+def undistort_image(image: np.ndarray, camera: ColmapCamera) -> np.ndarray:
+    """``image`` (H, W[, C]) of ``camera`` seen through :func:`intrinsic_matrix`'s pinhole."""
+    import cv2
+
+    if image.shape[:2] != (camera.height, camera.width):
+        raise ValueError(f"image is {image.shape[1]}x{image.shape[0]}, camera {camera.camera_id} "
+                         f"{camera.width}x{camera.height}")
+    if not needs_undistortion(camera):
+        return image
+    map_x, map_y = undistortion_maps(camera)
+    return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)

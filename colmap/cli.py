@@ -1,0 +1,140 @@
+"""``ucs-colmap SOURCE --out SCAN``: photos or a COLMAP workspace in, a scan in the published layout out.
+
+A thin layer over :func:`convert_source`, which a user can also import.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+from ucsnet_deploy.common.errors import ScanError, UcsError, cli_entry
+from ucsnet_deploy.formats.colmap_model import ColmapCamera, find_model_dir, read_model
+
+from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
+                  run_sfm)
+
+
+def _two_view_camera(options: SfmOptions, size) -> ColmapCamera:
+    if options.camera_params is None or options.camera_model not in ("PINHOLE", "SIMPLE_PINHOLE"):
+        raise UcsError("two photos cannot calibrate themselves: give their intrinsics with --camera-model "
+                       "PINHOLE --camera-params fx,fy,cx,cy (COLMAP's pixel convention)")
+    import numpy as np
+
+    return ColmapCamera(1, options.camera_model, size[0], size[1],
+                        np.array(camera_params_list(options.camera_params)))
+
+
+def convert_source(source, out, images=None, options: SfmOptions | None = None, log=None) -> dict:
+    """Write the scan of ``source`` (a folder of photos, or a COLMAP workspace / model folder
+    whose images are in ``images`` or ``source/images``) at ``out``; returns ``views.json``'s
+    summary: views, registered and unregistered photos, phase times."""
+    from .convert import plan_scan, write_scan
+
+    options = (options or SfmOptions()).validated()
+    phases = Phases(log)
+    say = phases.log
+    source, out = Path(source), Path(out)
+    if not source.is_dir():
+        raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
+    if out.resolve() == source.resolve() or source.resolve() in out.resolve().parents:
+        raise UcsError(f"--out {out}: inside SOURCE {source}; write the scan elsewhere (inputs are never "
+                       "written over)")
+    model_dir = find_model_dir(source)
+    extra = {}
+    with tempfile.TemporaryDirectory(prefix=".ucs-colmap-", dir=_existing_parent(out)) as work:
+        if model_dir is not None:
+            if options.camera_params is not None:
+                raise UcsError("--camera-params: applies to photos; a COLMAP model has its own cameras")
+            images_dir = Path(images) if images is not None else source / "images"
+            if not images_dir.is_dir():
+                raise ScanError(f"{images_dir}: no such folder: the workspace's images are missing (the model is "
+                                f"{model_dir}; give --images where they are)")
+            with phases.phase("model", f"reading {model_dir}"):
+                model = read_model(model_dir)
+            names = sorted(im.name for im in model.images.values())
+            registered, unregistered = names, []
+        else:
+            images_dir = source
+            names = list_photos(source)
+            if len(names) < 2:
+                raise ScanError(f"{source}: {len(names)} photo(s) ({', '.join(names) or 'none'}; .jpg, .png, .tif "
+                                "or .bmp); at least two are needed, and no COLMAP model (sparse/) is there")
+            size = photo_size(source, names)
+            say(f"{len(names)} photos {size[0]}x{size[1]} in {source}")
+            if len(names) == 2:
+                from .two_view import two_view_model
+
+                camera = _two_view_camera(options, size)
+                with phases.phase("two views", "essential matrix and triangulation"):
+                    model = two_view_model(source, names, camera, log=say)
+                extra["method"] = "two views (essential matrix, known intrinsics)"
+            else:
+                model_path, _ = run_sfm(source, names, Path(work), options, phases)
+                model = read_model(model_path)
+                extra["method"] = "pycolmap incremental mapping"
+            model.path = None  # a temporary folder; the scan keeps the model in sparse/
+            registered = sorted(im.name for im in model.images.values())
+            unregistered = [n for n in names if n not in set(registered)]
+            say(f"registered {len(registered)} of {len(names)} photos")
+            if unregistered:
+                print(f"warning: not registered, left out: {', '.join(unregistered)}", file=sys.stderr)
+        with phases.phase("plan", "views, depth ranges, source views"):
+            plan = plan_scan(model, images_dir)
+        for note in plan.notes:
+            print(f"note: {note}", file=sys.stderr)
+        undistorted = sum(v.undistort for v in plan.views)
+        with phases.phase("scan", f"writing {len(plan.views)} views to {out}"
+                          + (f" ({undistorted} undistorted)" if undistorted else "")):
+            summary = {**extra, "photos": len(names), "registered": len(registered),
+                       "unregistered": unregistered}
+            write_scan(plan, out, source=source, extra={**summary, "seconds": dict(phases.seconds)})
+    return {**summary, "views": len(plan.views), "undistorted": undistorted, "seconds": dict(phases.seconds),
+            "notes": plan.notes}
+
+
+def _existing_parent(out: Path) -> Path:
+    """Where temporary work goes: beside ``out`` (same disk as the scan it becomes)."""
+    p = out.absolute().parent
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def build_parser():
+    p = argparse.ArgumentParser(
+        prog="ucs-colmap",
+        description="Turn a folder of photos (structure from motion with pycolmap; two photos: their own "
+                    "two-view path) or a COLMAP workspace (a sparse model with its images, or an undistorted "
+                    "dense workspace) into a scan in the published layout that ucs-run reads.",
+        epilog=f"Photos need pycolmap: {COLMAP_EXTRA}.")
+    p.add_argument("source", help="a folder of photos, or a COLMAP workspace (images/ and sparse/0/ or sparse/), "
+                                  "or a sparse model folder with --images")
+    p.add_argument("--out", required=True, help="scan directory to write (replaced as a whole; only an empty "
+                                                "directory or an earlier ucs-colmap scan is replaced)")
+    p.add_argument("--images", help="the images of a COLMAP model (default: SOURCE/images)")
+    p.add_argument("--camera-model", help="photos: COLMAP camera model of known intrinsics, e.g. PINHOLE "
+                                          "(default: SIMPLE_RADIAL, calibrated)")
+    p.add_argument("--camera-params", help="photos: the model's parameters, e.g. fx,fy,cx,cy for PINHOLE, in "
+                                           "COLMAP's pixel convention; one camera for all photos")
+    p.add_argument("--matcher", choices=MATCHERS, default="auto",
+                   help="photos: feature matching (auto: exhaustive up to 100 photos, then spatial with GPS "
+                        "priors, else sequential)")
+    p.add_argument("--threads", type=int, default=-1, help="threads for pycolmap (default: all cores)")
+    p.add_argument("--max-image-size", type=int, default=-1,
+                   help="photos: longest side SIFT works at (default: the photo's own)")
+    p.add_argument("--verbose", action="store_true", help="pycolmap's own log as well")
+    return p
+
+
+@cli_entry
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    options = SfmOptions(camera_model=args.camera_model, camera_params=args.camera_params, matcher=args.matcher,
+                         threads=args.threads, max_image_size=args.max_image_size, verbose=args.verbose)
+    info = convert_source(args.source, args.out, images=args.images, options=options)
+    times = ", ".join(f"{k} {v:.1f} s" for k, v in info["seconds"].items())
+    print(f"wrote {args.out}: {info['views']} views ({info['registered']} of {info['photos']} images registered"
+          + (f", {info['undistorted']} undistorted" if info["undistorted"] else "") + f"); {times}")
+    return 0

@@ -1,0 +1,339 @@
+"""A COLMAP sparse model and its images as a scan in the published (MVSNet) layout.
+
+:func:`plan_scan` decides everything from the model alone (views, pinhole cameras, depth
+ranges, source views); :func:`write_scan` writes the scan: ``images/`` (undistorted where the
+camera model distorts), ``cams/``, ``pair.txt``, the model itself in ``sparse/`` and
+``views.json`` (each view's COLMAP image id and name, its depth range's origin, notes).
+
+View ``i`` is the ``i``-th registered image in name order.
+
+Source views are ranked by MVSNet's view-selection score over the sparse points two views
+share, ``s(i, j) = sum_p G(theta_ij(p))``, ``theta`` the angle between the rays from the two
+camera centres to the point, ``G`` a Gaussian of ``theta - 5 deg`` with sigma 1 deg below
+5 deg and 10 deg above (:func:`ucsnet_deploy.synth.scene._angle_weight`); at most
+``MAX_SOURCES`` views of positive score, ties broken by the nearer camera.
+
+A view's depth range comes from the sparse points it observes: their camera depths between the
+1st and 99th percentiles, widened on each side by ``DEPTH_MARGIN`` of that span (and at least
+1 % of the near depth), and written as ``DEPTH_MIN`` and the ``DEPTH_INTERVAL`` for which the
+published rule ``d_max = d_min + 1.06 * 191.5 * interval`` reaches the far end
+(:meth:`UCSNetConfig.depth_interval`). A view that observes fewer than ``MIN_DEPTH_POINTS``
+takes the points of the whole model that lie in its view, with a note; where there are none
+either, it is refused.
+
+Convention: as :mod:`ucsnet_deploy.formats.base` states it. Extrinsics are COLMAP's
+world-to-camera poses, unchanged, so the scan's world frame (and unit) is the model's;
+intrinsics are those of the undistorted images, pixel (0, 0) the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.common.fsutil import atomic_directory, write_text_atomic
+from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.colmap_model import MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, write_model
+from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.synth.scene import _angle_weight, depth_range
+
+from .cameras import intrinsic_matrix, needs_undistortion, undistort_image
+
+PUBLISHED = UCSNetConfig()
+MAX_SOURCES = 10
+DEPTH_PERCENTILES = (1.0, 99.0)
+DEPTH_MARGIN = 0.10
+MIN_DEPTH_POINTS = 3
+#: What ``views.json`` says it is; a scan directory holding it may be replaced by a new conversion.
+SCAN_FORMAT = "ucsnet-deploy/colmap-scan"
+#: Image files copied as they are (by their lower-case suffix) and the scan's name for them.
+COPIED_SUFFIXES = {".jpg": ".jpg", ".jpeg": ".jpg", ".png": ".png"}
+
+
+@dataclass(eq=False)
+class View:
+    view_id: int
+    image: ColmapImage
+    camera: ColmapCamera
+    source: Path
+    depth_min: float
+    depth_max: float
+    sparse_points: int
+    note: str | None = None
+
+    @property
+    def undistort(self) -> bool:
+        return needs_undistortion(self.camera)
+
+    def scan_camera(self) -> Camera:
+        return Camera(self.image.extrinsic, intrinsic_matrix(self.camera), self.depth_min,
+                      PUBLISHED.depth_interval(self.depth_min, self.depth_max))
+
+
+@dataclass(eq=False)
+class ScanPlan:
+    model: SparseModel
+    images_dir: Path
+    views: list[View]
+    pairs: list
+    notes: list[str] = field(default_factory=list)
+    #: view id -> ScanError, for views whose image is missing (only when planned leniently).
+    missing: dict = field(default_factory=dict)
+
+    def view(self, view_id: int) -> View:
+        return self.views[view_id]
+
+
+def _model_file(model: SparseModel, stem: str) -> str:
+    if model.path is None:
+        return stem
+    for ext in ("bin", "txt"):
+        if (model.path / f"{stem}.{ext}").is_file():
+            return str(model.path / f"{stem}.{ext}")
+    return str(model.path / stem)
+
+
+def observed_points(model: SparseModel) -> dict[int, np.ndarray]:
+    """Image id -> sorted row indices (into the model's points in id order) of the points whose
+    track names that image."""
+    rows = {pid: r for r, pid in enumerate(sorted(model.points))}
+    seen = {iid: [] for iid in model.images}
+    for pid, pt in model.points.items():
+        for iid in np.unique(pt.image_ids):
+            seen[int(iid)].append(rows[pid])
+    return {iid: np.array(sorted(r), np.int64) for iid, r in seen.items()}
+
+
+def _range_of(depths) -> tuple[float, float]:
+    lo, hi = np.percentile(depths, DEPTH_PERCENTILES)
+    kept = depths[(depths >= lo) & (depths <= hi)]
+    d_min, interval = depth_range(kept, margin=DEPTH_MARGIN)
+    if d_min <= 0:  # a span far larger than the near depth: keep the near half of it
+        d_min = float(kept.min()) / 2
+        interval = PUBLISHED.depth_interval(d_min, float(kept.max()) * (1 + DEPTH_MARGIN))
+    return d_min, PUBLISHED.depth_max(d_min, interval)
+
+
+def _depths(image: ColmapImage, xyz: np.ndarray) -> np.ndarray:
+    return xyz @ image.rotation[2] + image.tvec[2]
+
+
+def _in_view(view_camera: ColmapCamera, image: ColmapImage, xyz: np.ndarray) -> np.ndarray:
+    """Depths of the points of ``xyz`` in front of the camera and inside its (pinhole) image."""
+    cam = xyz @ image.rotation.T + image.tvec
+    K = intrinsic_matrix(view_camera)
+    z = cam[:, 2]
+    front = z > 1e-9
+    uv = (cam[front] @ K.T)
+    u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
+    inside = (u >= -0.5) & (u <= view_camera.width - 0.5) & (v >= -0.5) & (v <= view_camera.height - 0.5)
+    return z[front][inside]
+
+
+def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:
+    """(V, V) MVSNet view-selection scores over shared points (0 on the diagonal)."""
+    V = len(seen)
+    scores = np.zeros((V, V))
+    for i in range(V):
+        for j in range(i + 1, V):
+            shared = np.intersect1d(seen[i], seen[j], assume_unique=True)
+            if shared.size == 0:
+                continue
+            X = xyz[shared]
+            a, b = centres[i] - X, centres[j] - X
+            cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+            theta = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+            scores[i, j] = scores[j, i] = float(_angle_weight(theta).sum())
+    return scores
+
+
+def rank_sources(scores: np.ndarray, centres: np.ndarray, max_sources: int = MAX_SOURCES):
+    """``pairs`` as :class:`~ucsnet_deploy.formats.base.Scan` holds them, and the views that share
+    no point with any other (given their nearest cameras instead, with score 0)."""
+    V = len(scores)
+    pairs, isolated = [], []
+    for i in range(V):
+        dist = np.linalg.norm(centres - centres[i], axis=1)
+        others = [j for j in range(V) if j != i]
+        positive = sorted((j for j in others if scores[i, j] > 0), key=lambda j: (-scores[i, j], dist[j]))
+        if not positive:
+            isolated.append(i)
+            positive = sorted(others, key=lambda j: dist[j])
+        pairs.append((i, [(j, float(scores[i, j])) for j in positive[:max_sources]]))
+    return pairs, isolated
+
+
+def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
+    """Views, cameras, depth ranges and source views of ``model`` whose images are in ``images_dir``.
+
+    ``strict=False``: a view whose image file is missing is recorded in ``ScanPlan.missing``
+    instead of stopping the plan.
+    """
+    images_dir = Path(images_dir)
+    images_file = _model_file(model, "images")
+    ordered = sorted(model.images.values(), key=lambda im: im.name)
+    if len(ordered) < 2:
+        raise ScanError(f"{images_file}: {len(ordered)} registered image(s); a scan needs at least 2")
+    first = None
+    for im in ordered:
+        cam = model.cameras[im.camera_id]
+        if first is None:
+            first = (cam, im)
+        elif (cam.width, cam.height) != (first[0].width, first[0].height):
+            raise ScanError(f"{images_file}: image {im.name} is {cam.width}x{cam.height} (camera "
+                            f"{cam.camera_id}), but {first[1].name} is {first[0].width}x{first[0].height}; "
+                            "all views of a scan must be the same size")
+    missing = {}
+    for vid, im in enumerate(ordered):
+        src = images_dir / im.name
+        if not src.is_file():
+            err = ScanError(f"{src}: no such file (image {im.image_id} of {images_file}); the workspace's "
+                            f"images are missing")
+            if strict:
+                raise err
+            missing[vid] = err
+
+    xyz = np.array([model.points[pid].xyz for pid in sorted(model.points)]).reshape(-1, 3)
+    seen_by_image = observed_points(model)
+    seen = [seen_by_image[im.image_id] for im in ordered]
+    centres = np.array([im.centre for im in ordered])
+    notes, views = [], []
+    for vid, im in enumerate(ordered):
+        cam = model.cameras[im.camera_id]
+        depths = _depths(im, xyz[seen[vid]])
+        depths = depths[depths > 0]
+        note = None
+        if depths.size < MIN_DEPTH_POINTS:
+            depths = _in_view(cam, im, xyz)
+            if depths.size < MIN_DEPTH_POINTS:
+                raise ScanError(f"{images_file}: image {im.name} (view {vid}) observes {len(seen[vid])} sparse "
+                                f"point(s) and only {depths.size} of the model's {len(xyz)} lie in its view: no "
+                                "depth range can be had for it; remove it from the model")
+            note = (f"view {vid} ({im.name}) observes {len(seen[vid])} sparse point(s): depth range from the "
+                    f"{depths.size} points of the other views that lie in its view")
+            notes.append(note)
+        d_min, d_max = _range_of(depths)
+        views.append(View(vid, im, cam, images_dir / im.name, d_min, d_max, len(seen[vid]), note))
+    pairs, isolated = rank_sources(view_scores(centres, seen, xyz), centres)
+    for vid in isolated:
+        notes.append(f"view {vid} ({ordered[vid].name}) shares no sparse point with any other view: its "
+                     "sources are the nearest cameras")
+    return ScanPlan(model, images_dir, views, pairs, notes, missing)
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+def source_fingerprint(plan: ScanPlan) -> str:
+    """A digest of the model files and of each image's name, size and modification time: a
+    conversion with the same one is the same conversion."""
+    h = hashlib.sha256()
+    if plan.model.path is not None:
+        for stem in MODEL_FILES:
+            p = Path(_model_file(plan.model, stem))
+            if p.is_file():
+                h.update(p.read_bytes())
+    for v in plan.views:
+        st = v.source.stat() if v.source.is_file() else None
+        h.update(f"{v.image.name}\0{st.st_size if st else -1}\0{st.st_mtime_ns if st else -1}\n".encode())
+    return h.hexdigest()
+
+
+def is_converted_scan(path) -> bool:
+    """Whether ``path`` holds a scan this module wrote (and so may be replaced by a new one)."""
+    try:
+        return read_views(path) is not None
+    except ScanError:
+        return False
+
+
+def _read_8bit(path: Path) -> np.ndarray:
+    import cv2
+
+    raw = np.fromfile(path, np.uint8)
+    img = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
+    if img is None:
+        raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
+    return img
+
+
+def _write_view_image(view: View, out_images: Path) -> str:
+    """The view's image in the scan (copied where no undistortion is needed); its file name."""
+    import cv2
+
+    suffix = view.source.suffix.lower()
+    img = _read_8bit(view.source)
+    if img.shape[:2] != (view.camera.height, view.camera.width):
+        raise ScanError(f"{view.source}: image is {img.shape[1]}x{img.shape[0]}, but its camera "
+                        f"{view.camera.camera_id} in the model is {view.camera.width}x{view.camera.height}")
+    if not view.undistort and suffix in COPIED_SUFFIXES:
+        name = f"{view.view_id:08d}{COPIED_SUFFIXES[suffix]}"
+        (out_images / name).write_bytes(view.source.read_bytes())
+        return name
+    img = undistort_image(img, view.camera)
+    # A lossy source stays lossy (quality 95), anything else becomes PNG.
+    ext, params = (".jpg", [cv2.IMWRITE_JPEG_QUALITY, 95]) if suffix in (".jpg", ".jpeg") else (".png", [])
+    ok, buf = cv2.imencode(ext, img, params)
+    if not ok:
+        raise RuntimeError(f"cv2 could not encode view {view.view_id} as {ext}")
+    name = f"{view.view_id:08d}{ext}"
+    (out_images / name).write_bytes(buf.tobytes())
+    return name
+
+
+def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, log=None,
+               skip_missing: bool = False) -> Path:
+    """Write ``plan`` as a scan at ``out_dir``, replacing it as a whole (only if it is empty or a
+    previous conversion). ``extra``: more keys for ``views.json`` (timings, unregistered images).
+    ``skip_missing``: views whose image is missing are left out (``pair.txt`` still names them,
+    so a lenient reader reports them) instead of stopping the write."""
+    out_dir = Path(out_dir)
+    if plan.missing and not skip_missing:
+        raise next(iter(plan.missing.values()))
+    with atomic_directory(out_dir, is_replaceable=is_converted_scan) as tmp:
+        (tmp / "images").mkdir()
+        (tmp / "cams").mkdir()
+        records = []
+        for v in plan.views:
+            if v.view_id in plan.missing:
+                continue
+            if log is not None:
+                log(f"  view {v.view_id:3d}: {v.image.name}" + (" (undistorted)" if v.undistort else ""))
+            file = _write_view_image(v, tmp / "images")
+            cam = v.scan_camera()
+            write_cam(tmp / "cams" / f"{v.view_id:08d}_cam.txt", cam)
+            records.append({"id": v.view_id, "image_id": v.image.image_id, "name": v.image.name, "file": file,
+                            "camera_id": v.camera.camera_id, "camera_model": v.camera.model,
+                            "undistorted": v.undistort, "sparse_points": v.sparse_points,
+                            "depth_range": [v.depth_min, v.depth_max], "note": v.note})
+        write_pair(tmp / "pair.txt", plan.pairs)
+        write_model(tmp / "sparse", plan.model)
+        meta = {"format": SCAN_FORMAT, "version": 1, "source": str(source) if source else None,
+                "model": str(plan.model.path) if plan.model.path else None,
+                "images": str(plan.images_dir), "fingerprint": source_fingerprint(plan),
+                "depth_rule": {"percentiles": list(DEPTH_PERCENTILES), "margin": DEPTH_MARGIN,
+                               "depth_interval_factor": PUBLISHED.depth_interval_factor},
+                "views": records, "notes": plan.notes, **(extra or {})}
+        write_text_atomic(tmp / "views.json", json.dumps(meta, indent=2) + "\n")
+    return out_dir
+
+
+def read_views(scan_dir) -> dict | None:
+    """``views.json`` of a converted scan, or None for a scan that is not one."""
+    path = Path(scan_dir) / "views.json"
+    if not path.is_file():
+        return None
+    try:
+        meta = json.loads(path.read_text())
+    except ValueError as exc:
+        raise ScanError(f"{path}: not JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != SCAN_FORMAT:
+        raise ScanError(f"{path}: expected a {SCAN_FORMAT} file (written by ucs-colmap)")
+    return meta

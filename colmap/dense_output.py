@@ -1,0 +1,260 @@
+"""An ``ucs-run`` output as a COLMAP dense workspace, which COLMAP's fusion (``stereo_fusion``) reads.
+
+From ``OUT/<scan>/`` (``depth/<id>.pfm``, ``confidence/<id>.pfm``, ``cams/<id>_cam.txt``,
+``images/<id>.jpg``, as the README's "Output layout" gives them) :func:`write_colmap_workspace`
+writes::
+
+    images/<name>                              the processed image, under the view's COLMAP name
+    sparse/{cameras,images,points3D}.bin       one PINHOLE camera per view, of the processed size;
+                                               the poses of the run; the scan's sparse points with
+                                               their tracks among these views (COLMAP's fusion
+                                               pairs views by shared points), or, for a scan
+                                               without a model, a grid of depth-map points seen
+                                               by the views whose depth agrees
+    stereo/depth_maps/<name>.geometric.bin     stage-3 depth, 0 below the confidence threshold
+    stereo/normal_maps/<name>.geometric.bin    normals of that depth map, camera frame, facing
+                                               the camera
+    stereo/fusion.cfg, stereo/patch-match.cfg  the views, and each one's sources (pair.txt's)
+
+A view's name is its original image name where the scan came from ``ucs-colmap`` (its
+``views.json``), else ``<id>.jpg``. The world frame is the run's cameras', which for a scan of
+``ucs-colmap`` is the sparse model's: fused points land beside the model's own.
+
+Convention: the run's intrinsics put pixel (0, 0) at the centre of the top-left pixel, COLMAP's
+at its corner: ``cx, cy`` gain half a pixel here. Depth is camera z in the scan's unit.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.common.fsutil import atomic_directory
+from ucsnet_deploy.formats.colmap_dense import (depth_map_path, normal_map_path, write_array, write_fusion_cfg,
+                                                write_patch_match_cfg)
+from ucsnet_deploy.formats.colmap_model import (ColmapCamera, ColmapImage, ColmapPoint, SparseModel,
+                                                find_model_dir, read_model, rotation_to_qvec, write_model)
+from ucsnet_deploy.formats.mvsnet import read_cam
+from ucsnet_deploy.formats.pfm import read_pfm
+from ucsnet_deploy.runtime.fusion import FusionSettings
+
+from .convert import read_views
+
+
+def fusion_options(settings: FusionSettings = FusionSettings()) -> dict:
+    """pycolmap ``StereoFusionOptions`` keyword arguments that ask COLMAP's fusion for what
+    :mod:`ucsnet_deploy.runtime.fusion` checks: a pixel fused with at least ``min_consistent``
+    others within ``max_reprojection_px`` and ``max_relative_depth``."""
+    return {"min_num_pixels": settings.min_consistent + 1, "max_reproj_error": settings.max_reprojection_px,
+            "max_depth_error": settings.max_relative_depth, "check_num_images": settings.sources}
+
+
+def normals_from_depth(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(H, W, 3) unit normals in the camera frame of a depth map (0 where depth <= 0), each
+    facing the camera (``n . X < 0`` for the pixel's point ``X``).
+
+    Tangents are central differences of the back-projected points where both neighbours have
+    depth, one-sided where only one has; a pixel without a neighbour with depth along x or
+    along y gets no normal.
+    """
+    h, w = depth.shape
+    d = np.asarray(depth, np.float64)
+    valid = np.isfinite(d) & (d > 0)
+    d = np.where(valid, d, 0.0)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    X = np.stack([(xs - K[0, 2]) / K[0, 0] * d, (ys - K[1, 2]) / K[1, 1] * d, d], -1)
+
+    def tangent(axis):
+        pad = [(0, 0)] * 3
+        pad[axis] = (1, 1)
+        Xp = np.pad(X, pad)
+        vp = np.pad(valid, pad[:2])
+        n = X.shape[axis]
+        take = lambda a, s: np.take(a, np.arange(s, s + n), axis=axis)  # noqa: E731
+        fwd, back = take(vp, 2) & valid, take(vp, 0) & valid
+        t = np.where((fwd & back)[..., None], (take(Xp, 2) - take(Xp, 0)) / 2,
+                     np.where(fwd[..., None], take(Xp, 2) - X, X - take(Xp, 0)))
+        return t, fwd | back
+
+    tx, okx = tangent(1)
+    ty, oky = tangent(0)
+    n = np.cross(tx, ty)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    ok = valid & okx & oky & (norm[..., 0] > 0)
+    n = np.where(ok[..., None], n / np.where(norm > 0, norm, 1.0), 0.0)
+    n = np.where((np.einsum("hwc,hwc->hw", n, X) > 0)[..., None], -n, n)
+    return n.astype(np.float32)
+
+
+def _view_names(scan, view_ids) -> dict[int, str]:
+    meta = read_views(scan.root)
+    if meta is None:
+        return {v: f"{v:08d}.jpg" for v in view_ids}
+    by_id = {int(r["id"]): r["name"] for r in meta["views"]}
+    missing = [v for v in view_ids if v not in by_id]
+    if missing:
+        raise ScanError(f"{scan.root / 'views.json'}: no name for view(s) {missing}")
+    return {v: by_id[v] for v in view_ids}
+
+
+#: Pixel step of the grid of depth-map points that stand in for a sparse model where a scan has none.
+GRID_STEP = 16
+#: Relative depth difference within which a view sees a depth-map point of another view.
+SEEN_RELATIVE_DEPTH = 0.01
+
+
+def _model_tracks(scan, image_ids: dict[int, int]):
+    """``(xyz (P, 3), rgb (P, 3), tracks)`` of the scan's sparse model, each track the written
+    views that observed the point; None where the scan has no model."""
+    model_dir = find_model_dir(Path(scan.root) / "sparse")
+    if model_dir is None:
+        return None
+    model = read_model(model_dir)
+    view_of = {iid: v for v, iid in image_ids.items()}
+    xyz, rgb, tracks = [], [], []
+    for p in model.points.values():
+        track = sorted({view_of[int(i)] for i in p.image_ids if int(i) in view_of})
+        if track:
+            xyz.append(p.xyz)
+            rgb.append(p.rgb)
+            tracks.append(track)
+    return np.array(xyz).reshape(-1, 3), np.array(rgb, np.uint8).reshape(-1, 3), tracks
+
+
+def _depth_tracks(views: dict):
+    """Stand-in sparse points: every ``GRID_STEP``-th pixel with depth of every view, observed by
+    each view whose depth map agrees there (within ``SEEN_RELATIVE_DEPTH``)."""
+    xyz, rgb, tracks = [], [], []
+    for v, (depth, K, E, image) in views.items():
+        ys, xs = np.mgrid[GRID_STEP // 2:depth.shape[0]:GRID_STEP, GRID_STEP // 2:depth.shape[1]:GRID_STEP]
+        d = depth[ys, xs].astype(np.float64)
+        ok = d > 0
+        pix = np.stack([xs[ok] * d[ok], ys[ok] * d[ok], d[ok]])
+        Einv = np.linalg.inv(E)
+        X = (Einv[:3, :3] @ (np.linalg.inv(K) @ pix) + Einv[:3, 3:4]).T
+        seen = [np.ones(len(X), bool) if o == v else _sees(views[o], X) for o in views]
+        for k in range(len(X)):
+            track = [o for o, s in zip(views, seen) if s[k]]
+            if len(track) > 1:
+                xyz.append(X[k])
+                rgb.append(image[ys[ok][k], xs[ok][k]])
+                tracks.append(track)
+    return np.array(xyz).reshape(-1, 3), np.array(rgb, np.uint8).reshape(-1, 3), tracks
+
+
+def _project(K, E, X):
+    cam = X @ E[:3, :3].T + E[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = cam @ K.T
+        return uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2], cam[:, 2]
+
+
+def _sees(view, X) -> np.ndarray:
+    depth, K, E, _ = view
+    u, v, z = _project(K, E, X)
+    h, w = depth.shape
+    inside = (z > 0) & (u > -0.5) & (u < w - 0.5) & (v > -0.5) & (v < h - 0.5)
+    ui = np.clip(np.rint(np.nan_to_num(u)).astype(int), 0, w - 1)
+    vi = np.clip(np.rint(np.nan_to_num(v)).astype(int), 0, h - 1)
+    d = depth[vi, ui]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return inside & (d > 0) & (np.abs(d - z) < SEEN_RELATIVE_DEPTH * z)
+
+
+def _sparse_model(cameras, images, views, image_ids, xyz, rgb, tracks) -> SparseModel:
+    """The model COLMAP's fusion reads: it pairs views by the points they share, so every
+    point's track is there, each observation a 2D point at the point's projection."""
+    obs = {v: [] for v in views}
+    points = {}
+    for k, track in enumerate(tracks):
+        pid = k + 1
+        for v in track:
+            obs[v].append(pid)
+        points[pid] = ColmapPoint(pid, xyz[k], rgb[k], 0.0, np.array([image_ids[v] for v in track], np.int64),
+                                  np.zeros(len(track), np.int64))
+    for v, pids in obs.items():
+        _, K, E, _ = views[v]
+        u, w, _ = _project(K, E, xyz[np.array(pids, np.int64) - 1].reshape(-1, 3))
+        im = images[image_ids[v]]
+        im.xys = np.stack([u + 0.5, w + 0.5], 1).reshape(-1, 2)
+        im.point3D_ids = np.array(pids, np.int64)
+        for idx, pid in enumerate(pids):
+            p = points[pid]
+            p.point2D_idxs[list(p.image_ids).index(image_ids[v])] = idx
+    return SparseModel(cameras, images, points)
+
+
+def _image_bytes(run_image: Path, name: str) -> bytes:
+    """The run's JPEG as it is under a JPEG name, else re-encoded to the name's format."""
+    import cv2
+
+    if Path(name).suffix.lower() in (".jpg", ".jpeg"):
+        return run_image.read_bytes()
+    img = cv2.imdecode(np.fromfile(run_image, np.uint8), cv2.IMREAD_COLOR)
+    ok, buf = cv2.imencode(Path(name).suffix.lower(), img) if img is not None else (False, None)
+    if not ok:
+        raise ScanError(f"{run_image}: cannot be written as {name} (unreadable, or a format OpenCV cannot write)")
+    return buf.tobytes()
+
+
+def _rgb(path: Path) -> np.ndarray:
+    import cv2
+
+    return cv2.cvtColor(cv2.imdecode(np.fromfile(path, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+
+
+def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
+                           min_confidence: float = FusionSettings().min_confidence) -> Path:
+    """Write the COLMAP dense workspace of the views ``view_ids`` of an ``ucs-run`` output.
+
+    ``run_scan_dir``: ``OUT/<scan>``; ``scan``: the scan the run read (its pairs, names and
+    sparse points); ``out_dir``: where (default ``OUT/<scan>/colmap``), replaced as a whole only
+    if empty or an earlier one. Depth below ``min_confidence`` (the fusion's threshold) is left
+    out. Returns ``out_dir``.
+    """
+    run = Path(run_scan_dir)
+    out = Path(out_dir) if out_dir is not None else run / "colmap"
+    view_ids = [int(v) for v in view_ids]
+    names = _view_names(scan, view_ids)
+    meta = read_views(scan.root)
+    image_ids = ({int(r["id"]): int(r["image_id"]) for r in meta["views"]} if meta is not None
+                 else {v: v + 1 for v in view_ids})
+    cameras, images, views = {}, {}, {}
+    with atomic_directory(out, is_replaceable=lambda p: (p / "stereo" / "fusion.cfg").is_file()) as tmp:
+        for sub in ("images", "stereo/depth_maps", "stereo/normal_maps"):
+            (tmp / sub).mkdir(parents=True)
+        for v in view_ids:
+            tag = f"{v:08d}"
+            cam = read_cam(run / "cams" / f"{tag}_cam.txt")
+            depth = read_pfm(run / "depth" / f"{tag}.pfm")
+            conf = read_pfm(run / "confidence" / f"{tag}.pfm")
+            if conf.shape != depth.shape:
+                raise ScanError(f"{run / 'confidence' / f'{tag}.pfm'}: {conf.shape[1]}x{conf.shape[0]}, but the "
+                                f"depth map is {depth.shape[1]}x{depth.shape[0]}")
+            depth = np.where(np.isfinite(depth) & (conf >= min_confidence), depth, 0.0).astype(np.float32)
+            h, w = depth.shape
+            K, E = cam.intrinsic, cam.extrinsic
+            iid = image_ids[v]
+            cameras[iid] = ColmapCamera(iid, "PINHOLE", w, h,
+                                        np.array([K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5]))
+            images[iid] = ColmapImage(iid, rotation_to_qvec(E[:3, :3]), E[:3, 3].copy(), iid, names[v])
+            image_file = tmp / "images" / names[v]
+            image_file.parent.mkdir(parents=True, exist_ok=True)
+            image_file.write_bytes(_image_bytes(run / "images" / f"{tag}.jpg", names[v]))
+            for path, array in ((depth_map_path(tmp, names[v]), depth),
+                                (normal_map_path(tmp, names[v]), normals_from_depth(depth, K))):
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_array(path, array)
+            views[v] = (depth, K, E, _rgb(image_file))
+        tracks = _model_tracks(scan, image_ids) if meta is not None else None
+        if tracks is None:
+            tracks = _depth_tracks(views)
+        write_model(tmp / "sparse", _sparse_model(cameras, images, views, image_ids, *tracks))
+        chosen = set(view_ids)
+        sources = {ref: [s for s, _ in srcs if s in chosen] for ref, srcs in scan.pairs}
+        write_patch_match_cfg(tmp / "stereo" / "patch-match.cfg",
+                              [(names[v], [names[s] for s in sources.get(v, [])] or "__auto__") for v in view_ids])
+        write_fusion_cfg(tmp / "stereo" / "fusion.cfg", [names[v] for v in view_ids])
+    return out

@@ -1,0 +1,189 @@
+"""Structure from motion on a folder of photos: a COLMAP sparse model of them.
+
+Three or more photos go through pycolmap: SIFT features, matching (exhaustive up to
+``EXHAUSTIVE_LIMIT`` photos; above it spatial where every photo has a GPS prior, else
+sequential in name order), incremental mapping; the largest reconstruction is kept and the
+photos it could not register are named. Two photos take :mod:`.two_view` (a pair cannot
+calibrate itself, and pycolmap's incremental mapper was measured to fail on a rectified one).
+
+Intrinsics can be given as COLMAP's ImageReader takes them (``camera_model``,
+``camera_params`` as ``"fx,fy,cx,cy"`` for ``PINHOLE``), one camera for all photos; otherwise
+one ``SIMPLE_RADIAL`` camera for all of them is calibrated by bundle adjustment.
+
+Convention: parameters in COLMAP's pixel convention (the top-left pixel's centre is (0.5, 0.5)).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ucsnet_deploy.common.errors import ScanError, UcsError
+from ucsnet_deploy.formats.colmap_model import MODELS_BY_NAME
+
+PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
+#: Photos up to this many are matched exhaustively (every pair); more, by a pairing rule.
+EXHAUSTIVE_LIMIT = 100
+MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
+DEFAULT_MODEL = "SIMPLE_RADIAL"
+#: The extra that brings pycolmap (pyproject's optional dependencies).
+COLMAP_EXTRA = "pip install 'ucsnet-deploy[colmap]'"
+
+
+@dataclass
+class SfmOptions:
+    camera_model: str | None = None
+    camera_params: str | None = None  # "p1,p2,..." as COLMAP's ImageReader takes them
+    matcher: str = "auto"
+    threads: int = -1
+    max_image_size: int = -1  # SIFT's: -1 the photo's own size
+    seed: int = 0
+    verbose: bool = False
+
+    def validated(self) -> "SfmOptions":
+        if self.matcher not in MATCHERS:
+            raise UcsError(f"--matcher: expected one of {', '.join(MATCHERS)}, got {self.matcher!r}")
+        if self.camera_params is not None:
+            model = MODELS_BY_NAME.get(self.camera_model or "")
+            if model is None:
+                raise UcsError(f"--camera-params needs --camera-model (one of {', '.join(MODELS_BY_NAME)}); "
+                               f"got {self.camera_model!r}")
+            params = camera_params_list(self.camera_params)
+            if len(params) != len(model.params):
+                raise UcsError(f"--camera-params: {model.name} takes {len(model.params)} values "
+                               f"({','.join(model.params)}), got {len(params)}")
+        elif self.camera_model is not None and self.camera_model not in MODELS_BY_NAME:
+            raise UcsError(f"--camera-model: expected one of {', '.join(MODELS_BY_NAME)}, got {self.camera_model!r}")
+        return self
+
+
+def camera_params_list(text: str) -> list[float]:
+    try:
+        return [float(t) for t in text.split(",")]
+    except ValueError:
+        raise UcsError(f"--camera-params: expected comma-separated numbers such as 700,700,320,240, "
+                       f"got {text!r}") from None
+
+
+class Phases:
+    """Says each phase as it starts and how long it took; keeps the times."""
+
+    def __init__(self, log=None):
+        self.log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def phase(self, name: str, detail: str = ""):
+        self.log(f"{name}: {detail}..." if detail else f"{name}...")
+        t = time.perf_counter()
+        yield
+        self.seconds[name] = time.perf_counter() - t
+        self.log(f"{name}: done in {self.seconds[name]:.1f} s")
+
+
+def require_pycolmap():
+    try:
+        import pycolmap
+    except ImportError:
+        raise UcsError("structure from motion needs pycolmap, which is not installed: install the colmap "
+                       f"extra ({COLMAP_EXTRA})") from None
+    return pycolmap
+
+
+def list_photos(folder) -> list[str]:
+    """The photos directly in ``folder`` (by suffix, any case), sorted by name."""
+    folder = Path(folder)
+    return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+
+
+def photo_size(folder, names) -> tuple[int, int]:
+    """The common ``(width, height)`` of the photos; a :class:`ScanError` naming an unreadable one
+    or two of different sizes."""
+    import cv2
+    import numpy as np
+
+    first = None
+    for name in names:
+        path = Path(folder) / name
+        raw = np.fromfile(path, np.uint8)
+        img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
+        if img is None:
+            raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
+        size = (img.shape[1], img.shape[0])
+        if first is None:
+            first = (size, path)
+        elif size != first[0]:
+            raise ScanError(f"{path}: photo is {size[0]}x{size[1]}, but {first[1]} is {first[0][0]}x{first[0][1]}; "
+                            "all photos must be the same size (one camera)")
+    return first[0]
+
+
+def _quiet(pycolmap, verbose: bool):
+    # glog's INFO lines (one per image and per match) drown the phases out.
+    pycolmap.logging.minloglevel = 0 if verbose else 2
+
+
+def run_sfm(folder, names, work: Path, options: SfmOptions, phases: Phases):
+    """A sparse model of ``names`` in ``folder``, written (binary) under ``work``.
+
+    Returns ``(model_dir, registered_names)``; a :class:`ScanError` where nothing registers.
+    """
+    pycolmap = require_pycolmap()
+    _quiet(pycolmap, options.verbose)
+    pycolmap.set_random_seed(options.seed)
+    folder, work = Path(folder), Path(work)
+    work.mkdir(parents=True, exist_ok=True)
+    db = work / "database.db"
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = options.camera_model or DEFAULT_MODEL
+    if options.camera_params:
+        reader.camera_params = options.camera_params
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = options.threads
+    extraction.max_image_size = options.max_image_size
+    with phases.phase("features", f"SIFT on {len(names)} photos"):
+        pycolmap.extract_features(db, folder, image_names=list(names), camera_mode=pycolmap.CameraMode.SINGLE,
+                                  reader_options=reader, extraction_options=extraction,
+                                  device=pycolmap.Device.cpu)
+    matcher = options.matcher
+    if matcher == "auto":
+        if len(names) <= EXHAUSTIVE_LIMIT:
+            matcher = "exhaustive"
+        else:
+            database = pycolmap.Database.open(db)
+            with contextlib.closing(database):
+                priors = database.num_pose_priors()
+            matcher = "spatial" if priors >= len(names) else "sequential"
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = options.threads
+    pairs = len(names) * (len(names) - 1) // 2
+    with phases.phase("matching", f"{matcher}" + (f", {pairs} pairs" if matcher == "exhaustive" else "")):
+        match = {"exhaustive": pycolmap.match_exhaustive, "sequential": pycolmap.match_sequential,
+                 "spatial": pycolmap.match_spatial}[matcher]
+        match(db, matching_options=matching, device=pycolmap.Device.cpu)
+    mapping = pycolmap.IncrementalPipelineOptions()
+    mapping.num_threads = options.threads
+    mapping.random_seed = options.seed
+    mapping.min_model_size = 2  # a small set of photos is one small model, not noise
+    mapping.ba_refine_principal_point = False
+    if options.camera_params:  # known intrinsics stay as given
+        mapping.ba_refine_focal_length = False
+        mapping.ba_refine_extra_params = False
+        mapping.mapper.abs_pose_refine_focal_length = False
+        mapping.mapper.abs_pose_refine_extra_params = False
+    out = work / "sparse"
+    out.mkdir(exist_ok=True)
+    with phases.phase("mapping", "incremental"):
+        recs = pycolmap.incremental_mapping(db, folder, out, mapping)
+    best = max(recs.values(), key=lambda r: r.num_reg_images(), default=None)
+    registered = sorted(best.images[i].name for i in best.reg_image_ids()) if best is not None else []
+    if len(registered) < 2:
+        raise ScanError(f"{folder}: the photos do not overlap: no two of them could be registered together "
+                        f"({', '.join(names)}); photos of one scene from nearby viewpoints are needed")
+    model_dir = work / "model"
+    model_dir.mkdir(exist_ok=True)
+    best.write_binary(str(model_dir))
+    return model_dir, registered
