@@ -13,9 +13,10 @@ camera centres to the point, ``G`` a Gaussian of ``theta - 5 deg`` with sigma 1 
 5 deg and 10 deg above (:func:`ucsnet_deploy.synth.scene._angle_weight`); at most
 ``MAX_SOURCES`` views of positive score, ties broken by the nearer camera.
 
-A view's depth range comes from the sparse points it observes: their camera depths between the
-1st and 99th percentiles, widened on each side by ``DEPTH_MARGIN`` of that span (and at least
-1 % of the near depth), and written as ``DEPTH_MIN`` and the ``DEPTH_INTERVAL`` for which the
+A view's depth range comes from the sparse points it observes: the 1st and 99th percentiles of
+their camera depths (a stray point does not stretch it), widened on each side by
+``DEPTH_MARGIN`` of that span (and at least 1 % of the near depth:
+:func:`ucsnet_deploy.synth.scene.depth_range`), and written as ``DEPTH_MIN`` and the ``DEPTH_INTERVAL`` for which the
 published rule ``d_max = d_min + 1.06 * 191.5 * interval`` reaches the far end
 (:meth:`UCSNetConfig.depth_interval`). A view that observes fewer than ``MIN_DEPTH_POINTS``
 takes the points of the whole model that lie in its view, with a note; where there are none
@@ -112,11 +113,10 @@ def observed_points(model: SparseModel) -> dict[int, np.ndarray]:
 
 def _range_of(depths) -> tuple[float, float]:
     lo, hi = np.percentile(depths, DEPTH_PERCENTILES)
-    kept = depths[(depths >= lo) & (depths <= hi)]
-    d_min, interval = depth_range(kept, margin=DEPTH_MARGIN)
+    d_min, interval = depth_range(np.array([lo, hi]), margin=DEPTH_MARGIN)
     if d_min <= 0:  # a span far larger than the near depth: keep the near half of it
-        d_min = float(kept.min()) / 2
-        interval = PUBLISHED.depth_interval(d_min, float(kept.max()) * (1 + DEPTH_MARGIN))
+        d_min = float(lo) / 2
+        interval = PUBLISHED.depth_interval(d_min, float(hi) + DEPTH_MARGIN * float(hi - lo))
     return d_min, PUBLISHED.depth_max(d_min, interval)
 
 

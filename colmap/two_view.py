@@ -3,7 +3,9 @@
 A pair cannot calibrate itself, and pycolmap's incremental mapper was measured to fail on a
 rectified one (a real 741x500 pair with 1,485 verified matches), so a pair takes this path:
 OpenCV SIFT, mutual nearest neighbours passing Lowe's ratio test, the essential matrix by
-RANSAC with the given pinhole intrinsics (``cv2.findEssentialMat``), the pose among its four
+RANSAC with local optimisation (``cv2.findEssentialMat``, ``USAC_ACCURATE``: on a rectified
+741x500 pair plain RANSAC's pose was 0.33 deg off and made depths 9 % too far, this one's
+0.05 deg) with the given pinhole intrinsics, the pose among its four
 decompositions that puts the points in front of both cameras (``cv2.recoverPose``), and linear
 triangulation (``cv2.triangulatePoints``) of the inliers, kept where they lie in front of both
 cameras and reproject within ``MAX_REPROJECTION_PX``.
@@ -77,7 +79,7 @@ def two_view_model(folder, names, camera: ColmapCamera, log=None) -> SparseModel
                         "photos do not overlap enough, nothing registered")
     K = intrinsic_matrix(camera)  # OpenCV's pixel convention, like its keypoints
     a, b = p1[matches[:, 0]], p2[matches[:, 1]]
-    E, inl = cv2.findEssentialMat(a, b, K, method=cv2.RANSAC, prob=0.9999, threshold=RANSAC_THRESHOLD_PX)
+    E, inl = cv2.findEssentialMat(a, b, K, method=cv2.USAC_ACCURATE, prob=0.9999, threshold=RANSAC_THRESHOLD_PX)
     if E is None or E.shape != (3, 3):
         raise ScanError(f"{pair}: no essential matrix fits the {len(matches)} matches: nothing registered")
     _, R, t, inl = cv2.recoverPose(E, a, b, K, mask=inl.copy())

@@ -1,0 +1,279 @@
+"""``ucs-colmap`` on COLMAP workspaces and on bad input: a hand-written model becomes the exact
+cams expected, the workspace is a scan format ``ucs-run`` can open, and every bad input is one
+line naming the file, with nothing written."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from ucsnet_deploy.colmap.cli import main
+from ucsnet_deploy.formats import find_scans, open_scan, scan_format
+from ucsnet_deploy.formats.colmap_model import read_model
+from ucsnet_deploy.formats.colmap_workspace import ColmapWorkspaceScan
+from ucsnet_deploy.formats.mvsnet import MvsnetScan, read_cam, read_pair
+
+from test_runtime import leftovers
+
+W, H = 160, 120
+PINHOLE = (150.0, 152.0, 80.5, 60.5)  # fx fy cx cy, COLMAP pixels
+OPENCV = (140.0, 141.0, 79.0, 61.0, -0.2, 0.05, 0.001, -0.002)
+C30, S30 = np.cos(np.radians(30)), np.sin(np.radians(30))
+#: name -> (image id, camera id, qvec, tvec, rotation written out by hand)
+IMAGES = {
+    "b_view.png": (7, 2, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), np.eye(3)),
+    "a_view.png": (3, 1, (np.cos(np.radians(15)), 0.0, np.sin(np.radians(15)), 0.0), (0.5, 0.0, 0.2),
+                   np.array([[C30, 0, S30], [0, 1, 0], [-S30, 0, C30]])),
+    "c_view.png": (5, 1, (1.0, 0.0, 0.0, 0.0), (-1.0, 0.0, 0.0), np.eye(3)),
+}
+POINTS = np.array([[0.0, 0.0, 5.0], [0.6, -0.3, 4.0], [-0.5, 0.4, 6.0], [0.2, 0.5, 4.5], [-0.3, -0.4, 5.5],
+                   [0.9, 0.1, 5.2]])
+
+
+def texture(seed, w=W, h=H):
+    rng = np.random.default_rng(seed)
+    small = rng.uniform(0, 255, (h // 4, w // 4, 3)).astype(np.float32)
+    return np.clip(cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC), 0, 255).astype(np.uint8)
+
+
+def write_workspace(root, images=IMAGES, points=POINTS, tracks=None, with_images=True):
+    """``root/images`` and ``root/sparse/0`` (text): two cameras, one with OPENCV distortion."""
+    model = root / "sparse" / "0"
+    model.mkdir(parents=True)
+    (model / "cameras.txt").write_text(
+        "# CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n"
+        f"1 PINHOLE {W} {H} {' '.join(map(str, PINHOLE))}\n"
+        f"2 OPENCV {W} {H} {' '.join(map(str, OPENCV))}\n")
+    tracks = tracks if tracks is not None else {name: range(len(points)) for name in images}
+    lines = []
+    for name, (iid, cid, q, t, _) in images.items():
+        pts = list(tracks[name])
+        lines.append(f"{iid} {' '.join(repr(float(v)) for v in q)} {' '.join(repr(float(v)) for v in t)} {cid} {name}")
+        lines.append(" ".join(f"{10 + k} {20 + k} {p + 1}" for k, p in enumerate(pts)))
+    (model / "images.txt").write_text("\n".join(lines) + "\n")
+    plines = []
+    for p, X in enumerate(points):
+        track = [(images[n][0], list(tracks[n]).index(p)) for n in images if p in list(tracks[n])]
+        plines.append(f"{p + 1} {X[0]} {X[1]} {X[2]} 200 100 50 0.5 " + " ".join(f"{i} {j}" for i, j in track))
+    (model / "points3D.txt").write_text("\n".join(plines) + "\n")
+    if with_images:
+        (root / "images").mkdir()
+        for k, name in enumerate(images):
+            cv2.imwrite(str(root / "images" / name), texture(k))
+    return root
+
+
+def run_cli(*argv) -> int:
+    return main([str(a) for a in argv])
+
+
+def expected_depths(name):
+    _, _, _, t, R = IMAGES[name]
+    return POINTS @ R[2] + t[2]
+
+
+@pytest.fixture(scope="module")
+def converted(tmp_path_factory):
+    root = tmp_path_factory.mktemp("colmap-ws")
+    ws = write_workspace(root / "ws")
+    assert run_cli(ws, "--out", root / "scan") == 0
+    return ws, root / "scan"
+
+
+def test_views_are_the_images_in_name_order_with_their_names_kept(converted):
+    _, scan = converted
+    meta = json.loads((scan / "views.json").read_text())
+    assert [v["name"] for v in meta["views"]] == sorted(IMAGES)
+    assert [v["image_id"] for v in meta["views"]] == [IMAGES[n][0] for n in sorted(IMAGES)]
+    assert [v["undistorted"] for v in meta["views"]] == [False, True, False]
+
+
+def test_cams_are_the_models_poses_and_pinhole_intrinsics_in_the_toolkits_pixel_convention(converted):
+    _, scan = converted
+    for vid, name in enumerate(sorted(IMAGES)):
+        cam = read_cam(scan / "cams" / f"{vid:08d}_cam.txt")
+        _, cid, _, t, R = IMAGES[name]
+        fx, fy, cx, cy = (PINHOLE if cid == 1 else OPENCV)[:4]
+        # COLMAP puts the top-left pixel's centre at (0.5, 0.5), the toolkit at (0, 0).
+        np.testing.assert_allclose(cam.intrinsic, [[fx, 0, cx - 0.5], [0, fy, cy - 0.5], [0, 0, 1]], atol=1e-12)
+        np.testing.assert_allclose(cam.extrinsic[:3, :3], R, atol=1e-12)
+        np.testing.assert_allclose(cam.extrinsic[:3, 3], t, atol=1e-12)
+
+
+def test_depth_range_covers_every_point_the_view_sees_by_the_published_rule(converted):
+    from ucsnet_deploy.common.config import UCSNetConfig
+
+    _, scan = converted
+    for vid, name in enumerate(sorted(IMAGES)):
+        cam = read_cam(scan / "cams" / f"{vid:08d}_cam.txt")
+        z = expected_depths(name)
+        d_min, d_max = UCSNetConfig().depth_range(cam)
+        assert 0.5 * z.min() < d_min < z.min() and z.max() < d_max < 1.5 * z.max(), (name, d_min, d_max, z)
+
+
+def test_pair_scores_are_the_mvsnet_view_selection_score(converted):
+    _, scan = converted
+    pairs = dict(read_pair(scan / "pair.txt"))
+    names = sorted(IMAGES)
+    centres = {n: -IMAGES[n][4].T @ np.array(IMAGES[n][3]) for n in names}
+
+    def score(a, b):  # the paper's G: theta0 5 deg, sigma 1 below it and 10 above
+        ra, rb = centres[a] - POINTS, centres[b] - POINTS
+        theta = np.degrees(np.arccos((ra * rb).sum(1) / np.linalg.norm(ra, axis=1) / np.linalg.norm(rb, axis=1)))
+        sigma = np.where(theta <= 5, 1.0, 10.0)
+        return np.exp(-((theta - 5) ** 2) / (2 * sigma ** 2)).sum()
+
+    for ref, sources in pairs.items():
+        expected = sorted(((s, score(names[ref], names[s])) for s in range(3) if s != ref), key=lambda x: -x[1])
+        assert [s for s, _ in sources] == [s for s, _ in expected]
+        np.testing.assert_allclose([c for _, c in sources], [c for _, c in expected], rtol=1e-5)
+
+
+def test_pinhole_images_are_copied_and_distorted_ones_undistorted(converted):
+    ws, scan = converted
+    for vid, name in enumerate(sorted(IMAGES)):
+        out = (scan / "images" / f"{vid:08d}.png").read_bytes()
+        same = out == (ws / "images" / name).read_bytes()
+        assert same == (IMAGES[name][1] == 1), name
+
+
+def test_sparse_model_is_kept_in_the_scan(converted):
+    ws, scan = converted
+    kept, src = read_model(scan / "sparse"), read_model(ws / "sparse" / "0")
+    assert kept.images.keys() == src.images.keys() and len(kept.points) == len(POINTS)
+    np.testing.assert_array_equal(kept.cameras[2].params, OPENCV)
+
+
+# --------------------------------------------------------------------------------------------
+# The workspace as a scan format
+
+
+def test_workspace_opens_as_a_scan_and_materializes_to_the_same_cams(converted, tmp_path):
+    ws, scan_dir = converted
+    assert scan_format(ws) == "colmap" and scan_format(scan_dir) == "mvsnet"
+    scan = open_scan(ws)
+    assert isinstance(scan, ColmapWorkspaceScan) and scan.view_ids == [0, 1, 2]
+    assert [s for s in find_scans(ws)][0].root == ws
+    done = scan.materialize(tmp_path / "input")
+    assert isinstance(done, MvsnetScan)
+    for vid in scan.view_ids:
+        assert done.camera(vid) == read_cam(scan_dir / "cams" / f"{vid:08d}_cam.txt") == scan.camera(vid)
+    stamp = (tmp_path / "input" / "views.json").stat().st_mtime_ns
+    scan.materialize(tmp_path / "input")
+    assert (tmp_path / "input" / "views.json").stat().st_mtime_ns == stamp  # reused, not rewritten
+
+
+def test_a_distorted_view_has_no_image_before_materialize(converted):
+    from ucsnet_deploy.common.errors import ScanError
+
+    scan = open_scan(converted[0])
+    assert scan.image_path(0) == converted[0] / "images" / "a_view.png"
+    with pytest.raises(ScanError, match="b_view.png.*OPENCV.*materialize"):
+        scan.image_path(1)
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input: one line naming the file, nothing written
+
+
+def refused(capsys, tmp_path, *argv, expect):
+    out = tmp_path / "out"
+    assert run_cli(*argv, "--out", out) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    errors = [s for s in lines if s.startswith("error: ")]
+    # Progress lines may come first; the error is one line, the last, without a traceback.
+    assert errors == lines[-1:] and not any("Traceback" in s for s in lines), lines
+    for piece in expect:
+        assert piece in errors[0], errors
+    assert not out.exists() and not leftovers(tmp_path)
+    return errors[0]
+
+
+def test_one_photo_is_refused(tmp_path, capsys):
+    (tmp_path / "photos").mkdir()
+    cv2.imwrite(str(tmp_path / "photos" / "only.png"), texture(0))
+    refused(capsys, tmp_path, tmp_path / "photos", expect=[str(tmp_path / "photos"), "only.png", "at least two"])
+
+
+def test_photos_of_different_sizes_are_refused(tmp_path, capsys):
+    (tmp_path / "photos").mkdir()
+    for k, size in enumerate([(W, H), (W, H), (W + 8, H)]):
+        cv2.imwrite(str(tmp_path / "photos" / f"p{k}.png"), texture(k, *size))
+    refused(capsys, tmp_path, tmp_path / "photos", expect=["p2.png", f"{W + 8}x{H}", f"{W}x{H}"])
+
+
+def test_two_photos_without_intrinsics_are_refused(tmp_path, capsys):
+    (tmp_path / "photos").mkdir()
+    for k in range(2):
+        cv2.imwrite(str(tmp_path / "photos" / f"p{k}.png"), texture(k))
+    refused(capsys, tmp_path, tmp_path / "photos", expect=["--camera-model PINHOLE --camera-params"])
+
+
+def test_without_pycolmap_the_extra_to_install_is_named(tmp_path, capsys, monkeypatch):
+    (tmp_path / "photos").mkdir()
+    for k in range(3):
+        cv2.imwrite(str(tmp_path / "photos" / f"p{k}.png"), texture(k))
+    monkeypatch.setitem(sys.modules, "pycolmap", None)
+    refused(capsys, tmp_path, tmp_path / "photos", expect=["pycolmap", "ucsnet-deploy[colmap]"])
+
+
+def test_photos_that_do_not_overlap_are_named(tmp_path, capsys):
+    pytest.importorskip("pycolmap", reason="structure from motion needs pycolmap (the test extra)")
+    (tmp_path / "photos").mkdir()
+    names = [f"noise{k}.png" for k in range(3)]
+    for k, name in enumerate(names):
+        rng = np.random.default_rng(100 + k)
+        cv2.imwrite(str(tmp_path / "photos" / name), rng.integers(0, 256, (H, W, 3), dtype=np.uint8))
+    refused(capsys, tmp_path, tmp_path / "photos", "--threads", 2, expect=["do not overlap", *names])
+
+
+def test_workspace_without_its_images_is_refused(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws", with_images=False)
+    refused(capsys, tmp_path, ws, expect=[str(ws / "images"), "missing"])
+
+
+def test_workspace_missing_one_image_names_it(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    (ws / "images" / "c_view.png").unlink()
+    refused(capsys, tmp_path, ws, expect=[str(ws / "images" / "c_view.png"), "no such file"])
+
+
+def test_corrupt_model_file_is_refused_with_its_byte_offset(tmp_path, capsys):
+    from ucsnet_deploy.formats.colmap_model import write_model
+
+    ws = write_workspace(tmp_path / "ws")
+    model = read_model(ws / "sparse" / "0")
+    for f in (ws / "sparse" / "0").iterdir():
+        f.unlink()
+    write_model(ws / "sparse" / "0", model)
+    data = (ws / "sparse" / "0" / "images.bin").read_bytes()
+    (ws / "sparse" / "0" / "images.bin").write_bytes(data[:-7])
+    refused(capsys, tmp_path, ws, expect=[str(ws / "sparse" / "0" / "images.bin"), "(byte ", "truncated"])
+
+
+def test_view_observing_no_point_takes_its_range_from_the_points_in_its_view(tmp_path, capsys):
+    tracks = {"a_view.png": range(6), "b_view.png": range(6), "c_view.png": []}
+    ws = write_workspace(tmp_path / "ws", tracks=tracks)
+    assert run_cli(ws, "--out", tmp_path / "scan") == 0
+    assert "view 2 (c_view.png) observes 0 sparse point(s)" in capsys.readouterr().err
+    meta = json.loads((tmp_path / "scan" / "views.json").read_text())
+    assert meta["views"][2]["note"] and meta["notes"]
+    from ucsnet_deploy.common.config import UCSNetConfig
+
+    d_min, d_max = UCSNetConfig().depth_range(read_cam(tmp_path / "scan" / "cams" / "00000002_cam.txt"))
+    z = expected_depths("c_view.png")
+    assert d_min < z.min() and d_max > z.max()
+
+
+def test_view_with_no_point_anywhere_in_its_view_is_refused(tmp_path, capsys):
+    images = dict(IMAGES)
+    # Turned round: every point is behind it.
+    images["c_view.png"] = (5, 1, (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0), None)
+    tracks = {"a_view.png": range(6), "b_view.png": range(6), "c_view.png": []}
+    ws = write_workspace(tmp_path / "ws", images=images, tracks=tracks)
+    refused(capsys, tmp_path, ws, expect=[str(ws / "sparse" / "0" / "images.txt"), "c_view.png",
+                                          "no depth range"])
