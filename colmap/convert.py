@@ -44,7 +44,7 @@ from ucsnet_deploy.formats.colmap_model import MODEL_FILES, ColmapCamera, Colmap
 from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
 from ucsnet_deploy.synth.scene import _angle_weight, depth_range
 
-from .cameras import intrinsic_matrix, needs_undistortion, undistort_image
+from .cameras import intrinsic_matrix, needs_undistortion, project, undistort_image
 
 PUBLISHED = UCSNetConfig()
 MAX_SOURCES = 10
@@ -183,6 +183,10 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
     first = None
     for im in ordered:
         cam = model.cameras[im.camera_id]
+        try:
+            project(cam, np.zeros(1), np.zeros(1))
+        except ScanError as exc:
+            raise ScanError(f"{_model_file(model, 'cameras')}: {exc} (image {im.name})") from None
         if first is None:
             first = (cam, im)
         elif (cam.width, cam.height) != (first[0].width, first[0].height):
@@ -254,11 +258,16 @@ def is_converted_scan(path) -> bool:
         return False
 
 
-def _read_8bit(path: Path) -> np.ndarray:
+def read_8bit(path, flags=None) -> np.ndarray:
+    """The image file decoded as OpenCV does (BGR, 8 bit; ``flags`` default ``IMREAD_COLOR``);
+    a :class:`ScanError` naming a missing, empty or undecodable one."""
     import cv2
 
-    raw = np.fromfile(path, np.uint8)
-    img = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
+    try:
+        raw = np.fromfile(path, np.uint8)
+    except OSError:
+        raise ScanError(f"{path}: no such file or not readable") from None
+    img = cv2.imdecode(raw, cv2.IMREAD_COLOR if flags is None else flags) if raw.size else None
     if img is None:
         raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
     return img
@@ -269,7 +278,7 @@ def _write_view_image(view: View, out_images: Path) -> str:
     import cv2
 
     suffix = view.source.suffix.lower()
-    img = _read_8bit(view.source)
+    img = read_8bit(view.source)
     if img.shape[:2] != (view.camera.height, view.camera.width):
         raise ScanError(f"{view.source}: image is {img.shape[1]}x{img.shape[0]}, but its camera "
                         f"{view.camera.camera_id} in the model is {view.camera.width}x{view.camera.height}")

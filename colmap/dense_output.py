@@ -40,7 +40,7 @@ from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.runtime.fusion import FusionSettings
 
-from .convert import read_views
+from .convert import read_8bit, read_views
 
 
 def fusion_options(settings: FusionSettings = FusionSettings()) -> dict:
@@ -192,8 +192,7 @@ def _image_bytes(run_image: Path, name: str) -> bytes:
 
     if Path(name).suffix.lower() in (".jpg", ".jpeg"):
         return run_image.read_bytes()
-    img = cv2.imdecode(np.fromfile(run_image, np.uint8), cv2.IMREAD_COLOR)
-    ok, buf = cv2.imencode(Path(name).suffix.lower(), img) if img is not None else (False, None)
+    ok, buf = cv2.imencode(Path(name).suffix.lower(), read_8bit(run_image))
     if not ok:
         raise ScanError(f"{run_image}: cannot be written as {name} (unreadable, or a format OpenCV cannot write)")
     return buf.tobytes()
@@ -202,7 +201,7 @@ def _image_bytes(run_image: Path, name: str) -> bytes:
 def _rgb(path: Path) -> np.ndarray:
     import cv2
 
-    return cv2.cvtColor(cv2.imdecode(np.fromfile(path, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(read_8bit(path), cv2.COLOR_BGR2RGB)
 
 
 def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,

@@ -103,15 +103,13 @@ def photo_size(folder, names) -> tuple[int, int]:
     """The common ``(width, height)`` of the photos; a :class:`ScanError` naming an unreadable one
     or two of different sizes."""
     import cv2
-    import numpy as np
+
+    from .convert import read_8bit
 
     first = None
     for name in names:
         path = Path(folder) / name
-        raw = np.fromfile(path, np.uint8)
-        img = cv2.imdecode(raw, cv2.IMREAD_UNCHANGED) if raw.size else None
-        if img is None:
-            raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
+        img = read_8bit(path, cv2.IMREAD_UNCHANGED)
         size = (img.shape[1], img.shape[0])
         if first is None:
             first = (size, path)

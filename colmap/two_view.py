@@ -28,6 +28,7 @@ from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.formats.colmap_model import ColmapCamera, ColmapImage, ColmapPoint, SparseModel, rotation_to_qvec
 
 from .cameras import intrinsic_matrix
+from .convert import read_8bit
 
 RATIO = 0.8
 RANSAC_THRESHOLD_PX = 1.0
@@ -39,10 +40,7 @@ MAX_FEATURES = 16000
 def _features(path: Path):
     import cv2
 
-    raw = np.fromfile(path, np.uint8)
-    img = cv2.imdecode(raw, cv2.IMREAD_COLOR) if raw.size else None
-    if img is None:
-        raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
+    img = read_8bit(path)
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     kps, desc = cv2.SIFT_create(nfeatures=MAX_FEATURES).detectAndCompute(gray, None)
     pts = np.array([k.pt for k in kps], np.float64).reshape(-1, 2)

@@ -24,7 +24,7 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError, where
 from ucsnet_deploy.common.fsutil import write_bytes_atomic, write_text_atomic
 
-from .textfile import read_lines
+from .textfile import read_bytes, read_lines
 
 _HEADER = re.compile(rb"(\d+)&(\d+)&(\d+)&")
 #: ``patch-match.cfg``'s source lines that name no views but ask COLMAP to choose them.
@@ -34,12 +34,7 @@ AUTO_SOURCES = ("__auto__", "__all__")
 def read_array(path) -> np.ndarray:
     """A dense array file as float32 ``(H, W)`` (one channel) or ``(H, W, C)``."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ScanError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
+    data = read_bytes(path)
     m = _HEADER.match(data[:64])
     if m is None:
         raise ScanError(f"{path} (byte 0): bad header: expected 'WIDTH&HEIGHT&CHANNELS&', got {data[:24]!r}")

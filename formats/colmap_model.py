@@ -28,7 +28,7 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError, where
 from ucsnet_deploy.common.fsutil import write_bytes_atomic, write_text_atomic
 
-from .textfile import parse_float, parse_int, read_lines
+from .textfile import parse_float, parse_int, read_bytes, read_lines
 
 
 @dataclass(frozen=True)
@@ -252,12 +252,7 @@ class _Bytes:
 
     def __init__(self, path):
         self.path = Path(path)
-        try:
-            self.data = self.path.read_bytes()
-        except FileNotFoundError:
-            raise ScanError(f"{self.path}: no such file") from None
-        except OSError as exc:
-            raise ScanError(f"{self.path}: cannot read ({exc.strerror})") from None
+        self.data = read_bytes(self.path)
         self.pos = 0
 
     def at(self, offset=None) -> str:

@@ -64,7 +64,9 @@ class ColmapWorkspaceScan(Scan):
             done = None
         if done is None or done.get("fingerprint") != fingerprint:
             write_scan(self.plan, out_dir, source=self.root, skip_missing=bool(self.missing))
-        return open_mvsnet(out_dir, strict=not self.missing)
+        scan = open_mvsnet(out_dir, strict=not self.missing)
+        scan.name = self.name  # outputs are named after the workspace, not the folder it went to
+        return scan
 
 
 def open_scan(path, strict: bool = True) -> ColmapWorkspaceScan:

@@ -15,6 +15,8 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import write_bytes_atomic
 
+from .textfile import read_bytes
+
 
 _PFM_HEADER = re.compile(rb"(P[Ff])\s+(\d+)\s+(\d+)\s+(\S+)\s")
 
@@ -26,12 +28,7 @@ def read_pfm(path) -> np.ndarray:
     a positive one big-endian.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ScanError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
+    data = read_bytes(path)
     m = _PFM_HEADER.match(data[:256])
     if m is None:
         raise ScanError(f"{path}: bad PFM header: expected 'Pf' or 'PF', then width and height, "

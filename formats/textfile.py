@@ -1,7 +1,8 @@
-"""Reading numbers out of text files with the file and 1-based line in every message.
+"""Reading files, and numbers out of text files, with the file and 1-based line in every message.
 
-Shared by the text formats (MVSNet cam files and pair.txt, COLMAP's text models): a value a
-user can get wrong is a :class:`ScanError` naming where it is and what was expected.
+Shared by the formats (MVSNet cam files and pair.txt, PFM, COLMAP's models and dense arrays): a
+file that cannot be read, or a value a user can get wrong, is a :class:`ScanError` naming where
+it is and what was expected.
 """
 
 from __future__ import annotations
@@ -10,6 +11,17 @@ import math
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import ScanError, where
+
+
+def read_bytes(path) -> bytes:
+    """The file's bytes; a missing or unreadable file is a :class:`ScanError` naming it."""
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise ScanError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
 
 
 def read_lines(path) -> list[str]:

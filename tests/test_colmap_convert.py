@@ -159,7 +159,7 @@ def test_workspace_opens_as_a_scan_and_materializes_to_the_same_cams(converted, 
     assert isinstance(scan, ColmapWorkspaceScan) and scan.view_ids == [0, 1, 2]
     assert [s for s in find_scans(ws)][0].root == ws
     done = scan.materialize(tmp_path / "input")
-    assert isinstance(done, MvsnetScan)
+    assert isinstance(done, MvsnetScan) and done.root == tmp_path / "input" and done.name == ws.name
     for vid in scan.view_ids:
         assert done.camera(vid) == read_cam(scan_dir / "cams" / f"{vid:08d}_cam.txt") == scan.camera(vid)
     stamp = (tmp_path / "input" / "views.json").stat().st_mtime_ns
@@ -277,3 +277,11 @@ def test_view_with_no_point_anywhere_in_its_view_is_refused(tmp_path, capsys):
     ws = write_workspace(tmp_path / "ws", images=images, tracks=tracks)
     refused(capsys, tmp_path, ws, expect=[str(ws / "sparse" / "0" / "images.txt"), "c_view.png",
                                           "no depth range"])
+
+
+def test_camera_without_a_pinhole_equivalent_is_refused(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    cams = ws / "sparse" / "0" / "cameras.txt"
+    cams.write_text(cams.read_text().replace(f"2 OPENCV {W} {H} {' '.join(map(str, OPENCV))}",
+                                             f"2 EQUIRECTANGULAR {W} {H} {W} {H}"))
+    refused(capsys, tmp_path, ws, expect=[str(cams), "EQUIRECTANGULAR", "b_view.png"])
