@@ -126,14 +126,13 @@ def _depths(image: ColmapImage, xyz: np.ndarray) -> np.ndarray:
 
 def _in_view(view_camera: ColmapCamera, image: ColmapImage, xyz: np.ndarray) -> np.ndarray:
     """Depths of the points of ``xyz`` in front of the camera and inside its (pinhole) image."""
-    cam = xyz @ image.rotation.T + image.tvec
-    K = intrinsic_matrix(view_camera)
-    z = cam[:, 2]
-    front = z > 1e-9
-    uv = (cam[front] @ K.T)
-    u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
-    inside = (u >= -0.5) & (u <= view_camera.width - 0.5) & (v >= -0.5) & (v <= view_camera.height - 0.5)
-    return z[front][inside]
+    from ucsnet_deploy.runtime.fusion import _project
+
+    (u, v), z = _project(xyz.T, intrinsic_matrix(view_camera), image.extrinsic)
+    with np.errstate(invalid="ignore"):
+        inside = (z > 0) & (u >= -0.5) & (u <= view_camera.width - 0.5) & (v >= -0.5) \
+            & (v <= view_camera.height - 0.5)
+    return z[inside]
 
 
 def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:

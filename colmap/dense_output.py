@@ -38,7 +38,7 @@ from ucsnet_deploy.formats.colmap_model import (ColmapCamera, ColmapImage, Colma
                                                 find_model_dir, read_model, rotation_to_qvec, write_model)
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
-from ucsnet_deploy.runtime.fusion import FusionSettings
+from ucsnet_deploy.runtime.fusion import FusionSettings, _backproject, _project
 
 from .convert import read_8bit, read_views
 
@@ -129,31 +129,28 @@ def _depth_tracks(views: dict):
     xyz, rgb, tracks = [], [], []
     for v, (depth, K, E, image) in views.items():
         ys, xs = np.mgrid[GRID_STEP // 2:depth.shape[0]:GRID_STEP, GRID_STEP // 2:depth.shape[1]:GRID_STEP]
-        d = depth[ys, xs].astype(np.float64)
-        ok = d > 0
-        pix = np.stack([xs[ok] * d[ok], ys[ok] * d[ok], d[ok]])
-        Einv = np.linalg.inv(E)
-        X = (Einv[:3, :3] @ (np.linalg.inv(K) @ pix) + Einv[:3, 3:4]).T
-        seen = [np.ones(len(X), bool) if o == v else _sees(views[o], X) for o in views]
-        for k in range(len(X)):
-            track = [o for o, s in zip(views, seen) if s[k]]
-            if len(track) > 1:
-                xyz.append(X[k])
-                rgb.append(image[ys[ok][k], xs[ok][k]])
-                tracks.append(track)
-    return np.array(xyz).reshape(-1, 3), np.array(rgb, np.uint8).reshape(-1, 3), tracks
+        ok = depth[ys, xs] > 0
+        X = _backproject(depth.astype(np.float64), K, E).reshape(3, *depth.shape)[:, ys[ok], xs[ok]].T
+        order = list(views)
+        seen = np.stack([np.ones(len(X), bool) if o == v else _sees(views[o], X) for o in order])
+        shared = np.flatnonzero(seen.sum(0) > 1)
+        xyz.append(X[shared])
+        rgb.append(image[ys[ok][shared], xs[ok][shared]])
+        tracks += [[order[i] for i in np.flatnonzero(seen[:, k])] for k in shared]
+    if not xyz:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.uint8), []
+    return np.concatenate(xyz), np.concatenate(rgb).astype(np.uint8), tracks
 
 
-def _project(K, E, X):
-    cam = X @ E[:3, :3].T + E[:3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = cam @ K.T
-        return uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2], cam[:, 2]
+def _uvz(K, E, X):
+    """Pixel ``u``, ``v`` and depth ``z`` of world points ``X`` (N, 3) (:mod:`..runtime.fusion`'s)."""
+    uv, z = _project(X.T, K, E)
+    return uv[0], uv[1], z
 
 
 def _sees(view, X) -> np.ndarray:
     depth, K, E, _ = view
-    u, v, z = _project(K, E, X)
+    u, v, z = _uvz(K, E, X)
     h, w = depth.shape
     inside = (z > 0) & (u > -0.5) & (u < w - 0.5) & (v > -0.5) & (v < h - 0.5)
     ui = np.clip(np.rint(np.nan_to_num(u)).astype(int), 0, w - 1)
@@ -176,7 +173,7 @@ def _sparse_model(cameras, images, views, image_ids, xyz, rgb, tracks) -> Sparse
                                   np.zeros(len(track), np.int64))
     for v, pids in obs.items():
         _, K, E, _ = views[v]
-        u, w, _ = _project(K, E, xyz[np.array(pids, np.int64) - 1].reshape(-1, 3))
+        u, w, _ = _uvz(K, E, xyz[np.array(pids, np.int64) - 1].reshape(-1, 3))
         im = images[image_ids[v]]
         im.xys = np.stack([u + 0.5, w + 0.5], 1).reshape(-1, 2)
         im.point3D_ids = np.array(pids, np.int64)
