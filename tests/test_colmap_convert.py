@@ -285,3 +285,16 @@ def test_camera_without_a_pinhole_equivalent_is_refused(tmp_path, capsys):
     cams.write_text(cams.read_text().replace(f"2 OPENCV {W} {H} {' '.join(map(str, OPENCV))}",
                                              f"2 EQUIRECTANGULAR {W} {H} {W} {H}"))
     refused(capsys, tmp_path, ws, expect=[str(cams), "EQUIRECTANGULAR", "b_view.png"])
+
+
+def test_ucs_run_takes_a_pinhole_workspace_as_its_path(tmp_path, exported):
+    from ucsnet_deploy.formats.pfm import read_pfm
+    from ucsnet_deploy.runtime.cli import main as run_main
+
+    images = {n: v for n, v in IMAGES.items() if v[1] == 1}  # pinhole cameras only: no conversion needed
+    ws = write_workspace(tmp_path / "ws", images=images, tracks={n: range(len(POINTS)) for n in images})
+    assert run_main([str(ws), "--model", str(exported), "--out", str(tmp_path / "out"), "--views", "2",
+                     "--no-progress"]) == 0
+    for vid in (0, 1):
+        depth = read_pfm(tmp_path / "out" / "ws" / "depth" / f"{vid:08d}.pfm")
+        assert depth.shape == (96, 160) and np.all(depth > 0)
