@@ -38,6 +38,10 @@ def build_parser():
                    help="fusion: source views that must agree")
     p.add_argument("--fuse-confidence", type=number_type(minimum=0, maximum=1), default=fs.min_confidence,
                    help="fusion: smallest stage-3 confidence kept")
+    p.add_argument("--colmap-output", action="store_true",
+                   help="also write OUT/<scan>/colmap/: the depth and normal maps as a COLMAP dense workspace "
+                        "(stereo/depth_maps/*.geometric.bin, normal_maps, fusion.cfg, sparse/ in the scan's world "
+                        "frame) for colmap stereo_fusion or pycolmap.stereo_fusion")
     add_backend_arguments(p)
     p.add_argument("--portable", action="store_true", help="the same as --backend portable")
     p.add_argument("--overwrite", action="store_true", help="redo views whose outputs are complete")
@@ -64,6 +68,7 @@ def main(argv=None):
         views=args.views, max_width=args.max_size[0], max_height=args.max_size[1],
         use_depth_max=args.use_depth_max, overwrite=args.overwrite, keep_going=args.keep_going,
         fuse=args.fuse, ops=args.ops, progress=not args.no_progress, max_pixels=args.max_pixels,
+        colmap_output=args.colmap_output,
         fusion=FusionSettings(max_reprojection_px=args.fuse_reprojection,
                               max_relative_depth=args.fuse_relative_depth,
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))

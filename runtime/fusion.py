@@ -75,7 +75,7 @@ def _backproject_camera(depth, K):
     return np.linalg.inv(K) @ pix
 
 
-def _backproject(depth, K, E):
+def backproject(depth, K, E):
     Einv = np.linalg.inv(E)
     return Einv[:3, :3] @ _backproject_camera(depth, K) + Einv[:3, 3:4]  # (3, h*w) world
 
@@ -113,7 +113,7 @@ def normal_map(depth: np.ndarray, K: np.ndarray, E: np.ndarray, max_departure: f
     return normals
 
 
-def _project(points, K, E):
+def project(points, K, E):
     cam = E[:3, :3] @ points + E[:3, 3:4]
     z = cam[2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -145,21 +145,21 @@ def consistency_mask(ref: ViewMaps, srcs: list[ViewMaps], settings: FusionSettin
     h, w = ref.depth.shape
     d = ref.depth.astype(np.float64)
     valid = np.isfinite(d) & (d > 0) & (ref.confidence >= settings.min_confidence)
-    pts = _backproject(d, ref.intrinsic, ref.extrinsic)
+    pts = backproject(d, ref.intrinsic, ref.extrinsic)
     y, x = np.mgrid[0:h, 0:w].astype(np.float64)
     x, y = x.ravel(), y.ravel()
     count = np.zeros(h * w, np.int32)
     acc = pts.copy()
     normal_acc = ref_normals.reshape(-1, 3).T.astype(np.float64)
     for src, src_normal in zip(srcs, src_normals):
-        uv, _ = _project(pts, src.intrinsic, src.extrinsic)
+        uv, _ = project(pts, src.intrinsic, src.extrinsic)
         ds = _sample_bilinear(src.depth.astype(np.float64), uv[0], uv[1])
         # The source's own 3D point there, seen from the reference camera.
         with np.errstate(invalid="ignore"):
             back = np.linalg.inv(src.intrinsic) @ np.stack([uv[0] * ds, uv[1] * ds, ds])
         Einv = np.linalg.inv(src.extrinsic)
         world = Einv[:3, :3] @ back + Einv[:3, 3:4]
-        uv_r, z_r = _project(world, ref.intrinsic, ref.extrinsic)
+        uv_r, z_r = project(world, ref.intrinsic, ref.extrinsic)
         with np.errstate(invalid="ignore"):
             err = np.hypot(uv_r[0] - x, uv_r[1] - y)
             rel = np.abs(z_r - d.ravel()) / d.ravel()

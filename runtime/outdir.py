@@ -17,8 +17,8 @@ from pathlib import Path
 from ucsnet_deploy.common.errors import UcsError
 
 LOCK_NAME = ".ucs-run.lock"
-#: Files that describe the scan's views as a whole: stale as soon as any view changes.
-PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html")
+#: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
+PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
 
 
 def check_no_overlap(scan_root: Path, out_scan: Path) -> None:
@@ -90,4 +90,8 @@ def clean_leftovers(out_scan: Path) -> list[Path]:
 
 def remove_products(out_scan: Path) -> None:
     for name in PRODUCTS:
-        (Path(out_scan) / name).unlink(missing_ok=True)
+        path = Path(out_scan) / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)

@@ -54,6 +54,7 @@ class RunOptions:
     ops: str = "fast"
     progress: bool = True
     max_pixels: int | None = DEFAULT_MAX_PIXELS
+    colmap_output: bool = False  # also OUT/<scan>/colmap/: a COLMAP dense workspace of the maps
 
     @property
     def max_size(self) -> tuple[int, int]:
@@ -311,6 +312,11 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
     report["summary"]["peak_rss_mb_process"] = peak_rss_mb()
     if options.fuse:
         report["fusion"] = _fuse(scan, out, run.plan, run.bad_views, options.fusion)
+    if options.colmap_output and done:
+        from ucsnet_deploy.colmap.dense_output import write_colmap_workspace
+
+        report["colmap_output"] = str(write_colmap_workspace(out, scan, done,
+                                                             min_confidence=options.fusion.min_confidence))
     report["wall_seconds"] = time.perf_counter() - t_start
     write_reports(out, report)
     return report
