@@ -235,7 +235,7 @@ def ground_truth_cloud(scan_dir, spacing: float | None = None):
     from ucsnet_deploy.formats.images import load_image
     from ucsnet_deploy.formats.mvsnet import open_scan
 
-    from .fusion import _backproject
+    from .fusion import backproject
 
     scan = open_scan(scan_dir)
     points, colours, footprints = [], [], []
@@ -254,7 +254,7 @@ def ground_truth_cloud(scan_dir, spacing: float | None = None):
         valid = has_ground_truth(depth)
         if not valid.any():
             continue
-        world = _backproject(np.where(valid, depth, 0.0).astype(np.float64), cam.intrinsic, cam.extrinsic)
+        world = backproject(np.where(valid, depth, 0.0).astype(np.float64), cam.intrinsic, cam.extrinsic)
         points.append(world[:, valid.ravel()].T)
         colours.append(np.rint(image[valid] * 255).astype(np.uint8))
         K = cam.intrinsic

@@ -358,7 +358,7 @@ def render_scene(seed: int, views: int = 5, width: int = 640, height: int = 480,
 # View selection and writing
 
 
-def _angle_weight(theta_deg, theta0=5.0, sigma1=1.0, sigma2=10.0):
+def angle_weight(theta_deg, theta0=5.0, sigma1=1.0, sigma2=10.0):
     """MVSNet's view-selection weight of a triangulation angle: peaks at ``theta0`` degrees."""
     sigma = np.where(theta_deg <= theta0, sigma1, sigma2)
     return np.exp(-((theta_deg - theta0) ** 2) / (2 * sigma**2))
@@ -386,7 +386,7 @@ def view_score(scene: Scene, ref: int, src: int, step: int = 8) -> float:
     c_ref, c_src = -Er[:3, :3].T @ Er[:3, 3], -Es[:3, :3].T @ Es[:3, 3]
     a, b = X[:, seen] - c_ref[:, None], X[:, seen] - c_src[:, None]
     cos = (a * b).sum(0) / (np.linalg.norm(a, axis=0) * np.linalg.norm(b, axis=0))
-    return float(_angle_weight(np.degrees(np.arccos(np.clip(cos, -1, 1)))).sum())
+    return float(angle_weight(np.degrees(np.arccos(np.clip(cos, -1, 1)))).sum())
 
 
 def view_pairs(scene: Scene) -> list:

@@ -21,6 +21,7 @@ TOOLS = {
     "ucs-demo": "ucsnet_deploy.demo.cli",
     "ucs-bench": "ucsnet_deploy.bench.cli",
     "ucs-web": "ucsnet_deploy.web.cli",
+    "ucs-colmap": "ucsnet_deploy.colmap.cli",
 }
 
 
