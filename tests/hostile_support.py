@@ -50,9 +50,18 @@ TOOLS = {
 
 _cache: dict = {}
 
+# The line editor of the first error suite, shared rather than written twice.
+from test_runtime_errors import edit_line  # noqa: E402,F401  (the suites import it from here)
+
 
 # --------------------------------------------------------------------------------------------
 # Inputs
+
+
+def module_scan(tmp_path_factory, folder: str) -> Path:
+    """``<a new folder named folder>/scan``: a test module's clean copy of the session scan; the
+    folder beside it holds the module's other shared files."""
+    return scan_copy(tmp_path_factory, tmp_path_factory.mktemp(folder) / "scan")
 
 
 def scan_copy(tmp_path_factory, dest: Path, views: int = VIEWS, seed: int = SCAN_SEED, image_format: str = "jpg") -> Path:
@@ -108,16 +117,6 @@ def edit_manifest(export_dir: Path, edit) -> Path:
     edit(manifest)
     path.write_text(json.dumps(manifest, indent=2) + "\n")  # NaN stays NaN: Python's JSON extension
     return path
-
-
-def edit_line(path: Path, line: int, text: str | None) -> None:
-    """Replace 1-based ``line`` of a text file with ``text`` (``None``: delete it)."""
-    lines = path.read_text().splitlines()
-    if text is None:
-        del lines[line - 1]
-    else:
-        lines[line - 1] = text
-    path.write_text("\n".join(lines) + "\n")
 
 
 def cam_file(scan: Path, vid: int) -> Path:

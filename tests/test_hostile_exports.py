@@ -20,13 +20,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from hostile_support import (Untouched, assert_one_line_error, edit_manifest, run_argv, run_tool, scan_copy,
+from hostile_support import (Untouched, assert_one_line_error, edit_manifest, module_scan, run_argv, run_tool,
                              tree_state)
 
 
 @pytest.fixture(scope="module")
 def base_scan(tmp_path_factory) -> Path:
-    return scan_copy(tmp_path_factory, tmp_path_factory.mktemp("hostile-exports") / "scan")
+    return module_scan(tmp_path_factory, "hostile-exports")
 
 
 @pytest.fixture

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hostile_support import (Untouched, assert_every_final_file_is_whole, assert_one_line_error, assert_same_outputs,
-                             assert_usage_error, cam_file, edit_line, image_file, leftover_temporaries, run_argv,
-                             run_child, run_tool, scan_copy, stderr_lines, tree_state, write_flat_png,
+                             assert_usage_error, cam_file, edit_line, image_file, leftover_temporaries, module_scan,
+                             run_argv, run_child, run_tool, scan_copy, stderr_lines, tree_state, write_flat_png,
                              write_png_claiming)
 
 from ucsnet_deploy.common.config import UCSNetConfig
@@ -35,14 +35,10 @@ BAD = 2  # the view the single-view mutations break
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("hostile-inputs")
-
-
-@pytest.fixture(scope="module")
-def base_scan(work, tmp_path_factory) -> Path:
-    """The clean scan (read-only); :func:`scan` is a copy a test may damage."""
-    return scan_copy(tmp_path_factory, work / "scan")
+def base_scan(tmp_path_factory) -> Path:
+    """The clean scan (read-only; the folder beside it holds this module's shared runs); :func:`scan`
+    is a copy a test may damage."""
+    return module_scan(tmp_path_factory, "hostile-inputs")
 
 
 @pytest.fixture
@@ -51,10 +47,11 @@ def scan(tmp_path_factory, tmp_path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def reference_run(base_scan, exported, work) -> Path:
+def reference_run(base_scan, exported) -> Path:
     """OUT/<scan> of a clean run of the clean scan (read-only)."""
     from ucsnet_deploy.runtime.cli import main
 
+    work = base_scan.parent
     assert main(run_argv(base_scan, exported, work / "reference")) == 0
     return work / "reference" / base_scan.name
 
@@ -347,9 +344,10 @@ def _enlarge(scan: Path, size, png_bytes: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def large_run(work, tmp_path_factory, exported):
+def large_run(base_scan, tmp_path_factory, exported):
     """A child ``ucs-run --max-size 320x256`` of a scan of three flat 16000 x 12800 PNGs; guarded:
     killed above 2 GB resident (the limit tested is 1.5 GB). ``(result, OUT/<scan>)``."""
+    work = base_scan.parent
     png = work / "flat.png"
     assert write_flat_png(png, *LARGE) < 1 << 20
     scan = scan_copy(tmp_path_factory, work / "large" / "scan")
@@ -435,9 +433,9 @@ def test_an_image_that_is_a_link_to_dev_zero_is_refused_in_one_line(scan, export
 
 
 @pytest.fixture(scope="module")
-def small_run(base_scan, exported, work):
-    out = work / "small-child"
-    result = run_child("ucs-run", run_argv(base_scan, exported, out), work / "logs", timeout=300)
+def small_run(base_scan, exported):
+    out = base_scan.parent / "small-child"
+    result = run_child("ucs-run", run_argv(base_scan, exported, out), base_scan.parent / "logs", timeout=300)
     return result, out / base_scan.name
 
 

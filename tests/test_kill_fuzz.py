@@ -24,7 +24,8 @@ from pathlib import Path
 
 import pytest
 from hostile_support import (Child, Untouched, assert_same_outputs, comparable_outputs, leftover_temporaries,
-                             retrained_variant, run_argv, run_child, run_tool, scan_copy)
+                             module_scan, retrained_variant, run_argv, run_child, run_tool,
+                             scan_copy)
 
 from ucsnet_deploy.runtime.cli import main as ucs_run_main
 
@@ -35,9 +36,6 @@ CONFIGS = {
     "A2": ("A", ("--views", "2")),
     "B3": ("B", ("--views", "3")),
 }
-#: Every run here processes the 160 x 128 images at 128 x 96 (resized): about 40 runs make the
-#: fuzz, and this takes a third off each.
-PROCESSED = ("--max-size", "128x96")
 #: The first map any run writes for view 0 (whichever of the nine its step writes first).
 VIEW0_MAP = r"/00000000[^/]*\.pfm$"
 KILLS = int(os.environ.get("HOSTILE_KILLS", "20"))
@@ -45,14 +43,10 @@ SEED = 20261214
 
 
 @pytest.fixture(scope="module")
-def work(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("kill-fuzz")
-
-
-@pytest.fixture(scope="module")
-def scan(work, tmp_path_factory) -> Path:
-    """The scan every run here reads (never written: each test checks that it is untouched)."""
-    return scan_copy(tmp_path_factory, work / "scan")
+def scan(tmp_path_factory) -> Path:
+    """The scan every run here reads (never written: each test checks that it is untouched); the
+    folder beside it holds the uninterrupted runs."""
+    return module_scan(tmp_path_factory, "kill-fuzz")
 
 
 @pytest.fixture(scope="module")
@@ -62,18 +56,18 @@ def exports(exported, tmp_path_factory) -> dict:
 
 def config_argv(name, scan, exports, out, *extra):
     export, options = CONFIGS[name]
-    return run_argv(scan, exports[export], out, *PROCESSED, *options, *extra)
+    return run_argv(scan, exports[export], out, *options, *extra)
 
 
 @pytest.fixture(scope="module")
-def fresh(scan, exports, work):
+def fresh(scan, exports):
     """``fresh(name)``: OUT/<scan> of an uninterrupted run of configuration ``name`` into an
     empty OUT (run in this process once, then cached). Read-only."""
     done = {}
 
     def get(name: str) -> Path:
         if name not in done:
-            out = work / f"fresh-{name}"
+            out = scan.parent / f"fresh-{name}"
             assert ucs_run_main(config_argv(name, scan, exports, out)) == 0
             done[name] = out / scan.name
         return done[name]
@@ -142,12 +136,12 @@ def test_temporary_files_left_by_a_kill_are_removed_by_the_next_run(scan, export
 
 
 @pytest.fixture(scope="module")
-def finished_with_products(fresh, scan, exports, work) -> Path:
+def finished_with_products(fresh, scan, exports) -> Path:
     """OUT/<scan> of A3 with fused.ply (``--fuse``: every view skipped as done, then fused) and
     eval.json (``ucs-eval`` against the scan's ground truth). Read-only."""
     from ucsnet_deploy.runtime.eval_cli import main as ucs_eval_main
 
-    out = copy_output(fresh("A3"), work / "with-products")
+    out = copy_output(fresh("A3"), scan.parent / "with-products")
     assert ucs_run_main(config_argv("A3", scan, exports, out, "--fuse")) == 0
     assert ucs_eval_main([str(out / scan.name), "--gt", str(scan)]) == 0
     assert (out / scan.name / "fused.ply").is_file() and (out / scan.name / "eval.json").is_file()
