@@ -585,6 +585,7 @@ def test_an_unexpected_internal_error_is_one_line_pointing_to_a_log_that_holds_t
         tool, scan, exported, reference_run, peaked_checkpoint, tmp_path, capsys, monkeypatch):
     target, argv = _internal_error_cases()[tool]
     monkeypatch.setattr(target, _unexpected(RuntimeError))
+    monkeypatch.setenv("UCSNET_LOG_DIR", str(tmp_path / "logs"))  # where the tools put crash logs, if they heed it
     fixtures = {"scan": scan, "exported": exported, "reference_run": reference_run, "tmp": tmp_path,
                 "checkpoint": peaked_checkpoint}
     try:
