@@ -8,7 +8,7 @@ from pathlib import Path
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.fsutil import sha256_file
-from ucsnet_deploy.common.manifest import MANIFEST_NAME, manifest_config, read_manifest
+from ucsnet_deploy.common.manifest import GRAPH_NAMES, MANIFEST_NAME, manifest_config, read_manifest
 
 
 @dataclass(frozen=True)
@@ -38,10 +38,13 @@ def read_export(export_dir, manifest: dict | None = None) -> ExportInfo:
     return info
 
 
-def _static_dims(path, input_name):
+def _graph(path):
     import onnx
 
-    model = onnx.load(str(path), load_external_data=False)
+    return onnx.load(str(path), load_external_data=False)
+
+
+def _static_dims(model, input_name):
     for inp in model.graph.input:
         if inp.name == input_name:
             return [d.dim_value if d.HasField("dim_value") else None for d in inp.type.tensor_type.shape.dim]
@@ -49,11 +52,18 @@ def _static_dims(path, input_name):
 
 
 def check_graph_shapes(info: ExportInfo) -> None:
-    """The manifest's planes and channels must be the graphs': a manifest edited by hand (or
-    from another export) would otherwise fail inside the runtime, or silently mislead it."""
+    """The manifest's files, opset, planes and channels must be the graphs': a manifest edited by
+    hand (or from another export) would otherwise fail inside the runtime, or silently mislead it."""
     cfg, path = info.config, info.export_dir / MANIFEST_NAME
+    graphs = {name: _graph(info.graph_path(name)) for name in GRAPH_NAMES}
+    opset = info.manifest.get("opset")
+    for name, graph in graphs.items():
+        written = next((o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")), None)
+        if opset is not None and written != opset:
+            raise ExportDirError(f"{path}: key 'opset': says {opset!r}, but {info.graph_path(name).name} imports "
+                                 f"opset {written}")
     for s, name in enumerate(("stage1", "stage2", "stage3")):
-        dims = _static_dims(info.graph_path(name), "cost_volume")
+        dims = _static_dims(graphs[name], "cost_volume")
         if dims is None or len(dims) != 5:
             raise ExportDirError(f"{info.graph_path(name)}: has no 5-dimensional input 'cost_volume': not a stage "
                                  "graph of ucs-export")

@@ -74,6 +74,8 @@ class PortableGraphs(Backend):
             raise ExportDirError(f"{mpath}: key 'portable': missing; this export has no portable graph "
                                  "(export again with ucs-export --portable)")
         path = self.export.export_dir / section["file"]
+        if not path.resolve().is_relative_to(self.export.export_dir.resolve()):
+            raise ExportDirError(f"{mpath}: key 'portable.file': {section['file']!r} lies outside the export folder")
         if not path.is_file():
             raise ExportDirError(f"{path}: missing; the manifest names the portable graph in this file")
         if manifest is None and sha256_file(path) != section.get("sha256"):

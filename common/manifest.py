@@ -46,9 +46,12 @@ def read_manifest(export_dir, check_files: bool = True) -> dict:
         g = manifest["graphs"].get(name)
         if not isinstance(g, dict) or not isinstance(g.get("file"), str) or not isinstance(g.get("sha256"), str):
             raise ExportDirError(f"{path}: key 'graphs.{name}': expected an object with 'file' and 'sha256'")
+        f = export_dir / g["file"]
+        if Path(g["file"]).is_absolute() or not f.resolve().is_relative_to(export_dir.resolve()):
+            raise ExportDirError(f"{path}: key 'graphs.{name}.file': {g['file']!r} lies outside the export "
+                                 "folder; expected a file name in it")
         if not check_files:
             continue
-        f = export_dir / g["file"]
         if not f.is_file():
             raise ExportDirError(f"{f}: missing; the manifest names graph {name!r} in this file")
         digest = sha256_file(f)

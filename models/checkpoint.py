@@ -24,14 +24,22 @@ def _shape(t) -> str:
     return "x".join(str(s) for s in t.shape) if t.dim() else "scalar"
 
 
+#: Parts of torch's loader messages that are advice to load the file some other way (with code
+#: execution) rather than a description of the file: never passed on.
+_TORCH_ADVICE = ("weights only load failed", "weights_only", "two options", "pytorch 2.6", "trust the source",
+                 "safe_globals", "you can", "to do so")
+
+
 def _torch_reason(exc) -> str:
-    """The first line of torch's message, without its advice to load with ``weights_only=False``
-    (which would run code from the file: not advice to pass on)."""
-    text = str(exc).strip()
-    first = text.splitlines()[0] if text else type(exc).__name__
-    if "weights_only" in first:
-        first = first.split("weights_only")[0].rstrip(" ,.(`'\"") or type(exc).__name__
-    return first[:200]
+    """What torch's message says about the file, without its advice to load it with code
+    execution, terminal colour codes, or more than one short line."""
+    import re
+
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    for line in (s.strip() for s in text.splitlines()):
+        if line and not any(a in line.lower() for a in _TORCH_ADVICE):
+            return line[:160]
+    return type(exc).__name__
 
 
 def read_checkpoint(path, trust: bool = False):
@@ -51,7 +59,7 @@ def read_checkpoint(path, trust: bool = False):
                 f"Pass --trust-checkpoint only if you trust where it came from."
             ) from None
         raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first})") from None
-    except (RuntimeError, zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+    except Exception as exc:  # torch's loader raises whatever arbitrary bytes lead its unpickler to
         msg = _torch_reason(exc)
         if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
             raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg})") from None

@@ -350,6 +350,9 @@ def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "o
     in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""
     unopened = []
     scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
+    out_root = Path(out_root)
+    for scan in scans:  # before anything is created: an output inside a scan is refused untouched
+        check_no_overlap(scan.root, out_root.resolve() / scan.name)
     opened = open_backend(backend, export_dir, backend_options)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
