@@ -123,6 +123,10 @@ def test_browser_depth_matches_ucs_run_portable_and_reports_time_per_view(browse
     results = page.evaluate("window.ucsResults")
     assert [r["id"] for r in results] == [ref]
     assert results[0]["ms"] > 0 and results[0]["graph_ms"] > 0
+    python = json.loads((portable_out / "report.json").read_text())
+    python_ms = next(v["latency_ms"]["total"] for v in python["views"] if v["id"] == ref)
+    print(f"\ntime per view at {WIDTH}x{HEIGHT}, {VIEWS} views: browser (onnxruntime-web, wasm) {results[0]['ms']:.0f} ms "
+          f"(graph {results[0]['graph_ms']:.0f} ms); Python ucs-run --portable {python_ms:.0f} ms")
     heading = page.evaluate(f"document.querySelector('#view-{ref:08d} h2').textContent")
     assert f"{results[0]['ms']:.0f} ms" in heading
     links = page.evaluate(f"[...document.querySelectorAll('#view-{ref:08d} .downloads a')].map(a => a.download)")
