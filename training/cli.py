@@ -1,24 +1,35 @@
-"""``ucs-train OUT``: train on generated scenes (default) or a DTU training tree (``--dtu``)."""
+"""``ucs-train OUT``: train on generated scenes (default: ``synth.scene`` planes and boxes;
+``--generator world``: the ``synth.world`` families rendered on the fly) or a DTU training tree
+(``--dtu``)."""
 
 from __future__ import annotations
 
 import argparse
 
 from ucsnet_deploy.common.cliargs import size_type
-from ucsnet_deploy.common.errors import cli_entry
+from ucsnet_deploy.common.errors import UcsError, cli_entry
 
-#: Seeds of generated scenes: training uses [TRAIN_SEED_BASE, ...), validation [VAL_SEED_BASE, ...);
-#: the demo's held-out scene uses a seed outside both ranges.
-TRAIN_SEED_BASE = 1_000
-VAL_SEED_BASE = 900_000
+from .data import TRAIN_SEED_BASE, VAL_SEED_BASE
 
 
+def _families(text):
+    from ucsnet_deploy.synth.world import FAMILIES
+
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [n for n in names if n not in FAMILIES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected comma-separated families of {', '.join(FAMILIES)}, got {text!r}")
+    return names
 
 
 def build_parser():
     p = argparse.ArgumentParser(prog="ucs-train", description="Train UCS-Net as published; writes "
                                 "checkpoints in the official format to OUT/last.ckpt.")
-    p.add_argument("out", help="output directory for checkpoints and train_log.json")
+    p.add_argument("out", nargs="?", help="output directory for checkpoints and train_log.json "
+                   "(with --validate: where to write validation.json, optional)")
+    p.add_argument("--validate", nargs="+", metavar="CKPT", default=None,
+                   help="train nothing: print the stage-wise tables of these checkpoints on the held-out "
+                        "family (at --size, --val-scenes scenes) and the real stereo pair, beside SGBM")
     p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
     p.add_argument("--steps", type=int, default=6000)
     p.add_argument("--batch", type=int, default=2)
@@ -31,6 +42,21 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
     p.add_argument("--threads", type=int, default=None)
+    g = p.add_argument_group("--generator world")
+    g.add_argument("--generator", choices=("planes", "world"), default="planes",
+                   help="generated scenes: synth.scene planes and boxes (default) or the synth.world families")
+    g.add_argument("--families", type=_families, default=None,
+                   help="training families (default: every family but the held-out ones)")
+    g.add_argument("--val-families", type=_families, default=None,
+                   help="validation families (default: the held-out ones)")
+    g.add_argument("--pool", type=int, default=48, help="scenes kept rendered (default %(default)s)")
+    g.add_argument("--reuse", type=float, default=4.0,
+                   help="samples per rendered scene on average (default %(default)s)")
+    g.add_argument("--legacy-fraction", type=float, default=0.1,
+                   help="fraction of new scenes from synth.scene (default %(default)s)")
+    p.add_argument("--keep-checkpoints", action="store_true", help="also keep OUT/step{N}.ckpt at every epoch")
+    p.add_argument("--loss-in-intervals", action="store_true",
+                   help="measure each sample's loss in its DEPTH_INTERVAL, not in mm (scenes of any scale weigh alike)")
     p.add_argument("--fp32-stages", default="", help="comma-separated stages (1-3) whose 3D U-Net stays fp32 "
                    "under bf16 (a workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
     return p
@@ -40,15 +66,42 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     w, h = args.size
+    if args.validate:
+        from pathlib import Path
+
+        from .validate import main_validate
+
+        if args.threads:
+            import torch
+
+            torch.set_num_threads(args.threads)
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+        main_validate(args.validate, (w, h), args.val_scenes,
+                      out_json=Path(args.out) / "validation.json" if args.out else None)
+        return 0
+    if not args.out:
+        raise UcsError("OUT: the output directory is required unless --validate is given")
     from .data import DtuSource, SyntheticSource
     from .train import TrainSettings, train
 
     settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
                              bf16=not args.no_bf16, seed=args.seed, threads=args.threads,
+                             loss_in_intervals=args.loss_in_intervals, keep_checkpoints=args.keep_checkpoints,
                              fp32_stages=tuple(int(x) - 1 for x in args.fp32_stages.split(",") if x.strip()))
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
         val = []
+    elif args.generator == "world":
+        from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES, TRAIN_FAMILIES
+
+        from .data import WorldSource, world_validation_samples
+
+        print(f"rendering a pool of {args.pool} scenes at {w}x{h} ...")
+        source = WorldSource(args.families or TRAIN_FAMILIES, width=w, height=h, views=args.views, pool=args.pool,
+                             reuse=args.reuse, seed=args.seed, legacy_fraction=args.legacy_fraction, log=print)
+        val = world_validation_samples(args.val_families or HELD_OUT_FAMILIES,
+                                       range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), w, h, args.views)
     else:
         print(f"generating {args.scenes} training scenes at {w}x{h} ...")
         source = SyntheticSource(range(TRAIN_SEED_BASE + args.seed * 100_000, TRAIN_SEED_BASE + args.seed * 100_000 + args.scenes),

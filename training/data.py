@@ -19,6 +19,13 @@ from ucsnet_deploy.formats.images import load_image
 from ucsnet_deploy.formats.mvsnet import read_cam, read_pair
 from ucsnet_deploy.formats.pfm import read_pfm
 
+#: Seeds of generated scenes: :class:`SyntheticSource` training uses [TRAIN_SEED_BASE, ...),
+#: validation [VAL_SEED_BASE, ...); :class:`WorldSource` draws from WORLD_SEEDS, above every fixed
+#: seed (the demo's held-out scene, the tests', validation's).
+TRAIN_SEED_BASE = 1_000
+VAL_SEED_BASE = 900_000
+WORLD_SEEDS = (100_000_000, 2**31)
+
 
 
 def _sample(images, K, E, depth_gt, depth_min, depth_interval):
@@ -60,6 +67,89 @@ class SyntheticSource:
     def fixed_samples(self):
         """One deterministic sample per scene (reference 0, the next views as sources)."""
         return [self.scene_sample(s, 0, list(range(1, self.views))) for s in self.scenes]
+
+
+class WorldSource:
+    """Scenes of :mod:`ucsnet_deploy.synth.world` families rendered on the fly into a pool.
+
+    The pool starts with ``pool`` scenes; each sample draws a scene from it and, with
+    probability ``1 / reuse``, first replaces a random pool entry by a newly rendered scene, so
+    that a scene is used about ``reuse`` times and training never sees a fixed set (rendering a
+    5-view scene at 160x128 takes about 0.4 s against about 0.9 s for a training step). Sources
+    are drawn from the reference's best-scored views (:func:`ucsnet_deploy.synth.scene.view_pairs`).
+    ``legacy_fraction`` of the new scenes are :mod:`ucsnet_deploy.synth.scene` ring scenes of
+    planes and boxes (what the demo renders). A batch holds samples with one view count
+    (a stereo scene has 2 views).
+    """
+
+    def __init__(self, families, width=160, height=128, views=3, pool=48, reuse=4, seed=0,
+                 legacy_fraction=0.1, scene_views=5, log=None):
+        self.families, self.width, self.height, self.views = tuple(families), width, height, views
+        self.reuse, self.legacy_fraction, self.scene_views = reuse, legacy_fraction, scene_views
+        self.rendered = 0
+        rng = np.random.default_rng([seed, 7])
+        self.pool = []
+        for i in range(pool):
+            self.pool.append(self._render(rng))
+            if log and (i + 1) % 16 == 0:
+                log(f"rendered {i + 1}/{pool} scenes of the pool")
+
+    def _render(self, rng):
+        from ucsnet_deploy.synth.scene import render_scene, view_pairs
+        from ucsnet_deploy.synth.world import render_world
+
+        while True:
+            seed = int(rng.integers(*WORLD_SEEDS))
+            try:
+                if rng.random() < self.legacy_fraction:
+                    scene = render_scene(seed, views=self.scene_views, width=self.width, height=self.height)
+                else:
+                    family = self.families[int(rng.integers(len(self.families)))]
+                    scene = render_world(family, seed, self.scene_views, self.width, self.height)
+            except ValueError:  # a view that sees nothing: draw another scene
+                continue
+            self.rendered += 1
+            return scene, {ref: [s for s, _ in srcs] for ref, srcs in view_pairs(scene)}
+
+    def _sample_of(self, rng, scene, pairs):
+        ref = int(rng.integers(len(scene.images)))
+        best = pairs[ref][: self.views]
+        n = min(self.views - 1, len(best))
+        srcs = [int(x) for x in rng.choice(best, size=n, replace=False)]
+        idx = [ref, *srcs]
+        imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
+        return _sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[ref],
+                       scene.depth_min[ref], scene.depth_interval[ref])
+
+    def sample(self, rng, batch):
+        out = []
+        for _ in range(batch):
+            if rng.random() < 1 / self.reuse:
+                self.pool[int(rng.integers(len(self.pool)))] = self._render(rng)
+            while True:
+                scene, pairs = self.pool[int(rng.integers(len(self.pool)))]
+                s = self._sample_of(rng, scene, pairs)
+                if not out or len(s["images"]) == len(out[0]["images"]):
+                    break
+            out.append(s)
+        return out
+
+
+def world_validation_samples(families, seeds, width, height, views=3):
+    """One deterministic sample per (family, seed): reference 0 and its best-scored sources."""
+    from ucsnet_deploy.synth.scene import view_pairs
+    from ucsnet_deploy.synth.world import render_world
+
+    out = []
+    for family in families:
+        for seed in seeds:
+            scene = render_world(family, int(seed), 5, width, height)
+            srcs = [s for s, _ in dict(view_pairs(scene))[0]][: views - 1]
+            idx = [0, *srcs]
+            imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
+            out.append(_sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[0],
+                               scene.depth_min[0], scene.depth_interval[0]))
+    return out
 
 
 class DtuSource:

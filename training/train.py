@@ -6,6 +6,9 @@
 - Adam (0.9, 0.999); learning rate 0.0016 for batch 16, scaled linearly with the batch; a
   500-step warm-up from a third of it; halved at 10/16, 12/16 and 14/16 of the run (the published
   schedule halves after epochs 10, 12 and 14 of 16).
+- Option (``loss_in_intervals``, not published): the depths of each sample are divided by its
+  ``DEPTH_INTERVAL`` before the loss, so that scenes whose scales differ a hundredfold weigh
+  alike (DTU's interval is 2.5 mm, so on DTU this is the published loss over 2.5).
 - Optional bf16 autocast over the convolution networks only: the warp, the variance and the
   regression stay fp32.
 """
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -40,6 +44,8 @@ class TrainSettings:
     seed: int = 0
     threads: int | None = None
     fp32_stages: tuple = ()  # stages (0-2) whose 3D U-Net stays fp32 under bf16 autocast
+    loss_in_intervals: bool = False
+    keep_checkpoints: bool = False  # also keep OUT/step{N}.ckpt at every epoch
 
     @property
     def lr(self) -> float:
@@ -56,14 +62,17 @@ def learning_rate(step: int, s: TrainSettings) -> float:
     return lr
 
 
-def stage_loss(outputs, depth_gt, depth_min, depth_max):
-    """Weighted smooth L1 over the three stages; ``depth_gt`` (B, H, W) at full resolution."""
+def stage_loss(outputs, depth_gt, depth_min, depth_max, unit=None):
+    """Weighted smooth L1 over the three stages; ``depth_gt`` (B, H, W) at full resolution;
+    ``unit`` (B,), where given, the length each sample's depths are measured in."""
+    scale = torch.ones_like(depth_min) if unit is None else 1.0 / unit
     total = 0.0
     per_stage = []
     for w, out in zip(STAGE_WEIGHTS, outputs):
-        d = out["depth"]
+        d = out["depth"] * scale.view(-1, 1, 1)
         gt = F.interpolate(depth_gt.unsqueeze(1), size=d.shape[-2:], mode="nearest").squeeze(1)
         mask = (gt >= depth_min.view(-1, 1, 1)) & (gt <= depth_max.view(-1, 1, 1))
+        gt = gt * scale.view(-1, 1, 1)
         loss = F.smooth_l1_loss(d[mask], gt[mask]) if mask.any() else d.sum() * 0
         per_stage.append(float(loss.detach()))
         total = total + w * loss
@@ -134,7 +143,8 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
             g["lr"] = learning_rate(step, settings)
         imgs, K, E, gt, dmin, dmax = _batch_tensors(source.sample(rng, settings.batch))
         outs = model(imgs, K, E, dmin, dmax)
-        loss, per_stage = stage_loss(outs, gt, dmin, dmax)
+        unit = (dmax - dmin) / model.config.depth_interval_factor if settings.loss_in_intervals else None
+        loss, per_stage = stage_loss(outs, gt, dmin, dmax, unit)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -156,6 +166,8 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
             bar.write(json.dumps(rec))
             save_checkpoint(model, last, epoch=epoch, optimizer=opt, step=step, history=history,
                             settings=asdict(settings))
+            if settings.keep_checkpoints:
+                shutil.copyfile(last, out_dir / f"step{step}.ckpt")
     bar.close()
     model.autocast_dtype = None
     return last

@@ -1,0 +1,185 @@
+"""synth.world: scenes are deterministic, their depth is the rendered geometry's, camera effects
+leave the geometry alone, every rig's cams cover its depths by the published rule, and the
+training source and the real validation pair are assembled consistently."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.formats.mvsnet import read_cam
+from ucsnet_deploy.synth import textures
+from ucsnet_deploy.synth.raster import rasterize
+from ucsnet_deploy.synth.scene import write_scan
+from ucsnet_deploy.synth.shapes import merge, plane, sphere
+from ucsnet_deploy.synth.world import (FAMILIES, HELD_OUT_FAMILIES, TRAIN_FAMILIES, World, compose,
+                                       render_depth, render_world)
+
+W, H = 96, 64
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return {f: render_world(f, 11, 4, W, H) for f in FAMILIES}
+
+
+def backproject(depth, K, E):
+    """World points (H*W, 3) of every pixel of a depth map."""
+    ys, xs = np.mgrid[0:depth.shape[0], 0:depth.shape[1]].astype(np.float64)
+    Xc = np.linalg.solve(K, np.stack([xs, ys, np.ones_like(xs)]).reshape(3, -1)) * depth.reshape(-1)
+    return (E[:3, :3].T @ (Xc - E[:3, 3:4])).T
+
+
+def project(X, K, E):
+    Xc = X @ E[:3, :3].T + E[:3, 3]
+    q = Xc @ K.T
+    return q[:, 0] / q[:, 2], q[:, 1] / q[:, 2], Xc[:, 2]
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_a_scene_is_the_same_for_the_same_seed_and_differs_for_another(family, scenes):
+    again = render_world(family, 11, 4, W, H)
+    other = render_world(family, 12, 4, W, H)
+    assert np.array_equal(again.images, scenes[family].images)
+    assert np.array_equal(again.depths, scenes[family].depths)
+    assert not np.array_equal(other.depths[0], scenes[family].depths[0])
+
+
+def test_depth_of_a_sphere_back_projects_onto_the_sphere():
+    centre, r = np.array([30.0, -20.0, 1000.0]), 150.0
+    ball = sphere(centre, r, n_lon=96, n_lat=48, material=0)
+    wall = plane([0, 0, 1600.0], np.eye(3), (2000, 2000), material=1)
+    K = np.array([[120.0, 0, W / 2 - 0.5], [0, 120.0, H / 2 - 0.5], [0, 0, 1]])
+    world = World([ball, wall], [None, None], K[None], np.eye(4)[None], np.array([0, 0, -1.0]), 0.5, 1000.0)
+    depth = render_depth(world, 0, W, H)
+    X = backproject(depth.astype(np.float64), K, np.eye(4))
+    dist = np.linalg.norm(X - centre, axis=1)
+    on_ball = depth.reshape(-1) < 1400
+    assert on_ball.sum() > 200, "the sphere covers too few pixels: the test is vacuous"
+    # a chord of a 48 x 96 tessellation lies at most r (1 - cos(pi / 48)) inside the sphere
+    assert np.all(dist[on_ball] <= r * (1 + 1e-9))
+    assert np.all(dist[on_ball] >= r * np.cos(np.pi / 48) - 1e-6)
+    assert np.allclose(depth.reshape(-1)[~on_ball], 1600.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize("family", ["tabletop", "garden"])
+def test_every_depth_back_projects_onto_the_triangle_the_pixel_sees(family):
+    world = compose(family, 5, 3, W, H)
+    mesh = merge(world.meshes)
+    E, K = world.E[1], world.K[1]
+    depth, tri, _ = rasterize(mesh.vertices @ E[:3, :3].T + E[:3, 3], mesh.faces, K, W, H, 1e-3 * world.distance)
+    hit = tri.reshape(-1) >= 0
+    X = backproject(np.where(np.isfinite(depth), depth, 0), K, E)[hit]
+    v = mesh.vertices[mesh.faces[tri.reshape(-1)[hit]]]
+    n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    off = np.abs(((X - v[:, 0]) * n).sum(1))
+    assert hit.mean() > 0.9
+    assert np.percentile(off / depth.reshape(-1)[hit], 99.9) < 1e-6
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_a_point_reprojects_into_another_view_at_that_views_depth(family, scenes):
+    s = scenes[family]
+    X = backproject(s.depths[0].astype(np.float64), s.intrinsics[0], s.extrinsics[0])
+    agree_per_view = []
+    for b in range(1, len(s.images)):
+        u, v, z = project(X, s.intrinsics[b], s.extrinsics[b])
+        ok = (s.depths[0].reshape(-1) > 0) & (u > 1) & (u < W - 2) & (v > 1) & (v < H - 2)
+        # 1/depth is affine in pixel coordinates over a triangle: bilinear interpolation of it
+        # is exact inside one, so where view b sees the same surface its depth is z exactly
+        inv = cv2.remap((1.0 / s.depths[b]).astype(np.float32), u[ok].astype(np.float32)[None],
+                        v[ok].astype(np.float32)[None], cv2.INTER_LINEAR)[0]
+        agree_per_view.append(float((np.abs(inv * z[ok] - 1) < 1e-3).sum() / ok.size))
+    # a wrong camera would agree nowhere; occlusions, the image border and edges between
+    # triangles (where bilinear interpolation mixes two planes) take their share
+    assert max(agree_per_view) > 0.55 and min(agree_per_view) > 0.3, agree_per_view
+
+
+@pytest.mark.parametrize("family", ["street", "stereo"])
+def test_camera_effects_change_the_images_but_not_the_depth(family, scenes):
+    plain = render_world(family, 11, 4, W, H, effects=0.0)
+    assert np.array_equal(plain.depths, scenes[family].depths)
+    assert np.array_equal(plain.extrinsics, scenes[family].extrinsics)
+    assert np.abs(plain.images.astype(int) - scenes[family].images).mean() > 1.0
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_written_cams_cover_every_ground_truth_depth_by_the_published_rule(family, scenes, tmp_path):
+    s = scenes[family]
+    write_scan(tmp_path / "scan", s, "png")
+    rule = UCSNetConfig()
+    for i in range(len(s.images)):
+        cam = read_cam(tmp_path / "scan" / "cams" / f"{i:08d}_cam.txt")
+        d = s.depths[i][s.depths[i] > 0]
+        assert (d > 0).mean() == 1 and d.size > 0.9 * W * H
+        assert cam.depth_min < d.min() and rule.depth_max(cam.depth_min, cam.depth_interval) > d.max()
+
+
+def test_stereo_pair_is_rectified_rows_agree_and_disparity_is_positive(scenes):
+    s = scenes["stereo"]
+    assert len(s.images) == 2
+    assert np.allclose(s.extrinsics[0][:3, :3], s.extrinsics[1][:3, :3])
+    X = backproject(s.depths[0].astype(np.float64), s.intrinsics[0], s.extrinsics[0])
+    u0, v0, _ = project(X, s.intrinsics[0], s.extrinsics[0])
+    u1, v1, _ = project(X, s.intrinsics[1], s.extrinsics[1])
+    assert np.allclose(v0, v1, atol=1e-6)
+    shift = s.intrinsics[1][0, 2] - s.intrinsics[0][0, 2]
+    assert np.all(u0 - (u1 - shift) > 0)  # the right camera sees a point further left
+
+
+def test_every_rig_kind_is_used_and_views_look_at_what_the_reference_sees(scenes):
+    for family, s in scenes.items():
+        centres = [-E[:3, :3].T @ E[:3, 3] for E in s.extrinsics]
+        baseline = max(np.linalg.norm(c - centres[0]) for c in centres[1:])
+        median_depth = np.median(s.depths[0][s.depths[0] > 0])
+        # baselines a small fraction of the depth, as multi-view stereo needs
+        assert 0.003 < baseline / median_depth < 0.6, (family, baseline / median_depth)
+
+
+def test_held_out_family_uses_photographs_no_training_scene_uses():
+    assert set(textures.HELD_OUT_PHOTOS).isdisjoint(textures.TRAIN_PHOTOS)
+    assert not any("motorcycle" in n for n in (*textures.HELD_OUT_PHOTOS, *textures.TRAIN_PHOTOS))
+    assert set(HELD_OUT_FAMILIES).isdisjoint(TRAIN_FAMILIES)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        m = textures.random_material(rng, 1.0, held_out=True)
+        assert m.image.shape[-1] == 3 and 0 <= m.image.min() and m.image.max() <= 1
+
+
+def test_world_source_yields_batches_of_the_published_sample_shape():
+    from ucsnet_deploy.training.data import WorldSource
+
+    src = WorldSource(["tabletop", "stereo"], width=64, height=64, views=3, pool=3, reuse=1, legacy_fraction=0.3)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        batch = src.sample(rng, 2)
+        n = batch[0]["images"].shape[0]
+        assert n in (2, 3) and all(b["images"].shape == (n, 3, 64, 64) for b in batch)
+        for b in batch:
+            assert b["intrinsics"].shape == (n, 3, 3) and b["extrinsics"].shape == (n, 4, 4)
+            assert b["depth_gt"].shape == (64, 64)
+            valid = b["depth_gt"][b["depth_gt"] > 0]
+            assert b["depth_min"] < valid.min() and valid.max() < b["depth_max"]
+    assert src.rendered > 3  # reuse=1: every sample renders a new scene
+
+
+def test_real_pair_cams_put_a_left_pixel_on_its_match_in_the_right_image():
+    from ucsnet_deploy.training.validate import motorcycle_pair
+
+    sample, extra = motorcycle_pair()
+    gt = sample["depth_gt"].astype(np.float64)
+    K, E = sample["intrinsics"].astype(np.float64), sample["extrinsics"].astype(np.float64)
+    has_gt = gt.reshape(-1) > 0
+    u, v, _ = project(backproject(gt, K[0], E[0])[has_gt], K[1], E[1])
+    ok = (u >= 0) & (u <= gt.shape[1] - 1)
+    left = extra["left"].reshape(-1, 3)[has_gt][ok].astype(float)
+
+    def diff(du):
+        ui = np.round(u[ok] + du).astype(int).clip(0, gt.shape[1] - 1)
+        vi = np.round(v[ok]).astype(int)
+        return np.abs(extra["right"][vi, ui].astype(float) - left).mean()
+    assert diff(0) < 0.5 * min(diff(-3), diff(3)), (diff(0), diff(-3), diff(3))
+    assert sample["depth_min"] < gt[gt > 0].min() and gt.max() < sample["depth_max"]

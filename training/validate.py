@@ -1,0 +1,223 @@
+"""Validation of a checkpoint where training never looks: a held-out scene family and a real pair.
+
+``ucs-train --validate CKPT [CKPT ...]`` prints, per checkpoint, the stage-wise table (median
+relative error, fractions within 1/2/5 %) for
+
+- the held-out rendered family (:data:`ucsnet_deploy.synth.world.HELD_OUT_FAMILIES`: scene
+  composition, rig and photographs no training scene has), seeds from ``VAL_SEED_BASE``;
+- the real Middlebury 2014 *Motorcycle* pair that scikit-image ships (never a texture, never
+  trained on), as a 2-view scan, beside OpenCV SGBM's depth on the same pixels.
+
+The pair is scored on two halves: ``dev`` (the upper rows: the one to look at while improving
+training) and ``final`` (the lower rows: set aside for the final figure), and ``all``.
+
+Convention (the real pair): the calibration is the one scikit-image documents for its
+quarter-size images (f = 994.978 px, principal point (311.193, 254.877), the right camera's
+principal point ``doffs`` = 31.086 px further right, baseline 193.001 mm), so depth
+``z = f * baseline / (disparity + doffs)`` in mm, and the right camera is the left one moved by
+the baseline along x. Relative depth error does not depend on that global scale. The images are
+cropped (not resized) to a multiple of 32, which only shifts the principal points; the cams'
+depth range is the one :func:`ucsnet_deploy.synth.scene.depth_range` gives the ground truth (as
+for the rendered scans: a user states a scene's range in the cam files).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import cv2
+import numpy as np
+
+from .data import VAL_SEED_BASE, _sample
+
+#: scikit-image's documented calibration of its quarter-size Motorcycle pair.
+MOTORCYCLE = {"f": 994.978, "cx": 311.193, "cy": 254.877, "doffs": 31.086, "baseline": 193.001}
+THRESHOLDS = (0.01, 0.02, 0.05)
+#: A pixel is textureless where the grey level's standard deviation over 7x7 pixels is below
+#: this (of 255); "unflagged" errors are those above 5 % where the confidence is at least 0.5.
+TEXTURELESS_STD = 3.0
+CONFIDENT = 0.5
+
+
+def motorcycle_pair(size=(736, 480)):
+    """The real pair as a training-style sample plus what scoring needs.
+
+    Returns ``(sample, extra)``: ``sample`` as :func:`ucsnet_deploy.training.data._sample`
+    (left view first); ``extra`` holds ``left``, ``right`` (uint8 RGB crops), ``rows`` (the
+    region masks ``dev``/``final``/``all`` (H, W) bool) and the calibration.
+    """
+    import skimage.data
+
+    from ucsnet_deploy.synth.scene import depth_range
+
+    left, right, disp = skimage.data.stereo_motorcycle()
+    w, h = size
+    y0, x0 = (left.shape[0] - h) // 2, (left.shape[1] - w) // 2
+    crop = (slice(y0, y0 + h), slice(x0, x0 + w))
+    left, right, disp = left[crop], right[crop], disp[crop]
+    c = MOTORCYCLE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(np.isfinite(disp), c["f"] * c["baseline"] / (disp + c["doffs"]), 0.0).astype(np.float32)
+    K0 = np.array([[c["f"], 0, c["cx"] - x0], [0, c["f"], c["cy"] - y0], [0, 0, 1]])
+    K1 = K0.copy()
+    K1[0, 2] += c["doffs"]
+    E0, E1 = np.eye(4), np.eye(4)
+    E1[0, 3] = -c["baseline"]
+    d_min, interval = depth_range(depth)
+    imgs = np.stack([left, right]).astype(np.float32).transpose(0, 3, 1, 2) / 255.0
+    sample = _sample(imgs, np.stack([K0, K1]), np.stack([E0, E1]), depth, d_min, interval)
+    rows = np.arange(h)[:, None] < h // 2
+    regions = {"dev": np.broadcast_to(rows, (h, w)), "final": np.broadcast_to(~rows, (h, w)),
+               "all": np.ones((h, w), bool)}
+    return sample, {"left": left, "right": right, "regions": regions, **c}
+
+
+def sgbm_depth(left, right, f, baseline, doffs, max_disparity: float) -> np.ndarray:
+    """OpenCV semi-global block matching (3-way, 5x5 blocks, the P1/P2 the OpenCV docs suggest)
+    turned into depth; 0 where SGBM gives no disparity."""
+    num = int(np.ceil((max_disparity + 1) / 16) * 16)
+    block = 5
+    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=num, blockSize=block,
+                                 P1=8 * 3 * block**2, P2=32 * 3 * block**2, disp12MaxDiff=1,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                 mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    d = sgbm.compute(cv2.cvtColor(left, cv2.COLOR_RGB2GRAY), cv2.cvtColor(right, cv2.COLOR_RGB2GRAY))
+    d = d.astype(np.float32) / 16.0
+    return np.where(d > 0, f * baseline / (d + doffs), 0.0).astype(np.float32)
+
+
+def _rel(depth, gt):
+    return np.abs(depth - gt) / gt
+
+
+def scores(rel: np.ndarray) -> dict:
+    """Median relative error and the fractions within each of :data:`THRESHOLDS`."""
+    if rel.size == 0:
+        return {"pixels": 0}
+    out = {"pixels": int(rel.size), "median_rel": float(np.median(rel))}
+    out.update({f"within_{round(t * 100)}pct": float((rel <= t).mean()) for t in THRESHOLDS})
+    return out
+
+
+def textureless(image_rgb: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose 7x7 grey-level standard deviation is below TEXTURELESS_STD."""
+    g = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    m = cv2.blur(g, (7, 7))
+    var = cv2.blur(g * g, (7, 7)) - m * m
+    return np.sqrt(np.maximum(var, 0)) < TEXTURELESS_STD
+
+
+def run_model(model, sample):
+    """Stage outputs of ``model`` on one sample: per stage ``(depth, confidence)`` numpy (h, w)."""
+    import torch
+
+    with torch.no_grad():
+        t = lambda k: torch.from_numpy(np.asarray(sample[k])[None])
+        outs = model(t("images"), t("intrinsics"), t("extrinsics"), torch.tensor([sample["depth_min"]]),
+                     torch.tensor([sample["depth_max"]]))
+    return [(o["depth"][0].float().numpy(), o["confidence"][0].float().numpy()) for o in outs]
+
+
+def _at(gt, shape):
+    return gt if gt.shape == shape else cv2.resize(gt, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
+
+
+def stage_table(model, samples, masks=None) -> dict:
+    """Scores per stage over ``samples`` (pixels with ground truth in the cams' range, and in
+    ``masks[i]`` where given), and at stage 3 the textureless pixels' unflagged error rate."""
+    rel = [[], [], []]
+    flat_bad, flat_n = 0, 0
+    for i, s in enumerate(samples):
+        gt_full = s["depth_gt"]
+        keep = (gt_full >= s["depth_min"]) & (gt_full <= s["depth_max"])
+        if masks is not None:
+            keep &= masks[i]
+        outs = run_model(model, s)
+        for k, (d, conf) in enumerate(outs):
+            gt = _at(gt_full, d.shape)
+            m = _at(keep.astype(np.uint8), d.shape).astype(bool)
+            rel[k].append(_rel(d[m], gt[m]))
+        d, conf = outs[2]
+        img = np.round(s["images"][0].transpose(1, 2, 0) * 255).astype(np.uint8)
+        flat = textureless(img) & keep & (conf >= CONFIDENT)
+        flat_bad += int((_rel(d[flat], gt_full[flat]) > 0.05).sum())
+        flat_n += int(textureless(img)[keep].sum())
+    table = {f"stage{k + 1}": scores(np.concatenate(r)) for k, r in enumerate(rel)}
+    table["textureless_unflagged_error_rate"] = flat_bad / max(flat_n, 1)
+    return table
+
+
+def held_out_samples(size, scenes: int):
+    from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
+
+    from .data import world_validation_samples
+
+    return world_validation_samples(HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes), *size)
+
+
+def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 480), held=None, pair=None) -> dict:
+    """The held-out family's and the real pair's tables for checkpoint ``path``."""
+    from ucsnet_deploy.models import load_model
+
+    model = load_model(path)
+    t0 = time.perf_counter()
+    held = held if held is not None else held_out_samples(size, scenes)
+    out = {"checkpoint": str(path), "held_out": stage_table(model, held)}
+    sample, extra = pair if pair is not None else motorcycle_pair(pair_size)
+    out["real_pair"] = {name: stage_table(model, [sample], [m]) for name, m in extra["regions"].items()}
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def sgbm_table(pair) -> dict:
+    """SGBM's scores on the pair's regions: every ground-truth pixel (no disparity = a miss) and
+    SGBM's own valid pixels."""
+    sample, extra = pair
+    gt = sample["depth_gt"]
+    max_disp = extra["f"] * extra["baseline"] / sample["depth_min"] - extra["doffs"]
+    d = sgbm_depth(extra["left"], extra["right"], extra["f"], extra["baseline"], extra["doffs"], max_disp)
+    out = {}
+    for name, m in extra["regions"].items():
+        keep = m & (gt > 0)
+        rel = np.where(d[keep] > 0, _rel(d[keep], gt[keep]), np.inf)
+        out[name] = {"all_gt_pixels": scores(rel), "sgbm_valid": scores(rel[np.isfinite(rel)])}
+    return out
+
+
+def format_tables(result: dict, sgbm: dict) -> str:
+    lines = [f"checkpoint {result['checkpoint']} ({result['seconds']:.0f} s)"]
+    head = f"  {'set':<22}{'stage':<8}{'median rel':>11}{'<1%':>8}{'<2%':>8}{'<5%':>8}"
+    lines.append(head)
+
+    def row(name, stage, s):
+        return (f"  {name:<22}{stage:<8}{s['median_rel'] * 100:>10.2f}%{s['within_1pct']:>8.1%}"
+                f"{s['within_2pct']:>8.1%}{s['within_5pct']:>8.1%}")
+    for k in ("stage1", "stage2", "stage3"):
+        lines.append(row("held-out family", k, result["held_out"][k]))
+    for region, table in result["real_pair"].items():
+        for k in ("stage1", "stage2", "stage3"):
+            lines.append(row(f"real pair {region}", k, table[k]))
+        lines.append(row(f"  SGBM {region}", "", sgbm[region]["all_gt_pixels"]))
+    lines.append(f"  textureless pixels confidently wrong (>5 %, conf >= {CONFIDENT}): held-out "
+                 f"{result['held_out']['textureless_unflagged_error_rate']:.1%}, real pair "
+                 f"{result['real_pair']['all']['textureless_unflagged_error_rate']:.1%}")
+    return "\n".join(lines)
+
+
+def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=print) -> list:
+    pair = motorcycle_pair()
+    sgbm = sgbm_table(pair)
+    held = held_out_samples(size, scenes)
+    results = []
+    for ckpt in checkpoints:
+        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair)
+        r["sgbm"] = sgbm
+        results.append(r)
+        log(format_tables(r, sgbm))
+    if out_json:
+        from ucsnet_deploy.common.fsutil import write_text_atomic
+
+        write_text_atomic(out_json, json.dumps(results, indent=1))
+    return results
+
