@@ -29,6 +29,10 @@ def build_parser():
     p.add_argument("--views", type=int, default=5, help="number of cameras (default %(default)s)")
     p.add_argument("--size", default="640x480", help="image size WIDTHxHEIGHT (default %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default %(default)s)")
+    from .world import FAMILIES
+
+    p.add_argument("--family", choices=("planes", *FAMILIES), default="planes",
+                   help="scene family: planes and boxes on a ring (default), or a synth.world family")
     p.add_argument("--format", choices=("jpg", "png"), default="jpg",
                    help="image format (default %(default)s; jpg at quality 95)")
     return p
@@ -43,7 +47,7 @@ def main(argv=None):
     from .scene import synthesize
 
     info = synthesize(args.out, seed=args.seed, views=args.views, width=width, height=height,
-                      image_format=args.format)
+                      image_format=args.format, family=args.family)
     print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
           f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
     return 0

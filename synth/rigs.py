@@ -105,7 +105,7 @@ def stereo(rng, K, position, target, baseline: float, doffs: float = 0.0):
 def handheld(rng, K, target, distance: float, views: int, spread: float):
     """A casual capture: camera centres scattered in a ball of radius ``spread`` around a point
     ``distance`` in front of ``target``, each aimed near the target with some roll."""
-    base = _spherical(target, distance, rng.uniform(-30, 30), rng.uniform(5, 35))
+    base = _spherical(target, distance, rng.uniform(-30, 30), rng.uniform(10, 35))
     E = []
     for i in range(views):
         off = np.zeros(3) if i == 0 else rng.normal(0, spread / np.sqrt(3), 3)

@@ -424,11 +424,18 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
 
 
 def synthesize(out_dir, seed: int = 0, views: int = 5, width: int = 640, height: int = 480,
-               image_format: str = "jpg") -> dict:
-    """Render and write one scan; returns a short summary."""
+               image_format: str = "jpg", family: str = "planes") -> dict:
+    """Render and write one scan; returns a short summary. ``family`` ``planes`` is this
+    module's ring of planes and boxes, any other a :mod:`ucsnet_deploy.synth.world` family."""
     t0 = time.perf_counter()
-    scene = render_scene(seed, views, width, height)
+    if family == "planes":
+        scene = render_scene(seed, views, width, height)
+    else:
+        from .world import render_world
+
+        scene = render_world(family, seed, views, width, height)
     write_scan(out_dir, scene, image_format)
     valid = scene.depths[scene.depths > 0]
+    views = len(scene.images)
     return {"views": views, "width": width, "height": height, "depth_lo": float(valid.min()),
             "depth_hi": float(valid.max()), "seconds": time.perf_counter() - t0}

@@ -198,10 +198,10 @@ def _stereo(rng, b, D):
 def _garden(rng, b, D):
     hts = fbm_heights(rng, (41, 41), rng.uniform(0.02, 0.06) * D)
     _ground(b, 2.5 * D, -1.5 * D, 2.5 * D, cells=40, heights=hts)
-    _wall(b, [0, -D, rng.uniform(1.0, 2.0) * D], rng.uniform(-20, 20), (4 * D, 2 * D))
+    _wall(b, [0, -D, rng.uniform(0.9, 1.5) * D], rng.uniform(-20, 20), (4 * D, 2 * D))
     for _ in range(int(rng.integers(3, 7))):  # rocks
         r = rng.uniform(0.05, 0.15) * D
-        b.add(sphere([rng.uniform(-0.6, 0.6) * D, -0.3 * r, rng.uniform(-0.4, 0.8) * D], r, rng,
+        b.add(sphere([rng.uniform(-0.6, 0.6) * D, -0.3 * r, rng.uniform(-0.1, 0.8) * D], r, rng,
                      rng.uniform(0.15, 0.35), stretch=tuple(rng.uniform(0.6, 1.2, 3)), rot=random_rotation(rng)))
     for _ in range(int(rng.integers(1, 4))):  # trees: a trunk and a crown
         x, z = rng.uniform(-0.8, 0.8) * D, rng.uniform(0.2, 1.0) * D

@@ -1,0 +1,65 @@
+"""Checkpoints that travel with the repository, and the JSON that says where they came from.
+
+``publish(ckpt, dest, provenance)`` copies a training checkpoint atomically, either whole (a
+resume file: model, optimizer, step, history, settings; about 11 MiB for UCS-Net with Adam's
+moments) or as bundled weights (the official ``{"epoch", "model", "optimizer": None}``, about
+3.7 MiB), and writes ``<dest stem>.json`` beside ``provenance`` with the training history, the
+steps and the file's sha256.
+
+``python -m ucsnet_deploy.training.provenance CKPT DEST [--weights-only] [--json PATH]
+[--command CMD ...] [--note TEXT] [--validation FILE.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+
+from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import atomic_path, sha256_file, write_text_atomic
+from ucsnet_deploy.models.checkpoint import read_checkpoint
+
+
+def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=None) -> dict:
+    """Copy ``ckpt`` to ``dest`` (whole, or only the weights) and write its provenance JSON."""
+    obj = read_checkpoint(ckpt)
+    if not isinstance(obj, dict) or "model" not in obj:
+        raise UcsError(f"{ckpt}: expected a checkpoint written by ucs-train (a dict with 'model')")
+    out = {"epoch": obj.get("epoch", 0), "model": obj["model"], "optimizer": None} if weights_only else obj
+    dest = Path(dest)
+    with atomic_path(dest) as tmp:
+        torch.save(out, tmp)
+    history = obj.get("history", [])
+    info = {**provenance, "file": dest.name, "source": str(ckpt), "step": int(obj.get("step", 0)),
+            "settings": obj.get("settings"), "history": history,
+            "training_seconds_last_phase": history[-1]["seconds"] if history else None,
+            "bytes": dest.stat().st_size, "sha256": sha256_file(dest)}
+    json_path = Path(json_path) if json_path else dest.with_suffix(".json")
+    write_text_atomic(json_path, json.dumps(info, indent=1, default=str) + "\n")
+    return info
+
+
+@cli_entry
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m ucsnet_deploy.training.provenance", description=__doc__)
+    p.add_argument("ckpt")
+    p.add_argument("dest")
+    p.add_argument("--weights-only", action="store_true")
+    p.add_argument("--json", default=None, help="provenance file (default: DEST with .json)")
+    p.add_argument("--command", action="append", default=[], help="a command of the run (repeatable)")
+    p.add_argument("--note", action="append", default=[], help="free text (repeatable)")
+    p.add_argument("--validation", default=None, help="a validation.json of ucs-train --validate to include")
+    args = p.parse_args(argv)
+    prov = {"commands": args.command, "notes": args.note}
+    if args.validation:
+        prov["validation"] = json.loads(Path(args.validation).read_text())
+    info = publish(args.ckpt, args.dest, prov, args.weights_only, args.json)
+    print(f"wrote {args.dest} ({info['bytes'] / 2**20:.1f} MiB, step {info['step']}) and its provenance")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
