@@ -54,6 +54,8 @@ def build_parser():
                    help="samples per rendered scene on average (default %(default)s)")
     g.add_argument("--legacy-fraction", type=float, default=0.1,
                    help="fraction of new scenes from synth.scene (default %(default)s)")
+    p.add_argument("--warmup", type=int, default=500,
+                   help="steps of learning-rate warm-up from a third (default %(default)s, as published)")
     p.add_argument("--keep-checkpoints", action="store_true", help="also keep OUT/step{N}.ckpt at every epoch")
     p.add_argument("--loss-in-intervals", action="store_true",
                    help="measure each sample's loss in its DEPTH_INTERVAL, not in mm (scenes of any scale weigh alike)")
@@ -88,6 +90,7 @@ def main(argv=None):
     settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
                              bf16=not args.no_bf16, seed=args.seed, threads=args.threads,
                              loss_in_intervals=args.loss_in_intervals, keep_checkpoints=args.keep_checkpoints,
+                             warmup=args.warmup,
                              fp32_stages=tuple(int(x) - 1 for x in args.fp32_stages.split(",") if x.strip()))
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
