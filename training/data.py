@@ -34,6 +34,14 @@ def _sample(images, K, E, depth_gt, depth_min, depth_interval):
             "depth_min": float(depth_min), "depth_max": float(UCSNetConfig().depth_max(depth_min, depth_interval))}
 
 
+def scene_sample(scene, ref, srcs):
+    """The sample of a rendered :class:`ucsnet_deploy.synth.scene.Scene` with reference ``ref``."""
+    idx = [ref, *srcs]
+    imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
+    return _sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[ref],
+                   scene.depth_min[ref], scene.depth_interval[ref])
+
+
 class SyntheticSource:
     """A pool of generated scenes; each sample a random reference view and random sources."""
 
@@ -48,10 +56,7 @@ class SyntheticSource:
                 log(f"generated {i + 1}/{len(seeds)} training scenes")
 
     def scene_sample(self, scene, ref, srcs):
-        idx = [ref, *srcs]
-        imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
-        return _sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[ref],
-                       scene.depth_min[ref], scene.depth_interval[ref])
+        return scene_sample(scene, ref, srcs)
 
     def sample(self, rng, batch):
         out = []
@@ -115,11 +120,7 @@ class WorldSource:
         ref = int(rng.integers(len(scene.images)))
         best = pairs[ref][: self.views]
         n = min(self.views - 1, len(best))
-        srcs = [int(x) for x in rng.choice(best, size=n, replace=False)]
-        idx = [ref, *srcs]
-        imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
-        return _sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[ref],
-                       scene.depth_min[ref], scene.depth_interval[ref])
+        return scene_sample(scene, ref, [int(x) for x in rng.choice(best, size=n, replace=False)])
 
     def sample(self, rng, batch):
         out = []
@@ -144,11 +145,7 @@ def world_validation_samples(families, seeds, width, height, views=3):
     for family in families:
         for seed in seeds:
             scene = render_world(family, int(seed), 5, width, height)
-            srcs = [s for s, _ in dict(view_pairs(scene))[0]][: views - 1]
-            idx = [0, *srcs]
-            imgs = scene.images[idx].astype(np.float32).transpose(0, 3, 1, 2) / 255.0
-            out.append(_sample(imgs, scene.intrinsics[idx], scene.extrinsics[idx], scene.depths[0],
-                               scene.depth_min[0], scene.depth_interval[0]))
+            out.append(scene_sample(scene, 0, [s for s, _ in dict(view_pairs(scene))[0]][: views - 1]))
     return out
 
 

@@ -156,8 +156,19 @@ def held_out_samples(size, scenes: int):
     return world_validation_samples(HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes), *size)
 
 
-def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 480), held=None, pair=None) -> dict:
-    """The held-out family's and the real pair's tables for checkpoint ``path``."""
+def demo_sample():
+    """The demo's held-out scene (``synth.scene``, the demo's seed and size, all 5 views)."""
+    from ucsnet_deploy.demo.cli import HELD_OUT_SEED
+
+    from .data import SyntheticSource
+
+    return SyntheticSource([HELD_OUT_SEED], width=640, height=480, views=5).fixed_samples()
+
+
+def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 480), held=None, pair=None,
+                        demo=None) -> dict:
+    """The held-out family's, the real pair's and (where ``demo`` samples are given) the demo
+    scene's tables for checkpoint ``path``."""
     from ucsnet_deploy.models import load_model
 
     model = load_model(path)
@@ -166,6 +177,8 @@ def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 
     out = {"checkpoint": str(path), "held_out": stage_table(model, held)}
     sample, extra = pair if pair is not None else motorcycle_pair(pair_size)
     out["real_pair"] = {name: stage_table(model, [sample], [m]) for name, m in extra["regions"].items()}
+    if demo:
+        out["demo_scene"] = stage_table(model, demo)
     out["seconds"] = time.perf_counter() - t0
     return out
 
@@ -199,19 +212,23 @@ def format_tables(result: dict, sgbm: dict) -> str:
         for k in ("stage1", "stage2", "stage3"):
             lines.append(row(f"real pair {region}", k, table[k]))
         lines.append(row(f"  SGBM {region}", "", sgbm[region]["all_gt_pixels"]))
+    if "demo_scene" in result:
+        for k in ("stage1", "stage2", "stage3"):
+            lines.append(row("demo scene (planes)", k, result["demo_scene"][k]))
     lines.append(f"  textureless pixels confidently wrong (>5 %, conf >= {CONFIDENT}): held-out "
                  f"{result['held_out']['textureless_unflagged_error_rate']:.1%}, real pair "
                  f"{result['real_pair']['all']['textureless_unflagged_error_rate']:.1%}")
     return "\n".join(lines)
 
 
-def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=print) -> list:
+def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=print, demo=True) -> list:
     pair = motorcycle_pair()
     sgbm = sgbm_table(pair)
     held = held_out_samples(size, scenes)
+    demo = demo_sample() if demo else None
     results = []
     for ckpt in checkpoints:
-        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair)
+        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo)
         r["sgbm"] = sgbm
         results.append(r)
         log(format_tables(r, sgbm))
