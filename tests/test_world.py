@@ -183,3 +183,25 @@ def test_real_pair_cams_put_a_left_pixel_on_its_match_in_the_right_image():
         return np.abs(extra["right"][vi, ui].astype(float) - left).mean()
     assert diff(0) < 0.5 * min(diff(-3), diff(3)), (diff(0), diff(-3), diff(3))
     assert sample["depth_min"] < gt[gt > 0].min() and gt.max() < sample["depth_max"]
+
+
+def test_published_weights_load_strictly_and_their_provenance_names_their_hash(tmp_path):
+    import json
+
+    import torch
+
+    from ucsnet_deploy.common.fsutil import sha256_file
+    from ucsnet_deploy.models import UCSNet, load_model, save_checkpoint
+    from ucsnet_deploy.training.provenance import publish
+
+    model = UCSNet()
+    opt = torch.optim.Adam(model.parameters())
+    save_checkpoint(model, tmp_path / "run.ckpt", epoch=3, optimizer=opt, step=30,
+                    history=[{"step": 30, "seconds": 12.5}])
+    info = publish(tmp_path / "run.ckpt", tmp_path / "w.ckpt", {"commands": ["x"]}, weights_only=True)
+    prov = json.loads((tmp_path / "w.json").read_text())
+    assert prov["sha256"] == sha256_file(tmp_path / "w.ckpt") == info["sha256"]
+    assert prov["step"] == 30 and prov["commands"] == ["x"] and prov["history"][0]["step"] == 30
+    assert torch.load(tmp_path / "w.ckpt", weights_only=True)["optimizer"] is None
+    loaded = load_model(tmp_path / "w.ckpt")
+    assert all(torch.equal(a, b) for a, b in zip(loaded.state_dict().values(), model.state_dict().values()))

@@ -32,6 +32,7 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
     dest = Path(dest)
     with atomic_path(dest) as tmp:
         torch.save(out, tmp)
+    dest.chmod(0o644)  # a file of the repository, not a private temporary
     history = obj.get("history", [])
     info = {**provenance, "file": dest.name, "source": str(ckpt), "step": int(obj.get("step", 0)),
             "settings": obj.get("settings"), "history": history,
