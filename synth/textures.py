@@ -140,7 +140,8 @@ def random_photo_texture(rng, names, size: int = 256) -> np.ndarray:
     """A random crop of a random photograph of ``names``, rotated, flipped, colour-jittered."""
     img = photo(str(rng.choice(names)))
     h, w = img.shape[:2]
-    crop = int(rng.uniform(0.3, 1.0) * min(h, w))
+    # crops no smaller than the texture: a magnified photograph is smooth at the pixel scale
+    crop = int(rng.uniform(0.5, 1.0) * min(h, w))
     y0, x0 = rng.integers(0, h - crop + 1), rng.integers(0, w - crop + 1)
     tex = cv2.resize(img[y0:y0 + crop, x0:x0 + crop], (size, size), interpolation=cv2.INTER_AREA)
     tex = np.rot90(tex, int(rng.integers(4)))
@@ -154,8 +155,9 @@ def random_photo_texture(rng, names, size: int = 256) -> np.ndarray:
 
 def random_material(rng, footprint: float, held_out: bool = False, flat_ok: bool = True) -> Material:
     """A material whose texel is ``footprint`` (mm per image pixel at the surface's distance)
-    times a log-uniform factor: textures from finer than a pixel (averaged into low contrast)
-    to many pixels per texel (smooth, weakly textured)."""
+    times a log-uniform factor in [0.25, 2]: textures from finer than a pixel (averaged into
+    low contrast) to two pixels per texel. (Up to 3 pixels per texel and photographs cropped to
+    30 % left most of a held-out scene smooth at the pixel scale, unlike real surfaces.)"""
     kinds = [k for k in KIND_WEIGHTS if flat_ok or k != "flat"]
     p = np.array([KIND_WEIGHTS[k] for k in kinds])
     kind = str(rng.choice(kinds, p=p / p.sum()))
@@ -163,5 +165,5 @@ def random_material(rng, footprint: float, held_out: bool = False, flat_ok: bool
         img = random_photo_texture(rng, HELD_OUT_PHOTOS if held_out else TRAIN_PHOTOS)
     else:
         img = procedural(kind, rng)
-    texel = footprint * float(np.exp(rng.uniform(np.log(0.35), np.log(3.0))))
+    texel = footprint * float(np.exp(rng.uniform(np.log(0.25), np.log(2.0))))
     return Material(img, texel, tuple(rng.uniform(0, 256, 2)))
