@@ -205,3 +205,15 @@ def test_published_weights_load_strictly_and_their_provenance_names_their_hash(t
     assert torch.load(tmp_path / "w.ckpt", weights_only=True)["optimizer"] is None
     loaded = load_model(tmp_path / "w.ckpt")
     assert all(torch.equal(a, b) for a, b in zip(loaded.state_dict().values(), model.state_dict().values()))
+
+
+def test_ucs_synth_family_writes_a_scan_that_opens_with_its_views(tmp_path, capsys):
+    from ucsnet_deploy.formats import open_scan
+    from ucsnet_deploy.synth import cli
+
+    assert cli.main([str(tmp_path / "s"), "--family", "stereo", "--size", "64x48", "--format", "png"]) == 0
+    assert "2 views" in capsys.readouterr().out  # a rectified pair whatever --views says
+    scan = open_scan(tmp_path / "s")
+    assert sorted(scan.view_ids) == [0, 1]
+    with pytest.raises(SystemExit):  # argparse refuses a family that does not exist
+        cli.main([str(tmp_path / "t"), "--family", "volcano"])
