@@ -20,6 +20,10 @@ def build_parser():
     p.add_argument("--views", type=int, default=5, help="number of cameras")
     p.add_argument("--size", type=size_type(), default=(640, 480), help="image size WIDTHxHEIGHT")
     p.add_argument("--seed", type=int, default=0, help="scene seed")
+    from .world import FAMILIES
+
+    p.add_argument("--family", choices=("planes", *FAMILIES), default="planes",
+                   help="scene family: planes and boxes on a ring, or a synth.world family")
     p.add_argument("--format", choices=("jpg", "png"), default="jpg",
                    help="image format (jpg at quality 95)")
     return p
@@ -39,7 +43,7 @@ def main(argv=None):
     from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
 
     info = synthesize(args.out, seed=args.seed, views=args.views, width=width, height=height,
-                      image_format=args.format)
+                      image_format=args.format, family=args.family)
     print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
           f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
     points, colours = ground_truth_cloud(args.out)
