@@ -8,6 +8,7 @@ from ucsnet_deploy.backends.args import add_backend_arguments, backend_options
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.distributed.args import add_ray_arguments, ray_options
 
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS
 
@@ -46,6 +47,7 @@ def build_parser():
                    help="custom-operator implementation (reference: the slow NumPy specification; "
                         "does not apply to --backend portable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_ray_arguments(p)
     return p
 
 
@@ -58,6 +60,7 @@ def main(argv=None):
         if args.backend not in ("onnxruntime", "portable"):
             raise UcsError(f"--portable: runs in onnxruntime (--backend portable), not --backend {args.backend}")
         args.backend = "portable"
+    spread = ray_options(args)
     from .run import RunOptions, run_scans
 
     options = RunOptions(
@@ -67,7 +70,13 @@ def main(argv=None):
         fusion=FusionSettings(max_reprojection_px=args.fuse_reprojection,
                               max_relative_depth=args.fuse_relative_depth,
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))
-    reports = run_scans(args.path, args.model, args.out, options, backend=args.backend,
-                        backend_options=backend_options(args),
-                        command_line=["ucs-run", *(argv if argv is not None else sys.argv[1:])])
+    command_line = ["ucs-run", *(argv if argv is not None else sys.argv[1:])]
+    if spread is not None:
+        from ucsnet_deploy.distributed.driver import run_scans_ray
+
+        reports = run_scans_ray(args.path, args.model, args.out, options, backend=args.backend,
+                                backend_options=backend_options(args), ray_options=spread, command_line=command_line)
+    else:
+        reports = run_scans(args.path, args.model, args.out, options, backend=args.backend,
+                            backend_options=backend_options(args), command_line=command_line)
     return 1 if any(r["failed"] for r in reports) else 0

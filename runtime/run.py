@@ -187,20 +187,12 @@ class _ScanRun:
         return depth_range
 
     def write_view(self, ref, stages):
-        name, out = f"{ref:08d}", self.out
-        # The record goes first and comes back last: a view caught half-rewritten is never "done".
-        _record_path(out, ref).unlink(missing_ok=True)
-        for kind in MAPS:
-            for s, suffix in enumerate(STAGE_SUFFIXES):
-                write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
-        write_cam(out / "cams" / f"{name}_cam.txt", self.cams[ref])
-        write_jpg(out / "images" / f"{name}.jpg", self.images[ref])
-        # Until the scan is done, a preview on the view's own scale (redrawn on the scan's at the end).
-        depth, confidence = stages[2]["depth"], stages[2]["confidence"]
-        write_png(out / "preview" / f"{name}.png",
-                  preview_image(self.images[ref], depth, confidence, preview_scale([depth], [confidence])))
+        write_view(self.out, ref, stages, self.cams[ref], self.images[ref])
 
-    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool, peak_mb: float) -> dict:
+    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool, peak_mb: float,
+               extra: dict | None = None) -> dict:
+        """Write view ``ref``'s record (last, after its files); ``extra``: more facts for its entry
+        (who computed it, for a distributed run)."""
         # The portable graph runs features and stages as one: no time of their own exists
         # (None, not 0); its total is the graph's.
         whole = self.backend.end_to_end
@@ -213,9 +205,27 @@ class _ScanRun:
                  "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
-                 "warm_up": first_in_process}
+                 "warm_up": first_in_process, **(extra or {})}
         write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry}))
         return entry
+
+
+def write_view(out: Path, ref: int, stages, camera, image) -> None:
+    """View ``ref``'s files under the output scan folder ``out``: its maps (``stages``: per stage a
+    dict of depth, confidence, interval), its cam file, its image (uint8 RGB) and a preview. The
+    record is not among them: it is written last, by :meth:`_ScanRun.record`."""
+    name = f"{ref:08d}"
+    # The record goes first and comes back last: a view caught half-rewritten is never "done".
+    _record_path(out, ref).unlink(missing_ok=True)
+    for kind in MAPS:
+        for s, suffix in enumerate(STAGE_SUFFIXES):
+            write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
+    write_cam(out / "cams" / f"{name}_cam.txt", camera)
+    write_jpg(out / "images" / f"{name}.jpg", image)
+    # Until the scan is done, a preview on the view's own scale (redrawn on the scan's at the end).
+    depth, confidence = stages[2]["depth"], stages[2]["confidence"]
+    write_png(out / "preview" / f"{name}.png",
+              preview_image(image, depth, confidence, preview_scale([depth], [confidence])))
 
 
 _PROCESS_VIEWS = [0]  # views run by this process so far (the first one is the warm-up)
@@ -241,25 +251,40 @@ def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspa
                        "and that the machine has the memory for this size (--max-size)") from None
 
 
-def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
-    """Process every reference view of one scan; returns its report (also written as JSON)."""
+def scan_output(scan, out_root: Path) -> Path:
+    """``OUT/<scan>``, checked: outside the scan, writable."""
     out = Path(out_root).resolve() / scan.name
     check_no_overlap(scan.root, out)
     _check_writable(out)
+    return out
+
+
+def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
+    """Process every reference view of one scan; returns its report (also written as JSON)."""
+    out = scan_output(scan, out_root)
     with OutputLock(out):
         clean_leftovers(out)
         return _run_locked(scan, backend, out, options, command_line)
 
 
-def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> dict:
+def start_scan(scan, backend, out: Path, options: RunOptions) -> _ScanRun:
+    """A scan's run planned, its stale products removed; call it holding the scan's
+    :class:`OutputLock`. ``backend``: an opened backend, or what :func:`run_identity` and the
+    plan read of one."""
     t_start = time.perf_counter()
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    scan = scan.materialize(out / "input")
-    run = _ScanRun(scan, backend, out, options)
+    run = _ScanRun(scan.materialize(out / "input"), backend, out, options)
+    run.started, run.t_start = started, t_start
     # The scan's products describe the views as they were: a run that changes any view, or runs
     # another model or options, takes them away first (and rebuilds those it is asked for).
     if run.todo or _previous_identity(out) != run.identity:
         remove_products(out)
+    return run
+
+
+def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> dict:
+    run = start_scan(scan, backend, out, options)
+    scan = run.scan
     views_report = []
     workspace = Workspace()
     with ScanFeatures(backend, run.ops) as features:
@@ -283,7 +308,14 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
             _PROCESS_VIEWS[0] += 1
             bar.update(1)
         bar.close()
+    return finish_scan(run, views_report, command_line)
 
+
+def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dict | None = None) -> dict:
+    """The end of a scan's run, once its views are done: previews on one scale, the report (the
+    views run, ``views_report``, and those of earlier runs), fusion; the reports written.
+    ``extra``: more keys for the report."""
+    scan, backend, out, options = run.scan, run.backend, run.out, run.options
     # One depth scale for the whole scan's previews, so that a colour is one depth in all of them.
     done = [r for r, _ in run.plan if r not in run.bad_views and _record_path(out, r).is_file()]
     preview_range = render_scan_previews(out, done) if done else None
@@ -296,7 +328,7 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
     views_report.sort(key=lambda v: v["id"])
     cfg = backend.config
     report = {
-        "scan": scan.name, "path": str(scan.root), "output": str(out), "started": started, "identity": run.identity,
+        "scan": scan.name, "path": str(scan.root), "output": str(out), "started": run.started, "identity": run.identity,
         "views": views_report,
         "summary": summarize([v for v in views_report if not v.get("from_earlier_run")]),
         "skipped": run.skipped, "failed": run.failed, "notes": run.notes,
@@ -311,7 +343,8 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
     report["summary"]["peak_rss_mb_process"] = peak_rss_mb()
     if options.fuse:
         report["fusion"] = _fuse(scan, out, run.plan, run.bad_views, options.fusion)
-    report["wall_seconds"] = time.perf_counter() - t_start
+    report.update(extra or {})
+    report["wall_seconds"] = time.perf_counter() - run.t_start
     write_reports(out, report)
     return report
 
@@ -338,12 +371,26 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
             "settings": dataclasses.asdict(settings), "seconds": time.perf_counter() - t}
 
 
+def open_scans(path, options: RunOptions):
+    """``(scans, unopened)``: the scans under ``path``; under --keep-going also those that cannot be
+    opened, as ``(path, ScanError)`` (otherwise the first of them raises)."""
+    unopened = []
+    scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
+    return scans, unopened
+
+
+def skipped_scan_report(root, exc) -> dict:
+    """A scan skipped whole under --keep-going: said, and counted as a failure (its report entry)."""
+    print(f"warning: scan {root} skipped: {exc}", file=sys.stderr)
+    return {"scan": Path(root).name, "path": str(root), "views": [], "skipped_scan": True,
+            "failed": [{"scan": str(root), "error": str(exc)}]}
+
+
 def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "onnxruntime",
               backend_options: BackendOptions = BackendOptions(), command_line=None, log=print) -> list[dict]:
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``
     in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""
-    unopened = []
-    scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
+    scans, unopened = open_scans(path, options)
     opened = open_backend(backend, export_dir, backend_options)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
@@ -354,10 +401,7 @@ def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "o
     reports = []
 
     def scan_failed(root, exc):
-        """A scan skipped whole under --keep-going: said, and counted as a failure."""
-        print(f"warning: scan {root} skipped: {exc}", file=sys.stderr)
-        reports.append({"scan": Path(root).name, "path": str(root), "views": [], "skipped_scan": True,
-                        "failed": [{"scan": str(root), "error": str(exc)}]})
+        reports.append(skipped_scan_report(root, exc))
 
     for root, exc in unopened:
         scan_failed(root, exc)
