@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import os
 import socket
+import threading
 
 from ucsnet_deploy.common.errors import UcsError
 
@@ -90,7 +91,9 @@ def host_port(address: str):
 
 
 def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
-    """Refuse, in one line and within ``timeout_s``, an address where nothing answers."""
+    """Refuse, in one line and within ``timeout_s``, an address where no Ray cluster answers:
+    first a TCP connection, then (a GCS address) the cluster's id asked of its GCS, since a
+    proxy or another server may well accept the connection (this machine's network accepts any)."""
     target = host_port(address)
     if target is None:
         return
@@ -103,6 +106,42 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
     except OSError as exc:
         raise UcsError(f"--ray {address}: cannot reach a Ray cluster there ({exc.strerror or exc}); start one "
                        "(ray start --head) or use --ray local") from None
+    if "://" not in address:  # ray:// is Ray Client's server, not a GCS
+        _ask_gcs(address, f"{target[0]}:{target[1]}", timeout_s)
+
+
+def _ask_gcs(address: str, gcs: str, timeout_s: float) -> None:
+    try:
+        from ray._raylet import GcsClient  # not public API: where it is missing, Ray's own init decides
+    except ImportError:
+        return
+    outcome = {}
+
+    def ask():
+        try:
+            outcome["id"] = GcsClient(address=gcs).cluster_id
+        except Exception as exc:  # Ray's RPC errors are untyped
+            outcome["error"] = exc
+
+    # Ray's C++ client logs each failed attempt to stderr; the outcome is said here, in one line.
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        thread = threading.Thread(target=ask, daemon=True)
+        thread.start()
+        thread.join(timeout_s)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    if "id" in outcome:
+        return
+    if "error" not in outcome:
+        raise UcsError(f"--ray {address}: no Ray cluster answered within {timeout_s:g} s; start one there "
+                       "(ray start --head) or use --ray local")
+    first = (str(outcome["error"]).strip().splitlines() or [type(outcome["error"]).__name__])[0][:300]
+    raise UcsError(f"--ray {address}: not a Ray cluster's address ({first}); give the head's GCS address "
+                   "(ray start --head prints it) or use --ray local")
 
 
 @contextlib.contextmanager

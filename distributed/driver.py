@@ -34,7 +34,7 @@ from ucsnet_deploy.runtime.report import format_summary
 from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, scan_output,
                                        skipped_scan_report, start_scan)
 
-from .cluster import DEFAULT_THREADS, RayOptions, ray_session, usable_cores, worker_slots, worker_threads
+from .cluster import DEFAULT_THREADS, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
 from .worker import ViewJob, ViewWorker, WorkerSetup, pack_export, remove_marker, write_marker
 
 
@@ -172,6 +172,7 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
     """:func:`~ucsnet_deploy.runtime.run.run_scans` on Ray: every scan under ``path`` through the
     export ``export_dir``, its views computed by Ray workers (see the module docstring). Returns the
     reports, one per scan, in the order a local run gives them."""
+    require_ray()
     scans, unopened = open_scans(path, options)
     export = read_export(export_dir)
     backend_class(backend).check_options(backend_options)

@@ -1,0 +1,103 @@
+"""Depth maps in a Ray Data pipeline: :class:`DepthPredictor`, a callable class for ``map_batches``.
+
+For the README (Ray Data users; needs ``pip install 'ucsnet-deploy[distributed]' 'ray[data]'``)::
+
+    import ray
+    from ucsnet_deploy.distributed.data import DepthPredictor, scan_rows
+
+    rows = scan_rows("scans/scan9", "export", views=5)   # one row per reference view
+    maps = ray.data.from_items(rows).map_batches(
+        DepthPredictor, fn_constructor_kwargs={"export_dir": "export", "threads": 2},
+        batch_size=4, compute=ray.data.ActorPoolStrategy(size=2), num_cpus=2)  # 2 actors of 2 cores
+    for row in maps.iter_rows():
+        row["scan"], row["id"], row["depth"].shape        # (H, W) float32, stage 3
+
+Each actor opens the export once, in ``__init__``; ``__call__`` takes a batch of views and returns
+their maps. Any rows will do that have the four input columns below: :func:`scan_rows` makes them
+from a scan on disk as ``ucs-run`` reads it, but they may come from anywhere (a Parquet table of
+captures, another stage of the pipeline).
+
+*Convention* (as :mod:`ucsnet_deploy.api`): per row, ``images`` (N, H, W, 3) RGB, float32 in
+[0, 1] or uint8, the reference view first; ``intrinsics`` (N, 3, 3) of those images, pixel (0, 0)
+the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) world to camera; ``depth_range`` (2,)
+``d_min, d_max`` in the cameras' unit. Images are resized by the published rule (to at most
+``max_size`` and to multiples of the export's size multiple); out come ``depth``, ``confidence``,
+``interval`` (h, w) float32 of the processed image and ``intrinsic`` (3, 3), that image's camera.
+The input columns are dropped; every other column (an id, a scan name) passes through.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ucsnet_deploy.common.errors import UcsError
+
+#: The columns every row must have (see the module's convention).
+INPUT_COLUMNS = ("images", "intrinsics", "extrinsics", "depth_range")
+OUTPUT_COLUMNS = ("depth", "confidence", "interval", "intrinsic")
+
+
+def _column(values: list) -> np.ndarray:
+    """One output column: stacked where the rows' maps are one size, else an object array."""
+    if len({v.shape for v in values}) == 1:
+        return np.stack(values)
+    column = np.empty(len(values), object)
+    column[:] = values
+    return column
+
+
+class DepthPredictor:
+    """``ray.data.Dataset.map_batches(DepthPredictor, fn_constructor_kwargs={"export_dir": ...})``:
+    the export opened once per actor, a batch of views per call (see the module docstring)."""
+
+    def __init__(self, export_dir, backend: str = "onnxruntime", threads: int | None = None,
+                 precision: str = "fp32", ops: str = "fast", max_size=(1600, 1184)):
+        from ucsnet_deploy import api
+
+        self.model = api.open_export(export_dir, backend=backend, threads=threads, precision=precision, ops=ops)
+        self.max_size = tuple(int(v) for v in max_size)
+
+    def __call__(self, batch: dict) -> dict:
+        missing = [c for c in INPUT_COLUMNS if c not in batch]
+        if missing:
+            raise UcsError(f"DepthPredictor: the batch has no column {', '.join(missing)} (it has "
+                           f"{', '.join(batch) or 'none'}); each row needs {', '.join(INPUT_COLUMNS)}")
+        out = {c: [] for c in OUTPUT_COLUMNS}
+        for images, K, E, depth_range in zip(*(batch[c] for c in INPUT_COLUMNS)):
+            images = np.asarray(images)
+            if images.dtype == np.uint8:
+                images = images.astype(np.float32) / 255.0
+            result = self.model.infer(images, np.asarray(K), np.asarray(E), tuple(np.asarray(depth_range, float)),
+                                      self.max_size)
+            for c, value in zip(OUTPUT_COLUMNS, (result.depth, result.confidence, result.interval,
+                                                 result.camera.intrinsic)):
+                out[c].append(np.asarray(value, np.float32))
+        passed = {k: v for k, v in batch.items() if k not in INPUT_COLUMNS}
+        return {**passed, **{c: _column(v) for c, v in out.items()}}
+
+
+def scan_rows(scan, export_dir, views: int = 5, max_size=(1600, 1184), use_depth_max: bool = False) -> list[dict]:
+    """One row per reference view of ``scan`` (a path or an opened scan), as ``ucs-run`` reads it:
+    its images resized by the published rule, their cameras, the depth range by the export's rule
+    (the configuration read from ``export_dir``'s manifest). Columns: ``scan``, ``id`` and the
+    inputs of :class:`DepthPredictor`."""
+    from ucsnet_deploy.backends.export_dir import read_export
+    from ucsnet_deploy.formats import Scan, open_scan, select_sources
+    from ucsnet_deploy.runtime.pipeline import load_view_input
+
+    config = read_export(export_dir).config
+    scan = scan if isinstance(scan, Scan) else open_scan(scan)
+    loaded, rows = {}, []
+    for entry in scan.pairs:
+        ref, sources = select_sources(entry, views)
+        ids = [ref, *sources]
+        for vid in ids:
+            if vid not in loaded:
+                loaded[vid] = load_view_input(scan, vid, max_size, config)
+        cams = [loaded[v].camera for v in ids]
+        rows.append({"scan": scan.name, "id": int(ref),
+                     "images": np.stack([loaded[v].image for v in ids]).astype(np.float32),
+                     "intrinsics": np.stack([c.intrinsic for c in cams]).astype(np.float64),
+                     "extrinsics": np.stack([c.extrinsic for c in cams]).astype(np.float64),
+                     "depth_range": np.asarray(config.depth_range(cams[0], use_depth_max), np.float64)})
+    return rows
