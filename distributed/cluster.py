@@ -24,6 +24,8 @@ EXTRA = "distributed"
 #: connection retries for minutes (a blackholed address measured: still waiting after 5 min),
 #: so the address is tried first with a plain TCP connection bounded by this.
 CONNECT_TIMEOUT_S = 10.0
+#: How long the workers may take to start and open the export (Ray waits for free CPUs forever).
+WORKER_START_TIMEOUT_S = 300.0
 #: Threads per worker where neither --threads nor --workers says: one thread per worker gave
 #: the most views per minute here (see the package docstring: 2 workers x 1 thread against
 #: 1 worker x 2 threads) and several workers share the cores without oversubscribing them.

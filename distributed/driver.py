@@ -34,7 +34,7 @@ from ucsnet_deploy.runtime.report import format_summary
 from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, scan_output,
                                        skipped_scan_report, start_scan)
 
-from .cluster import DEFAULT_THREADS, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
+from .cluster import DEFAULT_THREADS, WORKER_START_TIMEOUT_S, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
 from .worker import ViewJob, ViewWorker, WorkerSetup, pack_export, remove_marker, write_marker
 
 
@@ -43,19 +43,13 @@ class BackendFacts:
     """What the bookkeeping reads of a backend, as the workers opened it: the driver opens none."""
 
     export: ExportInfo
+    config: object  # UCSNetConfig, the export's
+    manifest_sha256: str
     name: str
     providers: list
     precision: str
     end_to_end: bool
     description: dict
-
-    @property
-    def config(self):
-        return self.export.config
-
-    @property
-    def manifest_sha256(self):
-        return self.export.manifest_sha256
 
     def describe(self) -> dict:
         return dict(self.description)
@@ -73,7 +67,7 @@ def backend_facts(export: ExportInfo, abouts: list[dict]) -> BackendFacts:
     if first["manifest_sha256"] != export.manifest_sha256:
         raise UcsError(f"{export.export_dir}: the workers opened another export (manifest sha256 "
                        f"{first['manifest_sha256']}, here {export.manifest_sha256})")
-    return BackendFacts(export, first["name"], first["providers"], first["precision"], first["end_to_end"],
+    return BackendFacts(export, export.config, export.manifest_sha256, first["name"], first["providers"], first["precision"], first["end_to_end"],
                         first["describe"])
 
 
@@ -198,8 +192,12 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
                                                       scheduling_strategy="SPREAD")
         actors = [actor_class.remote(setup) for _ in range(count)]
         try:
-            abouts = ray.get([a.about.remote(export_pack) for a in actors])
-        except Exception as exc:  # the workers' constructors failed (the export, the backend)
+            abouts = ray.get([a.about.remote(export_pack) for a in actors], timeout=WORKER_START_TIMEOUT_S)
+        except ray.exceptions.GetTimeoutError:
+            raise UcsError(f"--ray {ray_options.address}: {count} workers of {threads} CPUs did not start within "
+                           f"{WORKER_START_TIMEOUT_S:g} s (are the cluster's CPUs taken by other jobs? try fewer "
+                           "--workers)") from None
+        except ray.exceptions.RayError as exc:  # the workers could not open the export or the backend
             raise UcsError(f"--ray: the workers could not open the export: {worker_error(exc)}") from None
         facts = backend_facts(export, abouts)
         writes = sorted({"workers" if a["writes"] else "driver" for a in abouts})
@@ -217,6 +215,8 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
                 if not options.keep_going:
                     raise
                 reports[scan.name] = skipped_scan_report(scan.root, exc)
+        # Unwound before the locks are: no worker writes into an output scan no longer locked.
+        stack.callback(lambda: [ray.kill(a) for a in actors])
         bar = stack.enter_context(_progress(sum(len(j.run.todo) for j in jobs), "views", options.progress))
         finisher = stack.enter_context(concurrent.futures.ThreadPoolExecutor(max_workers=1))
         loop = _Loop(ray, actors, export_pack, jobs, bar, options, finisher, ray_report, command_line)
@@ -246,12 +246,7 @@ class _Loop:
             # out: the workers never wait for them, and at most two scans' features are kept.
             while self.pending and not any(j.has_work() for j in self.active):
                 job = self.pending.popleft()
-                try:
-                    job.load(self.ray, self.bar)
-                except ScanError as exc:
-                    if not self.options.keep_going:
-                        raise
-                    self._fail(job, str(exc))
+                job.load(self.ray, self.bar)  # under --keep-going, bad inputs skip their views, as locally
                 self.active.append(job)
             self._hand_out()
             for job in [j for j in self.active if j.done()]:
@@ -328,10 +323,9 @@ class _Loop:
         """``job``'s scan given up under --keep-going: said now, its remaining views dropped."""
         if job.failed is None:
             job.failed = skipped_scan_report(job.run.scan.root, UcsError(message))
-            self.bar.update(len(job.views) + (0 if job.loaded else len(job.run.todo)))
+            self.bar.update(len(job.views))
             job.views.clear()
             job.to_featurise.clear()
-            job.loaded = True
 
     def _finish(self, job):
         """A scan whose tasks are all back: its end (previews, report, fusion) in the background,

@@ -133,7 +133,7 @@ def free_port() -> int:
 def stop_group(pgid: int) -> None:
     """Stop the processes of our own ``ray start``'s process group, and only those."""
     assert pgid != os.getpgid(0)
-    for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+    for sig, wait in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 5.0)):
         try:
             os.killpg(pgid, sig)
         except ProcessLookupError:
@@ -303,22 +303,26 @@ def test_worker_sees_the_driver_marker_only_with_its_token(tmp_path):
 
 
 # --------------------------------------------------------------------------------------------
-# Ray Data
+# Ray Data, and a worker without the export at the driver's path
 
 
-def test_ray_data_predictor_gives_the_depth_of_ucs_run_for_a_tiny_dataset(scans, exported, single_process):
+@pytest.fixture(scope="module")
+def ray_here():
+    """A Ray in this process (the driver), for the tests that call Ray themselves."""
+    ray.init(num_cpus=2, object_store_memory=OBJECT_STORE_BYTES, include_dashboard=False, logging_level="ERROR",
+             log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_data_predictor_gives_the_depth_of_ucs_run_for_a_tiny_dataset(scans, exported, single_process, ray_here):
     from ucsnet_deploy.distributed.data import DepthPredictor, scan_rows
 
     rows = scan_rows(scans / "alpha", exported, views=VIEWS)
-    ray.init(num_cpus=2, object_store_memory=OBJECT_STORE_BYTES, include_dashboard=False, logging_level="ERROR",
-             log_to_driver=False)
-    try:
-        ds = ray.data.from_items(rows).map_batches(
-            DepthPredictor, fn_constructor_kwargs={"export_dir": str(exported), "threads": 1},
-            batch_size=2, compute=ray.data.ActorPoolStrategy(size=1), num_cpus=1)
-        out = ds.take_all()
-    finally:
-        ray.shutdown()
+    ds = ray.data.from_items(rows).map_batches(
+        DepthPredictor, fn_constructor_kwargs={"export_dir": str(exported), "threads": 1},
+        batch_size=2, compute=ray.data.ActorPoolStrategy(size=1), num_cpus=1)
+    out = ds.take_all()
     assert sorted(r["id"] for r in out) == [r["id"] for r in rows] and {r["scan"] for r in out} == {"alpha"}
     assert "images" not in out[0]
     worst = 0.0
@@ -328,3 +332,18 @@ def test_ray_data_predictor_gives_the_depth_of_ucs_run_for_a_tiny_dataset(scans,
         worst = max(worst, float(rel_diff(r["depth"], expected).max()))
     print(f"max relative depth difference of the Ray Data predictor from ucs-run: {worst:.3g}")
     assert worst <= DEPTH_RTOL
+
+
+def test_worker_without_the_export_at_the_driver_path_unpacks_the_shipped_one(exported, ray_here, tmp_path,
+                                                                               monkeypatch):
+    from ucsnet_deploy.common.fsutil import sha256_file
+    from ucsnet_deploy.distributed.worker import local_export, pack_export
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where a node unpacks it
+    sha = sha256_file(exported / "manifest.json")
+    pack = [ray.put(pack_export(exported))]
+    assert local_export(exported, sha, pack) == exported  # visible: used where it is
+    here = local_export(tmp_path / "not-on-this-node", sha, pack)
+    assert here.parent == tmp_path
+    assert sorted(p.name for p in here.iterdir()) == sorted(p.name for p in exported.iterdir())
+    assert all((here / p.name).read_bytes() == p.read_bytes() for p in exported.iterdir())
