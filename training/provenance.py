@@ -40,6 +40,7 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
             "bytes": dest.stat().st_size, "sha256": sha256_file(dest)}
     json_path = Path(json_path) if json_path else dest.with_suffix(".json")
     write_text_atomic(json_path, json.dumps(info, indent=1, default=str) + "\n")
+    json_path.chmod(0o644)
     return info
 
 
