@@ -32,7 +32,7 @@ def sfm(tmp_path_factory):
     """The generated scene, its images through ``ucs-colmap``, and ``ucs-run`` on both scans with
     the bundled trained checkpoint (the shared ``exported`` fixture's random weights would make
     depth a function of the depth range alone)."""
-    from ucsnet_deploy.demo.cli import bundled_checkpoint
+    from ucsnet_deploy.models.bundled import bundled_checkpoint
     from ucsnet_deploy.export.exporter import export_checkpoint
 
     import shutil
