@@ -143,9 +143,9 @@ def test_node_runner_resizes_and_scales_intrinsics_like_python(export_dir, tmp_p
 
 
 def test_node_output_has_ucs_run_layout_named_after_the_scan(node_out, portable_out):
-    # ucs-run's previews, resume records and fused cloud are its own; the image is a PNG, not a
-    # JPEG. Everything else is the same file set, and no temporary is left behind.
-    own = ("preview/", "records/", "fused.ply")
+    # ucs-run's previews, resume records, fused cloud and HTML report are its own; the image is a
+    # PNG, not a JPEG. Everything else is the same file set, and no temporary is left behind.
+    own = ("preview/", "records/", "fused.ply", "report.html")
     expected = {re.sub(r"^images/(\d+)\.jpg$", r"images/\1.png", f)
                 for f in _files(portable_out) if not f.startswith(own)}
     assert "report.json" in expected and any(f.startswith("cams/") for f in expected)
