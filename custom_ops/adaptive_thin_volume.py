@@ -4,7 +4,13 @@ Reference implementation (the specification); :mod:`.fast` has the kernel the ru
 
 Convention: the previous stage's maps are upsampled bilinearly with half-pixel centres
 (``F.interpolate(mode="bilinear", align_corners=False)``), then the ``D`` planes of each pixel
-span ``[depth - min(depth, interval), depth + interval]`` evenly, so no hypothesis is negative.
+span ``[depth - min(depth, interval), depth + interval]`` evenly, so no hypothesis is negative:
+``L_j = depth + low + j * step + 1e-12``.
+
+Float32 arithmetic as the published code's PyTorch does it (see :mod:`.float32`): the
+interpolation weights each row's two taps and then the two rows by fused multiply-adds,
+``fma(a, 1 - l, b * l)``, as PyTorch's CPU kernel does: bit for bit where the previous stage's
+maps are 48x64 or larger (images from 256x192 up); PyTorch rounds some smaller maps another way.
 
 >>> import numpy as np
 >>> d = np.full((2, 2), 10.0, np.float32); s = np.full((2, 2), 1.0, np.float32)
@@ -15,6 +21,8 @@ span ``[depth - min(depth, interval), depth + interval]`` evenly, so no hypothes
 from __future__ import annotations
 
 import numpy as np
+
+from .float32 import fma
 
 
 def _source_index(out_size: int, in_size: int):
@@ -32,9 +40,10 @@ def upsample_bilinear(x: np.ndarray, h: int, w: int) -> np.ndarray:
     y0, y1, ly = _source_index(h, x.shape[0])
     x0, x1, lx = _source_index(w, x.shape[1])
     x = x.astype(np.float32)
-    top = x[y0][:, x0] * (1 - lx) + x[y0][:, x1] * lx
-    bottom = x[y1][:, x0] * (1 - lx) + x[y1][:, x1] * lx
-    return (top * (1 - ly)[:, None] + bottom * ly[:, None]).astype(np.float32)
+    one = np.float32(1)
+    top = fma(x[y0][:, x0], one - lx, x[y0][:, x1] * lx)
+    bottom = fma(x[y1][:, x0], one - lx, x[y1][:, x1] * lx)
+    return fma(top, (one - ly)[:, None], bottom * ly[:, None])
 
 
 def thin_volume_hypotheses(depth: np.ndarray, interval: np.ndarray, planes: int) -> np.ndarray:

@@ -1,7 +1,9 @@
 """Fast kernels of the custom operators (numba, multi-threaded, no torch).
 
 Each kernel computes exactly what its reference in this folder specifies, in the same order of
-float32 operations, so the two agree to rounding; ``tests/test_fast_ops.py`` holds them together.
+float32 operations and with the same fused multiply-adds (the published code's PyTorch
+arithmetic, see :mod:`.float32`), so the two agree to rounding; ``tests/test_fast_ops.py``
+holds them together.
 
 ``warp_variance`` is fused: for every row of the reference view and block of up to eight planes
 it projects each pixel's ray once, samples every source view from its channels-last map (the
@@ -9,21 +11,73 @@ four taps of a pixel are then contiguous over channels, eight channels per vecto
 and accumulates the sum and the sum of squares in a row buffer, so no temporary the size of a
 volume is ever made. ``prepare_features`` makes those maps once per view and scan. The
 sampling positions of a block are computed first in a vectorisable loop, then sampled.
+
+Compiled kernels are cached on disk in the per-user cache (``backends/cache.py``; numba's own
+``NUMBA_CACHE_DIR`` wins where it is set), so a process after the first compiles none of them.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 from types import SimpleNamespace
 
 import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
+
+from ucsnet_deploy.backends.cache import cache_dir
 
 from .plane_sweep import plane_sweep
 
 _F32 = np.float32
+
+
+@contextlib.contextmanager
+def _numba_cache_dir():
+    """numba's cache folder set to ours while the kernels below are decorated (numba picks a
+    function's cache folder then), so no other numba user's cache moves."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        yield
+        return
+    path = cache_dir("numba")
+    before = numba.config.CACHE_DIR
+    if path is not None:
+        numba.config.CACHE_DIR = str(path)
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = before
+
+
+def _njit(**options):
+    """``numba.njit(cache=True, **options)`` with the cache in the per-user cache folder."""
+    def decorate(fn):
+        with _numba_cache_dir():
+            return numba.njit(cache=True, **options)(fn)
+    return decorate
+
+
+def _fma(builder, a, b, c):
+    """``llvm.fma`` on float32 scalars or 8-wide vectors: one rounding, as a hardware FMA."""
+    suffix = "v8f32" if isinstance(a.type, ir.VectorType) else "f32"
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(a.type, [a.type] * 3), f"llvm.fma.{suffix}")
+    return builder.call(fn, [a, b, c])
+
+
+@intrinsic
+def fma32(typingctx, a, b, c):
+    """``a * b + c`` rounded once, float32 (the operation PyTorch's vectorised kernels use)."""
+    if not all(t == types.float32 for t in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return _fma(builder, *args)
+
+    return types.float32(types.float32, types.float32, types.float32), codegen
 
 
 class ChannelsLast:
@@ -62,12 +116,13 @@ def prepare_features(f) -> ChannelsLast:
 
 @intrinsic
 def _taps8(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
-    """Eight channels of one sample: ``val = 0 + s[o0:]*w0 + s[o1:]*w1 + s[o2:]*w2 + s[o3:]*w3``,
-    then ``acc[at:] += val`` and ``acc_sq[at:] += val * val``, as 8-wide vector operations.
+    """Eight channels of one sample: ``val = s[o0:]*w0``, then ``val = fma(s[ok:], wk, val)`` for
+    the other three taps in order (``grid_sample``'s sum), then ``acc[at:] += val`` and
+    ``acc_sq[at:] += val * val``, as 8-wide vector operations.
 
-    The same float32 operations in the same order as the scalar loop (no fused multiply-add),
-    so the result is bit-identical; LLVM does not vectorise that loop itself because it cannot
-    prove the accumulators and the source map apart.
+    The same float32 operations in the same order as the scalar loop, so the result is
+    bit-identical; LLVM does not vectorise that loop itself because it cannot prove the
+    accumulators and the source map apart.
     """
     sig = types.void(acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3)
 
@@ -85,13 +140,13 @@ def _taps8(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
             v = builder.insert_element(ir.Constant(vec, None), x, ir.Constant(i32, 0))
             return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, 8), [0] * 8))
 
-        def tap(offset, weight):
-            return builder.fmul(builder.load(ptr(src_v, src_ty, offset), align=4), splat(weight))
+        def load(offset):
+            return builder.load(ptr(src_v, src_ty, offset), align=4)
 
-        val = builder.fadd(ir.Constant(vec, [0.0] * 8), tap(o0_v, w0_v))
-        val = builder.fadd(val, tap(o1_v, w1_v))
-        val = builder.fadd(val, tap(o2_v, w2_v))
-        val = builder.fadd(val, tap(o3_v, w3_v))
+        val = builder.fmul(load(o0_v), splat(w0_v))
+        val = _fma(builder, load(o1_v), splat(w1_v), val)
+        val = _fma(builder, load(o2_v), splat(w2_v), val)
+        val = _fma(builder, load(o3_v), splat(w3_v), val)
         pa = ptr(acc_v, acc_ty, at_v)
         builder.store(builder.fadd(builder.load(pa, align=4), val), pa, align=4)
         ps = ptr(sq_v, acc_ty, at_v)
@@ -106,7 +161,19 @@ def _taps8(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
 _PLANE_BLOCK = 8
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
+@_njit(inline="always")
+def _grid_position(p, size, s, half_pixel):
+    # custom_ops.warp_variance.grid_position: to grid_sample's [-1, 1] and back; s = (size - 1) / 2.
+    one = _F32(1.0)
+    if size == 1:
+        return p - _F32(0.5) if half_pixel else p
+    g = p / s - one
+    if half_pixel:
+        return fma32(g + one, _F32(size), -one) / _F32(2.0)
+    return (g + one) * s
+
+
+@_njit(parallel=True, nogil=True)
 def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
     # ref (h, w, C) and each of srcs (hs, ws, C) channels last; Ms (S, 4, 4); hyp (D, h, w);
     # out (C, D, h, w). One task: one row y and a block of up to _PLANE_BLOCK planes.
@@ -116,7 +183,6 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
     n = _F32(S + 1)
     one = _F32(1.0)
     zero = _F32(0.0)
-    half = _F32(0.5)
     db = _PLANE_BLOCK
     blocks = (D + db - 1) // db
     vector = C % 8 == 0
@@ -130,6 +196,7 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
         acc_sq = np.empty(nd * w * C, np.float32)
         us = np.empty(nd * w, np.float32)
         vs = np.empty(nd * w, np.float32)
+        rays = np.empty((3, w), np.float32)
         for j in range(nd):
             for x in range(w):
                 for c in range(C):
@@ -140,29 +207,25 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
             src = srcs[s]
             hs, ws = src.shape[0], src.shape[1]
             flat = src.reshape(hs * ws * C)
-            sx = _F32(ws / (ws - 1)) if ws > 1 else _F32(1.0)
-            sy = _F32(hs / (hs - 1)) if hs > 1 else _F32(1.0)
+            gx, gy = _F32((ws - 1) / 2), _F32((hs - 1) / 2)
             hi_u, hi_v = _F32(ws), _F32(hs)
-            m00, m01, m02, m03 = Ms[s, 0, 0], Ms[s, 0, 1], Ms[s, 0, 2], Ms[s, 0, 3]
-            m10, m11, m12, m13 = Ms[s, 1, 0], Ms[s, 1, 1], Ms[s, 1, 2], Ms[s, 1, 3]
-            m20, m21, m22, m23 = Ms[s, 2, 0], Ms[s, 2, 1], Ms[s, 2, 2], Ms[s, 2, 3]
+            # The row's rotated rays M[:3, :3] @ (x, y, 1), the same for every plane.
+            for i in range(3):
+                mx, my, mz = Ms[s, i, 0], Ms[s, i, 1], Ms[s, i, 2]
+                for x in range(w):
+                    rays[i, x] = fma32(my, yf, mx * _F32(x)) + mz
+            m03, m13, m23 = Ms[s, 0, 3], Ms[s, 1, 3], Ms[s, 2, 3]
             # Sampling positions of the whole block first: a branch-free loop over x that LLVM
-            # turns into vector operations (the division included).
+            # turns into vector operations (the divisions included).
             for j in range(nd):
                 hyp_row = hyp[d0 + j, y]
                 for x in range(w):
-                    xf = _F32(x)
                     depth = hyp_row[x]
-                    q0 = (m00 * xf + m01 * yf + m02) * depth + m03
-                    q1 = (m10 * xf + m11 * yf + m12) * depth + m13
-                    q2 = (m20 * xf + m21 * yf + m22) * depth + m23
-                    u = q0 / q2
-                    v = q1 / q2
-                    if half_pixel:
-                        u = u * sx - half
-                        v = v * sy - half
-                    us[j * w + x] = u
-                    vs[j * w + x] = v
+                    q0 = rays[0, x] * depth + m03
+                    q1 = rays[1, x] * depth + m13
+                    q2 = rays[2, x] * depth + m23
+                    us[j * w + x] = _grid_position(q0 / q2, ws, gx, half_pixel)
+                    vs[j * w + x] = _grid_position(q1 / q2, hs, gy, half_pixel)
             for x in range(w):
                 for j in range(nd):
                     u = us[j * w + x]
@@ -170,17 +233,20 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
                     # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
                     if not (u > -one and u < hi_u and v > -one and v < hi_v):
                         continue
-                    x0 = int(np.floor(u))
-                    y0 = int(np.floor(v))
-                    fx = u - _F32(x0)
-                    fy = v - _F32(y0)
+                    fx0 = np.floor(u)
+                    fy0 = np.floor(v)
+                    x0 = int(fx0)
+                    y0 = int(fy0)
+                    # grid_sample's weights: products of the distances to the far neighbour.
+                    ex, fx = fx0 + one - u, u - fx0
+                    ey, fy = fy0 + one - v, v - fy0
                     # A tap outside gets weight 0 on a clamped (valid) address: no branch per
                     # channel, and the sum is the reference's, where such a tap also adds 0.
                     ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
                     ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
-                    w00 = (one - fx) * (one - fy) if ok_y0 and ok_x0 else zero
-                    w01 = fx * (one - fy) if ok_y0 and ok_x1 else zero
-                    w10 = (one - fx) * fy if ok_y1 and ok_x0 else zero
+                    w00 = ex * ey if ok_y0 and ok_x0 else zero
+                    w01 = fx * ey if ok_y0 and ok_x1 else zero
+                    w10 = ex * fy if ok_y1 and ok_x0 else zero
                     w11 = fx * fy if ok_y1 and ok_x1 else zero
                     xa = x0 if ok_x0 else 0
                     xb = x0 + 1 if ok_x1 else 0
@@ -193,10 +259,10 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
                             _taps8(acc, acc_sq, at + c, flat, oa + c, ob + c, oc + c, od + c, w00, w01, w10, w11)
                     else:
                         for c in range(C):
-                            val = zero + flat[oa + c] * w00
-                            val += flat[ob + c] * w01
-                            val += flat[oc + c] * w10
-                            val += flat[od + c] * w11
+                            val = flat[oa + c] * w00
+                            val = fma32(flat[ob + c], w01, val)
+                            val = fma32(flat[oc + c], w10, val)
+                            val = fma32(flat[od + c], w11, val)
                             acc[at + c] += val
                             acc_sq[at + c] += val * val
         for j in range(nd):
@@ -214,7 +280,8 @@ def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", ou
     the result.
     """
     ref_cl = ChannelsLast.of(ref).data
-    srcs_cl = numba.typed.List([ChannelsLast.of(s).data for s in srcs])
+    # A tuple, not a numba typed list: building one of those compiles its methods in every process.
+    srcs_cl = tuple(ChannelsLast.of(s).data for s in srcs)
     D, h, w = hypotheses.shape
     C = ref_cl.shape[2]
     if out is None:
@@ -227,7 +294,7 @@ def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", ou
     return out
 
 
-@numba.njit(cache=True, inline="always")
+@_njit(inline="always")
 def _source_index(dst, in_size, scale):
     src = (_F32(dst) + _F32(0.5)) * scale - _F32(0.5)
     if src < _F32(0.0):
@@ -237,7 +304,7 @@ def _source_index(dst, in_size, scale):
     return i0, i1, src - _F32(i0)
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
+@_njit(parallel=True, nogil=True)
 def _atv_kernel(depth, interval, planes, out):
     hi, wi = depth.shape
     _, h, w = out.shape
@@ -250,12 +317,13 @@ def _atv_kernel(depth, interval, planes, out):
         y0, y1, ly = _source_index(y, hi, sy)
         for x in range(w):
             x0, x1, lx = _source_index(x, wi, sx)
-            dt = depth[y0, x0] * (one - lx) + depth[y0, x1] * lx
-            db = depth[y1, x0] * (one - lx) + depth[y1, x1] * lx
-            d = dt * (one - ly) + db * ly
-            it = interval[y0, x0] * (one - lx) + interval[y0, x1] * lx
-            ib = interval[y1, x0] * (one - lx) + interval[y1, x1] * lx
-            iv = it * (one - ly) + ib * ly
+            # PyTorch's bilinear kernel: fma(a, 1 - l, b * l) along x, then along y.
+            dt = fma32(depth[y0, x0], one - lx, depth[y0, x1] * lx)
+            db = fma32(depth[y1, x0], one - lx, depth[y1, x1] * lx)
+            d = fma32(dt, one - ly, db * ly)
+            it = fma32(interval[y0, x0], one - lx, interval[y0, x1] * lx)
+            ib = fma32(interval[y1, x0], one - lx, interval[y1, x1] * lx)
+            iv = fma32(it, one - ly, ib * ly)
             low = -min(d, iv)
             step = (iv - low) / denom
             base = d + low
@@ -271,7 +339,7 @@ def adaptive_thin_volume(depth, interval, planes: int, h: int, w: int) -> np.nda
     return out
 
 
-@numba.njit(parallel=True, cache=True, nogil=True, fastmath=False)
+@_njit(parallel=True, nogil=True, fastmath=False)
 def _regression_kernel(logits, hyp, scale, depth, conf, interval):
     D, h, w = logits.shape
     for y in numba.prange(h):
@@ -311,6 +379,30 @@ def depth_regression(logits, hypotheses, interval_scale: float):
     _regression_kernel(np.ascontiguousarray(logits, np.float32), np.ascontiguousarray(hypotheses, np.float32),
                        _F32(interval_scale), depth, conf, interval)
     return depth, conf, interval
+
+
+_KERNELS = (_warp_variance_kernel, _atv_kernel, _regression_kernel)
+
+
+def _cache_misses() -> int:
+    return sum(sum(k.stats.cache_misses.values()) for k in _KERNELS)
+
+
+def load_kernels(sources: int = 4) -> dict:
+    """Every kernel made ready now, from the on-disk cache or compiled, on inputs of a few pixels:
+    ``{"ms": milliseconds, "compiled": kernels not found in the cache}``. The warp is readied for
+    ``sources`` source views (the default five views; another count loads on first use)."""
+    import time
+
+    t = time.perf_counter()
+    before = _cache_misses()
+    f = np.zeros((8, 2, 2), np.float32)
+    M = np.eye(4, dtype=np.float32)[None].repeat(sources, 0)
+    hyp = np.ones((2, 2, 2), np.float32)
+    warp_variance(f, [f] * sources, M, hyp)
+    adaptive_thin_volume(hyp[0], hyp[0], 2, 2, 2)
+    depth_regression(hyp, hyp, 1.0)
+    return {"ms": (time.perf_counter() - t) * 1e3, "compiled": _cache_misses() - before}
 
 
 def set_threads(n: int | None) -> None:

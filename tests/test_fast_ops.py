@@ -304,3 +304,78 @@ def test_adaptive_thin_volume_cases_exercise_the_clamp_at_zero():
     assert np.any(interval > depth) and np.any(interval < depth)
     got = fast.adaptive_thin_volume(depth, interval, 8, 16, 20)
     assert got.min() >= 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# The published code's float32 arithmetic, bit for bit
+#
+# The stage-3 depth moves by ~1.5e-5 (p99) when the sampling geometry moves by one ulp, so the
+# operators reproduce the published PyTorch path's float32 operations exactly (custom_ops/float32.py);
+# these tests hold them to bench/published.py, which is that path.
+
+
+@pytest.fixture(scope="module")
+def published():
+    pytest.importorskip("torch", reason="the published path to compare with is PyTorch (the export extra)")
+    from ucsnet_deploy.bench import published
+
+    return published
+
+
+def camera_case(seed, size=(24, 32), views=4):
+    """A ring of cameras 600 units from their target, as the generated scenes have them."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    K, E = ring_rig(views, w, h, distance=600.0, radius=150.0, jitter=0.1, rng=rng)
+    return K, E, rng
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("scale", (4, 2, 1))
+def test_relative_projections_are_bit_for_bit_the_published_pytorch_ones(published, seed, scale):
+    import torch
+
+    K, E, _ = camera_case(seed)
+    ours = relative_projections(K, E, scale)
+    theirs = np.stack([m[0].numpy() for m in published.stage_projections(torch.from_numpy(K)[None],
+                                                                          torch.from_numpy(E)[None], scale)])
+    assert ours.dtype == np.float32
+    np.testing.assert_array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize("sampling", SAMPLINGS)
+@pytest.mark.parametrize("channels", (8, 5))
+def test_fast_and_reference_cost_volumes_are_bit_for_bit_the_published_one(published, sampling, channels):
+    import torch
+
+    K, E, rng = camera_case(stable_seed("published", sampling, channels))
+    h, w = 24, 32
+    feats = [rng.standard_normal((channels, h, w)).astype(np.float32) for _ in range(len(K))]
+    Ms = relative_projections(K, E, 1)
+    hyp = hypotheses(rng, 8, (h, w), 450.0, 750.0)
+    assert 0.2 < inside_fraction(feats[1:], Ms, hyp, sampling) < 1.0, "a broken test case: every sample inside or none"
+    theirs = published.cost_volume(torch.from_numpy(feats[0])[None], [torch.from_numpy(f)[None] for f in feats[1:]],
+                                   [torch.from_numpy(m)[None] for m in Ms], torch.from_numpy(hyp)[None],
+                                   sampling == "align_corners")[0].numpy()
+    np.testing.assert_array_equal(ref_warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
+    np.testing.assert_array_equal(fast.warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fast_and_reference_thin_volumes_are_bit_for_bit_the_published_one(published, seed):
+    """At stage-map sizes (PyTorch rounds maps of a few thousand pixels differently, see the op)."""
+    import torch
+
+    depth, interval = previous_stage(seed, (48, 64))
+    depth *= np.float32(100)  # depths of hundreds, where the interpolation rounds
+    theirs = published.thin_volume(torch.from_numpy(depth)[None], torch.from_numpy(interval)[None], 8, 96, 128)[0]
+    np.testing.assert_array_equal(ref_adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
+    np.testing.assert_array_equal(fast.adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
+
+
+def test_plane_sweep_is_bit_for_bit_the_published_one(published):
+    import torch
+
+    ours = fast.plane_sweep(425.3, 936.7, 64, 2, 3)
+    theirs = published.plane_sweep(torch.tensor([425.3]), torch.tensor([936.7]), 64, 2, 3)[0].numpy()
+    np.testing.assert_array_equal(ours, theirs)

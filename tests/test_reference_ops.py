@@ -180,15 +180,18 @@ def _integer_depths(h, w):
     return np.stack([np.full((h, w), d, np.float32) for d in (0.25, 1.0, 2.0, 8.0)])
 
 
-def test_identity_warp_with_align_corners_returns_the_source_exactly():
+def test_identity_warp_with_align_corners_returns_the_source_as_pytorch_does():
+    """To rounding only: like the published code, the warp takes positions to grid_sample's
+    [-1, 1] and back, which moves some by an ulp; bit for bit what PyTorch's warp gives."""
     rng = np.random.default_rng(3)
     src = rng.random((3, 10, 14), dtype=np.float32)
     hyp = _integer_depths(10, 14)
     M = np.eye(4, dtype=np.float32)
     expected = np.broadcast_to(src[:, None], (3,) + hyp.shape)
-    np.testing.assert_array_equal(warp(src, M, hyp, "align_corners"), expected)
+    ours = warp(src, M, hyp, "align_corners")
+    assert_rel_close(ours, expected, floor=1.0, what="identity warp")
     theirs = network.warp_features(t(src), t(M), t(hyp), "align_corners")[0].numpy()
-    assert_rel_close(theirs, expected, floor=1.0, what="PyTorch identity warp")
+    np.testing.assert_array_equal(ours, theirs)
 
 
 def test_identity_warp_with_half_pixel_is_not_the_source():
@@ -217,10 +220,11 @@ def test_one_pixel_shift_reproduces_shifted_map_with_zeros_outside(dx, dy):
     expected[:, inside] = src[:, (ys + dy)[inside], (xs + dx)[inside]]
     expected = np.broadcast_to(expected[:, None], (C,) + hyp.shape)
     assert (~inside).sum() == (h if dx else w)  # exactly one column (row) falls outside
+    # To rounding, as PyTorch's warp (see the identity warp above), and bit for bit that.
     ours = warp(src, M, hyp, "align_corners")
-    np.testing.assert_array_equal(ours, expected)
+    assert_rel_close(ours, expected, floor=1.0, what="shifted warp")
     theirs = network.warp_features(t(src), t(M), t(hyp), "align_corners")[0].numpy()
-    assert_rel_close(theirs, expected, floor=1.0, what="PyTorch shifted warp")
+    np.testing.assert_array_equal(ours, theirs)
 
 
 # --------------------------------------------------------------------------- hypotheses

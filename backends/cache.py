@@ -1,0 +1,44 @@
+"""The per-user cache of compiled code: OpenVINO's compiled graphs and numba's kernels.
+
+A process that finds them there compiles nothing: measured at 640x480 with 5 views on two
+cores, compiling the OpenVINO graphs and the numba kernels made the first view of a process
+cost 2.4-3.4 s more than a later one.
+
+Where: ``$UCSNET_CACHE_DIR`` if set (set but empty: no cache, everything compiled in every
+process), else ``$XDG_CACHE_HOME/ucsnet-deploy``, else ``~/.cache/ucsnet-deploy``; one
+sub-folder per kind (``openvino``, ``numba``). What is cached is keyed by its producers (the
+OpenVINO version, graph, shapes and properties; numba's source file and types), so a stale
+entry is never used, only left behind; deleting the folder is always safe.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ENV_VAR = "UCSNET_CACHE_DIR"
+
+
+def cache_root() -> Path | None:
+    """The cache's root folder (not created), or None where ``$UCSNET_CACHE_DIR`` is set empty."""
+    env = os.environ.get(ENV_VAR)
+    if env is not None:
+        return Path(env).expanduser() if env.strip() else None
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    # The XDG base-directory rule: a relative XDG_CACHE_HOME is invalid and ignored.
+    base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "ucsnet-deploy"
+
+
+def cache_dir(kind: str) -> Path | None:
+    """The folder for ``kind`` (``"openvino"``, ``"numba"``), created; None where caching is off
+    or the folder cannot be made (then everything is compiled in each process, as without a cache)."""
+    root = cache_root()
+    if root is None:
+        return None
+    path = root / kind
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return path if os.access(path, os.W_OK | os.X_OK) else None
