@@ -15,6 +15,8 @@ from .base import Backend, BackendOptions
 #: Backend name to ``module:class``. Modules are imported only when their backend is opened, so
 #: an optional runtime (OpenVINO) is needed only by those who choose it.
 BACKENDS = {
+    # The default: the fastest installed backend that meets fp32 parity (backends/auto.py).
+    "auto": "ucsnet_deploy.backends.auto:AutoBackend",
     "onnxruntime": "ucsnet_deploy.backends.onnxruntime:OnnxRuntimeGraphs",
     "openvino": "ucsnet_deploy.backends.openvino:OpenVinoGraphs",
     "portable": "ucsnet_deploy.backends.portable:PortableGraphs",

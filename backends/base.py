@@ -8,7 +8,10 @@ the Python API use nothing else of it:
 - ``export``: the :class:`~.export_dir.ExportInfo` (manifest, its sha256, the configuration);
 - :meth:`features` and :meth:`prepare_features`: a view's features, in the form kept per scan;
 - :meth:`infer_view`: the three stages of one reference view;
-- :meth:`describe`: what the report records of it.
+- :meth:`describe`: what the report records of it: start-up (``startup_ms``: opening, with the
+  numba kernels loaded from the on-disk cache or compiled), the compilation of the graphs for
+  the first view's shapes (``compile_ms``, where a backend compiles per shape), and for
+  ``--backend auto`` which backend it chose and why.
 
 A new backend is a module of this package with a :class:`Backend` subclass and one line in the
 registry (``backends/__init__.py``).
@@ -32,6 +35,15 @@ class BackendOptions:
     threads: int | None = None
     precision: str = "fp32"
     keep_buffers: bool = False
+
+    @classmethod
+    def of(cls, options: "BackendOptions | None", fields: dict) -> "BackendOptions":
+        """``options``, or one made of its ``fields`` given as keywords (``threads=2``), not both."""
+        if options is None:
+            return cls(**{k: tuple(v) if k == "providers" and v else v for k, v in fields.items()})
+        if fields:
+            raise TypeError("give either options or their fields as keywords, not both")
+        return options
 
 
 class Backend:
@@ -73,13 +85,11 @@ class Backend:
         """Open the export at ``export_dir``; ``options`` or their fields as keywords
         (``threads=2``); ``manifest``: the exporter's own, before it is written (then no manifest
         sha256). ``startup_ms`` records how long opening took."""
-        if options is None:
-            options = BackendOptions(**{k: tuple(v) if k == "providers" and v else v for k, v in kwargs.items()})
-        elif kwargs:
-            raise TypeError("give either options or their fields as keywords, not both")
+        options = BackendOptions.of(options, kwargs)
         self.check_options(options)
         t = time.perf_counter()
         self._open(export_dir, options, manifest)
+        self.kernels = None if self.end_to_end else load_kernels()
         self.startup_ms = (time.perf_counter() - t) * 1e3
 
     def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
@@ -118,8 +128,21 @@ class Backend:
         return infer_view(self, ops, features, range(len(intrinsics)), intrinsics, extrinsics, depth_min, depth_max,
                           timer, with_probability=with_probability, workspace=workspace)
 
+    #: Milliseconds spent compiling graphs for the shapes met so far (backends that compile per shape).
+    compile_ms: float | None = None
+
     def describe(self) -> dict:
         """What a report records of the backend."""
         return {"backend": self.name, "providers": list(self.providers), "precision": self.precision,
                 "threads": self.threads, "keep_buffers": self.keep_buffers, "end_to_end": self.end_to_end,
-                "startup_ms": self.startup_ms}
+                "startup_ms": self.startup_ms, "compile_ms": self.compile_ms, "kernels": self.kernels,
+                **getattr(self, "choice", {})}
+
+
+def load_kernels() -> dict:
+    """The fast custom operators' numba kernels loaded (from the on-disk cache, or compiled) now,
+    in the start-up, instead of in the first view: ``{"ms", "compiled"}`` (kernels compiled, not
+    found in the cache)."""
+    from ucsnet_deploy.custom_ops import fast
+
+    return fast.load_kernels()

@@ -1,8 +1,10 @@
-"""The split graphs compiled by OpenVINO for the CPU (``pip install ucsnet-deploy[openvino]``)."""
+"""The split graphs compiled by OpenVINO for the CPU (a dependency of the package; ``--backend auto``
+picks it on a machine without an onnxruntime GPU provider)."""
 
 from __future__ import annotations
 
 import os
+import time
 
 import numpy as np
 
@@ -10,6 +12,7 @@ from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
 from .base import Backend, BackendOptions
+from .cache import cache_dir
 from .export_dir import read_export
 from .onnxruntime import STAGES
 
@@ -32,7 +35,7 @@ def check_precision(precision: str, capabilities=None, compiled_type: str | None
 
 
 class OpenVinoGraphs(Backend):
-    """The same four graphs compiled by OpenVINO for the CPU (``pip install ucsnet-deploy[openvino]``).
+    """The same four graphs compiled by OpenVINO for the CPU.
 
     With ``precision`` bf16 or fp16 only the convolution networks run reduced: each stage graph
     is cut at its ``logits`` output and the regression (softmax, depth, interval, confidence)
@@ -40,7 +43,10 @@ class OpenVinoGraphs(Backend):
 
     Each graph is compiled for the exact shapes it is called with (a scan has one size), on
     first use: measured at 640x480 on two cores, the three stage networks ran in 0.80 s static
-    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy.
+    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy. The compiled
+    graphs go to the per-user cache (``backends/cache.py``, OpenVINO's ``CACHE_DIR``): a later
+    process imports them instead of compiling (``compile_ms`` and ``graphs_from_cache`` in
+    :meth:`describe` say what the first call of each shape cost and where it came from).
     ``release_memory`` (default on) gives each graph's intermediate buffers back after every
     call, so the process holds one stage's working memory instead of the sum of all four.
     Measured at 640x480 with 5 views on two cores, it costs about a fifth of the networks' time
@@ -57,8 +63,7 @@ class OpenVinoGraphs(Backend):
         try:
             import openvino as ov
         except ImportError:
-            raise ExportDirError("--backend openvino: OpenVINO is not installed "
-                                 "(pip install 'ucsnet-deploy[openvino]')") from None
+            raise ExportDirError("--backend openvino: OpenVINO cannot be imported (pip install openvino)") from None
         self.export = read_export(export_dir, manifest)
         precision = self.precision = options.precision
         threads = options.threads
@@ -67,6 +72,10 @@ class OpenVinoGraphs(Backend):
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
         self._core = ov.Core()
+        self.cache_dir = cache_dir("openvino")
+        if self.cache_dir is not None:
+            self._core.set_property({"CACHE_DIR": str(self.cache_dir)})
+        self.compile_ms, self.compiled, self.from_cache = 0.0, 0, 0
         check_precision(precision, capabilities=self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"))
         self._props = {"INFERENCE_PRECISION_HINT": _OV_PRECISION[precision],
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
@@ -78,6 +87,10 @@ class OpenVinoGraphs(Backend):
             except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
                 raise ExportDirError(f"{path}: OpenVINO cannot load this graph ({str(exc).splitlines()[0][:200]})") from None
             self._models[name], self._paths[name], self._compiled[name] = model, path, []
+
+    def describe(self) -> dict:
+        return {**super().describe(), "cache_dir": str(self.cache_dir) if self.cache_dir else None,
+                "graphs_compiled": self.compiled, "graphs_from_cache": self.from_cache}
 
     @property
     def keep_buffers(self) -> bool:
@@ -100,11 +113,15 @@ class OpenVinoGraphs(Backend):
             params = [p for p in base.get_parameters() if p.get_friendly_name() in inputs]
             model = ov.Model([base.output(o).get_node() for o in outputs], params, f"{name}_cut").clone()
             model.reshape({k: list(v.shape) for k, v in inputs.items()})
+            t = time.perf_counter()
             compiled = self._core.compile_model(model, "CPU", self._props)
+            self.compile_ms += (time.perf_counter() - t) * 1e3
         except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
             raise ExportDirError(f"{self._paths[name]}: OpenVINO cannot compile this graph for inputs "
                                  f"{dict(key[0])} ({str(exc).splitlines()[0][:200]})") from None
         check_precision(self.precision, compiled_type=compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name())
+        self.compiled += 1
+        self.from_cache += bool(compiled.get_property("LOADED_FROM_CACHE"))
         req = compiled.create_infer_request()
         cache.insert(0, (key, req))
         del cache[self.CACHE:]

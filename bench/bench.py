@@ -1,11 +1,15 @@
-"""``run_bench``: the PyTorch model and the runtime's backends side by side, in one process.
+"""``run_bench``: the published PyTorch path and the runtime's backends side by side, in one process.
 
-Every repetition runs each contender once on the same reference view, alternating, so drift of
-the machine hits all of them alike; the figures are medians over the repetitions after warm-up.
-Peak memory is measured in a fresh child process per contender (one reference view, from
-process start), since one process cannot give back what another contender made resident.
+The baseline is ``pytorch-published:fp32`` (:mod:`.published`: the published evaluation's
+operations in eager PyTorch, volumes accumulated in place); every ratio and every parity figure
+is against it. ``pytorch-eager:fp32`` is :meth:`UCSNet.forward`, the exporter's model (sums out
+of place, so slower). Every repetition runs each contender once on the same reference view,
+alternating, so drift of the machine hits all of them alike; the figures are medians over the
+repetitions after warm-up. Peak memory is measured in a fresh child process per contender (one
+reference view, from process start), since one process cannot give back what another contender
+made resident.
 
-What "per view" means: the PyTorch contender is the published evaluation's way, which computes
+What "per view" means: the PyTorch contenders are the published evaluation's way, which computes
 the features of all N views for every reference view; the runtime computes each view's features
 once per scan, so its per-view feature cost is one view's. ``stages_ms`` (everything after the
 features) compares the same work on both sides.
@@ -35,6 +39,11 @@ from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_o
 DEFAULT_PLANES = tuple(UCSNetConfig().planes)
 STAGE_SCALES = tuple(UCSNetConfig().feature_scales)
 
+#: The PyTorch contenders: the published path (the baseline) and ``UCSNet.forward``.
+PUBLISHED = "pytorch-published:fp32"
+EAGER = "pytorch-eager:fp32"
+PYTORCH_CONTENDERS = (PUBLISHED, EAGER)
+
 STEP_NAMES = ("features", "stage1.hypotheses", "stage1.cost_volume", "stage1.network",
               "stage2.hypotheses", "stage2.cost_volume", "stage2.network",
               "stage3.hypotheses", "stage3.cost_volume", "stage3.network")
@@ -55,15 +64,19 @@ def load_view(scan_dir, views: int, config: UCSNetConfig, max_size=(1600, 1184),
             "depth_range": config.depth_range(cams[ref])}
 
 
-def torch_view(model, view, timer: Timer):
-    """The published evaluation's forward pass (``UCSNet.forward``), timed step by step."""
+def torch_view(model, view, timer: Timer, contender: str = PUBLISHED):
+    """One PyTorch contender's forward pass of the view, timed step by step: the published path
+    (:func:`.published.published_forward`) or ``UCSNet.forward`` (``EAGER``)."""
     import torch
 
+    from .published import published_forward
+
+    forward = published_forward if contender == PUBLISHED else type(model).forward
     with torch.no_grad():
-        outs = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
-                     torch.from_numpy(view["extrinsics"])[None],
-                     torch.tensor([view["depth_range"][0]], dtype=torch.float32),
-                     torch.tensor([view["depth_range"][1]], dtype=torch.float32), timer=timer)
+        outs = forward(model, torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+                       torch.from_numpy(view["extrinsics"])[None],
+                       torch.tensor([view["depth_range"][0]], dtype=torch.float32),
+                       torch.tensor([view["depth_range"][1]], dtype=torch.float32), timer=timer)
     return [o["depth"][0].numpy() for o in outs]
 
 
@@ -79,6 +92,57 @@ def runtime_view(backend, ops, view, timer: Timer, workspace=None):
         stages = run_view(backend, ops, features, view["ids"], view["cameras"], view["depth_range"], timer,
                           workspace=workspace)
     return [s["depth"] for s in stages]
+
+
+def network_gflop(model, view) -> dict:
+    """GFLOP (two per multiply-add) of the convolutions in one published forward pass of ``view``,
+    counted on the modules themselves: ``features_per_view`` (the 2D U-Net on one image) and
+    ``stages`` (the three 3D U-Nets). The warp, variance and regression add under 1 % and are left out."""
+    import torch
+    import torch.nn as nn
+
+    from .published import published_forward
+
+    counts = {"features": 0, "stages": 0}
+    transposed = (nn.ConvTranspose2d, nn.ConvTranspose3d)
+
+    def counter(part):
+        def hook(module, inputs, output):
+            # A convolution does one multiply-add per weight per output position; a transposed
+            # one per weight per input position.
+            positions = inputs[0].numel() // module.in_channels if isinstance(module, transposed) \
+                else output.numel() // module.out_channels
+            counts[part] += 2 * positions * module.weight.numel()
+        return hook
+
+    convs = (nn.Conv2d, nn.Conv3d, *transposed)
+    handles = [m.register_forward_hook(counter(part)) for part, root in
+               (("features", model.feature_extraction), ("stages", model.cost_regularization))
+               for m in root.modules() if isinstance(m, convs)]
+    try:
+        with torch.no_grad():
+            published_forward(model, torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+                              torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_range"][0]]),
+                              torch.tensor([view["depth_range"][1]]))
+    finally:
+        for h in handles:
+            h.remove()
+    return {"features_per_view": counts["features"] / len(view["ids"]) / 1e9, "stages": counts["stages"] / 1e9}
+
+
+def fp32_peak_gflops(threads: int) -> float | None:
+    """The fp32 multiply-add peak of ``threads`` cores at the clock /proc/cpuinfo states: 64 flops
+    per cycle with AVX-512 (two FMA units of 16 lanes), 32 with AVX2 FMA; None where unknown."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    mhz = [float(line.split(":")[1]) for line in info.splitlines() if line.startswith("cpu MHz")]
+    flags = next((line.split(":")[1].split() for line in info.splitlines() if line.startswith("flags")), [])
+    per_cycle = 64 if "avx512f" in flags else 32 if "fma" in flags else None
+    if not mhz or per_cycle is None:
+        return None
+    return threads * per_cycle * max(mhz) / 1e3
 
 
 def parity(actual, expected) -> dict:
@@ -136,11 +200,13 @@ def parse_contender(name: str):
     return backend, BackendOptions(precision=precision or "fp32", keep_buffers=flag == "keep")
 
 
-def default_contenders(available_providers) -> list[str]:
-    """onnxruntime on the CPU, plus onnxruntime on CUDA and TensorRT where this onnxruntime has them."""
+def default_contenders(available_providers, openvino: bool = True) -> list[str]:
+    """What ``ucs-run`` runs with no flags and with ``--precision bf16`` (``auto``; bf16 only where
+    OpenVINO is installed), onnxruntime on the CPU, and onnxruntime on CUDA and TensorRT where
+    this onnxruntime has them."""
     from ucsnet_deploy.backends import backend_class
 
-    out = ["onnxruntime:fp32"]
+    out = ["auto:fp32"] + (["auto:bf16"] if openvino else []) + ["onnxruntime:fp32"]
     for name in ("onnxruntime-cuda", "onnxruntime-tensorrt"):
         if backend_class(name).default_providers[0] in available_providers:
             out.append(f"{name}:fp32")
@@ -185,7 +251,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     view = load_view(scan_dir, views, read_export(export_dir).config, max_size=(width, height))
     model = load_model(checkpoint, config)
     ops = get_ops("fast")
-    contenders = {"pytorch-eager:fp32": None}
+    contenders = {name: None for name in PYTORCH_CONTENDERS}
     for b in backends:
         contenders[b] = make_contender(b, export_dir, threads)
     runs = {k: [] for k in contenders}
@@ -196,7 +262,7 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
         for name, graphs in contenders.items():
             timer = Timer()
             if graphs is None:
-                d = torch_view(model, view, timer)
+                d = torch_view(model, view, timer, name)
             else:
                 d = runtime_view(graphs, ops, view, timer, workspaces[name])
             if rep >= warmup:
@@ -205,17 +271,25 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
         if rep >= warmup:
             log(f"  repetition {rep - warmup + 1}/{reps}: " + ", ".join(
                 f"{k} {sum(runs[k][-1].values()):.0f} ms" for k in contenders))
-    base = "pytorch-eager:fp32"
+    base = PUBLISHED
     result = {"size": [width, height], "views": views, "planes": list(config.planes), "threads": threads, "reps": reps,
               "checkpoint": str(checkpoint), "contenders": {}}
     for name in contenders:
         r = _summarize(runs[name])
         r["parity_vs_pytorch"] = {f"stage{s + 1}": parity(depth[name][s], depth[base][s]) for s in range(3)}
+        if contenders[name] is not None:  # what the backend reports, auto's choice and start-up included
+            r["backend"] = contenders[name].describe()
         result["contenders"][name] = r
     b = result["contenders"][base]
+    gflop = network_gflop(model, view)
+    peak = fp32_peak_gflops(threads)
+    result["gflop"], result["fp32_peak_gflops"] = gflop, peak
     for name, r in result["contenders"].items():
         r["speedup_total"] = b["total_ms"] / r["total_ms"]
         r["speedup_stages"] = b["stages_ms"] / r["stages_ms"]
+        # The PyTorch contenders compute every view's features for each reference view.
+        r["gflop"] = gflop["features_per_view"] * (views if name in PYTORCH_CONTENDERS else 1) + gflop["stages"]
+        r["peak_fraction"] = r["gflop"] / (r["total_ms"] / 1e3) / peak if peak else None
     if memory:
         for name, r in result["contenders"].items():
             r["peak_rss_mb"] = measure_peak_rss(name, export_dir, scan_dir, views, threads, checkpoint,
@@ -229,9 +303,11 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
 def format_result(result: dict) -> str:
     w, h = result["size"]
     title = (f"{w}x{h}, {result['views']} views, {result['threads']} threads, median of {result['reps']} "
-             "(ms; PyTorch features cover all views, the runtime's one view, as each really runs)")
+             "(ms; PyTorch features cover all views, the runtime's one view, as each really runs; ratios and "
+             f"stage-3 depth parity against {PUBLISHED}; % peak: convolution GFLOP per second over the fp32 "
+             "multiply-add peak of the threads)")
     cols = ["features", "stage1", "stage2", "stage3", "stages", "total", "x total", "x stages", "peak MB",
-            "x mem", "p50 rel", "p99 rel"]
+            "x mem", "p50 rel", "p99 rel", "% peak"]
     rows = []
     for name, r in result["contenders"].items():
         p = r["parity_vs_pytorch"]["stage3"]
@@ -240,10 +316,14 @@ def format_result(result: dict) -> str:
                             f"{r['stage3_ms']:.0f}", f"{r['stages_ms']:.0f}", f"{r['total_ms']:.0f}",
                             f"{r['speedup_total']:.2f}", f"{r['speedup_stages']:.2f}", f"{mem:.0f}" if mem else None,
                             f"{r['memory_ratio']:.2f}" if r.get("memory_ratio") else None,
-                            f"{p['median_rel']:.1e}", f"{p['p99_rel']:.1e}"]))
+                            f"{p['median_rel']:.1e}", f"{p['p99_rel']:.1e}",
+                            f"{100 * r['peak_fraction']:.0f}" if r.get("peak_fraction") else None]))
     steps = "steps (ms): " + "; ".join(f"{name}: " + ", ".join(f"{k} {v:.0f}" for k, v in r["steps_ms"].items())
                                        for name, r in result["contenders"].items())
-    return "\n".join([title, format_table(cols, rows, label_width=22), steps])
+    chosen = [f"{name}: {r['backend']['chosen']} ({r['backend']['why']})" for name, r in result["contenders"].items()
+              if r.get("backend", {}).get("chosen")]
+    lines = [title, format_table(cols, rows, label_width=22), steps]
+    return "\n".join(lines + (["auto chose " + "; ".join(chosen)] if chosen else []))
 
 
 #: The sweep: sizes at five views; views, and planes per stage, at 640x480 (``ucs-bench --sweep``).

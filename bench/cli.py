@@ -10,18 +10,19 @@ from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
 
-
-
 def build_parser():
-    p = make_parser("ucs-bench", "PyTorch eager and the runtime's backends side by side on a generated scan: "
-                                 "per-step latency, peak memory, depth parity.")
+    p = make_parser("ucs-bench", "The published inference path in eager PyTorch (the baseline), UCSNet.forward and "
+                                 "the runtime's backends side by side on a generated scan: per-step latency, peak "
+                                 "memory, depth parity against the published path.")
     p.add_argument("--size", type=size_type(32), default=(640, 480), help="scan size WIDTHxHEIGHT, multiples of 32")
     p.add_argument("--views", type=int, default=5, help="views per reference view, itself included")
     p.add_argument("--backends", default=None,
-                   help="comma-separated BACKEND:PRECISION[:keep], e.g. onnxruntime:fp32,openvino:fp32,openvino:bf16 "
+                   help="comma-separated BACKEND:PRECISION[:keep], e.g. auto:fp32,openvino:bf16,onnxruntime:fp32 "
                         "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers; "
-                        "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: onnxruntime "
-                        "on the CPU, and on CUDA and TensorRT where this onnxruntime has them")
+                        "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: auto:fp32 and "
+                        "auto:bf16 (what ucs-run runs without flags and with --precision bf16; bf16 where OpenVINO "
+                        "is installed), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "
+                        "has them")
     p.add_argument("--reps", type=int, default=5, help="measured repetitions, after --warmup")
     p.add_argument("--warmup", type=int, default=1, help="repetitions run first and not counted")
     p.add_argument("--threads", type=int, default=2, help="threads of every contender (PyTorch, backends, kernels)")
@@ -47,11 +48,12 @@ def main(argv=None):
     if args.sweep_reps < 1:
         raise UcsError("--sweep-reps must be >= 1")
     if args.backends is None:
-        from ucsnet_deploy.runtime.graphs import available_providers
+        from ucsnet_deploy.backends.auto import openvino_import_error
+        from ucsnet_deploy.backends.onnxruntime import available_providers
 
         from .bench import default_contenders
 
-        backends = default_contenders(available_providers())
+        backends = default_contenders(available_providers(), openvino=openvino_import_error() is None)
     else:
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:

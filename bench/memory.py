@@ -27,7 +27,7 @@ def main(argv):
 
         torch.set_num_threads(int(threads))
         config = UCSNetConfig(planes=tuple(int(p) for p in planes.split(",")))
-        torch_view(load_model(checkpoint, config), view, Timer())
+        torch_view(load_model(checkpoint, config), view, Timer(), contender)
     else:
         from ucsnet_deploy.custom_ops.fast import set_threads
 

@@ -1,6 +1,7 @@
 """``ucs-bench`` measures what it says: its parity figures equal an independent comparison with
-the PyTorch model, its totals and ratios add up, its table shows them, its peak memory comes
-from a child process per contender, and a size the network cannot take is refused."""
+the published PyTorch path (its baseline), its totals and ratios add up, its table shows them,
+its peak memory comes from a child process per contender, its GFLOP count is the architecture's,
+and a size the network cannot take is refused."""
 
 from __future__ import annotations
 
@@ -24,7 +25,9 @@ from ucsnet_deploy.runtime.pipeline import get_ops, infer_view
 
 WIDTH, HEIGHT, VIEWS, REPS = 128, 96, 3, 2
 BACKENDS = ("onnxruntime:fp32", "openvino:bf16")
-PYTORCH = "pytorch-eager:fp32"
+#: The baseline: the published path in eager PyTorch; and UCSNet.forward beside it.
+PYTORCH = "pytorch-published:fp32"
+EAGER = "pytorch-eager:fp32"
 STAGES = ("stage1", "stage2", "stage3")
 
 
@@ -55,8 +58,8 @@ def bench(checkpoint, work_dir, **kw):
 
 @pytest.fixture(scope="module")
 def bench_run(peaked_checkpoint, exported, tmp_path_factory):
-    pytest.importorskip("openvino", reason="the bench's openvino:bf16 contender needs the optional OpenVINO "
-                        "extra: pip install 'ucsnet-deploy[openvino]' (the 'test' extra installs it)")
+    pytest.importorskip("openvino", reason="the bench's openvino:bf16 contender needs OpenVINO (a dependency of "
+                        "the package), which cannot be imported here: pip install openvino")
     import numba
 
     before = torch.get_num_threads(), numba.get_num_threads()
@@ -76,16 +79,20 @@ def bench_run(peaked_checkpoint, exported, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def independent_depths(bench_run, peaked_checkpoint, exported):
-    """Every stage's depth of the bench's view from ``UCSNet.forward`` and from ``infer_view`` with
-    each backend on the test suite's own export, features computed one view at a time as ucs-run does."""
+    """Every stage's depth of the bench's view from the published path, from ``UCSNet.forward`` and
+    from ``infer_view`` with each backend on the test suite's own export, features computed one
+    view at a time as ucs-run does."""
+    from ucsnet_deploy.bench.published import published_forward
+
     view = load_view(bench_run["scan"], VIEWS, UCSNetConfig(), max_size=(WIDTH, HEIGHT))
     assert view["images"].shape == (VIEWS, 3, HEIGHT, WIDTH)
     model = load_model(peaked_checkpoint)
+    args = (torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+            torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_range"][0]]),
+            torch.tensor([view["depth_range"][1]]))
     with torch.no_grad():
-        out = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
-                    torch.from_numpy(view["extrinsics"])[None], torch.tensor([view["depth_range"][0]]),
-                    torch.tensor([view["depth_range"][1]]))
-    depths = {PYTORCH: [o["depth"][0].numpy() for o in out]}
+        depths = {PYTORCH: [o["depth"][0].numpy() for o in published_forward(model, *args)],
+                  EAGER: [o["depth"][0].numpy() for o in model(*args)]}
     for name in BACKENDS:
         backend, precision = name.split(":")
         graphs = backend_class(backend)(exported, threads=1, precision=precision)
@@ -101,8 +108,8 @@ def independent_depths(bench_run, peaked_checkpoint, exported):
 # (a) parity
 
 
-@pytest.mark.parametrize("contender", BACKENDS)
-def test_reported_parity_equals_an_independent_comparison_with_the_pytorch_forward(
+@pytest.mark.parametrize("contender", (EAGER, *BACKENDS))
+def test_reported_parity_equals_an_independent_comparison_with_the_published_path(
         bench_run, independent_depths, contender):
     reported = bench_run["result"]["contenders"][contender]["parity_vs_pytorch"]
     for s, stage in enumerate(STAGES):
@@ -120,6 +127,9 @@ def test_parity_figures_tell_fp32_from_bf16(bench_run):
     c = bench_run["result"]["contenders"]
     fp32, bf16 = c["onnxruntime:fp32"]["parity_vs_pytorch"]["stage3"], c["openvino:bf16"]["parity_vs_pytorch"]["stage3"]
     assert c[PYTORCH]["parity_vs_pytorch"]["stage3"]["max_rel"] == 0.0
+    # UCSNet.forward is another implementation (float64 projections, sums out of place): close, not equal.
+    eager = c[EAGER]["parity_vs_pytorch"]["stage3"]
+    assert 0 < eager["max_rel"] and eager["p99_rel"] < 1e-4
     assert fp32["p99_rel"] < 1e-4
     assert bf16["median_rel"] > 10 * fp32["median_rel"]
 
@@ -128,7 +138,7 @@ def test_parity_figures_tell_fp32_from_bf16(bench_run):
 # (b) the figures add up
 
 
-@pytest.mark.parametrize("contender", (PYTORCH, *BACKENDS))
+@pytest.mark.parametrize("contender", (PYTORCH, EAGER, *BACKENDS))
 def test_stage_and_total_figures_are_sums_and_medians_of_the_measurements(bench_run, contender):
     result = bench_run["result"]
     assert result["reps"] == REPS and result["size"] == [WIDTH, HEIGHT] and result["views"] == VIEWS
@@ -147,12 +157,55 @@ def test_stage_and_total_figures_are_sums_and_medians_of_the_measurements(bench_
     assert r["total_ms"] == pytest.approx(r["features_ms"] + r["stages_ms"], rel=1e-9)
 
 
-@pytest.mark.parametrize("contender", (PYTORCH, *BACKENDS))
-def test_speedups_are_pytorch_time_over_the_contenders(bench_run, contender):
+@pytest.mark.parametrize("contender", (PYTORCH, EAGER, *BACKENDS))
+def test_speedups_are_the_published_paths_time_over_the_contenders(bench_run, contender):
     c = bench_run["result"]["contenders"]
     r = c[contender]
     assert r["speedup_total"] == pytest.approx(c[PYTORCH]["total_ms"] / r["total_ms"], rel=1e-12)
     assert r["speedup_stages"] == pytest.approx(c[PYTORCH]["stages_ms"] / r["stages_ms"], rel=1e-12)
+
+
+def spec_gflop(width, height, views, planes=(64, 32, 8)):
+    """The convolutions' GFLOP from the spec sheet's layer list (two per multiply-add; a transposed
+    convolution per input position): the 2D U-Net on ``views`` images and the three 3D U-Nets."""
+    hw = width * height
+
+    def conv(cin, cout, k, positions, dims=2):
+        return 2 * cin * cout * k ** dims * positions
+
+    features = (conv(3, 8, 3, hw) + conv(8, 8, 3, hw)
+                + conv(8, 16, 5, hw / 4) + 2 * conv(16, 16, 3, hw / 4)
+                + conv(16, 32, 5, hw / 16) + 2 * conv(32, 32, 3, hw / 16) + conv(32, 32, 1, hw / 16)
+                + conv(32, 16, 3, hw / 16) + conv(32, 16, 3, hw / 4) + conv(16, 16, 1, hw / 4)
+                + conv(16, 8, 3, hw / 4) + conv(16, 8, 3, hw) + conv(8, 8, 1, hw))
+    stages = 0
+    for cin, d, scale in zip((32, 16, 8), planes, (4, 2, 1)):
+        v = d * hw / scale ** 2
+
+        def c3(a, b, positions):
+            return conv(a, b, 3, positions, dims=3)
+
+        stages += (c3(cin, 8, v) + c3(8, 16, v / 8) + c3(16, 16, v / 8) + c3(16, 32, v / 64) + c3(32, 32, v / 64)
+                   + c3(32, 64, v / 512) + c3(64, 64, v / 512)
+                   + c3(64, 32, v / 512) + c3(32, 16, v / 64) + c3(16, 8, v / 8) + c3(8, 1, v))
+    return {"features_per_view": features / 1e9, "stages": stages / 1e9}
+
+
+def test_gflop_count_is_the_architectures_and_the_peak_fraction_follows(bench_run):
+    result = bench_run["result"]
+    expected = spec_gflop(WIDTH, HEIGHT, VIEWS)
+    for key, value in expected.items():
+        assert result["gflop"][key] == pytest.approx(value, rel=1e-12), key
+    for name, r in result["contenders"].items():
+        per_view = VIEWS if name in (PYTORCH, EAGER) else 1  # PyTorch recomputes every view's features
+        assert r["gflop"] == pytest.approx(expected["features_per_view"] * per_view + expected["stages"], rel=1e-12)
+        if result["fp32_peak_gflops"]:
+            assert r["peak_fraction"] == pytest.approx(r["gflop"] / (r["total_ms"] / 1e3) / result["fp32_peak_gflops"])
+
+
+def test_the_published_figure_of_106_gflop_per_view_is_the_count_at_640x480():
+    assert sum(v * (5 if k == "features_per_view" else 1) for k, v in spec_gflop(640, 480, 5).items()) == \
+        pytest.approx(106, abs=0.5)
 
 
 # --------------------------------------------------------------------------------------------
@@ -371,10 +424,11 @@ def test_gpu_contenders_name_their_providers_and_join_the_default_where_availabl
     assert backend_class("onnxruntime-cuda").default_providers == ("CUDAExecutionProvider", "CPUExecutionProvider")
     assert bench_module.parse_contender("openvino:bf16:keep") == (
         "openvino", BackendOptions(precision="bf16", keep_buffers=True))
-    assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["onnxruntime:fp32"]
+    assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["auto:fp32", "auto:bf16", "onnxruntime:fp32"]
+    assert bench_module.default_contenders(["CPUExecutionProvider"], openvino=False) == ["auto:fp32", "onnxruntime:fp32"]
     assert bench_module.default_contenders(["TensorrtExecutionProvider", "CUDAExecutionProvider",
                                             "CPUExecutionProvider"]) == [
-        "onnxruntime:fp32", "onnxruntime-cuda:fp32", "onnxruntime-tensorrt:fp32"]
+        "auto:fp32", "auto:bf16", "onnxruntime:fp32", "onnxruntime-cuda:fp32", "onnxruntime-tensorrt:fp32"]
 
 
 def test_gpu_contender_without_its_provider_is_refused_naming_it(exported):

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("openvino", reason="the OpenVINO backend is an optional extra: "
-                    "pip install 'ucsnet-deploy[openvino]' (the 'test' extra installs it)")
+pytest.importorskip("openvino", reason="OpenVINO (a dependency of the package) cannot be imported here: "
+                    "pip install openvino")
 
 from ucsnet_deploy.common.errors import ExportDirError  # noqa: E402
 from ucsnet_deploy.export.verify import verification_inputs  # noqa: E402

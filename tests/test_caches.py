@@ -1,0 +1,117 @@
+"""Warm start: OpenVINO's compiled graphs and numba's kernels are cached on disk in the per-user
+cache folder, so a second process compiles nothing (checked on what would change without the
+cache: OpenVINO's blobs, numba's cache misses and index files); where the folder is, and that
+``UCSNET_CACHE_DIR=`` turns caching off."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ucsnet_deploy.backends.cache import ENV_VAR, cache_dir, cache_root
+
+#: One child process: open the export in OpenVINO (the numba kernels load at start-up), compute
+#: one image's features (OpenVINO compiles the graph for that shape), report what was compiled.
+CHILD = r"""
+import json, sys
+import numpy as np
+from ucsnet_deploy.backends import open_backend
+from ucsnet_deploy.custom_ops import fast
+
+backend = open_backend("openvino", sys.argv[1], threads=1)
+backend.features(np.zeros((1, 3, 64, 96), np.float32))
+info = backend.describe()
+print(json.dumps({"kernels": info["kernels"], "graphs_compiled": info["graphs_compiled"],
+                  "graphs_from_cache": info["graphs_from_cache"], "cache_dir": info["cache_dir"],
+                  "numba_hits": sum(sum(k.stats.cache_hits.values()) for k in fast._KERNELS),
+                  "numba_misses": sum(sum(k.stats.cache_misses.values()) for k in fast._KERNELS)}))
+"""
+
+
+def run_child(export_dir, cache: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env[ENV_VAR] = str(cache)
+    res = subprocess.run([sys.executable, "-c", CHILD, str(export_dir)], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def snapshot(folder: Path) -> dict:
+    """Every file under ``folder`` with its size and modification time."""
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def two_processes(exported, tmp_path_factory):
+    pytest.importorskip("openvino", reason="the OpenVINO cache needs OpenVINO (a dependency of the package), "
+                        "which cannot be imported here: pip install openvino")
+    cache = tmp_path_factory.mktemp("user-cache")
+    first = run_child(exported, cache)
+    after_first = snapshot(cache)
+    second = run_child(exported, cache)
+    return {"cache": cache, "first": first, "second": second, "after_first": after_first, "after_second": snapshot(cache)}
+
+
+def test_the_first_process_compiles_and_fills_the_cache(two_processes):
+    first, cache = two_processes["first"], two_processes["cache"]
+    assert first["cache_dir"] == str(cache / "openvino")
+    assert first["graphs_compiled"] == 1 and first["graphs_from_cache"] == 0
+    assert first["kernels"]["compiled"] > 0 and first["numba_misses"] > 0, "a fresh cache must have been missed"
+    files = two_processes["after_first"]
+    assert any(name.startswith("openvino/") and name.endswith(".blob") for name in files), sorted(files)
+    assert any(name.startswith("numba/") and name.endswith(".nbi") for name in files), sorted(files)
+
+
+def test_a_second_process_compiles_nothing(two_processes):
+    second = two_processes["second"]
+    assert second["graphs_compiled"] == 1 and second["graphs_from_cache"] == 1
+    assert second["kernels"]["compiled"] == 0 and second["numba_misses"] == 0 and second["numba_hits"] > 0
+    # Nothing was added or rewritten: no new blob, the same numba index and code files.
+    assert two_processes["after_second"] == two_processes["after_first"]
+
+
+def test_loading_the_kernels_from_the_cache_is_faster_than_compiling_them(two_processes):
+    assert two_processes["second"]["kernels"]["ms"] < two_processes["first"]["kernels"]["ms"] / 2
+
+
+def test_the_cache_folder_follows_ucsnet_cache_dir_then_xdg_then_home(monkeypatch, tmp_path):
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "mine"))
+    assert cache_root() == tmp_path / "mine"
+    assert cache_dir("numba") == tmp_path / "mine" / "numba" and (tmp_path / "mine" / "numba").is_dir()
+    monkeypatch.delenv(ENV_VAR)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_root() == tmp_path / "xdg" / "ucsnet-deploy"
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/ignored")  # the XDG rule: relative paths are invalid
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_root() == tmp_path / "home" / ".cache" / "ucsnet-deploy"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert cache_root() == tmp_path / "home" / ".cache" / "ucsnet-deploy"
+
+
+def test_an_empty_ucsnet_cache_dir_turns_caching_off(monkeypatch, exported):
+    monkeypatch.setenv(ENV_VAR, "")
+    assert cache_root() is None and cache_dir("openvino") is None
+    pytest.importorskip("openvino", reason="OpenVINO (a dependency of the package) cannot be imported here")
+    from ucsnet_deploy.backends import open_backend
+
+    assert open_backend("openvino", exported, threads=1).describe()["cache_dir"] is None
+
+
+def test_an_unwritable_cache_folder_means_no_cache_not_an_error(monkeypatch, tmp_path):
+    blocked = tmp_path / "file"
+    blocked.write_text("not a folder")
+    monkeypatch.setenv(ENV_VAR, str(blocked))
+    assert cache_dir("numba") is None
+
+
+def test_numbas_own_cache_setting_is_left_as_it_was():
+    import numba
+
+    from ucsnet_deploy.custom_ops import fast  # noqa: F401 (decorating the kernels sets it for a moment)
+
+    assert numba.config.CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR", "")
