@@ -22,6 +22,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from ucsnet_deploy.common.errors import ExportDirError
 
 from .export_dir import ExportInfo
@@ -112,6 +114,11 @@ class Backend:
         (and the (1, D, h, w) probability with ``with_probability``)."""
         raise NotImplementedError
 
+    def stage_ops(self, ops):
+        """The operators :meth:`infer_view` runs between the graphs: ``ops`` itself, or where this
+        backend reads the cost volume in another layout or precision, ``ops`` writing it so."""
+        return ops
+
     def prepare_features(self, feature, ops):
         """One view's (C, h, w) feature map in the form :meth:`infer_view` reads, made once per scan."""
         return ops.prepare_features(feature)
@@ -125,8 +132,8 @@ class Backend:
         """
         from ucsnet_deploy.runtime.pipeline import infer_view
 
-        return infer_view(self, ops, features, range(len(intrinsics)), intrinsics, extrinsics, depth_min, depth_max,
-                          timer, with_probability=with_probability, workspace=workspace)
+        return infer_view(self, self.stage_ops(ops), features, range(len(intrinsics)), intrinsics, extrinsics,
+                          depth_min, depth_max, timer, with_probability=with_probability, workspace=workspace)
 
     #: Milliseconds spent compiling graphs for the shapes met so far (backends that compile per shape).
     compile_ms: float | None = None
@@ -137,6 +144,38 @@ class Backend:
                 "threads": self.threads, "keep_buffers": self.keep_buffers, "end_to_end": self.end_to_end,
                 "startup_ms": self.startup_ms, "compile_ms": self.compile_ms, "kernels": self.kernels,
                 **getattr(self, "choice", {})}
+
+
+class ChannelsLastVolume(np.ndarray):
+    """A cost volume held channels last, (D, h, w, C) (a batch of one: (1, D, h, w, C)), float32
+    or bfloat16 bits (uint16): what :class:`ChannelsLastOps` gives a backend's ``stage`` instead
+    of the graphs' (1, C, D, h, w) float32. A view of an array, marked by its type."""
+
+
+class ChannelsLastOps:
+    """The fast operators with ``warp_variance`` writing :class:`ChannelsLastVolume` in ``dtype``.
+
+    The pipeline hands it the workspace's float32 (C, D, h, w) buffer; the volume is written into
+    that memory, reinterpreted (a bf16 volume touches only half of it, so only half is resident).
+    """
+
+    reuses_output = True
+
+    def __init__(self, ops, dtype):
+        self._ops, self.dtype = ops, np.dtype(dtype)
+
+    def __getattr__(self, name):
+        return getattr(self._ops, name)
+
+    def warp_variance(self, ref, srcs, Ms, hypotheses, sampling="align_corners", out=None):
+        D, h, w = hypotheses.shape
+        shape = (D, h, w, ref.shape[0])
+        if out is not None:
+            n = int(np.prod(shape))
+            out = out.reshape(-1).view(np.uint8)[:n * self.dtype.itemsize].view(self.dtype).reshape(shape)
+        vol = self._ops.warp_variance(ref, srcs, Ms, hypotheses, sampling, out=out, channels_last=True,
+                                      dtype=self.dtype)
+        return vol.view(ChannelsLastVolume)
 
 
 def load_kernels() -> dict:

@@ -11,7 +11,7 @@ import numpy as np
 from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
-from .base import Backend, BackendOptions
+from .base import Backend, BackendOptions, ChannelsLastOps, ChannelsLastVolume
 from .cache import cache_dir
 from .export_dir import read_export
 from .onnxruntime import STAGES
@@ -19,6 +19,7 @@ from .onnxruntime import STAGES
 PRECISIONS = ("fp32", "bf16", "fp16")
 _OV_PRECISION = {"fp32": "f32", "bf16": "bf16", "fp16": "f16"}
 _OV_CAPABILITY = {"fp32": "FP32", "bf16": "BF16", "fp16": "FP16"}
+
 
 
 def check_precision(precision: str, capabilities=None, compiled_type: str | None = None) -> None:
@@ -97,12 +98,14 @@ class OpenVinoGraphs(Backend):
         """Whether the graphs keep their intermediate buffers between calls (the report says so)."""
         return not self.release_memory
 
-    def _request(self, name, inputs, outputs):
+    def _request(self, name, inputs, outputs, channels_last=False):
         """The infer request of ``name`` cut to ``outputs`` and compiled for these inputs' shapes
-        (on first use): outputs nobody reads are neither computed nor allocated."""
+        and types (on first use): outputs nobody reads are neither computed nor allocated.
+        ``channels_last``: the cost volume is given (1, D, h, w, C)."""
         import openvino as ov
+        from openvino.preprocess import PrePostProcessor
 
-        key = (tuple((k, v.shape) for k, v in inputs.items()), tuple(outputs))
+        key = (tuple((k, v.shape, v.dtype.str) for k, v in inputs.items()), tuple(outputs), channels_last)
         cache = self._compiled[name]
         for i, (k, req) in enumerate(cache):
             if k == key:
@@ -112,13 +115,28 @@ class OpenVinoGraphs(Backend):
         try:
             params = [p for p in base.get_parameters() if p.get_friendly_name() in inputs]
             model = ov.Model([base.output(o).get_node() for o in outputs], params, f"{name}_cut").clone()
-            model.reshape({k: list(v.shape) for k, v in inputs.items()})
+            shapes = {k: list(v.shape) for k, v in inputs.items()}
+            if channels_last:
+                n, d, h, w, c = shapes["cost_volume"]
+                shapes["cost_volume"] = [n, c, d, h, w]
+            model.reshape(shapes)
+            if channels_last or any(v.dtype == np.uint16 for v in inputs.values()):
+                ppp = PrePostProcessor(model)
+                for k, v in inputs.items():
+                    tensor = ppp.input(k).tensor()
+                    if v.dtype == np.uint16:
+                        tensor.set_element_type(ov.Type.bf16)
+                    if channels_last and k == "cost_volume":
+                        tensor.set_layout(ov.Layout("NDHWC"))
+                        ppp.input(k).model().set_layout(ov.Layout("NCDHW"))
+                model = ppp.build()
             t = time.perf_counter()
             compiled = self._core.compile_model(model, "CPU", self._props)
             self.compile_ms += (time.perf_counter() - t) * 1e3
         except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
             raise ExportDirError(f"{self._paths[name]}: OpenVINO cannot compile this graph for inputs "
-                                 f"{dict(key[0])} ({str(exc).splitlines()[0][:200]})") from None
+                                 f"{ {k: v[1] for k, v in zip(inputs, key[0])} } "
+                                 f"({str(exc).splitlines()[0][:200]})") from None
         check_precision(self.precision, compiled_type=compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name())
         self.compiled += 1
         self.from_cache += bool(compiled.get_property("LOADED_FROM_CACHE"))
@@ -127,26 +145,48 @@ class OpenVinoGraphs(Backend):
         del cache[self.CACHE:]
         return req
 
-    def _run(self, name, inputs, outputs):
-        inputs = {k: np.ascontiguousarray(v, np.float32) for k, v in inputs.items()}
-        req = self._request(name, inputs, outputs)
-        req.infer(inputs, share_inputs=True)
-        out = [np.array(req.get_tensor(o).data, copy=True) for o in outputs]
+    def _run(self, name, inputs, outputs, channels_last=False):
+        """Run graph ``name`` on ``inputs`` (float32, or bfloat16 bits as uint16, handed over
+        without a copy) and return ``outputs`` as arrays that outlive the request's buffers."""
+        import openvino as ov
+
+        inputs = {k: v if v.dtype == np.uint16 else np.ascontiguousarray(v, np.float32) for k, v in inputs.items()}
+        req = self._request(name, inputs, outputs, channels_last)
+        feeds = {k: ov.Tensor(np.ascontiguousarray(v), list(v.shape), ov.Type.bf16) if v.dtype == np.uint16 else v
+                 for k, v in inputs.items()}
+        req.infer(feeds, share_inputs=True)
+        out = [np.array(req.get_output_tensor(i).data, copy=True) for i in range(len(outputs))]
         if self.release_memory:
             req.get_compiled_model().release_memory()
         return out
+
+    def stage_ops(self, ops):
+        """With the fast operators, the cost volume is written channels last (and in bf16 for
+        ``--precision bf16``): the layout and precision the compiled networks read, so that
+        OpenVINO reorders and converts nothing (see the class docstring for the measured gain)."""
+        if getattr(ops, "name", None) != "fast":
+            return ops
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
 
     def features(self, images: np.ndarray):
         return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):
         name = STAGES[stage]
-        if self.precision == "fp32":
+        channels_last = isinstance(cost_volume, ChannelsLastVolume)
+        cost_volume = np.asarray(cost_volume)
+        if self.precision == "fp32" and not channels_last:
             names = ["depth", "confidence", "interval"] + (["probability"] if with_probability else [])
             return self._run(name, {"cost_volume": cost_volume, "hypotheses": hypotheses}, names)
+        # The network alone, the regression in fp32 by the custom op: for reduced precision (where
+        # it would cost accuracy), and for a channels-last volume (measured at 640x480 on two
+        # cores, stage 1 in 515 against 590 ms CPU time with the graph's own regression on the
+        # graphs' layout; stages 2 and 3 2 % less).
         from ucsnet_deploy.custom_ops.fast import depth_regression
 
-        (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"])
+        (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"], channels_last=channels_last)
         out = [x[None] for x in depth_regression(logits[0], hypotheses[0], self.config.interval_scale)]
         if with_probability:
             e = np.exp(logits - logits.max(axis=1, keepdims=True))

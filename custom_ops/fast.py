@@ -34,6 +34,8 @@ from ucsnet_deploy.backends.cache import cache_dir
 from .plane_sweep import plane_sweep
 
 _F32 = np.float32
+#: A cost volume in bfloat16 is held as the uint16 bits of each value (NumPy has no bfloat16).
+BFLOAT16 = np.uint16
 
 
 @contextlib.contextmanager
@@ -78,6 +80,36 @@ def fma32(typingctx, a, b, c):
         return _fma(builder, *args)
 
     return types.float32(types.float32, types.float32, types.float32), codegen
+
+
+@intrinsic
+def _f32_bits(typingctx, v):
+    """The bit pattern of a float32 as uint32."""
+    if v != types.float32:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(32))
+
+    return types.uint32(types.float32), codegen
+
+
+@_njit(inline="always")
+def bf16_bits(v):
+    """float32 to bfloat16 (as its uint16 bits), rounded to nearest even as OpenVINO converts."""
+    u = _f32_bits(v)
+    return np.uint16((u + np.uint32(0x7FFF) + ((u >> np.uint32(16)) & np.uint32(1))) >> np.uint32(16))
+
+
+def _store(v, like):
+    """``v`` as an element of an array of ``like``'s type: float32, or bfloat16 bits in uint16."""
+
+
+@numba.extending.overload(_store, inline="always")
+def _store_impl(v, like):
+    if like == types.uint16:
+        return lambda v, like: bf16_bits(v)
+    return lambda v, like: v
 
 
 class ChannelsLast:
@@ -174,9 +206,10 @@ def _grid_position(p, size, s, half_pixel):
 
 
 @_njit(parallel=True, nogil=True)
-def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
+def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, channels_last, out):
     # ref (h, w, C) and each of srcs (hs, ws, C) channels last; Ms (S, 4, 4); hyp (D, h, w);
-    # out (C, D, h, w). One task: one row y and a block of up to _PLANE_BLOCK planes.
+    # out (C, D, h, w), or with channels_last (D, h, w, C); float32 or bfloat16 bits (uint16).
+    # One task: one row y and a block of up to _PLANE_BLOCK planes.
     h, w, C = ref.shape
     S = len(srcs)
     D = hyp.shape[0]
@@ -265,32 +298,47 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, out):
                             val = fma32(flat[od + c], w11, val)
                             acc[at + c] += val
                             acc_sq[at + c] += val * val
-        for j in range(nd):
-            for c in range(C):
-                for x in range(w):
-                    mean = acc[(j * w + x) * C + c] / n
-                    out[c, d0 + j, y, x] = acc_sq[(j * w + x) * C + c] / n - mean * mean
+        if channels_last:  # the accumulators' own order: one contiguous run per plane
+            for j in range(nd):
+                row = out[d0 + j, y].reshape(w * C)
+                for i in range(w * C):
+                    mean = acc[j * w * C + i] / n
+                    row[i] = _store(acc_sq[j * w * C + i] / n - mean * mean, row[0])
+        else:
+            for j in range(nd):
+                for c in range(C):
+                    for x in range(w):
+                        mean = acc[(j * w + x) * C + c] / n
+                        out[c, d0 + j, y, x] = _store(acc_sq[(j * w + x) * C + c] / n - mean * mean, out[0, 0, 0, 0])
 
 
-def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", out=None) -> np.ndarray:
+def warp_variance(ref, srcs, Ms, hypotheses, sampling: str = "align_corners", out=None,
+                  channels_last: bool = False, dtype=np.float32) -> np.ndarray:
     """Same contract as :func:`ucsnet_deploy.custom_ops.warp_variance.warp_variance`.
 
     ``ref`` and each of ``srcs`` is a (C, h, w) array or, without any copy, a map made by
-    :func:`prepare_features`; ``out``, when given, is a float32 (C, D, h, w) array reused for
-    the result.
+    :func:`prepare_features`; ``out``, when given, is an array reused for the result.
+    ``channels_last``: the volume as (D, h, w, C) instead of (C, D, h, w), the layout a network
+    that reads channels last takes without a reorder; ``dtype`` float32, or :data:`BFLOAT16`
+    (the values rounded to bfloat16, held as their uint16 bits) for a network that reads bf16.
     """
     ref_cl = ChannelsLast.of(ref).data
     # A tuple, not a numba typed list: building one of those compiles its methods in every process.
     srcs_cl = tuple(ChannelsLast.of(s).data for s in srcs)
     D, h, w = hypotheses.shape
     C = ref_cl.shape[2]
+    shape = (D, h, w, C) if channels_last else (C, D, h, w)
     if out is None:
-        out = np.empty((C, D, h, w), np.float32)
+        out = np.empty(shape, dtype)
+    if out.shape != shape or out.dtype != np.dtype(dtype) or not out.flags.c_contiguous:
+        raise ValueError(f"out: expected a C-contiguous {np.dtype(dtype)} array of shape {shape}, "
+                         f"got {out.dtype} {out.shape}")
     if not srcs_cl:  # no source: the variance of one view is 0
-        out[...] = 0.0
+        out[...] = 0
         return out
     _warp_variance_kernel(ref_cl, srcs_cl, np.ascontiguousarray(Ms, np.float32),
-                          np.ascontiguousarray(hypotheses, np.float32), sampling == "half_pixel", out)
+                          np.ascontiguousarray(hypotheses, np.float32), sampling == "half_pixel", bool(channels_last),
+                          out)
     return out
 
 
@@ -339,37 +387,46 @@ def adaptive_thin_volume(depth, interval, planes: int, h: int, w: int) -> np.nda
     return out
 
 
+@_njit(inline="always")
+def _regress_column(col, hyp, y, x, scale, prob):
+    # One pixel's plane logits ``col`` (D,) to (depth, confidence, interval); ``prob`` (D,) gets
+    # the softmax. The reference's order of operations (custom_ops/depth_regression.py).
+    D = col.shape[0]
+    m = col[0]
+    for j in range(1, D):
+        m = max(m, col[j])
+    total = _F32(0.0)
+    for j in range(D):
+        prob[j] = np.exp(col[j] - m)
+        total += prob[j]
+    d = _F32(0.0)
+    idx = _F32(0.0)
+    for j in range(D):
+        prob[j] /= total
+        d += prob[j] * hyp[j, y, x]
+        idx += prob[j] * _F32(j)
+    var = _F32(0.0)
+    for j in range(D):
+        diff = hyp[j, y, x] - d
+        var += prob[j] * (diff * diff)
+    k = min(max(int(np.floor(idx)), 0), D - 1)
+    c = _F32(0.0)
+    for j in range(k - 1, k + 3):
+        if 0 <= j < D:
+            c += prob[j]
+    return d, c, scale * np.sqrt(var)
+
+
 @_njit(parallel=True, nogil=True, fastmath=False)
 def _regression_kernel(logits, hyp, scale, depth, conf, interval):
     D, h, w = logits.shape
     for y in numba.prange(h):
+        col = np.empty(D, np.float32)
         prob = np.empty(D, np.float32)
         for x in range(w):
-            m = logits[0, y, x]
-            for j in range(1, D):
-                m = max(m, logits[j, y, x])
-            total = _F32(0.0)
             for j in range(D):
-                prob[j] = np.exp(logits[j, y, x] - m)
-                total += prob[j]
-            d = _F32(0.0)
-            idx = _F32(0.0)
-            for j in range(D):
-                prob[j] /= total
-                d += prob[j] * hyp[j, y, x]
-                idx += prob[j] * _F32(j)
-            var = _F32(0.0)
-            for j in range(D):
-                diff = hyp[j, y, x] - d
-                var += prob[j] * diff * diff
-            k = min(max(int(np.floor(idx)), 0), D - 1)
-            c = _F32(0.0)
-            for j in range(k - 1, k + 3):
-                if 0 <= j < D:
-                    c += prob[j]
-            depth[y, x] = d
-            conf[y, x] = c
-            interval[y, x] = scale * np.sqrt(var)
+                col[j] = logits[j, y, x]
+            depth[y, x], conf[y, x], interval[y, x] = _regress_column(col, hyp, y, x, scale, prob)
 
 
 def depth_regression(logits, hypotheses, interval_scale: float):
@@ -399,7 +456,8 @@ def load_kernels(sources: int = 4) -> dict:
     f = np.zeros((8, 2, 2), np.float32)
     M = np.eye(4, dtype=np.float32)[None].repeat(sources, 0)
     hyp = np.ones((2, 2, 2), np.float32)
-    warp_variance(f, [f] * sources, M, hyp)
+    for channels_last, dtype in ((False, np.float32), (True, np.float32), (True, BFLOAT16)):
+        warp_variance(f, [f] * sources, M, hyp, channels_last=channels_last, dtype=dtype)
     adaptive_thin_volume(hyp[0], hyp[0], 2, 2, 2)
     depth_regression(hyp, hyp, 1.0)
     return {"ms": (time.perf_counter() - t) * 1e3, "compiled": _cache_misses() - before}

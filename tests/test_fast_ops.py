@@ -379,3 +379,42 @@ def test_plane_sweep_is_bit_for_bit_the_published_one(published):
     ours = fast.plane_sweep(425.3, 936.7, 64, 2, 3)
     theirs = published.plane_sweep(torch.tensor([425.3]), torch.tensor([936.7]), 64, 2, 3)[0].numpy()
     np.testing.assert_array_equal(ours, theirs)
+
+
+# --------------------------------------------------------------------------------------------
+# The volume written channels last, and in bfloat16
+
+
+def bf16_round(x: np.ndarray) -> np.ndarray:
+    """float32 to bfloat16 bits, round to nearest even, computed independently of the kernel."""
+    u = x.astype(np.float32).view(np.uint32).astype(np.uint64)
+    return ((u + 0x7FFF + ((u >> 16) & 1)) >> 16).astype(np.uint16)
+
+
+@pytest.mark.parametrize("channels", (8, 16, 5))
+def test_channels_last_volume_is_the_transposed_volume_bit_for_bit(channels):
+    ref, srcs, Ms, hyp = make_case("ring", (12, 19), (12, 19), 4, stable_seed("cl", channels), channels=channels,
+                                   planes=10)
+    planar = fast.warp_variance(ref, srcs, Ms, hyp)
+    last = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True)
+    assert last.shape == (10, 12, 19, channels)
+    np.testing.assert_array_equal(last, planar.transpose(1, 2, 3, 0))
+
+
+def test_bfloat16_volume_is_the_float32_volume_rounded_to_nearest_even():
+    ref, srcs, Ms, hyp = make_case("random_cameras", (12, 19), (12, 19), 4, 17, channels=16, planes=9)
+    last = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True)
+    half = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True, dtype=fast.BFLOAT16)
+    assert half.dtype == np.uint16
+    np.testing.assert_array_equal(half, bf16_round(last))
+    # Not a truncation: some values round up.
+    assert np.any(half != (last.view(np.uint32) >> 16).astype(np.uint16))
+
+
+def test_an_out_array_of_another_layout_or_type_is_refused():
+    ref, srcs, Ms, hyp = make_case("ring", (12, 19), (12, 19), 3, 5, channels=8, planes=4)
+    with pytest.raises(ValueError, match="out"):
+        fast.warp_variance(ref, srcs, Ms, hyp, out=np.empty((8, 4, 12, 19), np.float32), channels_last=True)
+    with pytest.raises(ValueError, match="out"):
+        fast.warp_variance(ref, srcs, Ms, hyp, out=np.empty((4, 12, 19, 8), np.float32), channels_last=True,
+                           dtype=fast.BFLOAT16)

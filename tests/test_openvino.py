@@ -34,6 +34,10 @@ BF16_MEDIAN_RTOL = 5e-3
 #: bf16 must differ from fp32 by more than fp32 rounding: OpenVINO fp32 against onnxruntime was
 #: measured at a median of 2.7e-7 relative, bf16 against fp32 at 1.3e-3.
 BF16_MIN_MEDIAN_DIFF = 1e-5
+#: Largest probability difference from onnxruntime per stage, fp32. Stage 3 reads hypotheses each
+#: backend made from its own stage-2 interval, so its differences are the chain's: 1.1e-4 and
+#: 1.3e-4 measured on this input, against under 1e-4 for stages 1 and 2.
+PROBABILITY_ATOL = (1e-4, 1e-4, 3e-4)
 
 
 def rel_diff(a, b):
@@ -125,10 +129,10 @@ def test_fp32_probability_output_matches_onnxruntime(exported):
     ov_graphs = OpenVinoGraphs(exported, threads=1)
     got = infer_view(ov_graphs, ops, ov_graphs.features(images), range(3), K, E, dmin, dmax, with_probability=True)
     want = infer_view(ort, ops, ort.features(images), range(3), K, E, dmin, dmax, with_probability=True)
-    for g, w in zip(got, want):
+    for g, w, bound in zip(got, want, PROBABILITY_ATOL):
         assert g["probability"].shape == w["probability"].shape
         assert np.allclose(g["probability"].sum(axis=0), 1.0, atol=1e-4)
-        assert np.abs(g["probability"] - w["probability"]).max() <= 1e-4
+        assert np.abs(g["probability"] - w["probability"]).max() <= bound
 
 
 def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
@@ -208,7 +212,7 @@ def test_ucs_run_keep_buffers_is_recorded_and_refused_where_it_does_not_apply(ti
     assert ucs_run(tiny_scan, exported, tmp_path / "a", "--backend", "openvino", "--keep-buffers") == 0
     assert report_of(tmp_path / "a" / tiny_scan.name)["keep_buffers"] is True
     capsys.readouterr()
-    assert ucs_run(tiny_scan, exported, tmp_path / "b", "--keep-buffers") == 2
+    assert ucs_run(tiny_scan, exported, tmp_path / "b", "--backend", "onnxruntime", "--keep-buffers") == 2
     err = capsys.readouterr().err
     assert "--keep-buffers" in err and "openvino" in err and "Traceback" not in err
     assert not (tmp_path / "b").exists()
@@ -254,3 +258,60 @@ def test_rerun_with_other_precision_or_backend_redoes_the_views(bf16_run, tiny_s
     ort_depth = stage3_depths(out, refs)
     for r in refs:
         assert np.percentile(rel_diff(ort_depth[r], fp32_depth[r]), 99) <= FP32_P99_RTOL
+
+
+# --------------------------------------------------------------------------------------------
+# The cost volume in the layout and precision the networks read
+
+
+def backend_view(graphs, inputs, with_probability=False):
+    """One view through the backend's own per-view step (as ucs-run runs it): its ops write the
+    volume as the backend reads it."""
+    images, K, E, dmin, dmax = inputs
+    feats = [[graphs.prepare_features(f[0], get_ops("fast")) for f in graphs.features(images[i:i + 1])]
+             for i in range(len(images))]
+    return graphs.infer_view([list(s) for s in zip(*feats)], K, E, dmin, dmax, get_ops("fast"),
+                             with_probability=with_probability)
+
+
+@pytest.mark.parametrize("precision, dtype", [("fp32", np.float32), ("bf16", np.uint16)])
+def test_openvino_is_handed_the_volume_channels_last_in_its_networks_precision(exported, monkeypatch, precision,
+                                                                                dtype):
+    from ucsnet_deploy.backends.base import ChannelsLastVolume
+
+    graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
+    seen = []
+    stage = graphs.stage
+    monkeypatch.setattr(graphs, "stage", lambda s, cost, hyp, p=False: seen.append(cost) or stage(s, cost, hyp, p))
+    inputs = verification_inputs(64, 96, 3, graphs.config)
+    backend_view(graphs, inputs)
+    cfg = graphs.config
+    assert [type(c) for c in seen] == [ChannelsLastVolume] * 3
+    assert [c.dtype for c in seen] == [np.dtype(dtype)] * 3
+    assert [c.shape for c in seen] == [(1, d, 64 // s, 96 // s, ch)
+                                       for d, s, ch in zip(cfg.planes, cfg.feature_scales, cfg.feature_channels)]
+
+
+def test_channels_last_depth_equals_the_graphs_layout_depth(exported):
+    """fp32: the same networks on the same values, another layout and the regression as the
+    custom op: equal to rounding; bf16: the volume rounded to bf16 by us instead of by OpenVINO."""
+    for precision, bound in (("fp32", FP32_P99_RTOL), ("bf16", BF16_MEDIAN_RTOL)):
+        graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
+        inputs = verification_inputs(64, 96, 3, graphs.config)
+        ours = backend_view(graphs, inputs)
+        theirs = run_view(graphs, inputs)
+        for s in range(3):
+            diff = rel_diff(ours[s]["depth"], theirs[s]["depth"])
+            stat = np.percentile(diff, 99) if precision == "fp32" else np.median(diff)
+            assert stat <= bound, f"{precision} stage {s + 1}: {stat:.3g}"
+
+
+def test_channels_last_probability_is_a_distribution_matching_onnxruntime(exported):
+    ort = OnnxRuntimeGraphs(exported, threads=1)
+    inputs = verification_inputs(64, 96, 3, ort.config)
+    images, K, E, dmin, dmax = inputs
+    got = backend_view(OpenVinoGraphs(exported, threads=1), inputs, with_probability=True)
+    want = infer_view(ort, get_ops("fast"), ort.features(images), range(3), K, E, dmin, dmax, with_probability=True)
+    for g, w, bound in zip(got, want, PROBABILITY_ATOL):
+        assert np.allclose(g["probability"].sum(axis=0), 1.0, atol=1e-4)
+        assert np.abs(g["probability"] - w["probability"]).max() <= bound
