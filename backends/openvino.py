@@ -4,7 +4,10 @@ picks it on a machine without an onnxruntime GPU provider)."""
 from __future__ import annotations
 
 import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -81,6 +84,8 @@ class OpenVinoGraphs(Backend):
         self._props = {"INFERENCE_PRECISION_HINT": _OV_PRECISION[precision],
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}
+        # Stage networks compiled in the background for an image size first seen (see features()).
+        self._lock, self._pending, self._sizes, self._compiler = threading.Lock(), {}, set(), None
         for name in GRAPH_NAMES:
             path = self.export.graph_path(name)
             try:
@@ -100,17 +105,26 @@ class OpenVinoGraphs(Backend):
 
     def _request(self, name, inputs, outputs, channels_last=False):
         """The infer request of ``name`` cut to ``outputs`` and compiled for these inputs' shapes
-        and types (on first use): outputs nobody reads are neither computed nor allocated.
-        ``channels_last``: the cost volume is given (1, D, h, w, C)."""
+        and types (on first use, or by the background compilation of :meth:`features`): outputs
+        nobody reads are neither computed nor allocated. ``inputs``: arrays, or anything with
+        their ``shape`` and ``dtype``. ``channels_last``: the cost volume is given (1, D, h, w, C)."""
+        key = (tuple((k, tuple(v.shape), np.dtype(v.dtype).str) for k, v in inputs.items()), tuple(outputs),
+               channels_last)
+        with self._lock:
+            cache = self._compiled[name]
+            for i, (k, req) in enumerate(cache):
+                if k == key:
+                    cache.insert(0, cache.pop(i))
+                    return req
+            pending = self._pending.get((name, key))
+        if pending is not None:
+            return pending.result()
+        return self._compile(name, key, inputs, outputs, channels_last)
+
+    def _compile(self, name, key, inputs, outputs, channels_last):
         import openvino as ov
         from openvino.preprocess import PrePostProcessor
 
-        key = (tuple((k, v.shape, v.dtype.str) for k, v in inputs.items()), tuple(outputs), channels_last)
-        cache = self._compiled[name]
-        for i, (k, req) in enumerate(cache):
-            if k == key:
-                cache.insert(0, cache.pop(i))
-                return req
         base = self._models[name]
         try:
             params = [p for p in base.get_parameters() if p.get_friendly_name() in inputs]
@@ -120,11 +134,11 @@ class OpenVinoGraphs(Backend):
                 n, d, h, w, c = shapes["cost_volume"]
                 shapes["cost_volume"] = [n, c, d, h, w]
             model.reshape(shapes)
-            if channels_last or any(v.dtype == np.uint16 for v in inputs.values()):
+            if channels_last or any(np.dtype(v.dtype) == np.uint16 for v in inputs.values()):
                 ppp = PrePostProcessor(model)
                 for k, v in inputs.items():
                     tensor = ppp.input(k).tensor()
-                    if v.dtype == np.uint16:
+                    if np.dtype(v.dtype) == np.uint16:
                         tensor.set_element_type(ov.Type.bf16)
                     if channels_last and k == "cost_volume":
                         tensor.set_layout(ov.Layout("NDHWC"))
@@ -132,18 +146,54 @@ class OpenVinoGraphs(Backend):
                 model = ppp.build()
             t = time.perf_counter()
             compiled = self._core.compile_model(model, "CPU", self._props)
-            self.compile_ms += (time.perf_counter() - t) * 1e3
+            ms = (time.perf_counter() - t) * 1e3
         except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
             raise ExportDirError(f"{self._paths[name]}: OpenVINO cannot compile this graph for inputs "
-                                 f"{ {k: v[1] for k, v in zip(inputs, key[0])} } "
+                                 f"{ {k: tuple(v.shape) for k, v in inputs.items()} } "
                                  f"({str(exc).splitlines()[0][:200]})") from None
         check_precision(self.precision, compiled_type=compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name())
-        self.compiled += 1
-        self.from_cache += bool(compiled.get_property("LOADED_FROM_CACHE"))
         req = compiled.create_infer_request()
-        cache.insert(0, (key, req))
-        del cache[self.CACHE:]
+        with self._lock:
+            self.compile_ms += ms
+            self.compiled += 1
+            self.from_cache += bool(compiled.get_property("LOADED_FROM_CACHE"))
+            cache = self._compiled[name]
+            cache.insert(0, (key, req))
+            del cache[self.CACHE:]
+            self._pending.pop((name, key), None)
         return req
+
+    def _compile_stages_for(self, height: int, width: int) -> None:
+        """The three stage networks compiled, in a background thread, for the cost volumes of an
+        ``height`` x ``width`` image as the fast operators write them (channels last, in the
+        networks' precision): a scan's first view would otherwise wait for them (measured at
+        640x480 on two cores, 0.46 s importing them from the cache), and meanwhile the scan's
+        other views' features are computed."""
+        if (height, width) in self._sizes:
+            return
+        self._sizes.add((height, width))
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        cfg = self.config
+        dtype = np.dtype(BFLOAT16 if self.precision == "bf16" else np.float32)
+        with self._lock:
+            if self._compiler is None:
+                self._compiler = ThreadPoolExecutor(1, thread_name_prefix="ucs-openvino-compile")
+            for s, name in enumerate(STAGES):
+                scale = cfg.feature_scales[s]
+                shape = (1, cfg.planes[s], height // scale, width // scale, cfg.feature_channels[s])
+                inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=dtype)}
+                key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
+                if (name, key) not in self._pending and not any(k == key for k, _ in self._compiled[name]):
+                    self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"],
+                                                                       True)
+
+    def wait_compiled(self) -> None:
+        """Return once the background compilation started by :meth:`features` is done."""
+        with self._lock:
+            pending = list(self._pending.values())
+        for future in pending:
+            future.result()
 
     def _run(self, name, inputs, outputs, channels_last=False):
         """Run graph ``name`` on ``inputs`` (float32, or bfloat16 bits as uint16, handed over
@@ -171,6 +221,7 @@ class OpenVinoGraphs(Backend):
         return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
 
     def features(self, images: np.ndarray):
+        self._compile_stages_for(*images.shape[-2:])
         return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):

@@ -315,3 +315,19 @@ def test_channels_last_probability_is_a_distribution_matching_onnxruntime(export
     for g, w, bound in zip(got, want, PROBABILITY_ATOL):
         assert np.allclose(g["probability"].sum(axis=0), 1.0, atol=1e-4)
         assert np.abs(g["probability"] - w["probability"]).max() <= bound
+
+
+def test_the_stage_networks_for_a_new_image_size_compile_in_the_background_and_are_used(exported, monkeypatch):
+    """features() of an image of a new size compiles the three stage networks for it (as the fast
+    ops' volumes come) while the scan's features go on; the first view then compiles nothing."""
+    graphs = OpenVinoGraphs(exported, threads=1)
+    inputs = verification_inputs(64, 96, 3, graphs.config)
+    images = inputs[0]
+    graphs.features(images[:1])
+    graphs.wait_compiled()
+    assert graphs.compiled == 4  # features, and the three stages in the background
+    compiled_in_view = []
+    compile = graphs._compile
+    monkeypatch.setattr(graphs, "_compile", lambda *a: compiled_in_view.append(a[0]) or compile(*a))
+    backend_view(graphs, inputs)
+    assert compiled_in_view == [] and graphs.compiled == 4
