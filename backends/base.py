@@ -8,7 +8,10 @@ the Python API use nothing else of it:
 - ``export``: the :class:`~.export_dir.ExportInfo` (manifest, its sha256, the configuration);
 - :meth:`features` and :meth:`prepare_features`: a view's features, in the form kept per scan;
 - :meth:`infer_view`: the three stages of one reference view;
-- :meth:`describe`: what the report records of it.
+- :meth:`describe`: what the report records of it: start-up (``startup_ms``: opening, with the
+  numba kernels loaded from the on-disk cache or compiled), the compilation of the graphs for
+  the first view's shapes (``compile_ms``, where a backend compiles per shape), and for
+  ``--backend auto`` which backend it chose and why.
 
 A new backend is a module of this package with a :class:`Backend` subclass and one line in the
 registry (``backends/__init__.py``).
@@ -18,6 +21,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+
+import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
 
@@ -32,6 +37,15 @@ class BackendOptions:
     threads: int | None = None
     precision: str = "fp32"
     keep_buffers: bool = False
+
+    @classmethod
+    def of(cls, options: "BackendOptions | None", fields: dict) -> "BackendOptions":
+        """``options``, or one made of its ``fields`` given as keywords (``threads=2``), not both."""
+        if options is None:
+            return cls(**{k: tuple(v) if k == "providers" and v else v for k, v in fields.items()})
+        if fields:
+            raise TypeError("give either options or their fields as keywords, not both")
+        return options
 
 
 class Backend:
@@ -73,13 +87,11 @@ class Backend:
         """Open the export at ``export_dir``; ``options`` or their fields as keywords
         (``threads=2``); ``manifest``: the exporter's own, before it is written (then no manifest
         sha256). ``startup_ms`` records how long opening took."""
-        if options is None:
-            options = BackendOptions(**{k: tuple(v) if k == "providers" and v else v for k, v in kwargs.items()})
-        elif kwargs:
-            raise TypeError("give either options or their fields as keywords, not both")
+        options = BackendOptions.of(options, kwargs)
         self.check_options(options)
         t = time.perf_counter()
         self._open(export_dir, options, manifest)
+        self.kernels = None if self.end_to_end else load_kernels()
         self.startup_ms = (time.perf_counter() - t) * 1e3
 
     def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
@@ -102,6 +114,11 @@ class Backend:
         (and the (1, D, h, w) probability with ``with_probability``)."""
         raise NotImplementedError
 
+    def stage_ops(self, ops):
+        """The operators :meth:`infer_view` runs between the graphs: ``ops`` itself, or where this
+        backend reads the cost volume in another layout or precision, ``ops`` writing it so."""
+        return ops
+
     def prepare_features(self, feature, ops):
         """One view's (C, h, w) feature map in the form :meth:`infer_view` reads, made once per scan."""
         return ops.prepare_features(feature)
@@ -115,11 +132,56 @@ class Backend:
         """
         from ucsnet_deploy.runtime.pipeline import infer_view
 
-        return infer_view(self, ops, features, range(len(intrinsics)), intrinsics, extrinsics, depth_min, depth_max,
-                          timer, with_probability=with_probability, workspace=workspace)
+        return infer_view(self, self.stage_ops(ops), features, range(len(intrinsics)), intrinsics, extrinsics,
+                          depth_min, depth_max, timer, with_probability=with_probability, workspace=workspace)
+
+    #: Milliseconds spent compiling graphs for the shapes met so far (backends that compile per shape).
+    compile_ms: float | None = None
 
     def describe(self) -> dict:
         """What a report records of the backend."""
         return {"backend": self.name, "providers": list(self.providers), "precision": self.precision,
                 "threads": self.threads, "keep_buffers": self.keep_buffers, "end_to_end": self.end_to_end,
-                "startup_ms": self.startup_ms}
+                "startup_ms": self.startup_ms, "compile_ms": self.compile_ms, "kernels": self.kernels,
+                **getattr(self, "choice", {})}
+
+
+class ChannelsLastVolume(np.ndarray):
+    """A cost volume held channels last, (D, h, w, C) (a batch of one: (1, D, h, w, C)), float32
+    or bfloat16 bits (uint16): what :class:`ChannelsLastOps` gives a backend's ``stage`` instead
+    of the graphs' (1, C, D, h, w) float32. A view of an array, marked by its type."""
+
+
+class ChannelsLastOps:
+    """The fast operators with ``warp_variance`` writing :class:`ChannelsLastVolume` in ``dtype``.
+
+    The pipeline hands it the workspace's float32 (C, D, h, w) buffer; the volume is written into
+    that memory, reinterpreted (a bf16 volume touches only half of it, so only half is resident).
+    """
+
+    reuses_output = True
+
+    def __init__(self, ops, dtype):
+        self._ops, self.dtype = ops, np.dtype(dtype)
+
+    def __getattr__(self, name):
+        return getattr(self._ops, name)
+
+    def warp_variance(self, ref, srcs, Ms, hypotheses, sampling="align_corners", out=None):
+        D, h, w = hypotheses.shape
+        shape = (D, h, w, ref.shape[0])
+        if out is not None:
+            n = int(np.prod(shape))
+            out = out.reshape(-1).view(np.uint8)[:n * self.dtype.itemsize].view(self.dtype).reshape(shape)
+        vol = self._ops.warp_variance(ref, srcs, Ms, hypotheses, sampling, out=out, channels_last=True,
+                                      dtype=self.dtype)
+        return vol.view(ChannelsLastVolume)
+
+
+def load_kernels() -> dict:
+    """The fast custom operators' numba kernels loaded (from the on-disk cache, or compiled) now,
+    in the start-up, instead of in the first view: ``{"ms", "compiled"}`` (kernels compiled, not
+    found in the cache)."""
+    from ucsnet_deploy.custom_ops import fast
+
+    return fast.load_kernels()

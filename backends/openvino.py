@@ -1,21 +1,28 @@
-"""The split graphs compiled by OpenVINO for the CPU (``pip install ucsnet-deploy[openvino]``)."""
+"""The split graphs compiled by OpenVINO for the CPU (a dependency of the package; ``--backend auto``
+picks it on a machine without an onnxruntime GPU provider)."""
 
 from __future__ import annotations
 
 import os
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 
 import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
-from .base import Backend, BackendOptions
+from .base import Backend, BackendOptions, ChannelsLastOps, ChannelsLastVolume
+from .cache import cache_dir
 from .export_dir import read_export
 from .onnxruntime import STAGES
 
 PRECISIONS = ("fp32", "bf16", "fp16")
 _OV_PRECISION = {"fp32": "f32", "bf16": "bf16", "fp16": "f16"}
 _OV_CAPABILITY = {"fp32": "FP32", "bf16": "BF16", "fp16": "FP16"}
+
 
 
 def check_precision(precision: str, capabilities=None, compiled_type: str | None = None) -> None:
@@ -32,7 +39,7 @@ def check_precision(precision: str, capabilities=None, compiled_type: str | None
 
 
 class OpenVinoGraphs(Backend):
-    """The same four graphs compiled by OpenVINO for the CPU (``pip install ucsnet-deploy[openvino]``).
+    """The same four graphs compiled by OpenVINO for the CPU.
 
     With ``precision`` bf16 or fp16 only the convolution networks run reduced: each stage graph
     is cut at its ``logits`` output and the regression (softmax, depth, interval, confidence)
@@ -40,7 +47,10 @@ class OpenVinoGraphs(Backend):
 
     Each graph is compiled for the exact shapes it is called with (a scan has one size), on
     first use: measured at 640x480 on two cores, the three stage networks ran in 0.80 s static
-    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy.
+    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy. The compiled
+    graphs go to the per-user cache (``backends/cache.py``, OpenVINO's ``CACHE_DIR``): a later
+    process imports them instead of compiling (``compile_ms`` and ``graphs_from_cache`` in
+    :meth:`describe` say what the first call of each shape cost and where it came from).
     ``release_memory`` (default on) gives each graph's intermediate buffers back after every
     call, so the process holds one stage's working memory instead of the sum of all four.
     Measured at 640x480 with 5 views on two cores, it costs about a fifth of the networks' time
@@ -57,8 +67,7 @@ class OpenVinoGraphs(Backend):
         try:
             import openvino as ov
         except ImportError:
-            raise ExportDirError("--backend openvino: OpenVINO is not installed "
-                                 "(pip install 'ucsnet-deploy[openvino]')") from None
+            raise ExportDirError("--backend openvino: OpenVINO cannot be imported (pip install openvino)") from None
         self.export = read_export(export_dir, manifest)
         precision = self.precision = options.precision
         threads = options.threads
@@ -67,10 +76,16 @@ class OpenVinoGraphs(Backend):
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
         self._core = ov.Core()
+        self.cache_dir = cache_dir("openvino")
+        if self.cache_dir is not None:
+            self._core.set_property({"CACHE_DIR": str(self.cache_dir)})
+        self.compile_ms, self.compiled, self.from_cache = 0.0, 0, 0
         check_precision(precision, capabilities=self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"))
         self._props = {"INFERENCE_PRECISION_HINT": _OV_PRECISION[precision],
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}
+        # Stage networks compiled in the background for an image size first seen (see features()).
+        self._lock, self._pending, self._sizes, self._compiler = threading.Lock(), {}, set(), None
         for name in GRAPH_NAMES:
             path = self.export.graph_path(name)
             try:
@@ -79,57 +94,150 @@ class OpenVinoGraphs(Backend):
                 raise ExportDirError(f"{path}: OpenVINO cannot load this graph ({str(exc).splitlines()[0][:200]})") from None
             self._models[name], self._paths[name], self._compiled[name] = model, path, []
 
+    def describe(self) -> dict:
+        return {**super().describe(), "cache_dir": str(self.cache_dir) if self.cache_dir else None,
+                "graphs_compiled": self.compiled, "graphs_from_cache": self.from_cache}
+
     @property
     def keep_buffers(self) -> bool:
         """Whether the graphs keep their intermediate buffers between calls (the report says so)."""
         return not self.release_memory
 
-    def _request(self, name, inputs, outputs):
+    def _request(self, name, inputs, outputs, channels_last=False):
         """The infer request of ``name`` cut to ``outputs`` and compiled for these inputs' shapes
-        (on first use): outputs nobody reads are neither computed nor allocated."""
-        import openvino as ov
+        and types (on first use, or by the background compilation of :meth:`features`): outputs
+        nobody reads are neither computed nor allocated. ``inputs``: arrays, or anything with
+        their ``shape`` and ``dtype``. ``channels_last``: the cost volume is given (1, D, h, w, C)."""
+        key = (tuple((k, tuple(v.shape), np.dtype(v.dtype).str) for k, v in inputs.items()), tuple(outputs),
+               channels_last)
+        with self._lock:
+            cache = self._compiled[name]
+            for i, (k, req) in enumerate(cache):
+                if k == key:
+                    cache.insert(0, cache.pop(i))
+                    return req
+            pending = self._pending.get((name, key))
+        if pending is not None:
+            return pending.result()
+        return self._compile(name, key, inputs, outputs, channels_last)
 
-        key = (tuple((k, v.shape) for k, v in inputs.items()), tuple(outputs))
-        cache = self._compiled[name]
-        for i, (k, req) in enumerate(cache):
-            if k == key:
-                cache.insert(0, cache.pop(i))
-                return req
+    def _compile(self, name, key, inputs, outputs, channels_last):
+        import openvino as ov
+        from openvino.preprocess import PrePostProcessor
+
         base = self._models[name]
         try:
             params = [p for p in base.get_parameters() if p.get_friendly_name() in inputs]
             model = ov.Model([base.output(o).get_node() for o in outputs], params, f"{name}_cut").clone()
-            model.reshape({k: list(v.shape) for k, v in inputs.items()})
+            shapes = {k: list(v.shape) for k, v in inputs.items()}
+            if channels_last:
+                n, d, h, w, c = shapes["cost_volume"]
+                shapes["cost_volume"] = [n, c, d, h, w]
+            model.reshape(shapes)
+            if channels_last or any(np.dtype(v.dtype) == np.uint16 for v in inputs.values()):
+                ppp = PrePostProcessor(model)
+                for k, v in inputs.items():
+                    tensor = ppp.input(k).tensor()
+                    if np.dtype(v.dtype) == np.uint16:
+                        tensor.set_element_type(ov.Type.bf16)
+                    if channels_last and k == "cost_volume":
+                        tensor.set_layout(ov.Layout("NDHWC"))
+                        ppp.input(k).model().set_layout(ov.Layout("NCDHW"))
+                model = ppp.build()
+            t = time.perf_counter()
             compiled = self._core.compile_model(model, "CPU", self._props)
+            ms = (time.perf_counter() - t) * 1e3
         except Exception as exc:  # OpenVINO raises its own untyped errors for bad graphs
             raise ExportDirError(f"{self._paths[name]}: OpenVINO cannot compile this graph for inputs "
-                                 f"{dict(key[0])} ({str(exc).splitlines()[0][:200]})") from None
+                                 f"{ {k: tuple(v.shape) for k, v in inputs.items()} } "
+                                 f"({str(exc).splitlines()[0][:200]})") from None
         check_precision(self.precision, compiled_type=compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name())
         req = compiled.create_infer_request()
-        cache.insert(0, (key, req))
-        del cache[self.CACHE:]
+        with self._lock:
+            self.compile_ms += ms
+            self.compiled += 1
+            self.from_cache += bool(compiled.get_property("LOADED_FROM_CACHE"))
+            cache = self._compiled[name]
+            cache.insert(0, (key, req))
+            del cache[self.CACHE:]
+            self._pending.pop((name, key), None)
         return req
 
-    def _run(self, name, inputs, outputs):
-        inputs = {k: np.ascontiguousarray(v, np.float32) for k, v in inputs.items()}
-        req = self._request(name, inputs, outputs)
-        req.infer(inputs, share_inputs=True)
-        out = [np.array(req.get_tensor(o).data, copy=True) for o in outputs]
+    def _compile_stages_for(self, height: int, width: int) -> None:
+        """The three stage networks compiled, in a background thread, for the cost volumes of an
+        ``height`` x ``width`` image as the fast operators write them (channels last, in the
+        networks' precision): a scan's first view would otherwise wait for them (measured at
+        640x480 on two cores, 0.46 s importing them from the cache), and meanwhile the scan's
+        other views' features are computed."""
+        if (height, width) in self._sizes:
+            return
+        self._sizes.add((height, width))
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        cfg = self.config
+        dtype = np.dtype(BFLOAT16 if self.precision == "bf16" else np.float32)
+        with self._lock:
+            if self._compiler is None:
+                self._compiler = ThreadPoolExecutor(1, thread_name_prefix="ucs-openvino-compile")
+            for s, name in enumerate(STAGES):
+                scale = cfg.feature_scales[s]
+                shape = (1, cfg.planes[s], height // scale, width // scale, cfg.feature_channels[s])
+                inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=dtype)}
+                key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
+                if (name, key) not in self._pending and not any(k == key for k, _ in self._compiled[name]):
+                    self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"],
+                                                                       True)
+
+    def wait_compiled(self) -> None:
+        """Return once the background compilation started by :meth:`features` is done."""
+        with self._lock:
+            pending = list(self._pending.values())
+        for future in pending:
+            future.result()
+
+    def _run(self, name, inputs, outputs, channels_last=False):
+        """Run graph ``name`` on ``inputs`` (float32, or bfloat16 bits as uint16, handed over
+        without a copy) and return ``outputs`` as arrays that outlive the request's buffers."""
+        import openvino as ov
+
+        inputs = {k: v if v.dtype == np.uint16 else np.ascontiguousarray(v, np.float32) for k, v in inputs.items()}
+        req = self._request(name, inputs, outputs, channels_last)
+        feeds = {k: ov.Tensor(np.ascontiguousarray(v), list(v.shape), ov.Type.bf16) if v.dtype == np.uint16 else v
+                 for k, v in inputs.items()}
+        req.infer(feeds, share_inputs=True)
+        out = [np.array(req.get_output_tensor(i).data, copy=True) for i in range(len(outputs))]
         if self.release_memory:
             req.get_compiled_model().release_memory()
         return out
 
+    def stage_ops(self, ops):
+        """With the fast operators, the cost volume is written channels last (and in bf16 for
+        ``--precision bf16``): the layout and precision the compiled networks read, so that
+        OpenVINO reorders and converts nothing (see the class docstring for the measured gain)."""
+        if getattr(ops, "name", None) != "fast":
+            return ops
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
+
     def features(self, images: np.ndarray):
+        self._compile_stages_for(*images.shape[-2:])
         return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):
         name = STAGES[stage]
-        if self.precision == "fp32":
+        channels_last = isinstance(cost_volume, ChannelsLastVolume)
+        cost_volume = np.asarray(cost_volume)
+        if self.precision == "fp32" and not channels_last:
             names = ["depth", "confidence", "interval"] + (["probability"] if with_probability else [])
             return self._run(name, {"cost_volume": cost_volume, "hypotheses": hypotheses}, names)
+        # The network alone, the regression in fp32 by the custom op: for reduced precision (where
+        # it would cost accuracy), and for a channels-last volume (measured at 640x480 on two
+        # cores, stage 1 in 515 against 590 ms CPU time with the graph's own regression on the
+        # graphs' layout; stages 2 and 3 2 % less).
         from ucsnet_deploy.custom_ops.fast import depth_regression
 
-        (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"])
+        (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"], channels_last=channels_last)
         out = [x[None] for x in depth_regression(logits[0], hypotheses[0], self.config.interval_scale)]
         if with_probability:
             e = np.exp(logits - logits.max(axis=1, keepdims=True))

@@ -304,3 +304,117 @@ def test_adaptive_thin_volume_cases_exercise_the_clamp_at_zero():
     assert np.any(interval > depth) and np.any(interval < depth)
     got = fast.adaptive_thin_volume(depth, interval, 8, 16, 20)
     assert got.min() >= 0.0
+
+
+# --------------------------------------------------------------------------------------------
+# The published code's float32 arithmetic, bit for bit
+#
+# The stage-3 depth moves by ~1.5e-5 (p99) when the sampling geometry moves by one ulp, so the
+# operators reproduce the published PyTorch path's float32 operations exactly (custom_ops/float32.py);
+# these tests hold them to bench/published.py, which is that path.
+
+
+@pytest.fixture(scope="module")
+def published():
+    pytest.importorskip("torch", reason="the published path to compare with is PyTorch (the export extra)")
+    from ucsnet_deploy.bench import published
+
+    return published
+
+
+def camera_case(seed, size=(24, 32), views=4):
+    """A ring of cameras 600 units from their target, as the generated scenes have them."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    K, E = ring_rig(views, w, h, distance=600.0, radius=150.0, jitter=0.1, rng=rng)
+    return K, E, rng
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("scale", (4, 2, 1))
+def test_relative_projections_are_bit_for_bit_the_published_pytorch_ones(published, seed, scale):
+    import torch
+
+    K, E, _ = camera_case(seed)
+    ours = relative_projections(K, E, scale)
+    theirs = np.stack([m[0].numpy() for m in published.stage_projections(torch.from_numpy(K)[None],
+                                                                          torch.from_numpy(E)[None], scale)])
+    assert ours.dtype == np.float32
+    np.testing.assert_array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize("sampling", SAMPLINGS)
+@pytest.mark.parametrize("channels", (8, 5))
+def test_fast_and_reference_cost_volumes_are_bit_for_bit_the_published_one(published, sampling, channels):
+    import torch
+
+    K, E, rng = camera_case(stable_seed("published", sampling, channels))
+    h, w = 24, 32
+    feats = [rng.standard_normal((channels, h, w)).astype(np.float32) for _ in range(len(K))]
+    Ms = relative_projections(K, E, 1)
+    hyp = hypotheses(rng, 8, (h, w), 450.0, 750.0)
+    assert 0.2 < inside_fraction(feats[1:], Ms, hyp, sampling) < 1.0, "a broken test case: every sample inside or none"
+    theirs = published.cost_volume(torch.from_numpy(feats[0])[None], [torch.from_numpy(f)[None] for f in feats[1:]],
+                                   [torch.from_numpy(m)[None] for m in Ms], torch.from_numpy(hyp)[None],
+                                   sampling == "align_corners")[0].numpy()
+    np.testing.assert_array_equal(ref_warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
+    np.testing.assert_array_equal(fast.warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fast_and_reference_thin_volumes_are_bit_for_bit_the_published_one(published, seed):
+    """At stage-map sizes (PyTorch rounds maps of a few thousand pixels differently, see the op)."""
+    import torch
+
+    depth, interval = previous_stage(seed, (48, 64))
+    depth *= np.float32(100)  # depths of hundreds, where the interpolation rounds
+    theirs = published.thin_volume(torch.from_numpy(depth)[None], torch.from_numpy(interval)[None], 8, 96, 128)[0]
+    np.testing.assert_array_equal(ref_adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
+    np.testing.assert_array_equal(fast.adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
+
+
+def test_plane_sweep_is_bit_for_bit_the_published_one(published):
+    import torch
+
+    ours = fast.plane_sweep(425.3, 936.7, 64, 2, 3)
+    theirs = published.plane_sweep(torch.tensor([425.3]), torch.tensor([936.7]), 64, 2, 3)[0].numpy()
+    np.testing.assert_array_equal(ours, theirs)
+
+
+# --------------------------------------------------------------------------------------------
+# The volume written channels last, and in bfloat16
+
+
+def bf16_round(x: np.ndarray) -> np.ndarray:
+    """float32 to bfloat16 bits, round to nearest even, computed independently of the kernel."""
+    u = x.astype(np.float32).view(np.uint32).astype(np.uint64)
+    return ((u + 0x7FFF + ((u >> 16) & 1)) >> 16).astype(np.uint16)
+
+
+@pytest.mark.parametrize("channels", (8, 16, 5))
+def test_channels_last_volume_is_the_transposed_volume_bit_for_bit(channels):
+    ref, srcs, Ms, hyp = make_case("ring", (12, 19), (12, 19), 4, stable_seed("cl", channels), channels=channels,
+                                   planes=10)
+    planar = fast.warp_variance(ref, srcs, Ms, hyp)
+    last = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True)
+    assert last.shape == (10, 12, 19, channels)
+    np.testing.assert_array_equal(last, planar.transpose(1, 2, 3, 0))
+
+
+def test_bfloat16_volume_is_the_float32_volume_rounded_to_nearest_even():
+    ref, srcs, Ms, hyp = make_case("random_cameras", (12, 19), (12, 19), 4, 17, channels=16, planes=9)
+    last = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True)
+    half = fast.warp_variance(ref, srcs, Ms, hyp, channels_last=True, dtype=fast.BFLOAT16)
+    assert half.dtype == np.uint16
+    np.testing.assert_array_equal(half, bf16_round(last))
+    # Not a truncation: some values round up.
+    assert np.any(half != (last.view(np.uint32) >> 16).astype(np.uint16))
+
+
+def test_an_out_array_of_another_layout_or_type_is_refused():
+    ref, srcs, Ms, hyp = make_case("ring", (12, 19), (12, 19), 3, 5, channels=8, planes=4)
+    with pytest.raises(ValueError, match="out"):
+        fast.warp_variance(ref, srcs, Ms, hyp, out=np.empty((8, 4, 12, 19), np.float32), channels_last=True)
+    with pytest.raises(ValueError, match="out"):
+        fast.warp_variance(ref, srcs, Ms, hyp, out=np.empty((4, 12, 19, 8), np.float32), channels_last=True,
+                           dtype=fast.BFLOAT16)
