@@ -61,7 +61,7 @@ def main(argv=None):
     if args.views < 2:
         raise UcsError(f"--views {args.views}: at least 2 (the reference and one source)")
     if args.portable:
-        if args.backend not in ("onnxruntime", "portable"):
+        if args.backend not in ("auto", "onnxruntime", "portable"):
             raise UcsError(f"--portable: runs in onnxruntime (--backend portable), not --backend {args.backend}")
         args.backend = "portable"
     spread = ray_options(args)
