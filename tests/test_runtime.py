@@ -241,8 +241,9 @@ def test_report_has_summary_backend_versions_command_line_and_manifest_hash(layo
     s = rep["summary"]
     assert s["views"] == len(rep["views"])
     assert s["latency_ms_total"]["total"] == pytest.approx(sum(v["latency_ms"]["total"] for v in rep["views"]))
-    assert rep["backend"] == "onnxruntime"
-    assert "CPUExecutionProvider" in rep["providers"]
+    # The default backend is auto: the report names what it chose and why (OpenVINO is installed here).
+    assert rep["requested"] == "auto" and rep["backend"] == rep["chosen"] == "openvino" and rep["why"]
+    assert rep["providers"]
     assert isinstance(rep["threads"], int) and rep["threads"] >= 1
     import numpy
     import onnxruntime
