@@ -227,10 +227,10 @@ TOLERATED = {
     "bom_in_cam_files": lambda s: [_bom(p) for p in sorted((s / "cams").iterdir())],
     "crlf_line_ends": lambda s: [_crlf(p) for p in _text_files(s)],
     "blank_lines_in_pair_txt": lambda s: pair_path(s).write_text(
-        "\n\n".join(pair_path(s).read_text().splitlines()) + "\n\n\n"),
-    "trailing_spaces": lambda s: [p.write_text("\n".join(line + "  \t " for line in p.read_text().splitlines()) + "\n")
+        "\n\n".join(pair_path(s).read_text(encoding="utf-8").splitlines()) + "\n\n\n", encoding="utf-8"),
+    "trailing_spaces": lambda s: [p.write_text("\n".join(line + "  \t " for line in p.read_text(encoding="utf-8").splitlines()) + "\n", encoding="utf-8")
                                   for p in _text_files(s)],
-    "trailing_blank_lines_in_cam_files": lambda s: [p.write_text(p.read_text() + "\n\n  \n")
+    "trailing_blank_lines_in_cam_files": lambda s: [p.write_text(p.read_text(encoding="utf-8") + "\n\n  \n", encoding="utf-8")
                                                     for p in sorted((s / "cams").iterdir())],
 }
 
