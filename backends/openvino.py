@@ -85,7 +85,7 @@ class OpenVinoGraphs(Backend):
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}
         # Stage networks compiled in the background for an image size first seen (see features()).
-        self._lock, self._pending, self._sizes, self._compiler = threading.Lock(), {}, set(), None
+        self._lock, self._pending, self._compiler, self._image_size = threading.Lock(), {}, None, None
         for name in GRAPH_NAMES:
             path = self.export.graph_path(name)
             try:
@@ -163,30 +163,34 @@ class OpenVinoGraphs(Backend):
             self._pending.pop((name, key), None)
         return req
 
-    def _compile_stages_for(self, height: int, width: int) -> None:
-        """The three stage networks compiled, in a background thread, for the cost volumes of an
-        ``height`` x ``width`` image as the fast operators write them (channels last, in the
-        networks' precision): a scan's first view would otherwise wait for them (measured at
-        640x480 on two cores, 0.46 s importing them from the cache), and meanwhile the scan's
-        other views' features are computed."""
-        if (height, width) in self._sizes:
+    def _compile_ahead(self, stage: int, height: int, width: int, dtype=None) -> None:
+        """Stage network ``stage`` compiled in a background thread for the cost volume of an
+        ``height`` x ``width`` image as the fast operators write it (channels last, in ``dtype``,
+        by default the networks' precision), unless it is compiled or compiling.
+
+        :meth:`features` starts stage 1 (the scan's other views' features are computed meanwhile),
+        each stage the next (its hypotheses and warp run meanwhile): otherwise the first view waits
+        for each import from the cache (0.1-0.2 s a stage at 640x480 on two cores). One stage at a
+        time: a compiled graph holds its working memory until its first run (177 MB for stage 2
+        at 640x480), and all three at once raised the peak by 106 MB.
+        """
+        if stage >= len(STAGES):
             return
-        self._sizes.add((height, width))
         from ucsnet_deploy.custom_ops.fast import BFLOAT16
 
-        cfg = self.config
-        dtype = np.dtype(BFLOAT16 if self.precision == "bf16" else np.float32)
+        cfg, name = self.config, STAGES[stage]
+        if dtype is None:
+            dtype = BFLOAT16 if self.precision == "bf16" else np.float32
+        scale = cfg.feature_scales[stage]
+        shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
+        inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
+        key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
         with self._lock:
+            if (name, key) in self._pending or any(k == key for k, _ in self._compiled[name]):
+                return
             if self._compiler is None:
                 self._compiler = ThreadPoolExecutor(1, thread_name_prefix="ucs-openvino-compile")
-            for s, name in enumerate(STAGES):
-                scale = cfg.feature_scales[s]
-                shape = (1, cfg.planes[s], height // scale, width // scale, cfg.feature_channels[s])
-                inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=dtype)}
-                key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
-                if (name, key) not in self._pending and not any(k == key for k, _ in self._compiled[name]):
-                    self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"],
-                                                                       True)
+            self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"], True)
 
     def wait_compiled(self) -> None:
         """Return once the background compilation started by :meth:`features` is done."""
@@ -221,7 +225,8 @@ class OpenVinoGraphs(Backend):
         return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
 
     def features(self, images: np.ndarray):
-        self._compile_stages_for(*images.shape[-2:])
+        self._image_size = tuple(images.shape[-2:])
+        self._compile_ahead(0, *self._image_size)
         return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):
@@ -238,6 +243,8 @@ class OpenVinoGraphs(Backend):
         from ucsnet_deploy.custom_ops.fast import depth_regression
 
         (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"], channels_last=channels_last)
+        if channels_last and self._image_size:
+            self._compile_ahead(stage + 1, *self._image_size, dtype=cost_volume.dtype)
         out = [x[None] for x in depth_regression(logits[0], hypotheses[0], self.config.interval_scale)]
         if with_probability:
             e = np.exp(logits - logits.max(axis=1, keepdims=True))

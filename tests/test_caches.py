@@ -16,8 +16,8 @@ import pytest
 from ucsnet_deploy.backends.cache import ENV_VAR, cache_dir, cache_root
 
 #: One child process: open the export in OpenVINO (the numba kernels load at start-up), compute
-#: one image's features (OpenVINO compiles that graph for the image's shape, and the three stage
-#: networks for it in the background), report what was compiled.
+#: one image's features (OpenVINO compiles that graph for the image's shape, and stage 1's network
+#: for it in the background), report what was compiled.
 CHILD = r"""
 import json, sys
 import numpy as np
@@ -62,7 +62,7 @@ def two_processes(exported, tmp_path_factory):
 def test_the_first_process_compiles_and_fills_the_cache(two_processes):
     first, cache = two_processes["first"], two_processes["cache"]
     assert first["cache_dir"] == str(cache / "openvino")
-    assert first["graphs_compiled"] == 4 and first["graphs_from_cache"] == 0  # features and three stages
+    assert first["graphs_compiled"] == 2 and first["graphs_from_cache"] == 0  # the features and stage 1
     assert first["kernels"]["compiled"] > 0 and first["numba_misses"] > 0, "a fresh cache must have been missed"
     files = two_processes["after_first"]
     assert any(name.startswith("openvino/") and name.endswith(".blob") for name in files), sorted(files)
@@ -71,7 +71,7 @@ def test_the_first_process_compiles_and_fills_the_cache(two_processes):
 
 def test_a_second_process_compiles_nothing(two_processes):
     second = two_processes["second"]
-    assert second["graphs_compiled"] == 4 and second["graphs_from_cache"] == 4
+    assert second["graphs_compiled"] == 2 and second["graphs_from_cache"] == 2
     assert second["kernels"]["compiled"] == 0 and second["numba_misses"] == 0 and second["numba_hits"] > 0
     # Nothing was added or rewritten: no new blob, the same numba index and code files.
     assert two_processes["after_second"] == two_processes["after_first"]

@@ -317,17 +317,24 @@ def test_channels_last_probability_is_a_distribution_matching_onnxruntime(export
         assert np.abs(g["probability"] - w["probability"]).max() <= bound
 
 
-def test_the_stage_networks_for_a_new_image_size_compile_in_the_background_and_are_used(exported, monkeypatch):
-    """features() of an image of a new size compiles the three stage networks for it (as the fast
-    ops' volumes come) while the scan's features go on; the first view then compiles nothing."""
+def test_a_views_stage_networks_compile_in_the_background_ahead_of_their_use(exported, monkeypatch):
+    """features() of an image of a new size compiles stage 1's network for it in the background,
+    each stage the next one's: the view's own thread compiles none of them."""
+    import threading
+
     graphs = OpenVinoGraphs(exported, threads=1)
-    inputs = verification_inputs(64, 96, 3, graphs.config)
-    images = inputs[0]
-    graphs.features(images[:1])
-    graphs.wait_compiled()
-    assert graphs.compiled == 4  # features, and the three stages in the background
-    compiled_in_view = []
+    threads = []
     compile = graphs._compile
-    monkeypatch.setattr(graphs, "_compile", lambda *a: compiled_in_view.append(a[0]) or compile(*a))
+    monkeypatch.setattr(graphs, "_compile", lambda name, *a: threads.append((name, threading.current_thread().name))
+                        or compile(name, *a))
+    inputs = verification_inputs(64, 96, 3, graphs.config)
     backend_view(graphs, inputs)
-    assert compiled_in_view == [] and graphs.compiled == 4
+    graphs.wait_compiled()
+    on_main = [name for name, thread in threads if thread == threading.current_thread().name]
+    assert on_main == ["feature"], threads
+    assert sorted(name for name, thread in threads if thread.startswith("ucs-openvino-compile")) == \
+        ["stage1", "stage2", "stage3"]
+    # A second view of the same size compiles nothing at all.
+    before = len(threads)
+    backend_view(graphs, inputs)
+    assert len(threads) == before
