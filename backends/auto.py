@@ -1,8 +1,9 @@
 """``--backend auto`` (the default): the fastest installed backend that meets fp32 parity.
 
-The order, fastest first, as measured at 640x480 with 5 views on two cores (per view, fp32):
-an onnxruntime GPU provider where one is installed; OpenVINO on the CPU (1.36 s, its depth
-equal to onnxruntime's within the parity tests' tolerance); onnxruntime on the CPU (2.48 s).
+The order, fastest first, as measured at 640x480 with 5 views on two cores (per view, fp32,
+``ucs-bench``): an onnxruntime GPU provider where one is installed; OpenVINO on the CPU (1.24 s,
+its depth equal to onnxruntime's within the parity tests' tolerance); onnxruntime on the CPU
+(2.53 s).
 Reduced precision (``--precision bf16``/``fp16``) runs on OpenVINO only, so it picks that, and
 is refused, not quietly run in fp32, where OpenVINO cannot be imported. ``--keep-buffers``
 belongs to OpenVINO and ``--providers`` to onnxruntime: each picks its backend.

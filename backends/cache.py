@@ -1,8 +1,9 @@
 """The per-user cache of compiled code: OpenVINO's compiled graphs and numba's kernels.
 
-A process that finds them there compiles nothing: measured at 640x480 with 5 views on two
-cores, compiling the OpenVINO graphs and the numba kernels made the first view of a process
-cost 2.4-3.4 s more than a later one.
+A process that finds them there compiles nothing: at 640x480 with 5 views on two cores, the
+first view of a process took 2.4-3.4 s against 1.36 s for a later one, compiling them; with the
+cache the kernels load in the start-up (0.35-0.39 s) and the first view takes 1.28-1.43 times a
+later one.
 
 Where: ``$UCSNET_CACHE_DIR`` if set (set but empty: no cache, everything compiled in every
 process), else ``$XDG_CACHE_HOME/ucsnet-deploy``, else ``~/.cache/ucsnet-deploy``; one

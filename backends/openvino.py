@@ -43,11 +43,16 @@ class OpenVinoGraphs(Backend):
 
     With ``precision`` bf16 or fp16 only the convolution networks run reduced: each stage graph
     is cut at its ``logits`` output and the regression (softmax, depth, interval, confidence)
-    runs in fp32 as the custom op ``depth_regression``.
+    runs in fp32 as the custom op ``depth_regression``. With the fast operators (:meth:`stage_ops`)
+    the cost volume comes channels last, (1, D, h, w, C), and in bf16 for ``precision`` bf16: the
+    graphs take it in that layout and type (no reorder, no conversion in OpenVINO: measured at
+    640x480 on two cores, stage 1's network in 515 against 590 ms CPU time in fp32, 162 against
+    208 ms in bf16), cut at ``logits`` in every precision.
 
-    Each graph is compiled for the exact shapes it is called with (a scan has one size), on
-    first use: measured at 640x480 on two cores, the three stage networks ran in 0.80 s static
-    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy. The compiled
+    Each graph is compiled for the exact shapes it is called with (a scan has one size), ahead
+    of its first use where it can be (:meth:`_compile_ahead`): measured at 640x480 on two cores,
+    the three stage networks ran in 0.80 s static against 1.22 s compiled for dynamic shapes.
+    Inputs are handed over without a copy. The compiled
     graphs go to the per-user cache (``backends/cache.py``, OpenVINO's ``CACHE_DIR``): a later
     process imports them instead of compiling (``compile_ms`` and ``graphs_from_cache`` in
     :meth:`describe` say what the first call of each shape cost and where it came from).
