@@ -69,14 +69,14 @@ def torch_view(model, view, timer: Timer, contender: str = PUBLISHED):
     (:func:`.published.published_forward`) or ``UCSNet.forward`` (``EAGER``)."""
     import torch
 
-    from .published import published_forward
+    from .published import PUBLISHED_OPERATORS
 
-    forward = published_forward if contender == PUBLISHED else type(model).forward
     with torch.no_grad():
-        outs = forward(model, torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
-                       torch.from_numpy(view["extrinsics"])[None],
-                       torch.tensor([view["depth_range"][0]], dtype=torch.float32),
-                       torch.tensor([view["depth_range"][1]], dtype=torch.float32), timer=timer)
+        outs = model(torch.from_numpy(view["images"])[None], torch.from_numpy(view["intrinsics"])[None],
+                     torch.from_numpy(view["extrinsics"])[None],
+                     torch.tensor([view["depth_range"][0]], dtype=torch.float32),
+                     torch.tensor([view["depth_range"][1]], dtype=torch.float32), timer=timer,
+                     operators=PUBLISHED_OPERATORS if contender == PUBLISHED else None)
     return [o["depth"][0].numpy() for o in outs]
 
 

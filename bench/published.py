@@ -16,10 +16,12 @@ evaluation performs them, float32 throughout, with the checkpoint's own networks
 - the next stage's hypotheses: depth and interval upsampled (``F.interpolate``, bilinear,
   half-pixel), ``low = -min(depth, interval)``, ``L_j = depth + low + j * step + 1e-12``.
 
-:meth:`UCSNet.forward` computes the same outputs but sums the volumes out of place (1.2-1.7x
-slower here) and its relative projections in float64 (its stage-3 depth then differs from this
-by about 2e-5 at p99 on the bundled checkpoint); the runtime's operators follow this path's
-float32 arithmetic exactly (``custom_ops/float32.py``).
+:meth:`UCSNet.forward` runs it: the networks and the loop over the stages are the model's, the
+operators between them these (:data:`PUBLISHED_OPERATORS`). Its default operators compute the
+same outputs but sum the volumes out of place (1.2-1.7x slower here) and the relative projections
+in float64 (the stage-3 depth then differs from this path's by about 2e-5 at p99 on the bundled
+checkpoint); the runtime's operators follow this path's float32 arithmetic exactly
+(``custom_ops/float32.py``).
 
 Convention: as :mod:`ucsnet_deploy.models.network` (images ``(B, N, 3, H, W)`` in [0, 1], reference
 first; intrinsics of the full-resolution images; extrinsics world to camera).
@@ -27,14 +29,14 @@ first; intrinsics of the full-resolution images; extrinsics world to camera).
 
 from __future__ import annotations
 
-import contextlib
+from types import SimpleNamespace
 
 import torch
 import torch.nn.functional as F
 
 
 def stage_projections(intrinsics, extrinsics, scale):
-    """Per source view ``M = P_src @ inverse(P_ref)``, each ``(B, 4, 4)`` float32."""
+    """``M = P_src @ inverse(P_ref)`` per source view, ``(B, N-1, 4, 4)`` float32."""
     K = intrinsics.float().clone()
     K[..., :2, :] = K[..., :2, :] / scale
     K4 = torch.zeros(*K.shape[:-2], 4, 4, dtype=torch.float32)
@@ -42,7 +44,7 @@ def stage_projections(intrinsics, extrinsics, scale):
     K4[..., 3, 3] = 1
     P = K4 @ extrinsics.float()
     ref_inv = torch.inverse(P[:, 0])
-    return [P[:, i] @ ref_inv for i in range(1, P.shape[1])]
+    return torch.stack([P[:, i] @ ref_inv for i in range(1, P.shape[1])], dim=1)
 
 
 def warp(src, M, hypotheses, align_corners: bool):
@@ -63,13 +65,13 @@ def warp(src, M, hypotheses, align_corners: bool):
     return out.reshape(B, C, D, h, w)
 
 
-def cost_volume(ref, srcs, Ms, hypotheses, align_corners: bool):
-    """The variance over all views, accumulated in place (``(B, C, D, h, w)``)."""
+def variance_cost_volume(ref, srcs, Ms, hypotheses, sampling="align_corners"):
+    """The variance over all views, accumulated in place (``(B, C, D, h, w)``); ``Ms`` ``(B, N-1, 4, 4)``."""
     D = hypotheses.shape[1]
     volume_sum = ref.unsqueeze(2).repeat(1, 1, D, 1, 1)
     volume_sq_sum = volume_sum ** 2
-    for src, M in zip(srcs, Ms):
-        warped = warp(src, M, hypotheses, align_corners)
+    for i, src in enumerate(srcs):
+        warped = warp(src, Ms[:, i], hypotheses, sampling == "align_corners")
         volume_sum += warped
         volume_sq_sum += warped.pow_(2)
         del warped
@@ -77,7 +79,7 @@ def cost_volume(ref, srcs, Ms, hypotheses, align_corners: bool):
     return volume_sq_sum.div_(n).sub_(volume_sum.div_(n).pow_(2))
 
 
-def regression(logits, hypotheses, interval_scale: float):
+def depth_regression(logits, hypotheses, interval_scale: float):
     """Depth, confidence, interval ``(B, h, w)`` and the probability ``(B, D, h, w)``."""
     prob = F.softmax(logits, dim=1)
     depth = torch.sum(prob * hypotheses, dim=1)
@@ -97,7 +99,7 @@ def plane_sweep(depth_min, depth_max, planes: int, h: int, w: int):
     return L.reshape(-1, planes, 1, 1).repeat(1, 1, h, w)
 
 
-def thin_volume(depth, interval, planes: int, h: int, w: int):
+def adaptive_thin_volume(depth, interval, planes: int, h: int, w: int):
     """The adaptive thin volume ``(B, D, h, w)`` from the previous stage's ``(B, h', w')`` maps."""
     depth = F.interpolate(depth.unsqueeze(1), size=(h, w), mode="bilinear", align_corners=False)
     interval = F.interpolate(interval.unsqueeze(1), size=(h, w), mode="bilinear", align_corners=False)
@@ -106,35 +108,15 @@ def thin_volume(depth, interval, planes: int, h: int, w: int):
     return torch.cat([depth + low + step * j + 1e-12 for j in range(planes)], dim=1)
 
 
+#: The published path's stage operators, in the form :meth:`UCSNet.forward` takes them.
+PUBLISHED_OPERATORS = SimpleNamespace(plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
+                                      stage_projections=stage_projections, variance_cost_volume=variance_cost_volume,
+                                      depth_regression=depth_regression)
+
+
 def published_forward(model, images, intrinsics, extrinsics, depth_min, depth_max, timer=None):
-    """All three stages of ``model`` (a :class:`UCSNet`) the published way; the arguments and the
-    result as :meth:`UCSNet.forward` (``depth``, ``confidence``, ``interval``, ``hypotheses``,
-    ``probability`` per stage). ``timer(name)``, when given, spans each step as there."""
-    cfg = model.config
-    span = timer or (lambda name: contextlib.nullcontext())
-    align = cfg.sampling == "align_corners"
-    B, N, _, H, W = images.shape
-    depth_min, depth_max = depth_min.float().reshape(-1), depth_max.float().reshape(-1)
+    """All three stages of ``model`` (a :class:`UCSNet`) the published way: its networks, these
+    operators; the arguments and the result as :meth:`UCSNet.forward` (``timer`` spans each step)."""
     with torch.no_grad():
-        with span("features"):
-            feats = [f.reshape(B, N, *f.shape[1:]) for f in model.feature_extraction(images.reshape(B * N, 3, H, W))]
-        outputs = []
-        for s in range(3):
-            f = feats[s]
-            h, w = f.shape[-2:]
-            name = f"stage{s + 1}"
-            with span(f"{name}.hypotheses"):
-                if s == 0:
-                    hyp = plane_sweep(depth_min, depth_max, cfg.planes[0], h, w)
-                else:
-                    hyp = thin_volume(outputs[-1]["depth"], outputs[-1]["interval"], cfg.planes[s], h, w)
-            with span(f"{name}.cost_volume"):
-                Ms = stage_projections(intrinsics, extrinsics, cfg.feature_scales[s])
-                cost = cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, align)
-            with span(f"{name}.network"):
-                logits = model.cost_regularization[s](cost)
-                del cost
-                depth, confidence, interval, prob = regression(logits, hyp, cfg.interval_scale)
-            outputs.append({"depth": depth, "confidence": confidence, "interval": interval, "hypotheses": hyp,
-                            "probability": prob})
-    return outputs
+        return model(images, intrinsics, extrinsics, depth_min.float().reshape(-1), depth_max.float().reshape(-1),
+                     timer=timer, operators=PUBLISHED_OPERATORS)

@@ -14,6 +14,7 @@ Convention (the one place it is said for the PyTorch side):
 from __future__ import annotations
 
 import contextlib
+from types import SimpleNamespace
 
 import torch
 import torch.nn as nn
@@ -197,6 +198,13 @@ def depth_regression(logits, hypotheses, interval_scale):
     return depth, confidence, interval, prob
 
 
+#: The operators between the networks as :meth:`UCSNet.forward` runs them by default; the bench's
+#: published path (``bench/published.py``) passes its own, in the published code's operation order.
+STAGE_OPERATORS = SimpleNamespace(plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
+                                  stage_projections=stage_projections, variance_cost_volume=variance_cost_volume,
+                                  depth_regression=depth_regression)
+
+
 class StageHead(nn.Module):
     """One stage's network: cost volume and hypotheses to depth, confidence, interval, probability
     and the plane logits.
@@ -245,7 +253,7 @@ class UCSNet(nn.Module):
         return StageHead(self.cost_regularization[stage], self.config.interval_scale)
 
     def forward(self, images, intrinsics, extrinsics, depth_min, depth_max, return_cost_volume=False,
-                timer=None):
+                timer=None, operators=None):
         """Run all three stages.
 
         images ``(B, N, 3, H, W)``, intrinsics ``(B, N, 3, 3)``, extrinsics ``(B, N, 4, 4)``,
@@ -254,8 +262,10 @@ class UCSNet(nn.Module):
         ``(B, D, h, w)`` (and ``cost_volume`` with ``return_cost_volume``). ``timer``, when given, is
         called as a context manager around each step (``features``, ``stageN.hypotheses``,
         ``stageN.cost_volume``, ``stageN.network``): the bench times this very pass.
+        ``operators``: the stage operators (default :data:`STAGE_OPERATORS`).
         """
         c = self.config
+        ops = operators or STAGE_OPERATORS
         span = timer or (lambda name: contextlib.nullcontext())
         B, N, _, H, W = images.shape
         with span("features"), self._networks():
@@ -269,17 +279,19 @@ class UCSNet(nn.Module):
             name = f"stage{s + 1}"
             with span(f"{name}.hypotheses"):
                 if s == 0:
-                    hyp = plane_sweep(depth_min.float(), depth_max.float(), c.planes[0], h, w)
+                    hyp = ops.plane_sweep(depth_min.float(), depth_max.float(), c.planes[0], h, w)
                 else:
                     # The published training detaches the ATV construction.
-                    hyp = adaptive_thin_volume(depth.detach(), interval.detach(), c.planes[s], h, w)
+                    hyp = ops.adaptive_thin_volume(depth.detach(), interval.detach(), c.planes[s], h, w)
             with span(f"{name}.cost_volume"):
-                Ms = stage_projections(intrinsics, extrinsics, c.feature_scales[s])
-                cost = variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, c.sampling)
+                Ms = ops.stage_projections(intrinsics, extrinsics, c.feature_scales[s])
+                cost = ops.variance_cost_volume(f[:, 0], [f[:, i] for i in range(1, N)], Ms, hyp, c.sampling)
             with span(f"{name}.network"):
                 with self._networks(s):
                     logits = self.cost_regularization[s](cost)
-                depth, confidence, interval, prob = depth_regression(logits.float(), hyp, c.interval_scale)
+                if not return_cost_volume:
+                    del cost  # not held through the regression
+                depth, confidence, interval, prob = ops.depth_regression(logits.float(), hyp, c.interval_scale)
             outputs.append({"depth": depth, "confidence": confidence, "interval": interval,
                             "hypotheses": hyp, "probability": prob})
             if return_cost_volume:

@@ -337,8 +337,7 @@ def test_relative_projections_are_bit_for_bit_the_published_pytorch_ones(publish
 
     K, E, _ = camera_case(seed)
     ours = relative_projections(K, E, scale)
-    theirs = np.stack([m[0].numpy() for m in published.stage_projections(torch.from_numpy(K)[None],
-                                                                          torch.from_numpy(E)[None], scale)])
+    theirs = published.stage_projections(torch.from_numpy(K)[None], torch.from_numpy(E)[None], scale)[0].numpy()
     assert ours.dtype == np.float32
     np.testing.assert_array_equal(ours, theirs)
 
@@ -354,9 +353,9 @@ def test_fast_and_reference_cost_volumes_are_bit_for_bit_the_published_one(publi
     Ms = relative_projections(K, E, 1)
     hyp = hypotheses(rng, 8, (h, w), 450.0, 750.0)
     assert 0.2 < inside_fraction(feats[1:], Ms, hyp, sampling) < 1.0, "a broken test case: every sample inside or none"
-    theirs = published.cost_volume(torch.from_numpy(feats[0])[None], [torch.from_numpy(f)[None] for f in feats[1:]],
-                                   [torch.from_numpy(m)[None] for m in Ms], torch.from_numpy(hyp)[None],
-                                   sampling == "align_corners")[0].numpy()
+    theirs = published.variance_cost_volume(torch.from_numpy(feats[0])[None],
+                                            [torch.from_numpy(f)[None] for f in feats[1:]], torch.from_numpy(Ms)[None],
+                                            torch.from_numpy(hyp)[None], sampling)[0].numpy()
     np.testing.assert_array_equal(ref_warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
     np.testing.assert_array_equal(fast.warp_variance(feats[0], feats[1:], Ms, hyp, sampling), theirs)
 
@@ -368,7 +367,7 @@ def test_fast_and_reference_thin_volumes_are_bit_for_bit_the_published_one(publi
 
     depth, interval = previous_stage(seed, (48, 64))
     depth *= np.float32(100)  # depths of hundreds, where the interpolation rounds
-    theirs = published.thin_volume(torch.from_numpy(depth)[None], torch.from_numpy(interval)[None], 8, 96, 128)[0]
+    theirs = published.adaptive_thin_volume(torch.from_numpy(depth)[None], torch.from_numpy(interval)[None], 8, 96, 128)[0]
     np.testing.assert_array_equal(ref_adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
     np.testing.assert_array_equal(fast.adaptive_thin_volume(depth, interval, 8, 96, 128), theirs.numpy())
 
