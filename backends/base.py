@@ -91,7 +91,7 @@ class Backend:
         self.check_options(options)
         t = time.perf_counter()
         self._open(export_dir, options, manifest)
-        self.kernels = None if self.end_to_end else load_kernels()
+        self.kernels = None if self.end_to_end else load_kernels(self.volume_formats())
         self.startup_ms = (time.perf_counter() - t) * 1e3
 
     def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
@@ -113,6 +113,10 @@ class Backend:
         """One stage's network on a (1, C, D, h, w) volume: depth, confidence, interval (1, h, w)
         (and the (1, D, h, w) probability with ``with_probability``)."""
         raise NotImplementedError
+
+    def volume_formats(self) -> list:
+        """``(channels_last, dtype)`` of the cost volumes the fast operators write for this backend."""
+        return [(False, np.float32)]
 
     def stage_ops(self, ops):
         """The operators :meth:`infer_view` runs between the graphs: ``ops`` itself, or where this
@@ -178,10 +182,10 @@ class ChannelsLastOps:
         return vol.view(ChannelsLastVolume)
 
 
-def load_kernels() -> dict:
+def load_kernels(volume_formats) -> dict:
     """The fast custom operators' numba kernels loaded (from the on-disk cache, or compiled) now,
-    in the start-up, instead of in the first view: ``{"ms", "compiled"}`` (kernels compiled, not
-    found in the cache)."""
+    in the start-up, instead of in the first view, the warp for ``volume_formats``:
+    ``{"ms", "compiled"}`` (kernels compiled, not found in the cache)."""
     from ucsnet_deploy.custom_ops import fast
 
-    return fast.load_kernels()
+    return fast.load_kernels(volume_formats)

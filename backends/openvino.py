@@ -181,11 +181,9 @@ class OpenVinoGraphs(Backend):
         """
         if stage >= len(STAGES):
             return
-        from ucsnet_deploy.custom_ops.fast import BFLOAT16
-
         cfg, name = self.config, STAGES[stage]
         if dtype is None:
-            dtype = BFLOAT16 if self.precision == "bf16" else np.float32
+            dtype = self.volume_formats()[0][1]
         scale = cfg.feature_scales[stage]
         shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
         inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
@@ -219,15 +217,18 @@ class OpenVinoGraphs(Backend):
             req.get_compiled_model().release_memory()
         return out
 
+    def volume_formats(self) -> list:
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        return [(True, BFLOAT16 if self.precision == "bf16" else np.float32)]
+
     def stage_ops(self, ops):
         """With the fast operators, the cost volume is written channels last (and in bf16 for
         ``--precision bf16``): the layout and precision the compiled networks read, so that
         OpenVINO reorders and converts nothing (see the class docstring for the measured gain)."""
         if getattr(ops, "name", None) != "fast":
             return ops
-        from ucsnet_deploy.custom_ops.fast import BFLOAT16
-
-        return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
+        return ChannelsLastOps(ops, self.volume_formats()[0][1])
 
     def features(self, images: np.ndarray):
         self._image_size = tuple(images.shape[-2:])

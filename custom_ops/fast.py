@@ -445,10 +445,11 @@ def _cache_misses() -> int:
     return sum(sum(k.stats.cache_misses.values()) for k in _KERNELS)
 
 
-def load_kernels(sources: int = 4) -> dict:
+def load_kernels(volume_formats=((False, np.float32),), sources: int = 4) -> dict:
     """Every kernel made ready now, from the on-disk cache or compiled, on inputs of a few pixels:
     ``{"ms": milliseconds, "compiled": kernels not found in the cache}``. The warp is readied for
-    ``sources`` source views (the default five views; another count loads on first use)."""
+    each ``(channels_last, dtype)`` of ``volume_formats`` and ``sources`` source views (the
+    default five views); any other loads on first use."""
     import time
 
     t = time.perf_counter()
@@ -456,7 +457,7 @@ def load_kernels(sources: int = 4) -> dict:
     f = np.zeros((8, 2, 2), np.float32)
     M = np.eye(4, dtype=np.float32)[None].repeat(sources, 0)
     hyp = np.ones((2, 2, 2), np.float32)
-    for channels_last, dtype in ((False, np.float32), (True, np.float32), (True, BFLOAT16)):
+    for channels_last, dtype in volume_formats:
         warp_variance(f, [f] * sources, M, hyp, channels_last=channels_last, dtype=dtype)
     adaptive_thin_volume(hyp[0], hyp[0], 2, 2, 2)
     depth_regression(hyp, hyp, 1.0)
