@@ -43,11 +43,16 @@ class OpenVinoGraphs(Backend):
 
     With ``precision`` bf16 or fp16 only the convolution networks run reduced: each stage graph
     is cut at its ``logits`` output and the regression (softmax, depth, interval, confidence)
-    runs in fp32 as the custom op ``depth_regression``.
+    runs in fp32 as the custom op ``depth_regression``. With the fast operators (:meth:`stage_ops`)
+    the cost volume comes channels last, (1, D, h, w, C), and in bf16 for ``precision`` bf16: the
+    graphs take it in that layout and type (no reorder, no conversion in OpenVINO: measured at
+    640x480 on two cores, stage 1's network in 515 against 590 ms CPU time in fp32, 162 against
+    208 ms in bf16), cut at ``logits`` in every precision.
 
-    Each graph is compiled for the exact shapes it is called with (a scan has one size), on
-    first use: measured at 640x480 on two cores, the three stage networks ran in 0.80 s static
-    against 1.22 s compiled for dynamic shapes. Inputs are handed over without a copy. The compiled
+    Each graph is compiled for the exact shapes it is called with (a scan has one size), ahead
+    of its first use where it can be (:meth:`_compile_ahead`): measured at 640x480 on two cores,
+    the three stage networks ran in 0.80 s static against 1.22 s compiled for dynamic shapes.
+    Inputs are handed over without a copy. The compiled
     graphs go to the per-user cache (``backends/cache.py``, OpenVINO's ``CACHE_DIR``): a later
     process imports them instead of compiling (``compile_ms`` and ``graphs_from_cache`` in
     :meth:`describe` say what the first call of each shape cost and where it came from).
@@ -85,7 +90,7 @@ class OpenVinoGraphs(Backend):
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}
         # Stage networks compiled in the background for an image size first seen (see features()).
-        self._lock, self._pending, self._sizes, self._compiler = threading.Lock(), {}, set(), None
+        self._lock, self._pending, self._compiler, self._image_size = threading.Lock(), {}, None, None
         for name in GRAPH_NAMES:
             path = self.export.graph_path(name)
             try:
@@ -163,30 +168,32 @@ class OpenVinoGraphs(Backend):
             self._pending.pop((name, key), None)
         return req
 
-    def _compile_stages_for(self, height: int, width: int) -> None:
-        """The three stage networks compiled, in a background thread, for the cost volumes of an
-        ``height`` x ``width`` image as the fast operators write them (channels last, in the
-        networks' precision): a scan's first view would otherwise wait for them (measured at
-        640x480 on two cores, 0.46 s importing them from the cache), and meanwhile the scan's
-        other views' features are computed."""
-        if (height, width) in self._sizes:
-            return
-        self._sizes.add((height, width))
-        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+    def _compile_ahead(self, stage: int, height: int, width: int, dtype=None) -> None:
+        """Stage network ``stage`` compiled in a background thread for the cost volume of an
+        ``height`` x ``width`` image as the fast operators write it (channels last, in ``dtype``,
+        by default the networks' precision), unless it is compiled or compiling.
 
-        cfg = self.config
-        dtype = np.dtype(BFLOAT16 if self.precision == "bf16" else np.float32)
+        :meth:`features` starts stage 1 (the scan's other views' features are computed meanwhile),
+        each stage the next (its hypotheses and warp run meanwhile): otherwise the first view waits
+        for each import from the cache (0.1-0.2 s a stage at 640x480 on two cores). One stage at a
+        time: a compiled graph holds its working memory until its first run (177 MB for stage 2
+        at 640x480), and all three at once raised the peak by 106 MB.
+        """
+        if stage >= len(STAGES):
+            return
+        cfg, name = self.config, STAGES[stage]
+        if dtype is None:
+            dtype = self.volume_formats()[0][1]
+        scale = cfg.feature_scales[stage]
+        shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
+        inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
+        key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
         with self._lock:
+            if (name, key) in self._pending or any(k == key for k, _ in self._compiled[name]):
+                return
             if self._compiler is None:
                 self._compiler = ThreadPoolExecutor(1, thread_name_prefix="ucs-openvino-compile")
-            for s, name in enumerate(STAGES):
-                scale = cfg.feature_scales[s]
-                shape = (1, cfg.planes[s], height // scale, width // scale, cfg.feature_channels[s])
-                inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=dtype)}
-                key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
-                if (name, key) not in self._pending and not any(k == key for k, _ in self._compiled[name]):
-                    self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"],
-                                                                       True)
+            self._pending[(name, key)] = self._compiler.submit(self._compile, name, key, inputs, ["logits"], True)
 
     def wait_compiled(self) -> None:
         """Return once the background compilation started by :meth:`features` is done."""
@@ -210,18 +217,22 @@ class OpenVinoGraphs(Backend):
             req.get_compiled_model().release_memory()
         return out
 
+    def volume_formats(self) -> list:
+        from ucsnet_deploy.custom_ops.fast import BFLOAT16
+
+        return [(True, BFLOAT16 if self.precision == "bf16" else np.float32)]
+
     def stage_ops(self, ops):
         """With the fast operators, the cost volume is written channels last (and in bf16 for
         ``--precision bf16``): the layout and precision the compiled networks read, so that
         OpenVINO reorders and converts nothing (see the class docstring for the measured gain)."""
         if getattr(ops, "name", None) != "fast":
             return ops
-        from ucsnet_deploy.custom_ops.fast import BFLOAT16
-
-        return ChannelsLastOps(ops, BFLOAT16 if self.precision == "bf16" else np.float32)
+        return ChannelsLastOps(ops, self.volume_formats()[0][1])
 
     def features(self, images: np.ndarray):
-        self._compile_stages_for(*images.shape[-2:])
+        self._image_size = tuple(images.shape[-2:])
+        self._compile_ahead(0, *self._image_size)
         return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):
@@ -238,6 +249,8 @@ class OpenVinoGraphs(Backend):
         from ucsnet_deploy.custom_ops.fast import depth_regression
 
         (logits,) = self._run(name, {"cost_volume": cost_volume}, ["logits"], channels_last=channels_last)
+        if channels_last and self._image_size:
+            self._compile_ahead(stage + 1, *self._image_size, dtype=cost_volume.dtype)
         out = [x[None] for x in depth_regression(logits[0], hypotheses[0], self.config.interval_scale)]
         if with_probability:
             e = np.exp(logits - logits.max(axis=1, keepdims=True))
