@@ -30,7 +30,7 @@ from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
 from ucsnet_deploy.formats.base import check_baseline, check_depth_range
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS
-from ucsnet_deploy.formats.mvsnet import read_cam, write_cam
+from ucsnet_deploy.formats.mvsnet import find_image, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
 
@@ -363,7 +363,8 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
             continue
         name = f"{ref:08d}"
         cam = read_cam(out / "cams" / f"{name}_cam.txt")
-        img = cv2.cvtColor(cv2.imread(str(out / "images" / f"{name}.jpg")), cv2.COLOR_BGR2RGB)
+        # The output folder's own image (.jpg from ucs-run, .png from the Node runner).
+        img = cv2.cvtColor(cv2.imread(str(find_image(out, ref))), cv2.COLOR_BGR2RGB)
         maps[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"), read_pfm(out / "confidence" / f"{name}.pfm"),
                              cam.intrinsic, cam.extrinsic, img)
     # Consistency is checked against the scan's ranked sources, more of them than the network used.
