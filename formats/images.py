@@ -13,6 +13,8 @@ import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError
 
+from .textfile import read_bytes
+
 #: Images above this many pixels are refused before decoding (``--max-pixels``): a crafted header
 #: would otherwise make the decoder allocate gigabytes.
 DEFAULT_MAX_PIXELS = 250_000_000
@@ -79,12 +81,7 @@ def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 
 
     path = Path(path)
     check_pixels(path, image_size(path), max_pixels)
-    try:
-        raw = np.fromfile(path, np.uint8)
-    except FileNotFoundError:
-        raise ScanError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise ScanError(f"{path}: cannot read ({exc.strerror})") from None
+    raw = np.frombuffer(read_bytes(path), np.uint8)
     flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
             8: cv2.IMREAD_REDUCED_COLOR_8}[reduce]
     try:
