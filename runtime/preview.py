@@ -1,5 +1,6 @@
 """Previews for a person to look at: the input image | colour-mapped depth with its colour bar |
-confidence with its colour bar.
+confidence with its colour bar (the three stages' confidence together: a dark pixel is one whose
+depth the network does not vouch for, see :mod:`.confidence`).
 
 All views of a scan share one depth scale (:func:`preview_scale`), so a colour means the same
 depth in every preview of the scan: near is warm (red), far is cool (blue), in turbo. Depth
@@ -21,8 +22,11 @@ import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.fsutil import atomic_path, write_bytes_atomic
+from ucsnet_deploy.common.names import STAGE_SUFFIXES
 from ucsnet_deploy.formats.images import load_image
 from ucsnet_deploy.formats.pfm import read_pfm
+
+from .confidence import joint_confidence
 
 #: The scale's ends: percentiles of the scan's depths, robust to a few wild pixels.
 PERCENTILES = (2.0, 98.0)
@@ -87,6 +91,9 @@ def _colour_lut(colormap: int) -> np.ndarray:
 
 _DEPTH_LUT = _colour_lut(cv2.COLORMAP_TURBO)[::-1]  # index 0 (near) red, 255 (far) blue
 _CONFIDENCE_LUT = _colour_lut(cv2.COLORMAP_VIRIDIS)
+#: Each map kind's colours, low end first: the previews and the HTML report draw with these.
+LUTS = {"depth": _DEPTH_LUT, "confidence": _CONFIDENCE_LUT, "interval": _colour_lut(cv2.COLORMAP_PLASMA),
+        "error": _colour_lut(cv2.COLORMAP_INFERNO)}
 
 
 def _colourise(values: np.ndarray, lo: float, hi: float, lut: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -97,6 +104,17 @@ def _colourise(values: np.ndarray, lo: float, hi: float, lut: np.ndarray, valid:
     bgr = lut[idx]
     bgr[~valid] = 0
     return bgr
+
+
+def colourise(values: np.ndarray, lo: float, hi: float, kind: str) -> np.ndarray:
+    """BGR uint8 of a map of ``kind`` (a key of :data:`LUTS`) over [lo, hi], clipped; black where
+    it has no value (not finite, and for depth also not positive), as in the previews."""
+    values = np.asarray(values)
+    if kind == "depth":
+        valid = _has_depth(values)
+    else:
+        valid = np.isfinite(values)
+    return _colourise(values, lo, hi, LUTS[kind], valid)
 
 
 class _Font:
@@ -181,12 +199,11 @@ def preview_image(image_rgb_uint8: np.ndarray, depth: np.ndarray, confidence: np
     if image.shape[:2] != (h, w):
         image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
     font = _Font(h)
-    conf_valid = np.isfinite(confidence)
     return np.concatenate([
         cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
-        _colourise(depth, lo, hi, _DEPTH_LUT, _has_depth(depth)),
+        colourise(depth, lo, hi, "depth"),
         _colour_bar(h, lo, hi, _DEPTH_LUT, unit, font),
-        _colourise(confidence, 0.0, 1.0, _CONFIDENCE_LUT, conf_valid),
+        colourise(confidence, 0.0, 1.0, "confidence"),
         _colour_bar(h, 0.0, 1.0, _CONFIDENCE_LUT, None, font),
     ], axis=1)
 
@@ -194,7 +211,9 @@ def preview_image(image_rgb_uint8: np.ndarray, depth: np.ndarray, confidence: np
 def render_scan_previews(out_scan_dir, view_ids, unit: str | None = None) -> tuple[float, float]:
     """(Re)write ``preview/<id>.png`` of every view in ``view_ids`` of an output scan directory
     (README, "Output layout") from its ``depth/<id>.pfm``, ``confidence/<id>.pfm`` and
-    ``images/<id>.jpg``, all on one :func:`preview_scale`; returns that scale ``(lo, hi)``.
+    ``images/<id>.jpg``, all on one :func:`preview_scale`; returns that scale ``(lo, hi)``. The
+    confidence drawn is that of the three stages together (``confidence/<id>_stage1.pfm``,
+    ``_stage2`` and ``<id>.pfm``: :func:`~ucsnet_deploy.runtime.confidence.joint_confidence`).
 
     The maps are read twice, once for the scale and once to draw, so that memory holds one
     view's maps at a time rather than the whole scan's. A preview whose bytes would not change
@@ -209,7 +228,14 @@ def render_scan_previews(out_scan_dir, view_ids, unit: str | None = None) -> tup
         if depth.ndim != 2 or confidence.shape != depth.shape:
             raise UcsError(f"{conf_path}: confidence map of shape {confidence.shape}, but "
                            f"{depth_path} has shape {depth.shape}; expected two (H, W) maps of one size")
-        return depth, confidence
+        coarse = []
+        for suffix in STAGE_SUFFIXES[:-1]:
+            path = out / "confidence" / f"{name}{suffix}.pfm"
+            stage = read_pfm(path)
+            if stage.ndim != 2:
+                raise UcsError(f"{path}: confidence map of shape {stage.shape}; expected (h, w)")
+            coarse.append(stage)
+        return depth, joint_confidence([*coarse, confidence])
 
     budget = SCALE_SAMPLES // max(len(names), 1)
     depth_range = _scale_from_samples([_scale_samples(*maps(n), budget) for n in names])

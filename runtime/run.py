@@ -36,6 +36,7 @@ from ucsnet_deploy.formats.ply import write_ply
 
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
+from .confidence import joint_confidence
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
@@ -190,7 +191,7 @@ class _ScanRun:
     def write_view(self, ref, stages):
         write_view(self.out, ref, stages, self.cams[ref], self.images[ref])
 
-    def record(self, ref, usable, depth_range, timer: Timer, first_in_process: bool, peak_mb: float,
+    def record(self, ref, usable, depth_range, timer: Timer, warm_up: bool, peak_mb: float,
                extra: dict | None = None) -> dict:
         """Write view ``ref``'s record (last, after its files); ``extra``: more facts for its entry
         (who computed it, for a distributed run)."""
@@ -206,7 +207,7 @@ class _ScanRun:
                  "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
-                 "warm_up": first_in_process, **(extra or {})}
+                 "warm_up": warm_up, **(extra or {})}
         write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry}))
         return entry
 
@@ -223,13 +224,12 @@ def write_view(out: Path, ref: int, stages, camera, image) -> None:
             write_pfm(out / kind / f"{name}{suffix}.pfm", stages[s][kind])
     write_cam(out / "cams" / f"{name}_cam.txt", camera)
     write_jpg(out / "images" / f"{name}.jpg", image)
-    # Until the scan is done, a preview on the view's own scale (redrawn on the scan's at the end).
-    depth, confidence = stages[2]["depth"], stages[2]["confidence"]
+    # Until the scan is done, a preview on the view's own scale (redrawn on the scan's at the end),
+    # with the confidence of all three stages together (runtime/confidence.py).
+    depth = stages[2]["depth"]
+    confidence = joint_confidence([st["confidence"] for st in stages])
     write_png(out / "preview" / f"{name}.png",
               preview_image(image, depth, confidence, preview_scale([depth], [confidence])))
-
-
-_PROCESS_VIEWS = [0]  # views run by this process so far (the first one is the warm-up)
 
 
 def _previous_identity(out: Path):
@@ -301,12 +301,13 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
                 bar.update(1)
                 continue
             timer = Timer()
+            # The warm-up is the backend's first view: the one that compiles for the scan's shapes.
+            warm_up = backend.views_run == 0
             with RssSampler() as rss:
                 stages = _guarded_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
                                        workspace)
             run.write_view(ref, stages)
-            views_report.append(run.record(ref, usable, depth_range, timer, _PROCESS_VIEWS[0] == 0, rss.peak_mb))
-            _PROCESS_VIEWS[0] += 1
+            views_report.append(run.record(ref, usable, depth_range, timer, warm_up, rss.peak_mb))
             bar.update(1)
         bar.close()
     return finish_scan(run, views_report, command_line)

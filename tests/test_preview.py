@@ -147,10 +147,16 @@ def test_preview_layout_is_sane_from_small_to_large(h, w):
     assert len(first_label) >= max(6, h // 80)  # text grows with the preview, legible when small
 
 
-def _output_scan(root, depths, confs, images):
+def _output_scan(root, depths, confs, images, coarse=None):
+    """An output scan folder; ``coarse``: per view the stage-1 and stage-2 confidences (default
+    all ones, so that the joint confidence is the stage-3 map)."""
     for vid, (d, c, img) in enumerate(zip(depths, confs, images)):
         write_pfm(root / "depth" / f"{vid:08d}.pfm", d)
         write_pfm(root / "confidence" / f"{vid:08d}.pfm", c)
+        h, w = d.shape
+        c1, c2 = coarse[vid] if coarse else (np.ones((h // 4, w // 4), np.float32), np.ones((h // 2, w // 2), np.float32))
+        write_pfm(root / "confidence" / f"{vid:08d}_stage1.pfm", c1)
+        write_pfm(root / "confidence" / f"{vid:08d}_stage2.pfm", c2)
         (root / "images").mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(root / "images" / f"{vid:08d}.jpg"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
 
@@ -188,3 +194,43 @@ def test_render_scan_previews_names_a_missing_or_mismatched_map(tmp_path):
     with pytest.raises(UcsError, match=r"confidence.00000000\.pfm.*shape"):
         render_scan_previews(tmp_path, [0])
     assert not (tmp_path / "preview").exists()
+
+
+def test_joint_confidence_is_the_product_of_the_stages_brought_to_the_final_size():
+    from ucsnet_deploy.runtime.confidence import joint_confidence
+
+    rng = np.random.default_rng(3)
+    c3 = rng.uniform(0.2, 1.0, (H, W)).astype(np.float32)
+    ones = [np.ones((H // 4, W // 4), np.float32), np.ones((H // 2, W // 2), np.float32)]
+    np.testing.assert_allclose(joint_confidence([*ones, c3]), c3, rtol=1e-6)
+    # Constant coarse stages scale the final map by their product.
+    c1, c2 = np.full((H // 4, W // 4), 0.5, np.float32), np.full((H // 2, W // 2), 0.8, np.float32)
+    np.testing.assert_allclose(joint_confidence([c1, c2, c3]), 0.4 * c3, rtol=1e-5)
+    # A stage-1 doubt over a block shows at the same place of the final map (x4), and nowhere far from it.
+    c1 = np.ones((H // 4, W // 4), np.float32)
+    c1[8:16, 10:20] = 0.05
+    joint = joint_confidence([c1, ones[1], np.ones((H, W), np.float32)])
+    assert joint.shape == (H, W)
+    assert joint[34:62, 42:78].max() < 0.1, "the doubtful block is not flagged where it lies"
+    far = np.ones((H, W), bool)
+    far[24:72, 32:88] = False
+    assert joint[far].min() > 0.99
+    assert np.isnan(joint_confidence([np.full((H // 4, W // 4), np.nan, np.float32), *ones[1:], c3])).all()
+
+
+def test_previews_draw_the_confidence_of_all_stages_not_only_the_last(tmp_path):
+    """A stage-1 doubt (a textureless wall: the plane sweep has no minimum) darkens the preview's
+    confidence panel even where stage 3, searching a thin volume, is sure."""
+    depth, c3 = _ramp(2.0, 6.0), np.full((H, W), 0.95, np.float32)
+    c1 = np.ones((H // 4, W // 4), np.float32)
+    c1[:, : W // 8] = 0.05  # the left half of stage 1 is in doubt
+    _output_scan(tmp_path, [depth], [c3], [_image()], coarse=[(c1, np.ones((H // 2, W // 2), np.float32))])
+    render_scan_previews(tmp_path, [0])
+    preview = cv2.imread(str(tmp_path / "preview" / "00000000.png"), cv2.IMREAD_UNCHANGED)
+    conf_panel = _panels(preview)[3].astype(int)
+    left, right = conf_panel[:, : W // 2 - 8].mean((0, 1)), conf_panel[:, W // 2 + 8:].mean((0, 1))
+    confident = preview_image(_image(), depth, np.ones((H, W), np.float32), (2.0, 6.0))
+    doubtful = preview_image(_image(), depth, np.zeros((H, W), np.float32), (2.0, 6.0))
+    # Viridis: 0 is dark purple, 1 bright yellow; the left half is drawn near 0, the right near 0.95.
+    assert np.abs(left - _panels(doubtful)[3].astype(int).mean((0, 1))).max() < 40
+    assert np.abs(right - _panels(confident)[3].astype(int).mean((0, 1))).max() < 40

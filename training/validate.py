@@ -37,7 +37,8 @@ from .data import make_sample
 MOTORCYCLE = {"f": 994.978, "cx": 311.193, "cy": 254.877, "doffs": 31.086, "baseline": 193.001}
 THRESHOLDS = (0.01, 0.02, 0.05)
 #: A pixel is textureless where the grey level's standard deviation over 7x7 pixels is below
-#: this (of 255); "unflagged" errors are those above 5 % where the confidence is at least 0.5.
+#: this (of 255); "unflagged" errors are those above 5 % where the confidence (of all stages
+#: together, as the previews draw it: runtime/confidence.py) is at least 0.5.
 TEXTURELESS_STD = 3.0
 CONFIDENT = 0.5
 
@@ -128,8 +129,10 @@ def _at(gt, shape):
 def stage_table(model, samples, masks=None) -> dict:
     """Scores per stage over ``samples`` (pixels with ground truth in the cams' range, and in
     ``masks[i]`` where given), and at stage 3 the textureless pixels' unflagged error rate."""
+    from ucsnet_deploy.runtime.confidence import joint_confidence
+
     rel = [[], [], []]
-    flat_bad, flat_n = 0, 0
+    flat_bad, flat_bad3, flat_n = 0, 0, 0
     for i, s in enumerate(samples):
         gt_full = s["depth_gt"]
         keep = (gt_full >= s["depth_min"]) & (gt_full <= s["depth_max"])
@@ -141,12 +144,16 @@ def stage_table(model, samples, masks=None) -> dict:
             m = _at(keep.astype(np.uint8), d.shape).astype(bool)
             rel[k].append(_rel(d[m], gt[m]))
         d, conf = outs[2]
+        joint = joint_confidence([c for _, c in outs])
         img = np.round(s["images"][0].transpose(1, 2, 0) * 255).astype(np.uint8)
-        flat = textureless(img) & keep & (conf >= CONFIDENT)
-        flat_bad += int((_rel(d[flat], gt_full[flat]) > 0.05).sum())
-        flat_n += int(textureless(img)[keep].sum())
+        flat = textureless(img) & keep
+        flat_bad += int((_rel(d[flat & (joint >= CONFIDENT)], gt_full[flat & (joint >= CONFIDENT)]) > 0.05).sum())
+        flat_bad3 += int((_rel(d[flat & (conf >= CONFIDENT)], gt_full[flat & (conf >= CONFIDENT)]) > 0.05).sum())
+        flat_n += int(flat.sum())
     table = {f"stage{k + 1}": scores(np.concatenate(r)) for k, r in enumerate(rel)}
+    # Flagged by the confidence the previews draw (all stages together), and by stage 3's alone.
     table["textureless_unflagged_error_rate"] = flat_bad / max(flat_n, 1)
+    table["textureless_unflagged_error_rate_stage3"] = flat_bad3 / max(flat_n, 1)
     return table
 
 
