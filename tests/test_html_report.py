@@ -21,6 +21,7 @@ from portable_support import png_scan, portable_export, split_run
 
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.formats.mvsnet import read_cam
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.formats.ply import write_ply
 from ucsnet_deploy.runtime.eval_cli import main as eval_main
 from ucsnet_deploy.web.headless import Chromium
@@ -131,6 +132,33 @@ def test_report_lists_every_view_with_its_input_and_each_stage_maps(run_dir, rep
         expected = {(k, s) for k in ("depth", "confidence", "interval", "error") for s in ("stage1", "stage2", "stage3")}
         assert expected <= shown, f"view {vid:08d} lacks {sorted(expected - shown)}"
         assert ("image", None) in shown
+
+
+def test_depth_colours_on_the_page_are_those_of_the_previews(run_dir, report):
+    """The page's depth bar spans the previews' scale (report.json's preview_depth_range) in the
+    previews' colours, so that a colour is one depth on the page and in preview/."""
+    import base64
+
+    from ucsnet_deploy.runtime.preview import LUTS
+
+    page = parse((run_dir / "report.html").read_text(encoding="utf-8"))
+    bar = next(e for e in page.find("figure") if e["attrs"].get("class") == "bar" and e["attrs"].get("data-kind") == "depth")
+    lo, hi = report["preview_depth_range"]
+    assert float(bar["attrs"]["data-lo"]) == pytest.approx(lo, rel=1e-12)
+    assert float(bar["attrs"]["data-hi"]) == pytest.approx(hi, rel=1e-12)
+    img = next(e for e in page.find("img") if e["attrs"].get("alt") == "depth colour scale")
+    gradient = cv2.imdecode(np.frombuffer(base64.b64decode(img["attrs"]["src"].split(",", 1)[1]), np.uint8),
+                            cv2.IMREAD_COLOR)[0].astype(int)
+    # The bar samples the scale at 256 steps: each of its colours is the preview's colour there.
+    assert np.abs(gradient - LUTS["depth"].astype(int)).max() <= 1
+    # And the preview of that view draws its depth with those colours on that scale.
+    vid = report["views"][0]["id"]
+    depth = read_pfm(run_dir / "depth" / f"{vid:08d}.pfm")
+    preview = cv2.imread(str(run_dir / "preview" / f"{vid:08d}.png")).astype(int)
+    h, w = depth.shape
+    idx = np.rint(np.clip((depth - lo) / (hi - lo), 0, 1) * 255).astype(int)
+    drawn = preview[:h, w:2 * w]
+    assert np.abs(drawn - LUTS["depth"][idx].astype(int)).max() <= 3
 
 
 def test_report_in_chromium_shows_the_numbers_of_report_json_and_eval_json(browser_page, report, evaluation):

@@ -33,6 +33,7 @@ from ucsnet_deploy.common.fsutil import write_text_atomic
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.formats.ply import read_ply
+from ucsnet_deploy.runtime.preview import colourise, preview_scale
 
 #: The page stays responsive on a phone with this many points (WebGL draws them in one call).
 MAX_VIEWER_POINTS = 200_000
@@ -53,9 +54,8 @@ FRUSTUM_DEPTH_FRACTION = 0.12
 
 STAGES = (("stage1", "_stage1"), ("stage2", "_stage2"), ("stage3", ""))
 LATENCY_PARTS = ("features", "stage1", "stage2", "stage3")
-#: Map kind -> OpenCV colour map and whether low values are drawn warm (depth: near is warm).
-COLOUR_MAPS = {"depth": (cv2.COLORMAP_TURBO, True), "confidence": (cv2.COLORMAP_VIRIDIS, False),
-               "interval": (cv2.COLORMAP_PLASMA, False), "error": (cv2.COLORMAP_INFERNO, False)}
+#: The map kinds drawn, in the order of their colour bars (colours: ``runtime.preview.LUTS``).
+KINDS = ("depth", "confidence", "interval", "error")
 LABELS = {"depth": "depth [scene units]", "confidence": "confidence", "interval": "interval half-width [scene units]",
           "error": "relative error vs ground truth"}
 #: eval.json's per-stage metrics: key, column head, formatter.
@@ -126,19 +126,6 @@ def robust_range(maps, percentiles=SCALE_PERCENTILES, sample: int = 4_000_000) -
     return (lo, hi) if hi > lo else (lo, lo + max(abs(lo), 1.0) * 1e-3)
 
 
-def colourize(values: np.ndarray, lo: float, hi: float, kind: str) -> np.ndarray:
-    """(h, w, 3) BGR uint8 of ``values`` on ``[lo, hi]`` with ``kind``'s colour map; clipped,
-    non-finite pixels black."""
-    cmap, low_warm = COLOUR_MAPS[kind]
-    finite = np.isfinite(values)
-    t = np.clip((np.where(finite, values, lo) - lo) / (hi - lo), 0.0, 1.0)
-    if low_warm:
-        t = 1.0 - t
-    bgr = cv2.applyColorMap(np.rint(t * 255).astype(np.uint8), cmap)
-    bgr[~finite] = 0
-    return bgr
-
-
 def _ticks(lo: float, hi: float, n: int = 5) -> list[float]:
     return [lo + (hi - lo) * i / (n - 1) for i in range(n)]
 
@@ -148,8 +135,8 @@ def _num(v: float) -> str:
 
 
 def colour_bar_html(kind: str, lo: float, hi: float, percent: bool = False) -> str:
-    """A labelled colour bar: the gradient drawn by :func:`colourize` itself, ticks in the map's unit."""
-    gradient = colourize(np.linspace(lo, hi, 256, dtype=np.float64)[None].repeat(8, 0), lo, hi, kind)
+    """A labelled colour bar: the gradient drawn by the maps' own :func:`colourise`, ticks in the map's unit."""
+    gradient = colourise(np.linspace(lo, hi, 256, dtype=np.float64)[None].repeat(8, 0), lo, hi, kind)
     ticks = "".join(f'<span data-value="{t!r}">{html.escape(f"{t:.1%}" if percent else _num(t))}</span>'
                     for t in _ticks(lo, hi))
     return (f'<figure class="bar" data-kind="{kind}" data-lo="{lo!r}" data-hi="{hi!r}">'
@@ -410,19 +397,31 @@ def _sample(values: np.ndarray, limit: int = SCALE_SAMPLE) -> np.ndarray:
     return flat[:: max(1, flat.size // limit)]
 
 
-def _scan_scales(out: Path, views: list[dict], evaluation: dict | None) -> dict:
+def _depth_scale(report: dict, depth_maps, confidence_maps) -> tuple[float, float]:
+    """The depth scale of the scan's previews (``report.json``'s ``preview_depth_range``, which
+    ``ucs-run`` drew them on), so that a colour is the same depth on the page and in
+    ``preview/``; computed the previews' way from the stage-3 maps where the report has none."""
+    stated = report.get("preview_depth_range")
+    if isinstance(stated, list) and len(stated) == 2 and all(isinstance(v, (int, float)) for v in stated) \
+            and np.isfinite(stated).all() and stated[1] > stated[0]:
+        return float(stated[0]), float(stated[1])
+    return preview_scale(depth_maps, confidence_maps)
+
+
+def _scan_scales(out: Path, report: dict, evaluation: dict | None) -> dict:
     """Per map kind the scan's ``(lo, hi)``, from a strided sample of every view's maps (a scan of
     49 views at 1600x1184 holds 3 GB of maps: they are read twice rather than held)."""
-    samples = {"depth": [], "interval": [], "error": []}
-    for v in views:
+    samples = {"depth": [], "confidence": [], "interval": [], "error": []}
+    for v in report.get("views", []):
         maps = _stage_maps(out, v["id"])
         gt = _ground_truth(evaluation, v["id"])
+        samples["depth"].append(_sample(maps["depth"]["stage3"]))
+        samples["confidence"].append(_sample(maps["confidence"]["stage3"]))
         for stage, _ in STAGES:
-            samples["depth"].append(_sample(maps["depth"][stage]))
             samples["interval"].append(_sample(maps["interval"][stage]))
             if gt is not None:
                 samples["error"].append(_sample(_relative_error(maps["depth"][stage], gt)))
-    scales = {"depth": robust_range(samples["depth"]), "confidence": (0.0, 1.0),
+    scales = {"depth": _depth_scale(report, samples["depth"], samples["confidence"]), "confidence": (0.0, 1.0),
               "interval": robust_range(samples["interval"])}
     if samples["error"]:
         scales["error"] = (0.0, robust_range(samples["error"], ERROR_PERCENTILES)[1])
@@ -447,7 +446,7 @@ def _view_block(out: Path, v: dict, scales: dict, evaluation: dict | None) -> tu
         shown = {kind: maps[kind][stage] for kind in ("depth", "confidence", "interval")}
         if gt is not None:
             shown["error"] = _relative_error(maps["depth"][stage], gt)
-        cells = [_figure(kind, stage, _map_uri(_shrink(colourize(values, *scales[kind], kind))), stage != "stage3")
+        cells = [_figure(kind, stage, _map_uri(_shrink(colourise(values, *scales[kind], kind))), stage != "stage3")
                  for kind, values in shown.items()]
         rows.append(f'<div class="stage" data-stage="{stage}"><h4>{stage}</h4><div class="maps">'
                     f'{"".join(cells)}</div></div>')
@@ -465,8 +464,8 @@ def _view_block(out: Path, v: dict, scales: dict, evaluation: dict | None) -> tu
 def _views_section(out: Path, report: dict, evaluation: dict | None):
     """The per-view HTML and each view's median stage-3 depth (for the frusta)."""
     views = report.get("views", [])
-    scales = _scan_scales(out, views, evaluation)
-    bars = [colour_bar_html(kind, *scales[kind], percent=kind == "error") for kind in COLOUR_MAPS if kind in scales]
+    scales = _scan_scales(out, report, evaluation)
+    bars = [colour_bar_html(kind, *scales[kind], percent=kind == "error") for kind in KINDS if kind in scales]
     medians, blocks = {}, []
     for v in views:
         block, medians[v["id"]] = _view_block(out, v, scales, evaluation)

@@ -19,14 +19,14 @@ import shutil
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
-
 from ucsnet_deploy.common.errors import ExportDirError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
 from ucsnet_deploy.formats.mvsnet import cam_path, find_image, read_pair
 from ucsnet_deploy.runtime.fusion import FusionSettings
 
-from .html_report import COLOUR_MAPS, colourize
+from ucsnet_deploy.runtime.preview import LUTS
+
+from .html_report import KINDS
 
 #: Marks a directory as a site of ucs-web, which a later build may replace as a whole.
 MARKER = ".ucs-web-site"
@@ -71,10 +71,10 @@ def read_portable_export(export_dir) -> tuple[dict, Path]:
 
 
 def colour_tables() -> dict:
-    """Per map kind, the 256 RGB colours :func:`~.html_report.colourize` uses, low value first,
-    so that the page draws maps in the colours of ``report.html``."""
-    ramp = np.linspace(0.0, 1.0, 256)[None]
-    return {kind: colourize(ramp, 0.0, 1.0, kind)[0, :, ::-1].astype(int).tolist() for kind in COLOUR_MAPS}
+    """Per map kind, the 256 RGB colours of the previews and ``report.html``
+    (:data:`~ucsnet_deploy.runtime.preview.LUTS`), low value first, so that the page draws maps
+    in the same colours."""
+    return {kind: LUTS[kind][:, ::-1].astype(int).tolist() for kind in KINDS}
 
 
 def _copy_sample(scan_dir: Path, dest: Path) -> dict:
