@@ -63,6 +63,9 @@ class Backend:
     end_to_end = False
 
     export: ExportInfo
+    #: Reference views run so far (by :func:`~ucsnet_deploy.runtime.pipeline.run_view`): the first
+    #: is the warm-up, where graphs compile for the scan's shapes.
+    views_run: int = 0
     precision: str = "fp32"
     threads: int = 1
     keep_buffers: bool = False

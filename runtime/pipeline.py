@@ -212,5 +212,7 @@ def run_view(backend, ops, features: ScanFeatures, view_ids, cameras, depth_rang
     """
     K = np.stack([cameras[v].intrinsic for v in view_ids])
     E = np.stack([cameras[v].extrinsic for v in view_ids])
-    return backend.infer_view(features.stages(view_ids), K, E, depth_range[0], depth_range[1], ops, timer=timer,
-                              workspace=workspace, with_probability=with_probability)
+    stages = backend.infer_view(features.stages(view_ids), K, E, depth_range[0], depth_range[1], ops, timer=timer,
+                                workspace=workspace, with_probability=with_probability)
+    backend.views_run += 1
+    return stages

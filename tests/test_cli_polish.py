@@ -93,10 +93,8 @@ def test_report_records_the_providers_onnxruntime_runs_not_the_requested_list(sm
 def test_report_has_timestamp_cpu_wall_time_startup_and_marks_the_warm_up_view(small_run, exported, capsys):
     import datetime
 
-    from ucsnet_deploy.runtime import run as run_module
     from ucsnet_deploy.runtime.cli import main
 
-    run_module._PROCESS_VIEWS[0] = 0  # as in a fresh process
     out = small_run / "out_report"
     assert main([str(small_run / "scan"), "--model", str(exported), "--out", str(out), "--no-progress"]) == 0
     report = json.loads((out / "scan" / "report.json").read_text())
