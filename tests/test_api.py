@@ -61,6 +61,22 @@ def test_api_infer_on_arrays_equals_infer_view_on_the_same_scan(api_workdir):
     for s in range(3):
         np.testing.assert_array_equal(arrays.stages[s]["depth"], by_view.stages[s]["depth"])
     np.testing.assert_array_equal(arrays.camera.intrinsic, by_view.camera.intrinsic)
+    # The returned camera states the range it ran with, as a cam file would: the published rule
+    # turns its d_min and DEPTH_INTERVAL back into the range given (not a zero interval).
+    d_min, d_max = model.config.depth_range(cams[0])
+    np.testing.assert_allclose(model.config.depth_range(arrays.camera), (d_min, d_max), rtol=1e-9)
+    assert arrays.camera.depth_interval > 0
+
+
+@pytest.mark.parametrize("bad", [(0.0, 1.0), (5.0, 5.0), (9.0, 3.0), (float("nan"), 2.0), (-1.0, 2.0)])
+def test_api_infer_refuses_a_depth_range_that_is_not_increasing_and_positive(api_workdir, bad):
+    from ucsnet_deploy import api
+
+    model = api.open_export(api_workdir / "export", threads=1)
+    images = np.zeros((2, 64, 80, 3), np.float32)
+    K = np.array([[80.0, 0, 40], [0, 80, 32], [0, 0, 1]])
+    with pytest.raises(ValueError, match="depth_range"):
+        model.infer(images, [K, K], [np.eye(4), np.eye(4)], bad)
 
 
 def test_api_refuses_a_view_that_is_not_a_reference_view(api_workdir):

@@ -84,11 +84,17 @@ class Model:
         images = np.asarray(images, np.float32)
         if images.ndim != 4 or images.shape[-1] != 3 or len(images) < 2:
             raise ValueError(f"images: expected (N >= 2, H, W, 3), got {images.shape}")
+        d_min, d_max = (float(d) for d in depth_range)
+        if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min < d_max):
+            raise ValueError(f"depth_range: expected 0 < d_min < d_max, got {tuple(depth_range)}")
+        # The cameras state the range as the published rule would read it back: d_min and the
+        # DEPTH_INTERVAL that gives d_max (as a cam file written from them would).
+        interval = self.config.depth_interval(d_min, d_max)
         resized, cams = {}, {}
         for i, (img, K, E) in enumerate(zip(images, intrinsics, extrinsics)):
             resized[i], K2 = resize_for_network(img, K, max_size[0], max_size[1], self.config.size_multiple)
-            cams[i] = Camera(np.asarray(E, np.float64), K2, float(depth_range[0]), 0.0)
-        return self._infer(resized, cams, list(range(len(images))), tuple(map(float, depth_range)))
+            cams[i] = Camera(np.asarray(E, np.float64), K2, d_min, interval, depth_max=d_max)
+        return self._infer(resized, cams, list(range(len(images))), (d_min, d_max))
 
     def infer_view(self, scan, ref: int, views: int = 5, max_size=(1600, 1184),
                    use_depth_max: bool = False) -> ViewResult:
