@@ -8,9 +8,11 @@ the Python API use nothing else of it:
 - ``export``: the :class:`~.export_dir.ExportInfo` (manifest, its sha256, the configuration);
 - :meth:`features` and :meth:`prepare_features`: a view's features, in the form kept per scan;
 - :meth:`infer_view`: the three stages of one reference view;
+- :meth:`prepare`: ready for a scan's image size before its first view;
 - :meth:`describe`: what the report records of it: start-up (``startup_ms``: opening, with the
-  numba kernels loaded from the on-disk cache or compiled), the compilation of the graphs for
-  the first view's shapes (``compile_ms``, where a backend compiles per shape), and for
+  numba kernels loaded from the on-disk cache or compiled; ``prepare_ms``: :meth:`prepare`), the
+  compilation of the graphs for the scan's shapes (``compile_ms``, where a backend compiles per
+  shape), and for
   ``--backend auto`` which backend it chose and why.
 
 A new backend is a module of this package with a :class:`Backend` subclass and one line in the
@@ -100,6 +102,19 @@ class Backend:
     def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
         raise NotImplementedError
 
+    #: Milliseconds :meth:`prepare` took (the scan's start-up, beside ``startup_ms``).
+    prepare_ms: float = 0.0
+
+    def prepare(self, height: int, width: int) -> None:
+        """Ready what images of this processed size need (graphs compiled per shape), before the
+        scan's first view, so that it costs what a later view costs; ``ucs-run`` calls it once it
+        knows the scan's size. Here nothing: a backend that compiles per shape does it."""
+
+    def _timed_prepare(self, work) -> None:
+        t = time.perf_counter()
+        work()
+        self.prepare_ms += (time.perf_counter() - t) * 1e3
+
     @property
     def config(self):
         return self.export.config
@@ -149,7 +164,8 @@ class Backend:
         """What a report records of the backend."""
         return {"backend": self.name, "providers": list(self.providers), "precision": self.precision,
                 "threads": self.threads, "keep_buffers": self.keep_buffers, "end_to_end": self.end_to_end,
-                "startup_ms": self.startup_ms, "compile_ms": self.compile_ms, "kernels": self.kernels,
+                "startup_ms": self.startup_ms, "prepare_ms": self.prepare_ms, "compile_ms": self.compile_ms,
+                "kernels": self.kernels,
                 **getattr(self, "choice", {})}
 
 

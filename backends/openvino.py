@@ -22,6 +22,7 @@ from .onnxruntime import STAGES
 PRECISIONS = ("fp32", "bf16", "fp16")
 _OV_PRECISION = {"fp32": "f32", "bf16": "bf16", "fp16": "f16"}
 _OV_CAPABILITY = {"fp32": "FP32", "bf16": "BF16", "fp16": "FP16"}
+FEATURE_OUTPUTS = ["features_stage1", "features_stage2", "features_stage3"]
 
 
 
@@ -168,25 +169,31 @@ class OpenVinoGraphs(Backend):
             self._pending.pop((name, key), None)
         return req
 
+    def _stage_volume(self, stage: int, height: int, width: int, dtype=None) -> dict:
+        """The input of stage network ``stage`` for an ``height`` x ``width`` image, as the fast
+        operators write it (channels last, in ``dtype``, by default the networks' precision):
+        ``{"cost_volume": shape and dtype}``."""
+        cfg = self.config
+        if dtype is None:
+            dtype = self.volume_formats()[0][1]
+        scale = cfg.feature_scales[stage]
+        shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
+        return {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
+
     def _compile_ahead(self, stage: int, height: int, width: int, dtype=None) -> None:
         """Stage network ``stage`` compiled in a background thread for the cost volume of an
         ``height`` x ``width`` image as the fast operators write it (channels last, in ``dtype``,
         by default the networks' precision), unless it is compiled or compiling.
 
-        :meth:`features` starts stage 1 (the scan's other views' features are computed meanwhile),
-        each stage the next (its hypotheses and warp run meanwhile): otherwise the first view waits
-        for each import from the cache (0.1-0.2 s a stage at 640x480 on two cores). One stage at a
-        time: a compiled graph holds its working memory until its first run (177 MB for stage 2
-        at 640x480), and all three at once raised the peak by 106 MB.
+        :meth:`features` starts stage 1 where :meth:`prepare` has not compiled it (the Python
+        API, the bench), and each stage the next (its hypotheses and warp run meanwhile). Otherwise the
+        first view waits for each import from the cache (0.1-0.2 s a stage at 640x480 on two
+        cores). One stage at a time: a compiled graph holds its working memory until its first
+        run (155 MB for stage 2 at 640x480), and all three at once raised the peak by 106 MB.
         """
         if stage >= len(STAGES):
             return
-        cfg, name = self.config, STAGES[stage]
-        if dtype is None:
-            dtype = self.volume_formats()[0][1]
-        scale = cfg.feature_scales[stage]
-        shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
-        inputs = {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
+        name, inputs = STAGES[stage], self._stage_volume(stage, height, width, dtype)
         key = (tuple((k, tuple(v.shape), v.dtype.str) for k, v in inputs.items()), ("logits",), True)
         with self._lock:
             if (name, key) in self._pending or any(k == key for k, _ in self._compiled[name]):
@@ -230,10 +237,29 @@ class OpenVinoGraphs(Backend):
             return ops
         return ChannelsLastOps(ops, self.volume_formats()[0][1])
 
+    def prepare(self, height: int, width: int) -> None:
+        """The feature graph and stage 1's network compiled (or imported from the cache) for
+        ``height`` x ``width`` now, in this thread, before the scan's features are computed;
+        stages 2 and 3 follow in the background while the stage before them runs
+        (:meth:`_compile_ahead`).
+
+        Not all four now: a compiled graph holds its working memory until its first run
+        (``release_memory`` before it gives nothing back), so the four at once held 395 MB more
+        at 640x480 (stage 1 159 MB, stage 2 155, stage 3 81), and the peak rose by 77 MB. Not in
+        the background beside the scan's features: that slowed each view's features 2.5 times.
+        """
+        def work():
+            h, w = int(height), int(width)
+            self._image_size = (h, w)
+            images = SimpleNamespace(shape=(1, 3, h, w), dtype=np.dtype(np.float32))
+            self._request("feature", {"images": images}, FEATURE_OUTPUTS)
+            self._request(STAGES[0], self._stage_volume(0, h, w), ["logits"], channels_last=True)
+        self._timed_prepare(work)
+
     def features(self, images: np.ndarray):
         self._image_size = tuple(images.shape[-2:])
         self._compile_ahead(0, *self._image_size)
-        return self._run("feature", {"images": images}, ["features_stage1", "features_stage2", "features_stage3"])
+        return self._run("feature", {"images": images}, FEATURE_OUTPUTS)
 
     def stage(self, stage: int, cost_volume: np.ndarray, hypotheses: np.ndarray, with_probability=False):
         name = STAGES[stage]

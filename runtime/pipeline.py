@@ -76,6 +76,15 @@ class Workspace:
             self._flat = np.empty(n, np.float32)
         return self._flat[:n].reshape(shape)
 
+    def reserve(self, shapes, itemsize: int = 4) -> None:
+        """Make the buffer big enough for the largest of ``shapes`` (float32 elements) and resident
+        now, in the scan's start-up rather than in its first view: the first ``itemsize`` bytes
+        per element are touched (2 for a bfloat16 volume, which uses only that part)."""
+        n = max((int(np.prod(s)) for s in shapes), default=0)
+        self.volume((n,))
+        touched = self._flat[:n].view(np.uint8)[: n * int(itemsize)]
+        touched[::4096] = 0  # one write per page faults it in
+
 
 def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, depth_max,
                timer: Timer | None = None, with_probability=False, workspace: Workspace | None = None):

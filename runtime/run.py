@@ -34,9 +34,9 @@ from ucsnet_deploy.formats.mvsnet import find_image, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
 
+from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
-from .confidence import joint_confidence
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
@@ -135,9 +135,10 @@ class _ScanRun:
         self.failed.append({"id": vid, "error": str(exc)})
         print(f"warning: view {vid:08d} skipped: {exc}", file=sys.stderr)
 
-    def load_inputs(self, features: ScanFeatures):
+    def load_inputs(self, features: ScanFeatures, workspace: Workspace | None = None):
         """Read, resize and featurise every view the planned views need, once. This is also where
-        bad inputs show."""
+        bad inputs show. Once the scan's size is known, the backend is prepared for it and the
+        ``workspace`` made resident, so that the first view costs what a later one does."""
         needed = sorted({v for r, s in self.todo for v in [r, *s]})
         first = None
         for vid in needed:
@@ -153,9 +154,22 @@ class _ScanRun:
             except ScanError as exc:
                 self.fail(vid, exc)
                 continue
+            if not self.feature_ms:  # the first view read: the scan's size is known
+                self._prepare(view.image.shape[:2], workspace)
             self.feature_ms[vid] = features.add(vid, view.image)
             self.cams[vid] = view.camera
             self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
+
+    def _prepare(self, size, workspace: Workspace | None) -> None:
+        """The backend readied for processed images of ``size`` (h, w), and the cost-volume
+        workspace made resident at the size of the largest stage volume."""
+        h, w = (int(x) for x in size)
+        self.backend.prepare(h, w)
+        if workspace is None or self.backend.end_to_end or not getattr(self.ops, "reuses_output", False):
+            return
+        cfg = self.backend.config
+        shapes = [(c, d, h // k, w // k) for c, d, k in zip(cfg.feature_channels, cfg.planes, cfg.feature_scales)]
+        workspace.reserve(shapes, np.dtype(self.backend.volume_formats()[0][1]).itemsize)
 
     def usable_sources(self, ref, srcs):
         """The sources of ``ref`` that could be read (noted where some could not); None: skip ``ref``."""
@@ -289,7 +303,7 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
     views_report = []
     workspace = Workspace()
     with ScanFeatures(backend, run.ops) as features:
-        run.load_inputs(features)
+        run.load_inputs(features, workspace)
         bar = _progress(len(run.todo), scan.name, options.progress)
         for ref, srcs in run.todo:
             usable = run.usable_sources(ref, srcs)

@@ -110,6 +110,31 @@ def test_graphs_compiled_per_shape_give_each_size_its_own_correct_result(exporte
         first[size] = got
 
 
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_prepare_compiles_what_the_first_view_would_and_changes_no_result(exported, precision):
+    """prepare(h, w) compiles the feature graph and stage 1's network for that size before the
+    first view (the scan's start-up, timed as prepare_ms), so that the first view's features and
+    stage 1 compile nothing; the results are those of a backend that was not prepared."""
+    if precision == "bf16" and "BF16" not in __import__("openvino").Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+        pytest.skip("this CPU has no bf16 in OpenVINO")
+    images, K, E, dmin, dmax = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
+
+    def view(backend):  # as ucs-run runs a view: features one view at a time, the backend's ops
+        feats = [backend.features(images[i:i + 1]) for i in range(len(images))]
+        per_stage = [np.concatenate([f[s] for f in feats]) for s in range(3)]
+        return backend.infer_view(per_stage, K, E, dmin, dmax, get_ops("fast"))
+
+    plain = view(OpenVinoGraphs(exported, threads=1, precision=precision))
+    prepared = OpenVinoGraphs(exported, threads=1, precision=precision)
+    prepared.prepare(64, 96)
+    assert prepared.compiled == 2 and prepared.describe()["prepare_ms"] > 0
+    again = view(prepared)
+    assert prepared.compiled == 2 + 2, "the features or stage 1 were compiled again, or a stage was not compiled"
+    for a, b in zip(plain, again):
+        for kind in ("depth", "confidence", "interval"):
+            assert np.array_equal(a[kind], b[kind]), kind
+
+
 def test_keeping_buffers_changes_no_result(exported):
     inputs = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
     lean = run_view(OpenVinoGraphs(exported, threads=1, precision="fp32", keep_buffers=False), inputs)
@@ -202,6 +227,8 @@ def test_ucs_run_openvino_bf16_writes_outputs_and_records_backend_and_precision(
                 assert m.shape == shape and np.all(np.isfinite(m)), f"{kind} {r} {suffix}"
     rep = report_of(out)
     assert rep["backend"] == "openvino" and rep["precision"] == "bf16"
+    # The scan's start-up compiled the feature graph and stage 1 before the first view (prepare).
+    assert rep["prepare_ms"] > 0 and rep["startup_ms"] > 0
     assert sorted(v["id"] for v in rep["views"]) == refs and rep["skipped"] == [] and rep["failed"] == []
     for r in refs:
         identity = json.loads((out / "records" / f"{r:08d}.json").read_text())["identity"]
