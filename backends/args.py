@@ -9,7 +9,8 @@ PRECISIONS = ("fp32", "bf16", "fp16")
 
 
 def add_backend_arguments(parser, backend: bool = True) -> None:
-    """``--backend`` (unless ``backend`` is False), ``--precision``, ``--keep-buffers``, ``--providers``, ``--threads``."""
+    """``--backend`` (unless ``backend`` is False), ``--precision``, ``--keep-buffers`` or
+    ``--release-buffers``, ``--providers``, ``--threads``."""
     g = parser.add_argument_group("backend")
     if backend:
         g.add_argument("--backend", default="auto", choices=list(BACKENDS),
@@ -21,9 +22,14 @@ def add_backend_arguments(parser, backend: bool = True) -> None:
                    help="precision of the convolution networks (default %(default)s; bf16 and fp16 run on OpenVINO, "
                         "which auto then picks; the warp, variance and depth regression stay fp32). Recorded in "
                         "the report")
-    g.add_argument("--keep-buffers", action="store_true",
-                   help="openvino: keep each graph's intermediate buffers between calls (about 15 %% faster per "
-                        "view; the process then holds every stage's working memory at once). Default: off")
+    buffers = g.add_mutually_exclusive_group()
+    buffers.add_argument("--keep-buffers", dest="keep_buffers", action="store_const", const=True, default=None,
+                         help="openvino: keep each graph's intermediate buffers between calls (about 20 %% faster "
+                              "per view in fp32; the process then holds every stage's working memory at once). "
+                              "Default: kept with --precision bf16 or fp16, given back in fp32")
+    buffers.add_argument("--release-buffers", dest="keep_buffers", action="store_const", const=False,
+                         help="openvino: give each graph's intermediate buffers back after every call, also with "
+                              "--precision bf16 or fp16 (less memory, slower)")
     g.add_argument("--providers", nargs="+", default=None,
                    help="onnxruntime execution providers in order, e.g. CUDAExecutionProvider CPUExecutionProvider "
                         "(default: the backend's own, CPUExecutionProvider for onnxruntime)")

@@ -43,8 +43,9 @@ def choose_backend(options: BackendOptions, available_providers=None) -> tuple[s
     if options.providers:
         return "onnxruntime", "--providers names onnxruntime execution providers"
     missing = openvino_import_error()
-    if options.precision != "fp32" or options.keep_buffers:
-        flag = f"--precision {options.precision}" if options.precision != "fp32" else "--keep-buffers"
+    if options.precision != "fp32" or options.keep_buffers is not None:
+        flag = (f"--precision {options.precision}" if options.precision != "fp32"
+                else "--keep-buffers" if options.keep_buffers else "--release-buffers")
         if missing:
             raise ExportDirError(f"{flag}: only the openvino backend offers it, and OpenVINO cannot be imported "
                                  f"here ({missing}); pip install openvino, or leave out {flag}")

@@ -38,7 +38,9 @@ class BackendOptions:
     providers: tuple[str, ...] | None = None
     threads: int | None = None
     precision: str = "fp32"
-    keep_buffers: bool = False
+    #: Whether the graphs keep their intermediate buffers between calls; None: the backend's
+    #: default (OpenVINO keeps them for reduced precision, gives them back in fp32).
+    keep_buffers: bool | None = None
 
     @classmethod
     def of(cls, options: "BackendOptions | None", fields: dict) -> "BackendOptions":
@@ -81,8 +83,9 @@ class Backend:
             hint = f"; use --backend {others[0]} for reduced precision" if others and options.precision != "fp32" else ""
             raise ExportDirError(f"--precision {options.precision}: the {cls.name} backend runs "
                                  f"{', '.join(cls.precisions)} only{hint}")
-        if options.keep_buffers and not cls.supports_keep_buffers:
-            raise ExportDirError(f"--keep-buffers: does not apply to the {cls.name} backend (only openvino)")
+        if options.keep_buffers is not None and not cls.supports_keep_buffers:
+            flag = "--keep-buffers" if options.keep_buffers else "--release-buffers"
+            raise ExportDirError(f"{flag}: does not apply to the {cls.name} backend (only openvino)")
         if options.providers and not cls.supports_providers:
             raise ExportDirError(f"--providers: does not apply to the {cls.name} backend (onnxruntime only)")
         if options.threads is not None and int(options.threads) < 1:

@@ -57,8 +57,9 @@ class OpenVinoGraphs(Backend):
     graphs go to the per-user cache (``backends/cache.py``, OpenVINO's ``CACHE_DIR``): a later
     process imports them instead of compiling (``compile_ms`` and ``graphs_from_cache`` in
     :meth:`describe` say what the first call of each shape cost and where it came from).
-    ``release_memory`` (default on) gives each graph's intermediate buffers back after every
-    call, so the process holds one stage's working memory instead of the sum of all four.
+    ``release_memory`` (default on in fp32, off for bf16 and fp16, which are a choice of speed)
+    gives each graph's intermediate buffers back after every call, so the process holds one
+    stage's working memory instead of the sum of all four.
     Measured at 640x480 with 5 views on two cores, it costs about a fifth of the networks' time
     (the pages are faulted again): fp32 networks 994 against 786 ms, bf16 369 against 266 ms.
     """
@@ -77,8 +78,11 @@ class OpenVinoGraphs(Backend):
         self.export = read_export(export_dir, manifest)
         precision = self.precision = options.precision
         threads = options.threads
-        # An OpenVINO without CompiledModel.release_memory keeps its buffers, and says so.
-        self.release_memory = not options.keep_buffers and hasattr(ov.CompiledModel, "release_memory")
+        # By default buffers are kept for reduced precision (--precision is a choice of speed) and
+        # given back in fp32 (the default's memory); an OpenVINO without
+        # CompiledModel.release_memory keeps them, and says so.
+        keep = options.keep_buffers if options.keep_buffers is not None else precision != "fp32"
+        self.release_memory = not keep and hasattr(ov.CompiledModel, "release_memory")
         self.threads = threads or os.cpu_count()
         self.providers = [f"openvino-CPU-{precision}"]
         self._core = ov.Core()

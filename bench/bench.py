@@ -189,15 +189,18 @@ def _export_is_of(export_dir: Path, checkpoint: Path, planes=None) -> bool:
 
 
 def parse_contender(name: str):
-    """``BACKEND:PRECISION[:keep]`` (``:keep``: ``ucs-run --keep-buffers``), BACKEND a name of the
-    backend registry, to ``(backend, BackendOptions without threads)``."""
+    """``BACKEND:PRECISION[:keep|:release]`` (``ucs-run --keep-buffers`` or ``--release-buffers``;
+    neither: the backend's default), BACKEND a name of the backend registry, to
+    ``(backend, BackendOptions without threads)``."""
     from ucsnet_deploy.backends import BACKENDS
 
     backend, _, rest = name.partition(":")
     precision, _, flag = rest.partition(":")
-    if backend not in BACKENDS or flag not in ("", "keep"):
-        raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep] with BACKEND one of {', '.join(BACKENDS)}")
-    return backend, BackendOptions(precision=precision or "fp32", keep_buffers=flag == "keep")
+    if backend not in BACKENDS or flag not in ("", "keep", "release"):
+        raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep|:release] with BACKEND one of "
+                       f"{', '.join(BACKENDS)}")
+    keep = {"": None, "keep": True, "release": False}[flag]
+    return backend, BackendOptions(precision=precision or "fp32", keep_buffers=keep)
 
 
 def default_contenders(available_providers, openvino: bool = True) -> list[str]:

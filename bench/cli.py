@@ -17,8 +17,10 @@ def build_parser():
     p.add_argument("--size", type=size_type(32), default=(640, 480), help="scan size WIDTHxHEIGHT, multiples of 32")
     p.add_argument("--views", type=int, default=5, help="views per reference view, itself included")
     p.add_argument("--backends", default=None,
-                   help="comma-separated BACKEND:PRECISION[:keep], e.g. auto:fp32,openvino:bf16,onnxruntime:fp32 "
-                        "(:keep: OpenVINO keeps its buffers between calls, as ucs-run --keep-buffers; "
+                   help="comma-separated BACKEND:PRECISION[:keep|:release], e.g. "
+                        "auto:fp32,openvino:bf16,onnxruntime:fp32 (:keep and :release: OpenVINO keeps its buffers "
+                        "between calls or gives them back, as ucs-run --keep-buffers and --release-buffers; "
+                        "neither: as ucs-run without them, kept for bf16 and fp16; "
                         "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: auto:fp32 and "
                         "auto:bf16 (what ucs-run runs without flags and with --precision bf16; bf16 where OpenVINO "
                         "is installed), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "

@@ -68,7 +68,8 @@ def test_without_openvino_auto_falls_back_to_onnxruntime_and_says_why(exported, 
 
 @pytest.mark.parametrize("options, flag", [(BackendOptions(precision="bf16"), "--precision bf16"),
                                            (BackendOptions(precision="fp16"), "--precision fp16"),
-                                           (BackendOptions(keep_buffers=True), "--keep-buffers")])
+                                           (BackendOptions(keep_buffers=True), "--keep-buffers"),
+                                           (BackendOptions(keep_buffers=False), "--release-buffers")])
 def test_without_openvino_what_only_openvino_offers_is_refused_not_run_otherwise(exported, no_openvino, options, flag):
     with pytest.raises(ExportDirError) as info:
         open_backend("auto", exported, options)
@@ -90,6 +91,8 @@ def test_a_gpu_does_not_take_what_only_openvino_offers(have_openvino):
     gpu = ["CUDAExecutionProvider", "CPUExecutionProvider"]
     assert choose_backend(BackendOptions(precision="bf16"), gpu)[0] == "openvino"
     assert choose_backend(BackendOptions(keep_buffers=True), gpu)[0] == "openvino"
+    assert choose_backend(BackendOptions(keep_buffers=False), gpu)[0] == "openvino"
+    assert choose_backend(BackendOptions(), gpu)[0] == "onnxruntime-cuda"
 
 
 def test_providers_name_onnxruntime(exported):

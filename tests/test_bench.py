@@ -423,6 +423,9 @@ def test_gpu_contenders_name_their_providers_and_join_the_default_where_availabl
     assert backend_class("onnxruntime-cuda").default_providers == ("CUDAExecutionProvider", "CPUExecutionProvider")
     assert bench_module.parse_contender("openvino:bf16:keep") == (
         "openvino", BackendOptions(precision="bf16", keep_buffers=True))
+    assert bench_module.parse_contender("auto:bf16:release") == (
+        "auto", BackendOptions(precision="bf16", keep_buffers=False))
+    assert bench_module.parse_contender("auto:bf16") == ("auto", BackendOptions(precision="bf16"))
     assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["auto:fp32", "auto:bf16", "onnxruntime:fp32"]
     assert bench_module.default_contenders(["CPUExecutionProvider"], openvino=False) == ["auto:fp32", "onnxruntime:fp32"]
     assert bench_module.default_contenders(["TensorrtExecutionProvider", "CUDAExecutionProvider",

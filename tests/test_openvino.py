@@ -173,6 +173,23 @@ def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
         check_precision("bf16", compiled_type="f32")
 
 
+def test_buffers_are_kept_by_default_for_reduced_precision_and_given_back_in_fp32(exported):
+    assert OpenVinoGraphs(exported, threads=1, precision="fp32").keep_buffers is False
+    assert OpenVinoGraphs(exported, threads=1, precision="fp32", keep_buffers=True).keep_buffers is True
+    if "BF16" in __import__("openvino").Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+        assert OpenVinoGraphs(exported, threads=1, precision="bf16").keep_buffers is True
+        assert OpenVinoGraphs(exported, threads=1, precision="bf16", keep_buffers=False).keep_buffers is False
+
+
+def test_release_buffers_is_refused_for_onnxruntime_and_not_taken_with_keep_buffers(tiny_scan, exported, tmp_path, capsys):
+    with pytest.raises(ExportDirError, match="--release-buffers"):
+        OnnxRuntimeGraphs(exported, keep_buffers=False)
+    assert ucs_run(tiny_scan, exported, tmp_path / "a", "--backend", "onnxruntime", "--release-buffers") == 2
+    assert ucs_run(tiny_scan, exported, tmp_path / "b", "--keep-buffers", "--release-buffers") == 2
+    err = capsys.readouterr().err
+    assert "--release-buffers" in err and "not allowed with" in err and "Traceback" not in err
+
+
 def test_keep_buffers_is_refused_for_onnxruntime(exported):
     with pytest.raises(ExportDirError, match="--keep-buffers"):
         OnnxRuntimeGraphs(exported, keep_buffers=True)
@@ -229,6 +246,7 @@ def test_ucs_run_openvino_bf16_writes_outputs_and_records_backend_and_precision(
     assert rep["backend"] == "openvino" and rep["precision"] == "bf16"
     # The scan's start-up compiled the feature graph and stage 1 before the first view (prepare).
     assert rep["prepare_ms"] > 0 and rep["startup_ms"] > 0
+    assert rep["keep_buffers"] is True, "bf16 keeps its buffers unless --release-buffers says otherwise"
     assert sorted(v["id"] for v in rep["views"]) == refs and rep["skipped"] == [] and rep["failed"] == []
     for r in refs:
         identity = json.loads((out / "records" / f"{r:08d}.json").read_text())["identity"]

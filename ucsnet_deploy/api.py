@@ -123,7 +123,7 @@ class Model:
 
 
 def open_export(export_dir, backend: str = "onnxruntime", threads: int | None = None, precision: str = "fp32",
-                providers=None, keep_buffers: bool = False, ops: str = "fast") -> Model:
+                providers=None, keep_buffers: bool | None = None, ops: str = "fast") -> Model:
     """The export at ``export_dir`` (written by ``ucs-export``) opened in ``backend`` (a name of
     :data:`ucsnet_deploy.backends.BACKENDS`)."""
     options = BackendOptions(providers=tuple(providers) if providers else None, threads=threads,
