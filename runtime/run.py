@@ -137,8 +137,9 @@ class _ScanRun:
 
     def load_inputs(self, features: ScanFeatures, workspace: Workspace | None = None):
         """Read, resize and featurise every view the planned views need, once. This is also where
-        bad inputs show. Once the scan's size is known, the backend is prepared for it and the
-        ``workspace`` made resident, so that the first view costs what a later one does."""
+        bad inputs show. Where this process runs the views (a ``workspace`` is given: not the Ray
+        driver), the backend is prepared for the scan's size once it is known and the workspace
+        made resident, so that the first view costs what a later one does."""
         needed = sorted({v for r, s in self.todo for v in [r, *s]})
         first = None
         for vid in needed:
@@ -154,18 +155,18 @@ class _ScanRun:
             except ScanError as exc:
                 self.fail(vid, exc)
                 continue
-            if not self.feature_ms:  # the first view read: the scan's size is known
+            if workspace is not None and not self.feature_ms:  # the first view read: the size is known
                 self._prepare(view.image.shape[:2], workspace)
             self.feature_ms[vid] = features.add(vid, view.image)
             self.cams[vid] = view.camera
             self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
 
-    def _prepare(self, size, workspace: Workspace | None) -> None:
+    def _prepare(self, size, workspace: Workspace) -> None:
         """The backend readied for processed images of ``size`` (h, w), and the cost-volume
         workspace made resident at the size of the largest stage volume."""
         h, w = (int(x) for x in size)
         self.backend.prepare(h, w)
-        if workspace is None or self.backend.end_to_end or not getattr(self.ops, "reuses_output", False):
+        if self.backend.end_to_end or not getattr(self.ops, "reuses_output", False):
             return
         cfg = self.backend.config
         shapes = [(c, d, h // k, w // k) for c, d, k in zip(cfg.feature_channels, cfg.planes, cfg.feature_scales)]
