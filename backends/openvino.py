@@ -96,6 +96,7 @@ class OpenVinoGraphs(Backend):
         self._models, self._paths, self._compiled = {}, {}, {}
         # Stage networks compiled in the background for an image size first seen (see features()).
         self._lock, self._pending, self._compiler, self._image_size = threading.Lock(), {}, None, None
+        self._prepared = set()  # the sizes prepare() has readied (once each)
         for name in GRAPH_NAMES:
             path = self.export.graph_path(name)
             try:
@@ -242,22 +243,43 @@ class OpenVinoGraphs(Backend):
         return ChannelsLastOps(ops, self.volume_formats()[0][1])
 
     def prepare(self, height: int, width: int) -> None:
-        """The feature graph and stage 1's network compiled (or imported from the cache) for
-        ``height`` x ``width`` now, in this thread, before the scan's features are computed;
-        stages 2 and 3 follow in the background while the stage before them runs
-        (:meth:`_compile_ahead`).
+        """The graphs readied for ``height`` x ``width`` now, in this thread, before the scan's
+        features are computed, so that the first view costs what a later one does.
 
-        Not all four now: a compiled graph holds its working memory until its first run
-        (``release_memory`` before it gives nothing back), so the four at once held 395 MB more
-        at 640x480 (stage 1 159 MB, stage 2 155, stage 3 81), and the peak rose by 77 MB. Not in
-        the background beside the scan's features: that slowed each view's features 2.5 times.
+        Giving buffers back (fp32's default): the feature graph and stage 1's network compiled
+        (or imported from the cache); stages 2 and 3 follow in the background while the stage
+        before them runs (:meth:`_compile_ahead`). Not all four: a compiled graph holds its
+        working memory until its first run (``release_memory`` before it gives nothing back),
+        so the four at once held 395 MB more at 640x480 (stage 1 159 MB, stage 2 155, stage 3
+        81), and the peak rose by 77 MB. Not in the background beside the scan's features: that
+        slowed each view's features 2.5 times.
+
+        Keeping them (bf16's and fp16's default): every graph holds its working memory from its
+        first run on in any case, so all four are compiled and each stage run once on an empty
+        volume. Measured at 640x480, 5 views, bf16, second process (graphs from the cache): the
+        first view took 1.74-1.87x a later view's median when only stage 1 was compiled here
+        (stages 2 and 3 imported during the view and allocating on their first run), 1.08-1.29x
+        with this; prepare_ms 0.3 -> 1.2-1.3 s, peak RSS 981 -> 977 MB.
         """
+        h, w = int(height), int(width)
+        self._image_size = (h, w)
+        if (h, w) in self._prepared:
+            return
+        self._prepared.add((h, w))
+
         def work():
-            h, w = int(height), int(width)
-            self._image_size = (h, w)
             images = SimpleNamespace(shape=(1, 3, h, w), dtype=np.dtype(np.float32))
             self._request("feature", {"images": images}, FEATURE_OUTPUTS)
-            self._request(STAGES[0], self._stage_volume(0, h, w), ["logits"], channels_last=True)
+            if self.release_memory:
+                self._request(STAGES[0], self._stage_volume(0, h, w), ["logits"], channels_last=True)
+                return
+            # Buffers kept: every graph holds its working memory from its first run on anyway, so
+            # all three stages are compiled now and run once on an empty volume, which allocates
+            # what the first view would otherwise allocate (its first run of each network).
+            for stage in range(len(STAGES)):
+                spec = self._stage_volume(stage, h, w)["cost_volume"]
+                self._run(STAGES[stage], {"cost_volume": np.zeros(spec.shape, spec.dtype)}, ["logits"],
+                          channels_last=True)
         self._timed_prepare(work)
 
     def features(self, images: np.ndarray):

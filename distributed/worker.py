@@ -27,7 +27,7 @@ from ucsnet_deploy.common.errors import ExportDirError
 from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file, write_text_atomic
 from ucsnet_deploy.common.manifest import MANIFEST_NAME
 from ucsnet_deploy.common.names import MAPS
-from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops
+from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops, prepare_for_size
 from ucsnet_deploy.runtime.report import RssSampler, peak_rss_mb
 from ucsnet_deploy.runtime.run import _guarded_view, write_view
 
@@ -181,6 +181,7 @@ class ViewWorker:
         ``(maps, info)``, two returns (the maps stay in the object store, ``info`` is small)."""
         t0 = time.perf_counter()
         self._open(export_pack)
+        prepare_for_size(self.backend, self.ops, self.workspace, image.shape[:2])
         with ScanFeatures(self.backend, self.ops, budget_bytes=1 << 62) as holder:
             ms = holder.add(view_id, image)
             maps = holder.maps[view_id]

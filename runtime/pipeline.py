@@ -86,6 +86,19 @@ class Workspace:
         touched[::4096] = 0  # one write per page faults it in
 
 
+def prepare_for_size(backend, ops, workspace: Workspace, size) -> None:
+    """``backend`` readied for processed images of ``size`` (h, w) and ``workspace`` made resident
+    at the size of the largest stage volume: what a process that runs views does once it knows a
+    scan's size, before its first features, so that the first view costs what a later one does."""
+    h, w = (int(x) for x in size)
+    backend.prepare(h, w)
+    if backend.end_to_end or not getattr(ops, "reuses_output", False):
+        return
+    cfg = backend.config
+    shapes = [(c, d, h // k, w // k) for c, d, k in zip(cfg.feature_channels, cfg.planes, cfg.feature_scales)]
+    workspace.reserve(shapes, np.dtype(backend.volume_formats()[0][1]).itemsize)
+
+
 def infer_view(graphs, ops, features, views, intrinsics, extrinsics, depth_min, depth_max,
                timer: Timer | None = None, with_probability=False, workspace: Workspace | None = None):
     """Depth, confidence and interval of every stage for reference ``views[0]``.

@@ -36,7 +36,7 @@ from ucsnet_deploy.formats.ply import write_ply
 
 from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
-from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
+from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, prepare_for_size, run_view
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
@@ -156,21 +156,10 @@ class _ScanRun:
                 self.fail(vid, exc)
                 continue
             if workspace is not None and not self.feature_ms:  # the first view read: the size is known
-                self._prepare(view.image.shape[:2], workspace)
+                prepare_for_size(self.backend, self.ops, workspace, view.image.shape[:2])
             self.feature_ms[vid] = features.add(vid, view.image)
             self.cams[vid] = view.camera
             self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
-
-    def _prepare(self, size, workspace: Workspace) -> None:
-        """The backend readied for processed images of ``size`` (h, w), and the cost-volume
-        workspace made resident at the size of the largest stage volume."""
-        h, w = (int(x) for x in size)
-        self.backend.prepare(h, w)
-        if self.backend.end_to_end or not getattr(self.ops, "reuses_output", False):
-            return
-        cfg = self.backend.config
-        shapes = [(c, d, h // k, w // k) for c, d, k in zip(cfg.feature_channels, cfg.planes, cfg.feature_scales)]
-        workspace.reserve(shapes, np.dtype(self.backend.volume_formats()[0][1]).itemsize)
 
     def usable_sources(self, ref, srcs):
         """The sources of ``ref`` that could be read (noted where some could not); None: skip ``ref``."""

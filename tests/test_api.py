@@ -85,3 +85,35 @@ def test_api_refuses_a_view_that_is_not_a_reference_view(api_workdir):
     model = api.open_export(api_workdir / "export", threads=1)
     with pytest.raises(ValueError, match="not a reference view"):
         model.infer_view(api_workdir / "scan", ref=99)
+
+
+def test_api_prepares_the_backend_for_each_image_size_before_its_first_features(api_workdir):
+    """The API's first view of a size costs what a later one does: the backend is prepared for
+    the processed size before that view's features (as ucs-run's start-up does), once per size
+    as far as the backend is concerned, and the results do not change."""
+    from ucsnet_deploy import api
+
+    model = api.open_export(api_workdir / "export", backend="openvino", threads=1)
+    calls = []
+    backend = model.backend
+    original_prepare, original_features = backend.prepare, backend.features
+
+    def prepare(h, w):
+        calls.append(("prepare", h, w))
+        original_prepare(h, w)
+
+    def features(images):
+        calls.append(("features",) + tuple(images.shape[-2:]))
+        return original_features(images)
+
+    backend.prepare, backend.features = prepare, features
+    first = model.infer_view(api_workdir / "scan", ref=0, views=3)
+    compiled = backend.compiled
+    again = model.infer_view(api_workdir / "scan", ref=0, views=3, max_size=(160, 128))
+    assert calls[0] == ("prepare", 128, 160), calls[:2]
+    assert all(c[0] == "features" and c[1:] == (128, 160) for c in calls[1:4]), calls[:4]
+    assert backend.compiled == compiled, "a second view of the same size compiled a graph"
+    np.testing.assert_array_equal(first.depth, again.depth)
+    small = model.infer_view(api_workdir / "scan", ref=0, views=3, max_size=(96, 64))
+    at = calls.index(("prepare", *small.depth.shape))
+    assert calls[at + 1] == ("features", *small.depth.shape), calls[at:at + 2]

@@ -110,11 +110,13 @@ def test_graphs_compiled_per_shape_give_each_size_its_own_correct_result(exporte
         first[size] = got
 
 
-@pytest.mark.parametrize("precision", ["fp32", "bf16"])
-def test_prepare_compiles_what_the_first_view_would_and_changes_no_result(exported, precision):
-    """prepare(h, w) compiles the feature graph and stage 1's network for that size before the
-    first view (the scan's start-up, timed as prepare_ms), so that the first view's features and
-    stage 1 compile nothing; the results are those of a backend that was not prepared."""
+@pytest.mark.parametrize("precision,keep", [("fp32", False), ("bf16", False), ("fp32", True), ("bf16", True)])
+def test_prepare_compiles_what_the_first_view_would_and_changes_no_result(exported, precision, keep):
+    """prepare(h, w) readies the graphs for that size before the first view (the scan's start-up,
+    timed as prepare_ms): giving buffers back, the feature graph and stage 1's network (stages 2
+    and 3 compile in the background during the view); keeping them, all four graphs, each stage
+    run once, so that the first view compiles nothing. The results are those of a backend that
+    was not prepared."""
     if precision == "bf16" and "BF16" not in __import__("openvino").Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
         pytest.skip("this CPU has no bf16 in OpenVINO")
     images, K, E, dmin, dmax = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
@@ -124,12 +126,13 @@ def test_prepare_compiles_what_the_first_view_would_and_changes_no_result(export
         per_stage = [np.concatenate([f[s] for f in feats]) for s in range(3)]
         return backend.infer_view(per_stage, K, E, dmin, dmax, get_ops("fast"))
 
-    plain = view(OpenVinoGraphs(exported, threads=1, precision=precision))
-    prepared = OpenVinoGraphs(exported, threads=1, precision=precision)
+    plain = view(OpenVinoGraphs(exported, threads=1, precision=precision, keep_buffers=keep))
+    prepared = OpenVinoGraphs(exported, threads=1, precision=precision, keep_buffers=keep)
     prepared.prepare(64, 96)
-    assert prepared.compiled == 2 and prepared.describe()["prepare_ms"] > 0
+    assert prepared.describe()["prepare_ms"] > 0
+    assert prepared.compiled == (4 if keep else 2), prepared.compiled
     again = view(prepared)
-    assert prepared.compiled == 2 + 2, "the features or stage 1 were compiled again, or a stage was not compiled"
+    assert prepared.compiled == 4, "the features or a prepared stage were compiled again, or a stage was not compiled"
     for a, b in zip(plain, again):
         for kind in ("depth", "confidence", "interval"):
             assert np.array_equal(a[kind], b[kind]), kind
@@ -244,8 +247,9 @@ def test_ucs_run_openvino_bf16_writes_outputs_and_records_backend_and_precision(
                 assert m.shape == shape and np.all(np.isfinite(m)), f"{kind} {r} {suffix}"
     rep = report_of(out)
     assert rep["backend"] == "openvino" and rep["precision"] == "bf16"
-    # The scan's start-up compiled the feature graph and stage 1 before the first view (prepare).
-    assert rep["prepare_ms"] > 0 and rep["startup_ms"] > 0
+    # The scan's start-up readied the graphs before the first view (prepare): with buffers kept,
+    # all four, so that no view compiled one.
+    assert rep["prepare_ms"] > 0 and rep["startup_ms"] > 0 and rep["graphs_compiled"] == 4
     assert rep["keep_buffers"] is True, "bf16 keeps its buffers unless --release-buffers says otherwise"
     assert sorted(v["id"] for v in rep["views"]) == refs and rep["skipped"] == [] and rep["failed"] == []
     for r in refs:

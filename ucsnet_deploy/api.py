@@ -24,7 +24,8 @@ import numpy as np
 from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
 from ucsnet_deploy.formats.images import resize_for_network
-from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
+from ucsnet_deploy.runtime.pipeline import (ScanFeatures, Timer, Workspace, get_ops, load_view_input,
+                                            prepare_for_size, run_view)
 
 __all__ = ["Model", "ViewResult", "open_export", "open_scan"]
 
@@ -71,6 +72,7 @@ class Model:
 
     def _infer(self, images: dict, cameras: dict, ids, depth_range) -> ViewResult:
         timer = Timer()
+        prepare_for_size(self.backend, self.ops, self._workspace, images[ids[0]].shape[:2])
         with ScanFeatures(self.backend, self.ops) as features:
             for vid in ids:
                 features.add(vid, images[vid])
