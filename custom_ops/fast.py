@@ -7,9 +7,9 @@ holds them together.
 
 ``warp_variance`` is fused: for every row of the reference view and block of up to eight planes
 it projects each pixel's ray once, samples every source view from its channels-last map (the
-four taps of a pixel are then contiguous over channels, eight channels per vector operation)
-and accumulates the sum and the sum of squares in a row buffer, so no temporary the size of a
-volume is ever made. ``prepare_features`` makes those maps once per view and scan. The
+four taps of a pixel are then contiguous over channels: sixteen channels per vector operation,
+or eight where the count is not a multiple of 16) and accumulates the sum and the sum of
+squares in a row buffer, so no temporary the size of a volume is ever made. ``prepare_features`` makes those maps once per view and scan. The
 sampling positions of a block are computed first in a vectorisable loop, then sampled.
 
 Compiled kernels are cached on disk in the per-user cache (``backends/cache.py``; numba's own
@@ -64,8 +64,8 @@ def _njit(**options):
 
 
 def _fma(builder, a, b, c):
-    """``llvm.fma`` on float32 scalars or 8-wide vectors: one rounding, as a hardware FMA."""
-    suffix = "v8f32" if isinstance(a.type, ir.VectorType) else "f32"
+    """``llvm.fma`` on float32 scalars or vectors: one rounding, as a hardware FMA."""
+    suffix = f"v{a.type.count}f32" if isinstance(a.type, ir.VectorType) else "f32"
     fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(a.type, [a.type] * 3), f"llvm.fma.{suffix}")
     return builder.call(fn, [a, b, c])
 
@@ -146,46 +146,54 @@ def prepare_features(f) -> ChannelsLast:
     return ChannelsLast.of(f)
 
 
-@intrinsic
-def _taps8(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
-    """Eight channels of one sample: ``val = s[o0:]*w0``, then ``val = fma(s[ok:], wk, val)`` for
-    the other three taps in order (``grid_sample``'s sum), then ``acc[at:] += val`` and
-    ``acc_sq[at:] += val * val``, as 8-wide vector operations.
+def _taps_intrinsic(width: int):
+    """The intrinsic ``_taps{width}``: ``width`` channels of one sample, ``val = s[o0:]*w0``, then
+    ``val = fma(s[ok:], wk, val)`` for the other three taps in order (``grid_sample``'s sum), then
+    ``acc[at:] += val`` and ``acc_sq[at:] += val * val``, as ``width``-wide vector operations.
 
-    The same float32 operations in the same order as the scalar loop, so the result is
-    bit-identical; LLVM does not vectorise that loop itself because it cannot prove the
-    accumulators and the source map apart.
+    The same float32 operations in the same order as the scalar loop, lane by lane, so the result
+    is bit-identical whatever the width; LLVM does not vectorise that loop itself because it cannot
+    prove the accumulators and the source map apart.
     """
-    sig = types.void(acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3)
 
-    def codegen(context, builder, signature, args):
-        acc_v, sq_v, at_v, src_v, o0_v, o1_v, o2_v, o3_v, w0_v, w1_v, w2_v, w3_v = args
-        acc_ty, src_ty = signature.args[0], signature.args[3]
-        vec = ir.VectorType(ir.FloatType(), 8)
-        i32 = ir.IntType(32)
+    def taps(typingctx, acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3):
+        sig = types.void(acc, acc_sq, at, src, o0, o1, o2, o3, w0, w1, w2, w3)
 
-        def ptr(array, array_ty, offset):
-            data = context.make_array(array_ty)(context, builder, array).data
-            return builder.bitcast(builder.gep(data, [offset]), vec.as_pointer())
+        def codegen(context, builder, signature, args):
+            acc_v, sq_v, at_v, src_v, o0_v, o1_v, o2_v, o3_v, w0_v, w1_v, w2_v, w3_v = args
+            acc_ty, src_ty = signature.args[0], signature.args[3]
+            vec = ir.VectorType(ir.FloatType(), width)
+            i32 = ir.IntType(32)
 
-        def splat(x):
-            v = builder.insert_element(ir.Constant(vec, None), x, ir.Constant(i32, 0))
-            return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, 8), [0] * 8))
+            def ptr(array, array_ty, offset):
+                data = context.make_array(array_ty)(context, builder, array).data
+                return builder.bitcast(builder.gep(data, [offset]), vec.as_pointer())
 
-        def load(offset):
-            return builder.load(ptr(src_v, src_ty, offset), align=4)
+            def splat(x):
+                v = builder.insert_element(ir.Constant(vec, None), x, ir.Constant(i32, 0))
+                return builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, width), [0] * width))
 
-        val = builder.fmul(load(o0_v), splat(w0_v))
-        val = _fma(builder, load(o1_v), splat(w1_v), val)
-        val = _fma(builder, load(o2_v), splat(w2_v), val)
-        val = _fma(builder, load(o3_v), splat(w3_v), val)
-        pa = ptr(acc_v, acc_ty, at_v)
-        builder.store(builder.fadd(builder.load(pa, align=4), val), pa, align=4)
-        ps = ptr(sq_v, acc_ty, at_v)
-        builder.store(builder.fadd(builder.load(ps, align=4), builder.fmul(val, val)), ps, align=4)
-        return context.get_dummy_value()
+            def load(offset):
+                return builder.load(ptr(src_v, src_ty, offset), align=4)
 
-    return sig, codegen
+            val = builder.fmul(load(o0_v), splat(w0_v))
+            val = _fma(builder, load(o1_v), splat(w1_v), val)
+            val = _fma(builder, load(o2_v), splat(w2_v), val)
+            val = _fma(builder, load(o3_v), splat(w3_v), val)
+            pa = ptr(acc_v, acc_ty, at_v)
+            builder.store(builder.fadd(builder.load(pa, align=4), val), pa, align=4)
+            ps = ptr(sq_v, acc_ty, at_v)
+            builder.store(builder.fadd(builder.load(ps, align=4), builder.fmul(val, val)), ps, align=4)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    taps.__name__ = f"_taps{width}"
+    return intrinsic(taps)
+
+
+_taps8 = _taps_intrinsic(8)
+_taps16 = _taps_intrinsic(16)
 
 
 #: Planes accumulated together per task: a pixel's thin-volume planes land a few source pixels
@@ -219,6 +227,7 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, channels_last, out):
     db = _PLANE_BLOCK
     blocks = (D + db - 1) // db
     vector = C % 8 == 0
+    wide = C % 16 == 0
     for task in numba.prange(h * blocks):
         y = task // blocks
         d0 = (task % blocks) * db
@@ -287,7 +296,10 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, channels_last, out):
                     yb = (y0 + 1 if ok_y1 else 0) * ws
                     oa, ob, oc, od = (ya + xa) * C, (ya + xb) * C, (yb + xa) * C, (yb + xb) * C
                     at = (j * w + x) * C
-                    if vector:
+                    if wide:
+                        for c in range(0, C, 16):
+                            _taps16(acc, acc_sq, at + c, flat, oa + c, ob + c, oc + c, od + c, w00, w01, w10, w11)
+                    elif vector:
                         for c in range(0, C, 8):
                             _taps8(acc, acc_sq, at + c, flat, oa + c, ob + c, oc + c, od + c, w00, w01, w10, w11)
                     else:

@@ -230,11 +230,12 @@ def test_fast_warp_variance_writes_into_and_returns_out(sampling):
     assert_rel_close(out, ref_warp_variance(ref2, srcs2, Ms, hyp2, sampling))
 
 
-#: The network's channel counts (32, 16, 8) take the kernel's 8-wide vector path, 12 and 5 its
-#: scalar loop; 19 planes make two full blocks of eight and a partial one.
+#: The network's channel counts: 32 and 16 take the kernel's 16-wide vector path (as 48 does), 8
+#: (and 24) its 8-wide one, 12 and 5 its scalar loop; 19 planes make two full blocks of eight and
+#: a partial one.
 @pytest.mark.parametrize("sampling", SAMPLINGS)
 @pytest.mark.parametrize("kind", ("ring", "random_matrices", "q2_zero", "off_map"))
-@pytest.mark.parametrize("channels", (8, 16, 32, 12, 5))
+@pytest.mark.parametrize("channels", (8, 16, 32, 24, 48, 12, 5))
 def test_fast_warp_variance_matches_reference_at_network_channel_counts(channels, kind, sampling):
     ref, srcs, Ms, hyp = make_case(kind, (9, 14), (11, 13), 4, stable_seed(channels, kind, sampling),
                                    channels=channels, planes=19)
