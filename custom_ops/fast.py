@@ -238,6 +238,9 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, channels_last, out):
         acc_sq = np.empty(nd * w * C, np.float32)
         us = np.empty(nd * w, np.float32)
         vs = np.empty(nd * w, np.float32)
+        weights = np.empty((4, nd * w), np.float32)
+        offsets = np.empty((4, nd * w), np.int64)
+        inside = np.empty(nd * w, np.bool_)
         rays = np.empty((3, w), np.float32)
         for j in range(nd):
             for x in range(w):
@@ -268,34 +271,48 @@ def _warp_variance_kernel(ref, srcs, Ms, hyp, half_pixel, channels_last, out):
                     q2 = rays[2, x] * depth + m23
                     us[j * w + x] = _grid_position(q0 / q2, ws, gx, half_pixel)
                     vs[j * w + x] = _grid_position(q1 / q2, hs, gy, half_pixel)
+            # The taps' weights and addresses of the whole block, in a second branch-free loop
+            # that LLVM vectorises like the first (the scalar work per sample is most of a
+            # sample's cost where a sample is one or two vector operations).
+            for k in range(nd * w):
+                u = us[k]
+                v = vs[k]
+                # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
+                ok = (u > -one) & (u < hi_u) & (v > -one) & (v < hi_v)
+                inside[k] = ok
+                u = u if ok else zero
+                v = v if ok else zero
+                fx0 = np.floor(u)
+                fy0 = np.floor(v)
+                x0 = np.int64(fx0)
+                y0 = np.int64(fy0)
+                # grid_sample's weights: products of the distances to the far neighbour.
+                ex, fx = fx0 + one - u, u - fx0
+                ey, fy = fy0 + one - v, v - fy0
+                # A tap outside gets weight 0 on a clamped (valid) address: no branch per
+                # channel, and the sum is the reference's, where such a tap also adds 0.
+                ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
+                ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
+                weights[0, k] = ex * ey if ok_y0 & ok_x0 else zero
+                weights[1, k] = fx * ey if ok_y0 & ok_x1 else zero
+                weights[2, k] = ex * fy if ok_y1 & ok_x0 else zero
+                weights[3, k] = fx * fy if ok_y1 & ok_x1 else zero
+                xa = x0 if ok_x0 else 0
+                xb = x0 + 1 if ok_x1 else 0
+                ya = (y0 if ok_y0 else 0) * ws
+                yb = (y0 + 1 if ok_y1 else 0) * ws
+                offsets[0, k] = (ya + xa) * C
+                offsets[1, k] = (ya + xb) * C
+                offsets[2, k] = (yb + xa) * C
+                offsets[3, k] = (yb + xb) * C
             for x in range(w):
                 for j in range(nd):
-                    u = us[j * w + x]
-                    v = vs[j * w + x]
-                    # Beyond one pixel outside the map no tap is inside (NaN fails the test too).
-                    if not (u > -one and u < hi_u and v > -one and v < hi_v):
+                    k = j * w + x
+                    if not inside[k]:
                         continue
-                    fx0 = np.floor(u)
-                    fy0 = np.floor(v)
-                    x0 = int(fx0)
-                    y0 = int(fy0)
-                    # grid_sample's weights: products of the distances to the far neighbour.
-                    ex, fx = fx0 + one - u, u - fx0
-                    ey, fy = fy0 + one - v, v - fy0
-                    # A tap outside gets weight 0 on a clamped (valid) address: no branch per
-                    # channel, and the sum is the reference's, where such a tap also adds 0.
-                    ok_x0, ok_x1 = x0 >= 0, x0 + 1 < ws
-                    ok_y0, ok_y1 = y0 >= 0, y0 + 1 < hs
-                    w00 = ex * ey if ok_y0 and ok_x0 else zero
-                    w01 = fx * ey if ok_y0 and ok_x1 else zero
-                    w10 = ex * fy if ok_y1 and ok_x0 else zero
-                    w11 = fx * fy if ok_y1 and ok_x1 else zero
-                    xa = x0 if ok_x0 else 0
-                    xb = x0 + 1 if ok_x1 else 0
-                    ya = (y0 if ok_y0 else 0) * ws
-                    yb = (y0 + 1 if ok_y1 else 0) * ws
-                    oa, ob, oc, od = (ya + xa) * C, (ya + xb) * C, (yb + xa) * C, (yb + xb) * C
-                    at = (j * w + x) * C
+                    w00, w01, w10, w11 = weights[0, k], weights[1, k], weights[2, k], weights[3, k]
+                    oa, ob, oc, od = offsets[0, k], offsets[1, k], offsets[2, k], offsets[3, k]
+                    at = k * C
                     if wide:
                         for c in range(0, C, 16):
                             _taps16(acc, acc_sq, at + c, flat, oa + c, ob + c, oc + c, od + c, w00, w01, w10, w11)
