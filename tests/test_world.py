@@ -217,3 +217,22 @@ def test_ucs_synth_family_writes_a_scan_that_opens_with_its_views(tmp_path, caps
     assert sorted(scan.view_ids) == [0, 1]
     # argparse refuses a family that does not exist (main returns its exit status)
     assert cli.main([str(tmp_path / "t"), "--family", "volcano"]) == 2
+
+
+def test_real_pair_scores_model_and_sgbm_on_the_same_sgbm_filled_pixels_too():
+    """On the ``sgbm_filled`` region, SGBM's score over every ground-truth pixel equals its
+    score over its own valid pixels (no hole is left there), and the region is the pixels
+    where SGBM gives a disparity: a proper subset of the ground truth."""
+    from ucsnet_deploy.training.validate import motorcycle_pair, sgbm_table
+
+    pair = motorcycle_pair()
+    sample, extra = pair
+    gt = sample["depth_gt"]
+    filled = extra["regions"]["sgbm_filled"]
+    covered = (filled & (gt > 0)).sum() / (gt > 0).sum()
+    assert 0.5 < covered < 1.0, covered
+    table = sgbm_table(pair)
+    same = table["sgbm_filled"]
+    assert same["all_gt_pixels"] == same["sgbm_valid"]
+    assert table["all"]["sgbm_valid"]["pixels"] == same["sgbm_valid"]["pixels"]
+    assert table["all"]["all_gt_pixels"]["within_2pct"] < same["all_gt_pixels"]["within_2pct"]

@@ -9,7 +9,9 @@ relative error, fractions within 1/2/5 %) for
   trained on), as a 2-view scan, beside OpenCV SGBM's depth on the same pixels.
 
 The pair is scored on two halves: ``dev`` (the upper rows: the one to look at while improving
-training) and ``final`` (the lower rows: set aside for the final figure), and ``all``.
+training) and ``final`` (the lower rows: set aside for the final figure), on ``all`` pixels, and
+on ``sgbm_filled``, the pixels where SGBM gives a disparity (elsewhere SGBM's holes count as
+misses in its figures).
 
 Convention (the real pair): the calibration is the one scikit-image documents for its
 quarter-size images (f = 994.978 px, principal point (311.193, 254.877), the right camera's
@@ -71,8 +73,12 @@ def motorcycle_pair(size=(736, 480)):
     imgs = np.stack([left, right]).astype(np.float32).transpose(0, 3, 1, 2) / 255.0
     sample = make_sample(imgs, np.stack([K0, K1]), np.stack([E0, E1]), depth, d_min, interval)
     rows = np.arange(h)[:, None] < h // 2
+    # "sgbm_filled": the pixels where SGBM gives a disparity, so that the model and SGBM are also
+    # compared on exactly the same pixels (on the others, SGBM's holes count as misses).
+    max_disparity = c["f"] * c["baseline"] / sample["depth_min"] - c["doffs"]
+    filled = sgbm_depth(left, right, c["f"], c["baseline"], c["doffs"], max_disparity) > 0
     regions = {"dev": np.broadcast_to(rows, (h, w)), "final": np.broadcast_to(~rows, (h, w)),
-               "all": np.ones((h, w), bool)}
+               "all": np.ones((h, w), bool), "sgbm_filled": filled}
     return sample, {"left": left, "right": right, "regions": regions, **c}
 
 
