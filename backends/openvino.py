@@ -178,12 +178,10 @@ class OpenVinoGraphs(Backend):
         """The input of stage network ``stage`` for an ``height`` x ``width`` image, as the fast
         operators write it (channels last, in ``dtype``, by default the networks' precision):
         ``{"cost_volume": shape and dtype}``."""
-        cfg = self.config
         if dtype is None:
             dtype = self.volume_formats()[0][1]
-        scale = cfg.feature_scales[stage]
-        shape = (1, cfg.planes[stage], height // scale, width // scale, cfg.feature_channels[stage])
-        return {"cost_volume": SimpleNamespace(shape=shape, dtype=np.dtype(dtype))}
+        c, d, h, w = self.config.cost_volume_shape(stage, height, width)
+        return {"cost_volume": SimpleNamespace(shape=(1, d, h, w, c), dtype=np.dtype(dtype))}
 
     def _compile_ahead(self, stage: int, height: int, width: int, dtype=None) -> None:
         """Stage network ``stage`` compiled in a background thread for the cost volume of an

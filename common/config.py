@@ -66,6 +66,12 @@ class UCSNetConfig:
             )
         return self
 
+    def cost_volume_shape(self, stage: int, height: int, width: int) -> tuple[int, int, int, int]:
+        """``(C, D, h, w)`` of stage ``stage``'s (0-based) cost volume for ``height`` x ``width``
+        processed images."""
+        k = self.feature_scales[stage]
+        return self.feature_channels[stage], self.planes[stage], height // k, width // k
+
     def depth_max(self, depth_min: float, depth_interval: float) -> float:
         """The published evaluation's ``d_max = d_min + depth_interval_factor * DEPTH_INTERVAL``."""
         return depth_min + self.depth_interval_factor * depth_interval

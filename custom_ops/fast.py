@@ -9,9 +9,9 @@ holds them together.
 it projects each pixel's ray once, samples every source view from its channels-last map (the
 four taps of a pixel are then contiguous over channels: sixteen channels per vector operation,
 or eight where the count is not a multiple of 16) and accumulates the sum and the sum of
-squares in a row buffer, so no temporary the size of a volume is ever made. ``prepare_features`` makes those maps once per view and scan. The
-sampling positions of a block, then its taps' weights and addresses, are computed first in
-vectorisable loops, then sampled.
+squares in a row buffer, so no temporary the size of a volume is ever made. ``prepare_features``
+makes those maps once per view and scan. The sampling positions of a block, then its taps'
+weights and addresses, are computed first in vectorisable loops, then sampled.
 
 Compiled kernels are cached on disk in the per-user cache (``backends/cache.py``; numba's own
 ``NUMBA_CACHE_DIR`` wins where it is set), so a process after the first compiles none of them.

@@ -69,6 +69,7 @@ class Workspace:
 
     def __init__(self):
         self._flat = np.empty(0, np.float32)
+        self.prepared = set()  # the image sizes prepare_for_size has readied this workspace for
 
     def volume(self, shape) -> np.ndarray:
         n = int(np.prod(shape))
@@ -89,13 +90,17 @@ class Workspace:
 def prepare_for_size(backend, ops, workspace: Workspace, size) -> None:
     """``backend`` readied for processed images of ``size`` (h, w) and ``workspace`` made resident
     at the size of the largest stage volume: what a process that runs views does once it knows a
-    scan's size, before its first features, so that the first view costs what a later one does."""
+    scan's size, before its first features, so that the first view costs what a later one does.
+    Once per size and workspace: later calls (every view of the Python API or a Ray worker) return
+    at once."""
     h, w = (int(x) for x in size)
+    if (h, w) in workspace.prepared:
+        return
+    workspace.prepared.add((h, w))
     backend.prepare(h, w)
     if backend.end_to_end or not getattr(ops, "reuses_output", False):
         return
-    cfg = backend.config
-    shapes = [(c, d, h // k, w // k) for c, d, k in zip(cfg.feature_channels, cfg.planes, cfg.feature_scales)]
+    shapes = [backend.config.cost_volume_shape(s, h, w) for s in range(len(backend.config.planes))]
     workspace.reserve(shapes, np.dtype(backend.volume_formats()[0][1]).itemsize)
 
 

@@ -76,10 +76,10 @@ def motorcycle_pair(size=(736, 480)):
     # "sgbm_filled": the pixels where SGBM gives a disparity, so that the model and SGBM are also
     # compared on exactly the same pixels (on the others, SGBM's holes count as misses).
     max_disparity = c["f"] * c["baseline"] / sample["depth_min"] - c["doffs"]
-    filled = sgbm_depth(left, right, c["f"], c["baseline"], c["doffs"], max_disparity) > 0
+    sgbm = sgbm_depth(left, right, c["f"], c["baseline"], c["doffs"], max_disparity)
     regions = {"dev": np.broadcast_to(rows, (h, w)), "final": np.broadcast_to(~rows, (h, w)),
-               "all": np.ones((h, w), bool), "sgbm_filled": filled}
-    return sample, {"left": left, "right": right, "regions": regions, **c}
+               "all": np.ones((h, w), bool), "sgbm_filled": sgbm > 0}
+    return sample, {"left": left, "right": right, "regions": regions, "sgbm": sgbm, **c}
 
 
 def sgbm_depth(left, right, f, baseline, doffs, max_disparity: float) -> np.ndarray:
@@ -153,8 +153,10 @@ def stage_table(model, samples, masks=None) -> dict:
         joint = joint_confidence([c for _, c in outs])
         img = np.round(s["images"][0].transpose(1, 2, 0) * 255).astype(np.uint8)
         flat = textureless(img) & keep
-        flat_bad += int((_rel(d[flat & (joint >= CONFIDENT)], gt_full[flat & (joint >= CONFIDENT)]) > 0.05).sum())
-        flat_bad3 += int((_rel(d[flat & (conf >= CONFIDENT)], gt_full[flat & (conf >= CONFIDENT)]) > 0.05).sum())
+        wrong = np.zeros_like(flat)
+        wrong[flat] = _rel(d[flat], gt_full[flat]) > 0.05
+        flat_bad += int((wrong & (joint >= CONFIDENT)).sum())
+        flat_bad3 += int((wrong & (conf >= CONFIDENT)).sum())
         flat_n += int(flat.sum())
     table = {f"stage{k + 1}": scores(np.concatenate(r)) for k, r in enumerate(rel)}
     # Flagged by the confidence the previews draw (all stages together), and by stage 3's alone.
@@ -202,9 +204,7 @@ def sgbm_table(pair) -> dict:
     """SGBM's scores on the pair's regions: every ground-truth pixel (no disparity = a miss) and
     SGBM's own valid pixels."""
     sample, extra = pair
-    gt = sample["depth_gt"]
-    max_disp = extra["f"] * extra["baseline"] / sample["depth_min"] - extra["doffs"]
-    d = sgbm_depth(extra["left"], extra["right"], extra["f"], extra["baseline"], extra["doffs"], max_disp)
+    gt, d = sample["depth_gt"], extra["sgbm"]
     out = {}
     for name, m in extra["regions"].items():
         keep = m & (gt > 0)
