@@ -236,3 +236,23 @@ def test_real_pair_scores_model_and_sgbm_on_the_same_sgbm_filled_pixels_too():
     assert same["all_gt_pixels"] == same["sgbm_valid"]
     assert table["all"]["sgbm_valid"]["pixels"] == same["sgbm_valid"]["pixels"]
     assert table["all"]["all_gt_pixels"]["within_2pct"] < same["all_gt_pixels"]["within_2pct"]
+
+
+def test_held_out_validation_takes_the_views_asked_for_and_refuses_more_than_a_scene_has(tmp_path, capsys):
+    """``ucs-train --validate --views N``: N views per held-out sample (the reference and its
+    N - 1 best-scored sources, all distinct); more than a held-out scene has is refused before
+    anything is rendered or loaded."""
+    from ucsnet_deploy.training import cli as train_cli
+    from ucsnet_deploy.training.validate import held_out_samples
+
+    three, five = held_out_samples((W, H), 1, 3)[0], held_out_samples((W, H), 1, 5)[0]
+    assert len(three["images"]) == 3 and len(five["images"]) == 5
+    # The same reference view, and the 3-view sample's sources are the 5-view sample's first two.
+    assert np.array_equal(three["images"][:3], five["images"][:3])
+    cams = five["extrinsics"].reshape(5, -1)
+    assert len({c.tobytes() for c in cams}) == 5
+    missing = tmp_path / "none.ckpt"  # never opened: the refusal comes first
+    for bad in ("6", "1"):
+        assert train_cli.main(["--validate", str(missing), "--views", bad, "--size", f"{W}x{H}"]) == 2
+        err = capsys.readouterr().err
+        assert "--views" in err and bad in err and "Traceback" not in err

@@ -29,7 +29,11 @@ def build_parser():
                    "(with --validate: where to write validation.json, optional)")
     p.add_argument("--validate", nargs="+", metavar="CKPT", default=None,
                    help="train nothing: print the stage-wise tables of these checkpoints on the held-out "
-                        "family (at --size, --val-scenes scenes) and the real stereo pair, beside SGBM")
+                        "family (at --size, --val-scenes scenes of --views views) and the real stereo pair, "
+                        "beside SGBM")
+    p.add_argument("--average", nargs="+", metavar="CKPT", default=None,
+                   help="train nothing: write OUT/average.ckpt, the uniform mean of these checkpoints' weights "
+                        "(late checkpoints of one run: stochastic weight averaging)")
     p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
     p.add_argument("--steps", type=int, default=6000, help="optimizer steps in all")
     p.add_argument("--batch", type=int, default=2, help="samples per step")
@@ -68,6 +72,15 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     w, h = args.size
+    if args.validate and args.average:
+        raise UcsError("--validate and --average: give one of them (average first, then validate OUT/average.ckpt)")
+    if args.average:
+        from .average import average_checkpoints
+
+        if not args.out:
+            raise UcsError("OUT: the output directory is required with --average (it gets average.ckpt)")
+        print(f"wrote {average_checkpoints(args.average, args.out)} (mean of {len(args.average)} checkpoints)")
+        return 0
     if args.validate:
         from pathlib import Path
 
@@ -79,7 +92,7 @@ def main(argv=None):
             torch.set_num_threads(args.threads)
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
-        main_validate(args.validate, (w, h), args.val_scenes,
+        main_validate(args.validate, (w, h), args.val_scenes, views=args.views,
                       out_json=Path(args.out) / "validation.json" if args.out else None)
         return 0
     if not args.out:

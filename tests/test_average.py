@@ -1,0 +1,106 @@
+"""ucs-train OUT --average: the uniform mean of checkpoints' weights, written atomically in the
+official format with its inputs named; refusals name the file and write nothing."""
+
+import hashlib
+
+import pytest
+import torch
+
+from ucsnet_deploy.models import UCSNet, load_model, save_checkpoint
+from ucsnet_deploy.training import cli as train_cli
+
+
+def _checkpoint(path, seed, step, batches):
+    torch.manual_seed(seed)
+    model = UCSNet()
+    with torch.no_grad():  # BatchNorm statistics that differ between the files, as after training
+        for m in model.modules():
+            if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
+                m.running_mean.normal_()
+                m.running_var.uniform_(0.5, 2.0)
+                m.num_batches_tracked.fill_(batches)
+    save_checkpoint(model, path, epoch=1, step=step)
+    return {k: v.clone() for k, v in model.state_dict().items()}
+
+
+def _sha(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_average_is_the_mean_of_every_weight_and_names_its_inputs(tmp_path, capsys):
+    paths = [tmp_path / f"step{s}.ckpt" for s in (100, 200, 300)]
+    states = [_checkpoint(p, seed, s, 10 * s) for p, seed, s in zip(paths, (1, 2, 3), (100, 200, 300))]
+    out = tmp_path / "avg"
+    assert train_cli.main([str(out), "--average", *map(str, paths)]) == 0
+    assert "average.ckpt" in capsys.readouterr().out
+    got = load_model(out / "average.ckpt").state_dict()  # strict official-format load
+    floats = 0
+    for key, t in got.items():
+        if t.is_floating_point():
+            mean = (states[0][key].double() + states[1][key].double() + states[2][key].double()) / 3
+            torch.testing.assert_close(t.double(), mean, rtol=1e-6, atol=1e-7)
+            assert not torch.equal(t, states[0][key]) or torch.equal(states[0][key], states[1][key])
+            floats += 1
+        else:
+            assert int(t) == 3000, key  # num_batches_tracked: the largest
+    assert floats > 100
+    obj = torch.load(out / "average.ckpt", weights_only=True)
+    assert obj["step"] == 300 and obj["optimizer"] is None
+    assert [s["path"] for s in obj["averaged_from"]] == [str(p) for p in paths]
+    assert [s["sha256"] for s in obj["averaged_from"]] == [_sha(p) for p in paths]
+    assert [s["step"] for s in obj["averaged_from"]] == [100, 200, 300]
+
+
+def test_average_of_a_file_with_itself_and_another_copy_is_that_file(tmp_path):
+    a, b = tmp_path / "a.ckpt", tmp_path / "b.ckpt"
+    state = _checkpoint(a, 5, 7, 3)
+    b.write_bytes(a.read_bytes())
+    assert train_cli.main([str(tmp_path / "o"), "--average", str(a), str(b)]) == 0
+    got = load_model(tmp_path / "o" / "average.ckpt").state_dict()
+    for key, t in got.items():
+        torch.testing.assert_close(t, state[key], rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("case", ["one", "twice", "over_input", "other_network", "not_a_checkpoint", "nan"])
+def test_average_refusals_name_the_problem_and_write_nothing(tmp_path, capsys, case):
+    a, b = tmp_path / "a.ckpt", tmp_path / "b.ckpt"
+    _checkpoint(a, 1, 1, 1)
+    _checkpoint(b, 2, 2, 2)
+    out = tmp_path / "out"
+    args, expect = [str(a), str(b)], None
+    if case == "one":
+        args, expect = [str(a)], "at least two"
+    elif case == "twice":
+        args, expect = [str(a), str(tmp_path / "." / "a.ckpt")], "named twice"
+    elif case == "over_input":
+        out.mkdir()
+        target = out / "average.ckpt"
+        target.write_bytes(a.read_bytes())
+        args, expect = [str(target), str(b)], "never written over"
+        before = target.read_bytes()
+    elif case == "other_network":
+        torch.save({"model": {"encoder.weight": torch.zeros(3, 3)}}, b)
+        expect = str(b)
+    elif case == "not_a_checkpoint":
+        b.write_bytes(b"no checkpoint here")
+        expect = str(b)
+    elif case == "nan":
+        obj = torch.load(b, weights_only=True)
+        key = next(k for k, v in obj["model"].items() if v.is_floating_point() and v.dim() > 1)
+        obj["model"][key][0] = float("nan")
+        torch.save(obj, b)
+        expect = key
+    assert train_cli.main([str(out), "--average", *args]) == 2
+    err = capsys.readouterr().err
+    assert expect in err and "Traceback" not in err
+    if case == "over_input":
+        assert (out / "average.ckpt").read_bytes() == before
+    else:
+        assert not (out / "average.ckpt").exists()
+
+
+def test_validate_and_average_together_are_refused(tmp_path, capsys):
+    a = tmp_path / "a.ckpt"
+    _checkpoint(a, 1, 1, 1)
+    assert train_cli.main([str(tmp_path / "o"), "--average", str(a), str(a), "--validate", str(a)]) == 2
+    assert "--validate and --average" in capsys.readouterr().err
