@@ -104,3 +104,19 @@ def test_validate_and_average_together_are_refused(tmp_path, capsys):
     _checkpoint(a, 1, 1, 1)
     assert train_cli.main([str(tmp_path / "o"), "--average", str(a), str(a), "--validate", str(a)]) == 2
     assert "--validate and --average" in capsys.readouterr().err
+
+
+def test_published_average_names_the_checkpoints_it_is_the_mean_of(tmp_path):
+    import json
+
+    from ucsnet_deploy.training.provenance import publish
+
+    paths = [tmp_path / f"s{i}.ckpt" for i in (1, 2)]
+    for i, p in enumerate(paths):
+        _checkpoint(p, i, 10 * (i + 1), 1)
+    assert train_cli.main([str(tmp_path / "avg"), "--average", *map(str, paths)]) == 0
+    publish(tmp_path / "avg" / "average.ckpt", tmp_path / "w.ckpt", {"commands": ["ucs-train --average"]},
+            weights_only=True)
+    prov = json.loads((tmp_path / "w.json").read_text())
+    assert [s["sha256"] for s in prov["averaged_from"]] == [_sha(p) for p in paths]
+    assert prov["step"] == 20

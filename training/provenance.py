@@ -38,6 +38,8 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
             "settings": obj.get("settings"), "history": history,
             "training_seconds_last_phase": history[-1]["seconds"] if history else None,
             "bytes": dest.stat().st_size, "sha256": sha256_file(dest)}
+    if obj.get("averaged_from"):  # ucs-train --average: the checkpoints it is the mean of
+        info["averaged_from"] = obj["averaged_from"]
     json_path = Path(json_path) if json_path else dest.with_suffix(".json")
     write_text_atomic(json_path, json.dumps(info, indent=1, default=str) + "\n")
     json_path.chmod(0o644)
