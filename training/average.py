@@ -55,15 +55,15 @@ def average_checkpoints(paths, out_dir) -> Path:
         raise UcsError("--average: a checkpoint is named twice (the mean would weigh it double)")
     if out.resolve() in resolved:
         raise UcsError(f"--average: {out} is one of the inputs; choose another OUT (an input is never written over)")
+    model = UCSNet()  # checks every input's keys and shapes, then takes the mean
     states, sources = [], []
     for p in paths:
         obj = read_checkpoint(p)
         state = extract_state_dict(obj, p)
         check_weights(state, p)
-        match_state_dict(UCSNet(), state, p)  # UCS-Net's exact keys and shapes, or an error naming p
+        match_state_dict(model, state, p)  # UCS-Net's exact keys and shapes, or an error naming p
         states.append(state)
         sources.append({"path": str(p), "step": _step_of(obj), "sha256": sha256_file(p)})
-    model = UCSNet()
     model.load_state_dict(average_state_dicts(states), strict=True)
     steps = [s["step"] for s in sources if s["step"] is not None]
     extra = {"averaged_from": sources}

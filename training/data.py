@@ -21,6 +21,8 @@ from ucsnet_deploy.formats.pfm import read_pfm
 
 from ucsnet_deploy.synth.seeds import WORLD_SEEDS
 
+#: Views every generated world scene is rendered with (training pool and validation alike).
+SCENE_VIEWS = 5
 
 
 def make_sample(images, K, E, depth_gt, depth_min, depth_interval):
@@ -83,7 +85,7 @@ class WorldSource:
     """
 
     def __init__(self, families, width=160, height=128, views=3, pool=48, reuse=4, seed=0,
-                 legacy_fraction=0.1, scene_views=5, log=None):
+                 legacy_fraction=0.1, scene_views=SCENE_VIEWS, log=None):
         self.families, self.width, self.height, self.views = tuple(families), width, height, views
         self.reuse, self.legacy_fraction, self.scene_views = reuse, legacy_fraction, scene_views
         self.rendered = 0
@@ -139,7 +141,7 @@ def world_validation_samples(families, seeds, width, height, views=3):
     out = []
     for family in families:
         for seed in seeds:
-            scene = render_world(family, int(seed), 5, width, height)
+            scene = render_world(family, int(seed), SCENE_VIEWS, width, height)
             out.append(scene_sample(scene, 0, [s for s, _ in dict(view_pairs(scene))[0]][: views - 1]))
     return out
 

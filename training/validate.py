@@ -165,19 +165,15 @@ def stage_table(model, samples, masks=None) -> dict:
     return table
 
 
-#: Views a held-out scene is rendered with: a validation sample has 2 to this many.
-HELD_OUT_SCENE_VIEWS = 5
-
-
 def held_out_samples(size, scenes: int, views: int = 3):
     from ucsnet_deploy.common.errors import UcsError
     from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
 
-    from .data import world_validation_samples
+    from .data import SCENE_VIEWS, world_validation_samples
 
-    if not 2 <= views <= HELD_OUT_SCENE_VIEWS:
-        raise UcsError(f"--views: a held-out scene has {HELD_OUT_SCENE_VIEWS} views, so a sample has 2 to "
-                       f"{HELD_OUT_SCENE_VIEWS} (reference included), got {views}")
+    if not 2 <= views <= SCENE_VIEWS:
+        raise UcsError(f"--views: a held-out scene has {SCENE_VIEWS} views, so a sample has 2 to "
+                       f"{SCENE_VIEWS} (reference included), got {views}")
     return world_validation_samples(HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes), *size, views)
 
 
@@ -199,8 +195,9 @@ def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 
     model = load_model(path)
     t0 = time.perf_counter()
     held = held if held is not None else held_out_samples(size, scenes, views)
+    views_n, _, h, w = np.shape(held[0]["images"])  # what the samples are, whoever made them
     out = {"checkpoint": str(path), "held_out": stage_table(model, held),
-           "held_out_protocol": {"size": list(size), "views": len(held[0]["images"]), "scenes": len(held)}}
+           "held_out_protocol": {"size": [int(w), int(h)], "views": int(views_n), "scenes": len(held)}}
     sample, extra = pair if pair is not None else motorcycle_pair(pair_size)
     out["real_pair"] = {name: stage_table(model, [sample], [m]) for name, m in extra["regions"].items()}
     if demo:
@@ -230,10 +227,9 @@ def format_tables(result: dict, sgbm: dict) -> str:
     def row(name, stage, s):
         return (f"  {name:<22}{stage:<8}{s['median_rel'] * 100:>10.2f}%{s['within_1pct']:>8.1%}"
                 f"{s['within_2pct']:>8.1%}{s['within_5pct']:>8.1%}")
-    proto = result.get("held_out_protocol")
-    if proto:
-        lines.append(f"  held-out family: {proto['scenes']} scenes at {proto['size'][0]}x{proto['size'][1]}, "
-                     f"{proto['views']} views each")
+    proto = result["held_out_protocol"]
+    lines.append(f"  held-out family: {proto['scenes']} scenes at {proto['size'][0]}x{proto['size'][1]}, "
+                 f"{proto['views']} views each")
     for k in ("stage1", "stage2", "stage3"):
         lines.append(row("held-out family", k, result["held_out"][k]))
     for region, table in result["real_pair"].items():
@@ -256,7 +252,7 @@ def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=pri
     demo = demo_sample() if demo else None
     results = []
     for ckpt in checkpoints:
-        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo, views=views)
+        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo)
         r["sgbm"] = sgbm
         results.append(r)
         log(format_tables(r, sgbm))
