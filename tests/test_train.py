@@ -92,3 +92,45 @@ def test_dtu_samples_scale_quarter_resolution_intrinsics_to_the_images(tmp_path)
     assert s["images"].shape == (3, 3, 128, 160) and s["depth_gt"].shape == (128, 160)
     assert s["intrinsics"][0][0, 0] == pytest.approx(200.0) and s["intrinsics"][0][2, 2] == 1.0
     assert s["depth_max"] == pytest.approx(425.0 + 1.06 * 191.5 * 2.5)
+
+
+def _nan_gradient_net(monkeypatch, bad_calls):
+    """UCS-Net whose first convolution's gradient is NaN on the backward passes in ``bad_calls``."""
+    from ucsnet_deploy.training import train as train_mod
+
+    calls = {"n": 0}
+
+    class Flaky(train_mod.UCSNet):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+
+            def hook(g):
+                calls["n"] += 1
+                return g * float("nan") if calls["n"] in bad_calls else g
+            next(self.parameters()).register_hook(hook)
+    monkeypatch.setattr(train_mod, "UCSNet", Flaky)
+    return calls
+
+
+def test_a_non_finite_gradient_skips_the_update_and_training_goes_on(tmp_path, monkeypatch, capsys):
+    calls = _nan_gradient_net(monkeypatch, bad_calls={2})
+    out = tmp_path / "run"
+    assert train_cli.main([str(out), "--steps", "3", "--steps-per-epoch", "3", "--scenes", "2", "--size", "64x64",
+                           "--views", "3", "--threads", "1", "--val-scenes", "0"]) == 0
+    assert calls["n"] == 4  # three updates, one retried
+    obj = torch.load(out / "last.ckpt", weights_only=True)
+    assert obj["step"] == 3 and obj["history"][-1]["skipped_updates"] == 1
+    assert all(torch.isfinite(v).all() for v in obj["model"].values() if v.is_floating_point())
+    assert "step 2: non-finite loss or gradient, update skipped" in capsys.readouterr().out
+    load_model(out / "last.ckpt")
+
+
+def test_training_that_keeps_failing_stops_with_a_message_and_no_nan_checkpoint(tmp_path, monkeypatch, capsys):
+    _nan_gradient_net(monkeypatch, bad_calls=set(range(1, 100)))
+    out = tmp_path / "run"
+    assert train_cli.main([str(out), "--steps", "3", "--steps-per-epoch", "1", "--scenes", "2", "--size", "64x64",
+                           "--views", "3", "--threads", "1", "--val-scenes", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "step 1: 5 updates in a row had a non-finite loss or gradient" in err and "Traceback" not in err
+    assert "no checkpoint was written" in err
+    assert not (out / "last.ckpt").exists()

@@ -27,6 +27,7 @@ import torch
 import torch.nn.functional as F
 
 from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.models import UCSNet, save_checkpoint
 from ucsnet_deploy.models.checkpoint import extract_state_dict, match_state_dict, read_checkpoint
 
@@ -107,6 +108,16 @@ def validate(model, samples) -> dict:
     return {"median_rel": [float(np.median(x)) for x in r], "within_2pct_stage3": float((r[2] < 0.02).mean())}
 
 
+#: Consecutive non-finite updates after which training stops instead of skipping another.
+MAX_SKIPPED_IN_A_ROW = 5
+
+
+def _finite_update(loss, model) -> bool:
+    """Whether the loss and every gradient are finite."""
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    return bool(torch.isfinite(loss)) and all(bool(torch.isfinite(g).all()) for g in grads)
+
+
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
           resume=None, val_samples=(), log=print) -> Path:
     """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last checkpoint."""
@@ -134,6 +145,7 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
     model.train()
     t0 = time.perf_counter()
     losses = []
+    skipped = in_a_row = 0  # updates skipped this epoch, and in a row
     last = out_dir / "last.ckpt"
     from tqdm import tqdm
 
@@ -147,17 +159,31 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         loss, per_stage = stage_loss(outs, gt, dmin, dmax, unit)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        if not _finite_update(loss, model):
+            # A non-finite loss or gradient (a bf16 overflow) would make Adam write NaN into the
+            # weights and every later step fail: the update is skipped and the step retried with
+            # the next sample, and a run that keeps failing stops before it saves anything.
+            opt.zero_grad(set_to_none=True)
+            skipped += 1
+            in_a_row += 1
+            bar.write(f"step {step + 1}: non-finite loss or gradient, update skipped ({in_a_row} in a row)")
+            if in_a_row >= MAX_SKIPPED_IN_A_ROW:
+                kept = f"{last} holds the last completed epoch" if last.exists() else "no checkpoint was written"
+                raise UcsError(f"step {step + 1}: {in_a_row} updates in a row had a non-finite loss or gradient; "
+                               f"training stopped, {kept} (try --fp32-stages 1,2,3 or --no-bf16)")
+            continue
+        in_a_row = 0
         opt.step()
         step += 1
         losses.append(float(loss.detach()))
         bar.update(1)
-        if not math.isfinite(losses[-1]):
-            raise RuntimeError(f"loss became {losses[-1]} at step {step}")
         if step % settings.steps_per_epoch == 0 or step == settings.steps:
             epoch = math.ceil(step / settings.steps_per_epoch)
             rec = {"epoch": epoch, "step": step, "loss": float(np.mean(losses)),
                    "lr": learning_rate(step - 1, settings), "seconds": time.perf_counter() - t0}
-            losses = []
+            if skipped:
+                rec["skipped_updates"] = skipped
+            losses, skipped = [], 0
             if val_samples:
                 model.autocast_dtype = None
                 rec["val"] = validate(model, val_samples)
