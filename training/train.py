@@ -113,9 +113,10 @@ MAX_SKIPPED_IN_A_ROW = 5
 
 
 def _finite_update(loss, model) -> bool:
-    """Whether the loss and every gradient are finite."""
-    grads = [p.grad for p in model.parameters() if p.grad is not None]
-    return bool(torch.isfinite(loss)) and all(bool(torch.isfinite(g).all()) for g in grads)
+    """Whether the loss and every gradient are finite (one host synchronisation per step, not one a tensor)."""
+    checks = [torch.isfinite(loss).all()] + [torch.isfinite(p.grad).all() for p in model.parameters()
+                                             if p.grad is not None]
+    return bool(torch.stack(checks).all())
 
 
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
@@ -162,7 +163,7 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         if not _finite_update(loss, model):
             # A non-finite loss or gradient (a bf16 overflow) would make Adam write NaN into the
             # weights and every later step fail: the update is skipped and the step retried with
-            # the next sample, and a run that keeps failing stops before it saves anything.
+            # the next sample; a run that keeps failing stops, its last checkpoint untouched.
             opt.zero_grad(set_to_none=True)
             skipped += 1
             in_a_row += 1
