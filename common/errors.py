@@ -26,6 +26,11 @@ class ExportDirError(UcsError):
     """An export directory that is incomplete or inconsistent with its manifest."""
 
 
+class ArrayError(UcsError, ValueError):
+    """Arrays handed to the Python API (images, cameras, a depth range) that are not as its
+    convention states; the message names the argument and the view (``extrinsics[2]``)."""
+
+
 def where(path, line: int | None = None) -> str:
     """``path`` or ``path:line`` (1-based) for messages."""
     return f"{path}:{line}" if line is not None else f"{path}"

@@ -19,7 +19,7 @@ captures, another stage of the pipeline).
 
 *Convention* (as :mod:`ucsnet_deploy.api`): per row, ``images`` (N, H, W, 3) RGB, float32 in
 [0, 1] or uint8, the reference view first; ``intrinsics`` (N, 3, 3) of those images, pixel (0, 0)
-the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) world to camera; ``depth_range`` (2,)
+the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) or (N, 3, 4) world to camera; ``depth_range`` (2,)
 ``d_min, d_max`` in the cameras' unit. Images are resized by the published rule (to at most
 ``max_size`` and to multiples of the export's size multiple); out come ``depth``, ``confidence``,
 ``interval`` (h, w) float32 of the processed image and ``intrinsic`` (3, 3), that image's camera.
@@ -64,11 +64,7 @@ class DepthPredictor:
                            f"{', '.join(batch) or 'none'}); each row needs {', '.join(INPUT_COLUMNS)}")
         out = {c: [] for c in OUTPUT_COLUMNS}
         for images, K, E, depth_range in zip(*(batch[c] for c in INPUT_COLUMNS)):
-            images = np.asarray(images)
-            if images.dtype == np.uint8:
-                images = images.astype(np.float32) / 255.0
-            result = self.model.infer(images, np.asarray(K), np.asarray(E), tuple(np.asarray(depth_range, float)),
-                                      self.max_size)
+            result = self.model.infer(images, K, E, depth_range, self.max_size)
             for c, value in zip(OUTPUT_COLUMNS, (result.depth, result.confidence, result.interval,
                                                  result.camera.intrinsic)):
                 out[c].append(np.asarray(value, np.float32))

@@ -96,9 +96,13 @@ MAX_BASELINE_OVER_DEPTH = 1e3
 
 
 def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) -> None:
-    """Refuse a camera no real capture has: a rotation that is not orthonormal, a non-positive
-    focal length, a translation beyond float range. ``rotation_at``
+    """Refuse a camera no real capture has: entries that are not finite, a rotation that is not
+    orthonormal, a non-positive focal length, a translation beyond float range. ``rotation_at``
     and ``intrinsic_at`` name where each was read (``file:line``)."""
+    if not np.isfinite(np.asarray(extrinsic, np.float64)).all():
+        raise ScanError(f"{rotation_at}: the extrinsic has entries that are not finite numbers")
+    if not np.isfinite(np.asarray(intrinsic, np.float64)).all():
+        raise ScanError(f"{intrinsic_at}: the intrinsic has entries that are not finite numbers")
     R = np.asarray(extrinsic, np.float64)[:3, :3]
     if abs(np.linalg.det(R)) < 1e-9:
         raise ScanError(f"{rotation_at}: the extrinsic's rotation is singular: expected a world-to-camera rotation")
@@ -116,6 +120,8 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
         raise ScanError(f"{intrinsic_at}: the focal lengths (fx {K[0, 0]:g}, fy {K[1, 1]:g}) must be positive")
     if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:
         raise ScanError(f"{intrinsic_at}: expected an upper-triangular intrinsic (0 below the diagonal)")
+    if not K[2, 2] > 0:
+        raise ScanError(f"{intrinsic_at}: the intrinsic's last entry is {K[2, 2]:g}: expected 1 (a pinhole camera)")
 
 
 def check_depth_range(camera: Camera, depth_range, rule: str) -> None:

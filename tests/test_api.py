@@ -117,3 +117,115 @@ def test_api_prepares_the_backend_for_each_image_size_before_its_first_features(
     small = model.infer_view(api_workdir / "scan", ref=0, views=3, max_size=(96, 64))
     at = calls.index(("prepare", *small.depth.shape))
     assert calls[at + 1] == ("features", *small.depth.shape), calls[at:at + 2]
+
+
+@pytest.fixture(scope="module")
+def scan_arrays(api_workdir):
+    """A real view's inputs as arrays (reference 0 and two sources), with the model."""
+    from ucsnet_deploy import api
+    from ucsnet_deploy.formats import open_scan
+    from ucsnet_deploy.formats.images import load_image
+
+    model = api.open_export(api_workdir / "export", threads=1)
+    scan = open_scan(api_workdir / "scan")
+    ids = [0, 1, 2]
+    cams = [scan.camera(v) for v in ids]
+    images = np.stack([load_image(scan.image_path(v)) for v in ids])
+    return (model, images, np.stack([c.intrinsic for c in cams]), np.stack([c.extrinsic for c in cams]),
+            model.config.depth_range(cams[0]))
+
+
+def _spoil(case, images, K, E, depth_range):
+    images, K, E = images.copy(), K.copy(), E.copy()
+    if case == "nan pixels":
+        images[1, 5:9, 5:9, 0] = np.nan
+    elif case == "infinite pixels":
+        images[2, 0, 0] = np.inf
+    elif case == "0-255 floats":
+        images = images * 255.0
+    elif case == "ragged views":
+        images = [images[0], images[1][:-32], images[2]]
+    elif case == "complex dtype":
+        images = images.astype(np.complex64)
+    elif case == "one intrinsic short":
+        K = K[:2]
+    elif case == "nan principal point":
+        K[1, 0, 2] = np.nan
+    elif case == "lower-triangular intrinsic":
+        K[1, 1, 0] = 3.0
+    elif case == "zero last intrinsic entry":
+        K[2, 2, 2] = 0.0
+    elif case == "infinite translation":
+        E[1, 0, 3] = np.inf
+    elif case == "projection matrix as extrinsic":
+        E[2, 3] = [0.0, 0.0, 1.0, 0.0]
+    elif case == "scaled rotation":
+        E[1, :3, :3] *= 2.0
+    elif case == "extrinsics 4x3":
+        E = E[:, :, :3]
+    elif case == "source at the reference's centre":
+        E[2] = E[0]
+    elif case == "depth range over 1000x":
+        depth_range = (depth_range[0], depth_range[0] * 5000)
+    elif case == "depth range of one value":
+        depth_range = (depth_range[0],)
+    return images, K, E, depth_range
+
+
+HOSTILE_ARRAYS = {
+    "nan pixels": "images[1]", "infinite pixels": "images[2]", "0-255 floats": "images[0]",
+    "ragged views": "images", "complex dtype": "images", "one intrinsic short": "intrinsics",
+    "nan principal point": "intrinsics[1]", "lower-triangular intrinsic": "intrinsics[1]",
+    "zero last intrinsic entry": "intrinsics[2]", "infinite translation": "extrinsics[1]",
+    "projection matrix as extrinsic": "extrinsics[2]", "scaled rotation": "extrinsics[1]",
+    "extrinsics 4x3": "extrinsics", "source at the reference's centre": "extrinsics",
+    "depth range over 1000x": "depth_range", "depth range of one value": "depth_range",
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_ARRAYS))
+def test_api_infer_refuses_arrays_that_break_the_convention_naming_the_argument(scan_arrays, case):
+    """Every such array is refused before any graph runs (a NaN pixel used to end in
+    onnxruntime's GatherElements 'Out of range value in index tensor'; a NaN or singular camera
+    gave finite, meaningless depth), with an error that names the argument and the view."""
+    from ucsnet_deploy import api
+
+    model, *inputs = scan_arrays
+    calls = []
+    original = model.backend.features
+    model.backend.features = lambda images: calls.append(1) or original(images)
+    try:
+        with pytest.raises(api.ArrayError) as info:
+            model.infer(*_spoil(case, *inputs))
+    finally:
+        model.backend.features = original
+    message = str(info.value)
+    assert message.startswith(HOSTILE_ARRAYS[case]), message
+    assert isinstance(info.value, ValueError) and not calls, (message, calls)
+
+
+def test_api_infer_takes_uint8_images_and_3x4_extrinsics_as_their_float_and_4x4_forms(scan_arrays):
+    model, images, K, E, depth_range = scan_arrays
+    as_uint8 = np.round(images * 255).astype(np.uint8)
+    reference = model.infer(as_uint8.astype(np.float32) / 255, K, E, depth_range)
+    assert np.isfinite(reference.depth).all() and reference.depth.min() > 0
+    np.testing.assert_array_equal(model.infer(as_uint8, K, E, depth_range).depth, reference.depth)
+    np.testing.assert_array_equal(model.infer(as_uint8.astype(np.float32) / 255, K, E[:, :3], depth_range).depth,
+                                  reference.depth)
+
+
+def test_api_infer_accepts_the_overshoot_of_a_cubic_resize(scan_arrays):
+    """A float image resized with a cubic kernel leaves [0, 1] a little at sharp edges; that is
+    still an image in [0, 1], not one in 0-255."""
+    import cv2
+
+    model, images, K, E, depth_range = scan_arrays
+    step = np.zeros_like(images)
+    step[:, :, images.shape[2] // 2:] = 1.0
+    h, w = images.shape[1:3]
+    overshoot = np.stack([cv2.resize(cv2.resize(im, (w // 4, h // 4), interpolation=cv2.INTER_NEAREST), (w, h),
+                                     interpolation=cv2.INTER_CUBIC) for im in step])
+    assert overshoot.min() < 0 and overshoot.max() > 1
+    mixed = np.clip(0.5 * images + 0.5 * overshoot, -1, 2).astype(np.float32)
+    assert mixed.max() > 1 or mixed.min() < 0
+    assert model.infer(mixed, K, E, depth_range).depth.shape == images.shape[1:3]

@@ -8,8 +8,8 @@
     result.stages[0]["depth"]                                 # stage 1, (H/4, W/4)
     reports = model.run("scan", out="out", fuse=True)         # what ucs-run writes, per scan
 
-Convention: as ``ucs-run``: images RGB float32 in [0, 1] (H, W, 3); intrinsics (3, 3) of the
-image given; extrinsics (4, 4) world to camera; depth in the cameras' unit. Images are resized by
+Convention: as ``ucs-run``: images RGB float32 in [0, 1] (H, W, 3) (or uint8); intrinsics (3, 3)
+of the image given; extrinsics (4, 4) or (3, 4) world to camera; depth in the cameras' unit. Images are resized by
 the published rule (to at most ``max_size`` and to multiples of the export's size multiple) and
 the results are at the processed size, whose camera :attr:`ViewResult.camera` gives.
 """
@@ -22,12 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.backends import BackendOptions, open_backend
+from ucsnet_deploy.common.errors import ArrayError, ScanError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
+from ucsnet_deploy.formats.base import check_baseline, check_depth_range, check_geometry
 from ucsnet_deploy.formats.images import resize_for_network
 from ucsnet_deploy.runtime.pipeline import (ScanFeatures, Timer, Workspace, get_ops, load_view_input,
                                             prepare_for_size, run_view)
 
-__all__ = ["Model", "ViewResult", "open_export", "open_scan"]
+__all__ = ["ArrayError", "Model", "ViewResult", "open_export", "open_scan"]
 
 
 @dataclasses.dataclass
@@ -81,22 +83,34 @@ class Model:
         return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms))
 
     def infer(self, images, intrinsics, extrinsics, depth_range, max_size=(1600, 1184)) -> ViewResult:
-        """Arrays in, maps out: ``images`` (N, H, W, 3) float32 in [0, 1], reference first;
-        ``intrinsics`` (N, 3, 3) of those images; ``extrinsics`` (N, 4, 4); ``depth_range`` (d_min, d_max)."""
-        images = np.asarray(images, np.float32)
-        if images.ndim != 4 or images.shape[-1] != 3 or len(images) < 2:
-            raise ValueError(f"images: expected (N >= 2, H, W, 3), got {images.shape}")
-        d_min, d_max = (float(d) for d in depth_range)
-        if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min < d_max):
-            raise ValueError(f"depth_range: expected 0 < d_min < d_max, got {tuple(depth_range)}")
+        """Arrays in, maps out: ``images`` (N, H, W, 3) RGB, float32 in [0, 1] or uint8, reference
+        first; ``intrinsics`` (N, 3, 3) of those images; ``extrinsics`` (N, 4, 4) or (N, 3, 4),
+        world to camera; ``depth_range`` (d_min, d_max). Arrays that break this convention, or
+        cameras that ``ucs-run`` would refuse in a file, raise :class:`ArrayError` naming the
+        argument and the view."""
+        images = _checked_images(images)
+        n = len(images)
+        intrinsics = _checked_matrices(intrinsics, "intrinsics", n, ((3, 3),))
+        extrinsics = _checked_matrices(extrinsics, "extrinsics", n, ((4, 4), (3, 4)))
+        d_min, d_max = _checked_range(depth_range)
         # The cameras state the range as the published rule would read it back: d_min and the
         # DEPTH_INTERVAL that gives d_max (as a cam file written from them would).
         interval = self.config.depth_interval(d_min, d_max)
         resized, cams = {}, {}
-        for i, (img, K, E) in enumerate(zip(images, intrinsics, extrinsics)):
-            resized[i], K2 = resize_for_network(img, K, max_size[0], max_size[1], self.config.size_multiple)
-            cams[i] = Camera(np.asarray(E, np.float64), K2, d_min, interval, depth_max=d_max)
-        return self._infer(resized, cams, list(range(len(images))), (d_min, d_max))
+        try:
+            for i, (img, K, E) in enumerate(zip(images, intrinsics, extrinsics)):
+                check_geometry(E, K, f"extrinsics[{i}]", f"intrinsics[{i}]")
+                try:
+                    resized[i], K2 = resize_for_network(img, K, max_size[0], max_size[1], self.config.size_multiple)
+                except ScanError as e:
+                    raise ScanError(f"images[{i}]: {e}") from None
+                cams[i] = Camera(E, K2, d_min, interval, depth_max=d_max, depth_source="depth_range")
+            check_depth_range(cams[0], (d_min, d_max), "as given")
+            for i in range(1, n):
+                check_baseline(cams[0], cams[i], d_max, 0, i, "extrinsics")
+        except ScanError as e:
+            raise ArrayError(str(e)) from None
+        return self._infer(resized, cams, list(range(n)), (d_min, d_max))
 
     def infer_view(self, scan, ref: int, views: int = 5, max_size=(1600, 1184),
                    use_depth_max: bool = False) -> ViewResult:
@@ -122,6 +136,70 @@ class Model:
         opts = RunOptions(progress=False, **options)
         return [run_scan(scan, self.backend, Path(out), opts, command_line=["ucsnet_deploy.api"], log=lambda m: None)
                 for scan in find_scans(path)]
+
+
+#: Float images may leave [0, 1] by this much (a cubic or Lanczos resize overshoots at edges);
+#: farther out they are taken for another scale (0-255) and refused.
+IMAGE_RANGE_SLACK = 0.25
+
+
+def _checked_images(images) -> np.ndarray:
+    """``images`` as float32 RGB in [0, 1]: uint8 divided by 255; anything else refused by name."""
+    try:
+        images = np.asarray(images)
+    except ValueError:
+        raise ArrayError("images: expected one (N, H, W, 3) array (all views one size), got views of "
+                         "different shapes") from None
+    if images.ndim != 4 or images.shape[-1] != 3 or len(images) < 2:
+        raise ArrayError(f"images: expected (N >= 2, H, W, 3) RGB, got shape {images.shape}")
+    if images.dtype == np.uint8:
+        return images.astype(np.float32) / np.float32(255.0)
+    if not (np.issubdtype(images.dtype, np.floating) or np.issubdtype(images.dtype, np.integer)):
+        raise ArrayError(f"images: expected float32 in [0, 1] or uint8, got dtype {images.dtype}")
+    images = images.astype(np.float32)
+    for i, img in enumerate(images):
+        bad = int(np.count_nonzero(~np.isfinite(img)))
+        if bad:
+            raise ArrayError(f"images[{i}]: {bad} values are NaN or infinite; expected RGB in [0, 1]")
+        lo, hi = float(img.min()), float(img.max())
+        if lo < -IMAGE_RANGE_SLACK or hi > 1 + IMAGE_RANGE_SLACK:
+            raise ArrayError(f"images[{i}]: values span [{lo:g}, {hi:g}]; expected RGB in [0, 1] (divide 0-255 "
+                             "values by 255, or pass uint8)")
+    return images
+
+
+def _checked_matrices(values, name: str, n: int, shapes) -> np.ndarray:
+    """``values`` as ``n`` finite float64 matrices of one of ``shapes``; (3, 4) extrinsics get the
+    row [0, 0, 0, 1]; a (4, 4) one must end in it."""
+    try:
+        m = np.asarray(values, np.float64)
+    except (TypeError, ValueError):
+        raise ArrayError(f"{name}: expected {n} matrices of shape {' or '.join(map(str, shapes))}, "
+                         "got values that are not one numeric array") from None
+    if m.ndim != 3 or tuple(m.shape[1:]) not in shapes or len(m) != n:
+        raise ArrayError(f"{name}: expected shape ({n}, {' or '.join(', '.join(map(str, s)) for s in shapes)}), "
+                         f"one per image, got {m.shape}")
+    for i, mi in enumerate(m):
+        if not np.isfinite(mi).all():
+            raise ArrayError(f"{name}[{i}]: has entries that are not finite numbers")
+    if m.shape[1:] == (3, 4):
+        m = np.concatenate([m, np.broadcast_to([[[0.0, 0.0, 0.0, 1.0]]], (n, 1, 4))], axis=1)
+    elif m.shape[1:] == (4, 4):
+        for i, mi in enumerate(m):
+            if not np.allclose(mi[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-9):
+                raise ArrayError(f"{name}[{i}]: last row is {mi[3].tolist()}; expected [0, 0, 0, 1] (a world-to-camera "
+                                 "rigid transform, not a projection)")
+    return m
+
+
+def _checked_range(depth_range) -> tuple[float, float]:
+    try:
+        d_min, d_max = (float(d) for d in depth_range)
+    except (TypeError, ValueError):
+        raise ArrayError(f"depth_range: expected (d_min, d_max), got {depth_range!r}") from None
+    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min < d_max):
+        raise ArrayError(f"depth_range: expected 0 < d_min < d_max, got {tuple(depth_range)}")
+    return d_min, d_max
 
 
 def open_export(export_dir, backend: str = "onnxruntime", threads: int | None = None, precision: str = "fp32",
