@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 from pathlib import Path
@@ -191,17 +192,26 @@ def test_api_infer_refuses_arrays_that_break_the_convention_naming_the_argument(
     from ucsnet_deploy import api
 
     model, *inputs = scan_arrays
-    calls = []
-    original = model.backend.features
-    model.backend.features = lambda images: calls.append(1) or original(images)
-    try:
+    with _feature_calls(model) as calls:
         with pytest.raises(api.ArrayError) as info:
             model.infer(*_spoil(case, *inputs))
-    finally:
-        model.backend.features = original
     message = str(info.value)
     assert message.startswith(HOSTILE_ARRAYS[case]), message
     assert isinstance(info.value, ValueError) and not calls, (message, calls)
+    with _feature_calls(model) as calls:  # the spy sees the graph when the arrays are as expected
+        model.infer(*_spoil("none", *inputs))
+    assert calls
+
+
+@contextlib.contextmanager
+def _feature_calls(model):
+    calls = []
+    original = model.backend.features
+    model.backend.features = lambda images: calls.append(images.shape) or original(images)
+    try:
+        yield calls
+    finally:
+        model.backend.features = original
 
 
 def test_api_infer_takes_uint8_images_and_3x4_extrinsics_as_their_float_and_4x4_forms(scan_arrays):
