@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.errors import ArrayError, UcsError
 
 #: The columns every row must have (see the module's convention).
 INPUT_COLUMNS = ("images", "intrinsics", "extrinsics", "depth_range")
@@ -63,12 +63,16 @@ class DepthPredictor:
             raise UcsError(f"DepthPredictor: the batch has no column {', '.join(missing)} (it has "
                            f"{', '.join(batch) or 'none'}); each row needs {', '.join(INPUT_COLUMNS)}")
         out = {c: [] for c in OUTPUT_COLUMNS}
-        for images, K, E, depth_range in zip(*(batch[c] for c in INPUT_COLUMNS)):
-            result = self.model.infer(images, K, E, depth_range, self.max_size)
+        passed = {k: v for k, v in batch.items() if k not in INPUT_COLUMNS}
+        for j, (images, K, E, depth_range) in enumerate(zip(*(batch[c] for c in INPUT_COLUMNS))):
+            try:
+                result = self.model.infer(images, K, E, depth_range, self.max_size)
+            except ArrayError as e:
+                row = ", ".join(f"{k} {v[j]}" for k, v in passed.items() if np.ndim(v[j]) == 0)
+                raise ArrayError(f"DepthPredictor: row {j} of the batch ({row or 'no other columns'}): {e}") from None
             for c, value in zip(OUTPUT_COLUMNS, (result.depth, result.confidence, result.interval,
                                                  result.camera.intrinsic)):
                 out[c].append(np.asarray(value, np.float32))
-        passed = {k: v for k, v in batch.items() if k not in INPUT_COLUMNS}
         return {**passed, **{c: _column(v) for c, v in out.items()}}
 
 

@@ -97,8 +97,9 @@ MAX_BASELINE_OVER_DEPTH = 1e3
 
 def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) -> None:
     """Refuse a camera no real capture has: entries that are not finite, a rotation that is not
-    orthonormal, a non-positive focal length, a translation beyond float range. ``rotation_at``
-    and ``intrinsic_at`` name where each was read (``file:line``)."""
+    orthonormal, a non-positive focal length, an intrinsic whose last row is not (0, 0, 1), a
+    translation beyond float range. ``rotation_at`` and ``intrinsic_at`` name where each was read
+    (``file:line``)."""
     if not np.isfinite(np.asarray(extrinsic, np.float64)).all():
         raise ScanError(f"{rotation_at}: the extrinsic has entries that are not finite numbers")
     if not np.isfinite(np.asarray(intrinsic, np.float64)).all():
@@ -120,7 +121,7 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
         raise ScanError(f"{intrinsic_at}: the focal lengths (fx {K[0, 0]:g}, fy {K[1, 1]:g}) must be positive")
     if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:
         raise ScanError(f"{intrinsic_at}: expected an upper-triangular intrinsic (0 below the diagonal)")
-    if not K[2, 2] > 0:
+    if not abs(K[2, 2] - 1) <= 1e-6:
         raise ScanError(f"{intrinsic_at}: the intrinsic's last entry is {K[2, 2]:g}: expected 1 (a pinhole camera)")
 
 

@@ -76,8 +76,10 @@ def test_api_infer_refuses_a_depth_range_that_is_not_increasing_and_positive(api
     model = api.open_export(api_workdir / "export", threads=1)
     images = np.zeros((2, 64, 80, 3), np.float32)
     K = np.array([[80.0, 0, 40], [0, 80, 32], [0, 0, 1]])
-    with pytest.raises(ValueError, match="depth_range"):
-        model.infer(images, [K, K], [np.eye(4), np.eye(4)], bad)
+    moved = np.eye(4)
+    moved[0, 3] = 0.1
+    with pytest.raises(ValueError, match="^depth_range"):
+        model.infer(images, [K, K], [np.eye(4), moved], bad)
 
 
 def test_api_refuses_a_view_that_is_not_a_reference_view(api_workdir):
@@ -144,18 +146,22 @@ def _spoil(case, images, K, E, depth_range):
         images[2, 0, 0] = np.inf
     elif case == "0-255 floats":
         images = images * 255.0
+    elif case == "16-bit integers":
+        images = np.round(images * 65535).astype(np.uint16)
     elif case == "ragged views":
         images = [images[0], images[1][:-32], images[2]]
     elif case == "complex dtype":
         images = images.astype(np.complex64)
+    elif case == "no pixels":
+        images = images[:, :0]
     elif case == "one intrinsic short":
         K = K[:2]
     elif case == "nan principal point":
         K[1, 0, 2] = np.nan
     elif case == "lower-triangular intrinsic":
         K[1, 1, 0] = 3.0
-    elif case == "zero last intrinsic entry":
-        K[2, 2, 2] = 0.0
+    elif case == "intrinsic scaled by 2":
+        K[2] *= 2.0
     elif case == "infinite translation":
         E[1, 0, 3] = np.inf
     elif case == "projection matrix as extrinsic":
@@ -166,52 +172,93 @@ def _spoil(case, images, K, E, depth_range):
         E = E[:, :, :3]
     elif case == "source at the reference's centre":
         E[2] = E[0]
+    elif case == "source a million depths away":
+        E[1, :3, 3] += 1e6 * depth_range[1]
     elif case == "depth range over 1000x":
         depth_range = (depth_range[0], depth_range[0] * 5000)
     elif case == "depth range of one value":
         depth_range = (depth_range[0],)
+    elif case == "empty depth range":
+        depth_range = (depth_range[0], depth_range[0] * (1 + 1e-9))
+    else:
+        assert case == "none", case
     return images, K, E, depth_range
 
 
+#: case -> (the argument and view the message starts with, what it must say)
 HOSTILE_ARRAYS = {
-    "nan pixels": "images[1]", "infinite pixels": "images[2]", "0-255 floats": "images[0]",
-    "ragged views": "images", "complex dtype": "images", "one intrinsic short": "intrinsics",
-    "nan principal point": "intrinsics[1]", "lower-triangular intrinsic": "intrinsics[1]",
-    "zero last intrinsic entry": "intrinsics[2]", "infinite translation": "extrinsics[1]",
-    "projection matrix as extrinsic": "extrinsics[2]", "scaled rotation": "extrinsics[1]",
-    "extrinsics 4x3": "extrinsics", "source at the reference's centre": "extrinsics",
-    "depth range over 1000x": "depth_range", "depth range of one value": "depth_range",
+    "nan pixels": ("images[1]:", "NaN or infinite"),
+    "infinite pixels": ("images[2]:", "NaN or infinite"),
+    "0-255 floats": ("images[0]:", r"span \[0, \d{3}\].*divide 0-255"),
+    "16-bit integers": ("images:", "uint16 values span.*16-bit"),
+    "ragged views": ("images:", "not one numeric array"),
+    "complex dtype": ("images:", "dtype complex64"),
+    "no pixels": ("images:", r"got shape \(3, 0, 160, 3\)"),
+    "one intrinsic short": ("intrinsics:", r"\(3, 3, 3\), one per image, got \(2, 3, 3\)"),
+    "nan principal point": ("intrinsics[1]:", "not finite"),
+    "lower-triangular intrinsic": ("intrinsics[1]:", "upper-triangular"),
+    "intrinsic scaled by 2": ("intrinsics[2]:", "last entry is 2: expected 1"),
+    "infinite translation": ("extrinsics[1]:", "not finite"),
+    "projection matrix as extrinsic": ("extrinsics[2]:", "last row .* not a projection"),
+    "scaled rotation": ("extrinsics[1]:", "not orthonormal"),
+    "extrinsics 4x3": ("extrinsics:", r"\(3, 4, 4\) or \(3, 3, 4\), one per image, got \(3, 4, 3\)"),
+    "source at the reference's centre": ("extrinsics[2]:", "same camera centre"),
+    "source a million depths away": ("extrinsics[1]:", "cannot see the same points"),
+    "depth range over 1000x": ("depth_range:", "spans 5e\\+03 x d_min"),
+    "depth range of one value": ("depth_range:", r"got shape \(1,\)"),
+    "empty depth range": ("depth_range:", "apart by more than"),
 }
 
 
 @pytest.mark.parametrize("case", sorted(HOSTILE_ARRAYS))
 def test_api_infer_refuses_arrays_that_break_the_convention_naming_the_argument(scan_arrays, case):
-    """Every such array is refused before any graph runs (a NaN pixel used to end in
-    onnxruntime's GatherElements 'Out of range value in index tensor'; a NaN or singular camera
-    gave finite, meaningless depth), with an error that names the argument and the view."""
+    """Every such array is refused before the backend is prepared or any graph runs (a NaN pixel
+    used to end in onnxruntime's GatherElements 'Out of range value in index tensor'; a NaN or
+    singular camera gave finite, meaningless depth), with an error that names the argument and
+    view and says what is wrong."""
+    import re
+
     from ucsnet_deploy import api
 
     model, *inputs = scan_arrays
-    with _feature_calls(model) as calls:
+    with _backend_calls(model) as calls:
         with pytest.raises(api.ArrayError) as info:
             model.infer(*_spoil(case, *inputs))
     message = str(info.value)
-    assert message.startswith(HOSTILE_ARRAYS[case]), message
+    where, reason = HOSTILE_ARRAYS[case]
+    assert message.startswith(where) and re.search(reason, message), message
     assert isinstance(info.value, ValueError) and not calls, (message, calls)
-    with _feature_calls(model) as calls:  # the spy sees the graph when the arrays are as expected
-        model.infer(*_spoil("none", *inputs))
-    assert calls
+
+
+def test_the_backend_spy_sees_a_valid_call(scan_arrays):
+    """The refusals above reach no backend call; on the same arrays unspoiled, the spy sees them."""
+    model, *inputs = scan_arrays
+    with _backend_calls(model) as calls:
+        result = model.infer(*_spoil("none", *inputs))
+    assert "features" in calls and np.isfinite(result.depth).all()
 
 
 @contextlib.contextmanager
-def _feature_calls(model):
-    calls = []
-    original = model.backend.features
-    model.backend.features = lambda images: calls.append(images.shape) or original(images)
+def _backend_calls(model):
+    calls, backend = [], model.backend
+    originals = {name: getattr(backend, name) for name in ("prepare", "features")}
+    for name, method in originals.items():
+        setattr(backend, name, lambda *a, _name=name, _method=method: calls.append(_name) or _method(*a))
     try:
         yield calls
     finally:
-        model.backend.features = original
+        for name, method in originals.items():
+            setattr(backend, name, method)
+
+
+def test_api_infer_takes_a_float32_rounded_last_row(scan_arrays):
+    """A float32 pose inverted numerically ends in [~1e-8, ~1e-8, ~1e-8, 0.99999994], not exactly
+    [0, 0, 0, 1]: that is still a rigid transform, and the result is that of the exact row."""
+    model, images, K, E, depth_range = scan_arrays
+    rounded = E.copy()
+    rounded[:, 3] = [5.6e-9, -6.9e-12, 2.0e-8, 0.99999994]
+    np.testing.assert_array_equal(model.infer(images, K, rounded, depth_range).depth,
+                                  model.infer(images, K, E, depth_range).depth)
 
 
 def test_api_infer_takes_uint8_images_and_3x4_extrinsics_as_their_float_and_4x4_forms(scan_arrays):
@@ -239,3 +286,25 @@ def test_api_infer_accepts_the_overshoot_of_a_cubic_resize(scan_arrays):
     mixed = np.clip(0.5 * images + 0.5 * overshoot, -1, 2).astype(np.float32)
     assert mixed.max() > 1 or mixed.min() < 0
     assert model.infer(mixed, K, E, depth_range).depth.shape == images.shape[1:3]
+
+
+def test_depth_predictor_takes_uint8_rows_and_names_the_row_it_refuses(api_workdir, scan_arrays):
+    """Ray Data's callable (called directly here: no cluster needed) gives a uint8 row the maps of
+    its float / 255 form, and a row whose arrays are refused fails with the row's own columns."""
+    from ucsnet_deploy.distributed.data import DepthPredictor
+
+    _, images, K, E, depth_range = scan_arrays
+    predictor = DepthPredictor(api_workdir / "export", threads=1)
+    as_uint8 = np.round(images * 255).astype(np.uint8)
+    batch = {"scan": np.array(["a", "b"]), "id": np.array([7, 8]),
+             "images": [as_uint8, as_uint8.astype(np.float32) / 255],
+             "intrinsics": [K, K], "extrinsics": [E, E], "depth_range": [depth_range, depth_range]}
+    out = predictor(batch)
+    np.testing.assert_array_equal(out["depth"][0], out["depth"][1])
+    assert list(out["id"]) == [7, 8] and "images" not in out
+    E_bad = E.copy()
+    E_bad[1] = E_bad[0]
+    batch["extrinsics"] = [E, E_bad]
+    with pytest.raises(ValueError, match=r"^DepthPredictor: row 1 of the batch \(scan b, id 8\): extrinsics\[1\]: .*same "
+                                         r"camera centre"):
+        predictor(batch)

@@ -96,21 +96,24 @@ class Model:
         # The cameras state the range as the published rule would read it back: d_min and the
         # DEPTH_INTERVAL that gives d_max (as a cam file written from them would).
         interval = self.config.depth_interval(d_min, d_max)
-        resized, cams = {}, {}
         try:
-            for i, (img, K, E) in enumerate(zip(images, intrinsics, extrinsics)):
-                check_geometry(E, K, f"extrinsics[{i}]", f"intrinsics[{i}]")
-                try:
-                    resized[i], K2 = resize_for_network(img, K, max_size[0], max_size[1], self.config.size_multiple)
-                except ScanError as e:
-                    raise ScanError(f"images[{i}]: {e}") from None
-                cams[i] = Camera(E, K2, d_min, interval, depth_max=d_max, depth_source="depth_range")
+            cams = [Camera(E, K, d_min, interval, depth_max=d_max, depth_source="depth_range")
+                    for K, E in zip(intrinsics, extrinsics)]
+            for i, cam in enumerate(cams):
+                check_geometry(cam.extrinsic, cam.intrinsic, f"extrinsics[{i}]", f"intrinsics[{i}]")
             check_depth_range(cams[0], (d_min, d_max), "as given")
             for i in range(1, n):
-                check_baseline(cams[0], cams[i], d_max, 0, i, "extrinsics")
+                check_baseline(cams[0], cams[i], d_max, 0, i, f"extrinsics[{i}]")
         except ScanError as e:
             raise ArrayError(str(e)) from None
-        return self._infer(resized, cams, list(range(n)), (d_min, d_max))
+        resized = {}
+        for i, (img, cam) in enumerate(zip(images, cams)):
+            try:
+                resized[i], cam.intrinsic = resize_for_network(img, cam.intrinsic, max_size[0], max_size[1],
+                                                               self.config.size_multiple)
+            except ScanError as e:
+                raise ArrayError(f"images[{i}]: {e}") from None
+        return self._infer(resized, dict(enumerate(cams)), list(range(n)), (d_min, d_max))
 
     def infer_view(self, scan, ref: int, views: int = 5, max_size=(1600, 1184),
                    use_depth_max: bool = False) -> ViewResult:
@@ -143,20 +146,34 @@ class Model:
 IMAGE_RANGE_SLACK = 0.25
 
 
+def _as_array(values, name: str, expected: str) -> np.ndarray:
+    """``values`` as one real-valued numpy array (lists, tuples, CPU tensors, object arrays of
+    numbers), or an :class:`ArrayError` that says why not."""
+    try:
+        a = np.asarray(values)
+        if a.dtype == object:
+            a = a.astype(np.float64)
+    except (TypeError, ValueError, RuntimeError) as e:
+        raise ArrayError(f"{name}: expected {expected}, got values that are not one numeric array "
+                         f"({str(e).splitlines()[0][:120]})") from None
+    if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+        raise ArrayError(f"{name}: expected {expected}, got dtype {a.dtype}")
+    return a
+
+
 def _checked_images(images) -> np.ndarray:
     """``images`` as float32 RGB in [0, 1]: uint8 divided by 255; anything else refused by name."""
-    try:
-        images = np.asarray(images)
-    except ValueError:
-        raise ArrayError("images: expected one (N, H, W, 3) array (all views one size), got views of "
-                         "different shapes") from None
-    if images.ndim != 4 or images.shape[-1] != 3 or len(images) < 2:
-        raise ArrayError(f"images: expected (N >= 2, H, W, 3) RGB, got shape {images.shape}")
+    expected = "(N >= 2, H, W, 3) RGB, float32 in [0, 1] or uint8, all views one size"
+    images = _as_array(images, "images", expected)
+    if images.ndim != 4 or images.shape[-1] != 3 or len(images) < 2 or 0 in images.shape:
+        raise ArrayError(f"images: expected {expected}, got shape {images.shape}")
     if images.dtype == np.uint8:
         return images.astype(np.float32) / np.float32(255.0)
-    if not (np.issubdtype(images.dtype, np.floating) or np.issubdtype(images.dtype, np.integer)):
-        raise ArrayError(f"images: expected float32 in [0, 1] or uint8, got dtype {images.dtype}")
-    images = images.astype(np.float32)
+    if np.issubdtype(images.dtype, np.integer):
+        lo, hi = int(images.min()), int(images.max())
+        if lo < 0 or hi > 1:
+            raise ArrayError(f"images: {images.dtype} values span [{lo}, {hi}]; expected float32 in [0, 1] or "
+                             "uint8 (scale 16-bit images to [0, 1] first)")
     for i, img in enumerate(images):
         bad = int(np.count_nonzero(~np.isfinite(img)))
         if bad:
@@ -165,40 +182,38 @@ def _checked_images(images) -> np.ndarray:
         if lo < -IMAGE_RANGE_SLACK or hi > 1 + IMAGE_RANGE_SLACK:
             raise ArrayError(f"images[{i}]: values span [{lo:g}, {hi:g}]; expected RGB in [0, 1] (divide 0-255 "
                              "values by 255, or pass uint8)")
-    return images
+    return images.astype(np.float32, copy=False)
 
 
 def _checked_matrices(values, name: str, n: int, shapes) -> np.ndarray:
     """``values`` as ``n`` finite float64 matrices of one of ``shapes``; (3, 4) extrinsics get the
-    row [0, 0, 0, 1]; a (4, 4) one must end in it."""
-    try:
-        m = np.asarray(values, np.float64)
-    except (TypeError, ValueError):
-        raise ArrayError(f"{name}: expected {n} matrices of shape {' or '.join(map(str, shapes))}, "
-                         "got values that are not one numeric array") from None
+    row [0, 0, 0, 1]; a (4, 4) one must end in it (to float32 rounding)."""
+    expected = " or ".join(str((n, *shape)) for shape in shapes) + ", one per image"
+    m = _as_array(values, name, expected).astype(np.float64)
     if m.ndim != 3 or tuple(m.shape[1:]) not in shapes or len(m) != n:
-        raise ArrayError(f"{name}: expected shape ({n}, {' or '.join(', '.join(map(str, s)) for s in shapes)}), "
-                         f"one per image, got {m.shape}")
+        raise ArrayError(f"{name}: expected shape {expected}, got {m.shape}")
     for i, mi in enumerate(m):
         if not np.isfinite(mi).all():
             raise ArrayError(f"{name}[{i}]: has entries that are not finite numbers")
-    if m.shape[1:] == (3, 4):
-        m = np.concatenate([m, np.broadcast_to([[[0.0, 0.0, 0.0, 1.0]]], (n, 1, 4))], axis=1)
-    elif m.shape[1:] == (4, 4):
+    if m.shape[1:] == (4, 4):
         for i, mi in enumerate(m):
-            if not np.allclose(mi[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-9):
+            if not np.allclose(mi[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-6):
                 raise ArrayError(f"{name}[{i}]: last row is {mi[3].tolist()}; expected [0, 0, 0, 1] (a world-to-camera "
                                  "rigid transform, not a projection)")
+        m = m[:, :3]  # the exact row is put back below
+    if m.shape[1:] == (3, 4):
+        m = np.concatenate([m, np.broadcast_to([[[0.0, 0.0, 0.0, 1.0]]], (n, 1, 4))], axis=1)
     return m
 
 
 def _checked_range(depth_range) -> tuple[float, float]:
-    try:
-        d_min, d_max = (float(d) for d in depth_range)
-    except (TypeError, ValueError):
-        raise ArrayError(f"depth_range: expected (d_min, d_max), got {depth_range!r}") from None
-    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min < d_max):
-        raise ArrayError(f"depth_range: expected 0 < d_min < d_max, got {tuple(depth_range)}")
+    r = _as_array(depth_range, "depth_range", "(d_min, d_max)").astype(np.float64)
+    if r.shape != (2,):
+        raise ArrayError(f"depth_range: expected (d_min, d_max), got shape {r.shape}")
+    d_min, d_max = float(r[0]), float(r[1])
+    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max > d_min * (1 + 1e-6)):
+        raise ArrayError(f"depth_range: expected 0 < d_min < d_max (apart by more than 1e-6 x d_min), "
+                         f"got ({d_min:g}, {d_max:g})")
     return d_min, d_max
 
 
