@@ -19,8 +19,8 @@ captures, another stage of the pipeline).
 
 *Convention* (as :mod:`ucsnet_deploy.api`): per row, ``images`` (N, H, W, 3) RGB, float32 in
 [0, 1] or uint8, the reference view first; ``intrinsics`` (N, 3, 3) of those images, pixel (0, 0)
-the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) or (N, 3, 4) world to camera; ``depth_range`` (2,)
-``d_min, d_max`` in the cameras' unit. Images are resized by the published rule (to at most
+the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) or (N, 3, 4) world to camera;
+``depth_range`` (2,) ``d_min, d_max`` in the cameras' unit. Images are resized by the published rule (to at most
 ``max_size`` and to multiples of the export's size multiple); out come ``depth``, ``confidence``,
 ``interval`` (h, w) float32 of the processed image and ``intrinsic`` (3, 3), that image's camera.
 The input columns are dropped; every other column (an id, a scan name) passes through.

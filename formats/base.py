@@ -100,11 +100,12 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
     orthonormal, a non-positive focal length, an intrinsic whose last row is not (0, 0, 1), a
     translation beyond float range. ``rotation_at`` and ``intrinsic_at`` name where each was read
     (``file:line``)."""
-    if not np.isfinite(np.asarray(extrinsic, np.float64)).all():
+    E, K = np.asarray(extrinsic, np.float64), np.asarray(intrinsic, np.float64)
+    if not np.isfinite(E).all():
         raise ScanError(f"{rotation_at}: the extrinsic has entries that are not finite numbers")
-    if not np.isfinite(np.asarray(intrinsic, np.float64)).all():
+    if not np.isfinite(K).all():
         raise ScanError(f"{intrinsic_at}: the intrinsic has entries that are not finite numbers")
-    R = np.asarray(extrinsic, np.float64)[:3, :3]
+    R = E[:3, :3]
     if abs(np.linalg.det(R)) < 1e-9:
         raise ScanError(f"{rotation_at}: the extrinsic's rotation is singular: expected a world-to-camera rotation")
     err = float(np.abs(R @ R.T - np.eye(3)).max())
@@ -113,10 +114,9 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
         raise ScanError(f"{rotation_at}: the extrinsic's rotation is not orthonormal (R R^T differs from the "
                         f"identity by {err:.3g}; its scale is about {scale:.3g}): expected a world-to-camera "
                         "rotation")
-    t = np.asarray(extrinsic, np.float64)[:3, 3]
+    t = E[:3, 3]
     if not np.all(np.abs(t) < 1e15):
         raise ScanError(f"{rotation_at}: the extrinsic's translation {t.tolist()} is beyond any scene's size")
-    K = np.asarray(intrinsic, np.float64)
     if not (K[0, 0] > 0 and K[1, 1] > 0):
         raise ScanError(f"{intrinsic_at}: the focal lengths (fx {K[0, 0]:g}, fy {K[1, 1]:g}) must be positive")
     if K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0:

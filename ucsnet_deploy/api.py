@@ -9,9 +9,10 @@
     reports = model.run("scan", out="out", fuse=True)         # what ucs-run writes, per scan
 
 Convention: as ``ucs-run``: images RGB float32 in [0, 1] (H, W, 3) (or uint8); intrinsics (3, 3)
-of the image given; extrinsics (4, 4) or (3, 4) world to camera; depth in the cameras' unit. Images are resized by
-the published rule (to at most ``max_size`` and to multiples of the export's size multiple) and
-the results are at the processed size, whose camera :attr:`ViewResult.camera` gives.
+of the image given; extrinsics (4, 4) or (3, 4) world to camera; depth in the cameras' unit.
+Images are resized by the published rule (to at most ``max_size`` and to multiples of the
+export's size multiple) and the results are at the processed size, whose camera
+:attr:`ViewResult.camera` gives.
 """
 
 from __future__ import annotations
@@ -186,23 +187,24 @@ def _checked_images(images) -> np.ndarray:
 
 
 def _checked_matrices(values, name: str, n: int, shapes) -> np.ndarray:
-    """``values`` as ``n`` finite float64 matrices of one of ``shapes``; (3, 4) extrinsics get the
-    row [0, 0, 0, 1]; a (4, 4) one must end in it (to float32 rounding)."""
+    """``values`` as ``n`` float64 matrices of one of ``shapes``; (3, 4) extrinsics get the row
+    [0, 0, 0, 1]; a (4, 4) one must end in it (to float32 rounding). Finite entries and the
+    geometry are :func:`check_geometry`'s to check."""
     expected = " or ".join(str((n, *shape)) for shape in shapes) + ", one per image"
     m = _as_array(values, name, expected).astype(np.float64)
     if m.ndim != 3 or tuple(m.shape[1:]) not in shapes or len(m) != n:
         raise ArrayError(f"{name}: expected shape {expected}, got {m.shape}")
-    for i, mi in enumerate(m):
-        if not np.isfinite(mi).all():
-            raise ArrayError(f"{name}[{i}]: has entries that are not finite numbers")
-    if m.shape[1:] == (4, 4):
-        for i, mi in enumerate(m):
-            if not np.allclose(mi[3], [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-6):
-                raise ArrayError(f"{name}[{i}]: last row is {mi[3].tolist()}; expected [0, 0, 0, 1] (a world-to-camera "
-                                 "rigid transform, not a projection)")
-        m = m[:, :3]  # the exact row is put back below
     if m.shape[1:] == (3, 4):
-        m = np.concatenate([m, np.broadcast_to([[[0.0, 0.0, 0.0, 1.0]]], (n, 1, 4))], axis=1)
+        return np.concatenate([m, np.broadcast_to([[[0.0, 0.0, 0.0, 1.0]]], (n, 1, 4))], axis=1)
+    if m.shape[1:] == (4, 4):
+        rows = m[:, 3]
+        finite = np.isfinite(rows).all(axis=1)  # a row that is not is left for check_geometry to name
+        off = finite & ~np.isclose(rows, [0.0, 0.0, 0.0, 1.0], rtol=0, atol=1e-6).all(axis=1)
+        if off.any():
+            i = int(np.flatnonzero(off)[0])
+            raise ArrayError(f"{name}[{i}]: last row is {rows[i].tolist()}; expected [0, 0, 0, 1] (a world-to-camera "
+                             "rigid transform, not a projection)")
+        m[finite, 3] = [0.0, 0.0, 0.0, 1.0]
     return m
 
 
