@@ -141,8 +141,9 @@ def check_depth_range(camera: Camera, depth_range, rule: str) -> None:
     if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max < 3e38):
         raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is not finite and positive in float32")
     if not d_max > d_min * (1 + 1e-6):
-        raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is empty: the planes would coincide; "
-                        "expected a DEPTH_INTERVAL of a plane step")
+        raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is empty or reversed: the planes "
+                        "would coincide; expected d_max above d_min, apart by more than 1e-6 x d_min (a positive "
+                        "DEPTH_INTERVAL of a plane step)")
     if d_max / d_min > MAX_DEPTH_RATIO:
         raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) spans {d_max / d_min:.3g} x d_min, "
                         f"more than the {MAX_DEPTH_RATIO:g} x any scene spans")

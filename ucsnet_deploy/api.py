@@ -175,6 +175,7 @@ def _checked_images(images) -> np.ndarray:
         if lo < 0 or hi > 1:
             raise ArrayError(f"images: {images.dtype} values span [{lo}, {hi}]; expected float32 in [0, 1] or "
                              "uint8 (scale 16-bit images to [0, 1] first)")
+        return images.astype(np.float32)  # 0s and 1s: finite and in range
     for i, img in enumerate(images):
         bad = int(np.count_nonzero(~np.isfinite(img)))
         if bad:
@@ -209,14 +210,11 @@ def _checked_matrices(values, name: str, n: int, shapes) -> np.ndarray:
 
 
 def _checked_range(depth_range) -> tuple[float, float]:
+    """``depth_range`` as two floats; their values are :func:`check_depth_range`'s to check."""
     r = _as_array(depth_range, "depth_range", "(d_min, d_max)").astype(np.float64)
     if r.shape != (2,):
         raise ArrayError(f"depth_range: expected (d_min, d_max), got shape {r.shape}")
-    d_min, d_max = float(r[0]), float(r[1])
-    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max > d_min * (1 + 1e-6)):
-        raise ArrayError(f"depth_range: expected 0 < d_min < d_max (apart by more than 1e-6 x d_min), "
-                         f"got ({d_min:g}, {d_max:g})")
-    return d_min, d_max
+    return float(r[0]), float(r[1])
 
 
 def open_export(export_dir, backend: str = "onnxruntime", threads: int | None = None, precision: str = "fp32",
