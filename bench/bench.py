@@ -192,7 +192,7 @@ def parse_contender(name: str):
     """``BACKEND:PRECISION[:keep|:release]`` (``ucs-run --keep-buffers`` or ``--release-buffers``;
     neither: the backend's default), BACKEND a name of the backend registry, to
     ``(backend, BackendOptions without threads)``."""
-    from ucsnet_deploy.backends import BACKENDS
+    from ucsnet_deploy.backends import BACKENDS, backend_class
 
     backend, _, rest = name.partition(":")
     precision, _, flag = rest.partition(":")
@@ -200,7 +200,12 @@ def parse_contender(name: str):
         raise UcsError(f"--backends {name}: expected BACKEND:PRECISION[:keep|:release] with BACKEND one of "
                        f"{', '.join(BACKENDS)}")
     keep = {"": None, "keep": True, "release": False}[flag]
-    return backend, BackendOptions(precision=precision or "fp32", keep_buffers=keep)
+    options = BackendOptions(precision=precision or "fp32", keep_buffers=keep)
+    try:  # the backend's own refusals (precision, :keep where it means nothing), before anything is built
+        backend_class(backend).check_options(options)
+    except UcsError as e:
+        raise UcsError(f"--backends {name}: {e}") from None
+    return backend, options
 
 
 def default_contenders(available_providers, openvino: bool = True) -> list[str]:

@@ -26,7 +26,7 @@ def build_parser():
                         "is installed), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "
                         "has them")
     p.add_argument("--reps", type=int, default=5, help="measured repetitions, after --warmup")
-    p.add_argument("--warmup", type=int, default=1, help="repetitions run first and not counted")
+    p.add_argument("--warmup", type=int, default=1, help="repetitions run first and not counted (a --sweep's other configurations: 1 each)")
     p.add_argument("--threads", type=int, default=2, help="threads of every contender (PyTorch, backends, kernels)")
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")

@@ -123,7 +123,8 @@ def build_parser():
                         "priors, else sequential)")
     p.add_argument("--threads", type=int, default=-1, help="threads for pycolmap (default: all cores)")
     p.add_argument("--max-image-size", type=int, default=-1,
-                   help="photos: longest side SIFT works at (default: the photo's own)")
+                   help="photos: longest side SIFT works at; larger photos are scaled down for it (default: -1, "
+                        "pycolmap's own limit: 3200 in pycolmap 4.2)")
     p.add_argument("--verbose", action="store_true", help="pycolmap's own log as well")
     return p
 

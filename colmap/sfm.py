@@ -39,7 +39,7 @@ class SfmOptions:
     camera_params: str | None = None  # "p1,p2,..." as COLMAP's ImageReader takes them
     matcher: str = "auto"
     threads: int = -1
-    max_image_size: int = -1  # SIFT's: -1 the photo's own size
+    max_image_size: int = -1  # SIFT's longest side: -1 pycolmap's default limit (3200 in 4.2)
     seed: int = 0
     verbose: bool = False
 

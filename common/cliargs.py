@@ -27,7 +27,7 @@ class _DefaultsFormatter(argparse.HelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if "default" in text or action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+        if "default" in text or any(action.default is v for v in (None, False, argparse.SUPPRESS)) or not action.option_strings:
             return text
         default = action.default
         if isinstance(default, tuple) and len(default) == 2 and all(isinstance(v, int) for v in default):

@@ -10,7 +10,7 @@ from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
 
 def build_parser():
-    p = make_parser("ucs-demo", __doc__)
+    p = make_parser("ucs-demo", "Generate a held-out scene, export the bundled checkpoint, run it, evaluate it.")
     p.add_argument("--out", default="demo_out", help="where everything is written")
     p.add_argument("--checkpoint", default=None, help="checkpoint to demo (default: the bundled one)")
     p.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="scene seed (default: held out from training)")

@@ -12,7 +12,7 @@ from ucsnet_deploy.common.errors import UcsError, cli_entry
 def build_parser():
     p = make_parser(
         "ucs-synth",
-        "Render a synthetic scan with known depth (textured planes and boxes, millimetres) in the "
+        "Render a synthetic scan with known depth (millimetres; --family picks the scene kind) in the "
         "published layout: images/, cams/, pair.txt, depth_gt/, and gt_points.ply, the ground-truth "
         "cloud that ucs-eval --points compares with.")
     p.add_argument("out", help="scan directory to write (replaced as a whole; only an empty "

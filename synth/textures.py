@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ucsnet_deploy.common.errors import UcsError
+
 #: Bundled photographs used as textures in training scenes.
 TRAIN_PHOTOS = ("astronaut", "brick", "camera", "coffee", "grass", "gravel", "rocket", "coins",
                 "moon", "page", "text", "hubble_deep_field", "retina", "immunohistochemistry")
@@ -30,8 +32,11 @@ KIND_WEIGHTS = {"photo": 0.5, "noise": 0.25, "pattern": 0.13, "flat": 0.12}
 @functools.lru_cache(maxsize=None)
 def photo(name: str) -> np.ndarray:
     """A bundled scikit-image photograph as float32 RGB in [0, 1] (grey ones replicated)."""
-    import skimage.data
-
+    try:
+        import skimage.data
+    except ImportError:
+        raise UcsError("the photographic textures of the world families (ucs-synth --family other than planes, "
+                       "ucs-train --generator world) need scikit-image: pip install 'ucsnet-deploy[train]'") from None
     img = np.asarray(getattr(skimage.data, name)())
     if img.dtype == bool:
         img = img.astype(np.uint8) * 255

@@ -433,6 +433,18 @@ def test_gpu_contenders_name_their_providers_and_join_the_default_where_availabl
         "auto:fp32", "auto:bf16", "onnxruntime:fp32", "onnxruntime-cuda:fp32", "onnxruntime-tensorrt:fp32"]
 
 
+@pytest.mark.parametrize("name, expected", [("auto:fp64", "fp64"), ("onnxruntime:bf16", "bf16"),
+                                            ("onnxruntime:fp32:keep", "--keep-buffers")])
+def test_contender_its_backend_cannot_run_is_refused_before_anything_is_built(name, expected, tmp_path, capsys):
+    from ucsnet_deploy.bench.cli import main
+
+    work = tmp_path / "work"
+    assert main([name.join(["--backends=", ""]), "--work-dir", str(work), "--no-memory"]) == 2
+    err = capsys.readouterr().err
+    assert name in err and expected in err and "Traceback" not in err
+    assert not work.exists() or not any(work.iterdir()), "the scan or export was built before the refusal"
+
+
 def test_gpu_contender_without_its_provider_is_refused_naming_it(exported):
     import onnxruntime as ort
 

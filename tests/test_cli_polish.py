@@ -45,19 +45,33 @@ def test_version_prints_the_package_version_and_exits_0(tool, capsys):
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
 def test_every_option_with_a_value_shows_its_default(tool):
-    """An option that has a default value (not None, not a flag) says it in --help."""
+    """An option that has a default value (not None, not a flag; 0 is a value) says it in --help,
+    and says what it is."""
     parser = importlib.import_module(TOOLS[tool]).build_parser()
     help_text = parser.format_help()
     formatter = parser._get_formatter()
     for action in parser._actions:
-        if not action.option_strings or action.default in (None, False, True) or action.help is None:
+        if not action.option_strings or any(action.default is v for v in (None, False, True)) or action.help is None:
             continue
         if action.default == "==SUPPRESS==":
             continue
         flag = max(action.option_strings, key=len)
         shown = formatter._get_help_string(action) % {**vars(action), "prog": parser.prog}
         assert "default" in shown, f"{tool} {flag}: no default shown in {shown!r}"
+        assert not re.search(r"\(default: *\)", shown), f"{tool} {flag}: an empty default shown in {shown!r}"
         assert flag in help_text
+
+
+@pytest.mark.parametrize("value", ["4", "0", "1,x", ","])
+def test_fp32_stages_outside_1_to_3_is_a_usage_error(value, capsys):
+    from ucsnet_deploy.training.cli import build_parser
+
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["out", "--fp32-stages", value])
+    assert exc.value.code == 2
+    assert "--fp32-stages" in capsys.readouterr().err
+    assert build_parser().parse_args(["out", "--fp32-stages", "3,1"]).fp32_stages == (0, 2)
+    assert build_parser().parse_args(["out"]).fp32_stages == ()
 
 
 def test_package_version_has_one_source():

@@ -256,3 +256,22 @@ def test_held_out_validation_takes_the_views_asked_for_and_refuses_more_than_a_s
         assert train_cli.main(["--validate", str(missing), "--views", bad, "--size", f"{W}x{H}"]) == 2
         err = capsys.readouterr().err
         assert "--views" in err and bad in err and "Traceback" not in err
+
+
+def test_world_family_without_scikit_image_names_the_extra(tmp_path, monkeypatch, capsys):
+    """Without scikit-image, ucs-synth --family garden stops with one line naming the extra to install."""
+    import sys
+
+    from ucsnet_deploy.synth.cli import main
+
+    monkeypatch.setitem(sys.modules, "skimage", None)  # `import skimage...` now raises ImportError
+    monkeypatch.setitem(sys.modules, "skimage.data", None)
+    textures.photo.cache_clear()
+    try:
+        code = main([str(tmp_path / "scan"), "--family", "garden", "--size", "64x48", "--views", "2"])
+    finally:
+        textures.photo.cache_clear()
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "scikit-image" in err and "[train]" in err and "Traceback" not in err
+    assert not (tmp_path / "scan").exists()

@@ -22,11 +22,19 @@ def _families(text):
     return names
 
 
+def _stages(text: str) -> tuple:
+    """``--fp32-stages 1,3`` to the 0-based stage indices (0, 2)."""
+    parts = [x.strip() for x in text.split(",") if x.strip()]
+    if not parts or any(x not in ("1", "2", "3") for x in parts):
+        raise argparse.ArgumentTypeError(f"expected comma-separated stages of 1, 2, 3, got {text!r}")
+    return tuple(sorted({int(x) - 1 for x in parts}))
+
+
 def build_parser():
     p = make_parser("ucs-train", "Train UCS-Net as published; writes checkpoints in the official format to "
                                  "OUT/last.ckpt.")
-    p.add_argument("out", nargs="?", help="output directory for checkpoints and train_log.json "
-                   "(with --validate: where to write validation.json, optional)")
+    p.add_argument("out", nargs="?", help="output directory for the checkpoints (last.ckpt; step{N}.ckpt with --keep-checkpoints; each "
+                   "holds the validation history so far) (with --validate: where to write validation.json, optional)")
     p.add_argument("--validate", nargs="+", metavar="CKPT", default=None,
                    help="train nothing: print the stage-wise tables of these checkpoints on the held-out "
                         "family (at --size, --val-scenes scenes of --views views) and the real stereo pair, "
@@ -63,8 +71,9 @@ def build_parser():
     p.add_argument("--keep-checkpoints", action="store_true", help="also keep OUT/step{N}.ckpt at every epoch")
     p.add_argument("--loss-in-intervals", action="store_true",
                    help="measure each sample's loss in its DEPTH_INTERVAL, not in mm (scenes of any scale weigh alike)")
-    p.add_argument("--fp32-stages", default="", help="comma-separated stages (1-3) whose 3D U-Net stays fp32 "
-                   "under bf16 (a workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
+    p.add_argument("--fp32-stages", type=_stages, default=(), metavar="N[,N]",
+                   help="comma-separated stages (1-3) whose 3D U-Net stays fp32 under bf16 (default: none; a "
+                        "workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
     return p
 
 
@@ -104,7 +113,7 @@ def main(argv=None):
                              bf16=not args.no_bf16, seed=args.seed, threads=args.threads,
                              loss_in_intervals=args.loss_in_intervals, keep_checkpoints=args.keep_checkpoints,
                              warmup=args.warmup,
-                             fp32_stages=tuple(int(x) - 1 for x in args.fp32_stages.split(",") if x.strip()))
+                             fp32_stages=args.fp32_stages)
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
         val = []
