@@ -7,7 +7,7 @@ import tempfile
 
 from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import write_text_atomic
+from ucsnet_deploy.common.fsutil import check_apart, write_text_atomic
 
 
 def build_parser():
@@ -60,6 +60,10 @@ def main(argv=None):
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:
         parse_contender(b)  # a misspelt contender fails before the scan and export are made
+    if args.json:
+        from ucsnet_deploy.models.bundled import bundled_checkpoint
+
+        check_apart(args.json, {"--checkpoint": args.checkpoint or bundled_checkpoint()}, "--json")
     if args.work_dir:
         return _bench(args, backends, args.work_dir)
     # One scratch directory for every configuration (one export), removed afterwards.

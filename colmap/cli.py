@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import ScanError, UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import check_apart
 from ucsnet_deploy.formats.colmap_model import ColmapCamera, find_model_dir, read_model
 
 from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
@@ -39,9 +40,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     source, out = Path(source), Path(out)
     if not source.is_dir():
         raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
-    if out.resolve() == source.resolve() or source.resolve() in out.resolve().parents:
-        raise UcsError(f"--out {out}: inside SOURCE {source}; write the scan elsewhere (inputs are never "
-                       "written over)")
+    check_apart(out, {"SOURCE": source, "--images": images}, "--out")  # OUT is replaced as a whole
     model_dir = find_model_dir(source)
     extra = {}
     with tempfile.TemporaryDirectory(prefix=".ucs-colmap-", dir=_existing_parent(out)) as work:

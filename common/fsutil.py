@@ -78,15 +78,43 @@ def write_text_atomic(path, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def overlapping_input(out, inputs: dict):
+    """The first ``(flag, path)`` of ``inputs`` (flag: a path or a list of paths; None skipped) that
+    ``out`` is, holds or lies inside, symlinks followed; None when every input is apart from it."""
+    o = Path(out).resolve()
+    for flag, paths in inputs.items():
+        for p in ([paths] if isinstance(paths, (str, os.PathLike)) else paths or ()):
+            r = Path(p).resolve()
+            if o == r or r.is_relative_to(o) or o.is_relative_to(r):
+                return flag, Path(p)
+    return None
+
+
+def check_apart(out, inputs: dict, out_name: str | None = None) -> None:
+    """Refuse an output (file or folder, ``out_name`` its flag) that is, holds or lies inside one of
+    ``inputs`` (``{flag: path or paths}``): writing it, or replacing it as a whole, would change
+    or delete that input."""
+    hit = overlapping_input(out, inputs)
+    if hit is not None:
+        flag, p = hit
+        name = f"{out_name} {out}" if out_name else str(out)
+        raise UcsError(f"{name}: overlaps the input {flag} {p} (the same path, inside it, or holding it); "
+                       "inputs are never written over: choose an output apart from every input")
+
+
 @contextlib.contextmanager
-def atomic_directory(path, is_replaceable=lambda p: True):
+def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = None):
     """Yield a fresh temporary directory; on success it replaces ``path`` as a whole.
 
     A failure (or interruption) at any point leaves either the previous ``path`` untouched or,
     where there was none, nothing. ``is_replaceable(path)`` guards against replacing a
     directory that is not ours to replace. The directory published has mode
     ``0o777 & ~umask``; what the caller creates inside it keeps the modes it was created with.
+    ``inputs`` (``{flag: path or paths}``): what the caller reads; refused when ``path`` is, holds or
+    lies inside one of them (see :func:`check_apart`), since replacing ``path`` would delete it.
     """
+    if inputs:
+        check_apart(path, inputs)
     path = Path(path).absolute()
     if path.exists() and not path.is_dir():
         raise UcsError(f"{path}: exists and is not a directory")

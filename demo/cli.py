@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import check_apart
 from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
 
 def build_parser():
@@ -38,6 +39,8 @@ def main(argv=None):
         raise UcsError(f"{ckpt}: checkpoint not found")
     w, h = args.size
     out = Path(args.out)
+    for part in ("scene", "export", "run"):  # each replaced as a whole below
+        check_apart(out / part, {"--checkpoint": ckpt}, "--out")
     t0 = time.perf_counter()
     scene_dir = out / "scene"
     print(f"[1/4] generating held-out scene (seed {args.seed}, {w}x{h}, {args.views} views) -> {scene_dir}")

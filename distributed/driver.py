@@ -167,7 +167,7 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
     export ``export_dir``, its views computed by Ray workers (see the module docstring). Returns the
     reports, one per scan, in the order a local run gives them."""
     require_ray()
-    scans, unopened = open_scans(path, options, out_root)
+    scans, unopened = open_scans(path, options, out_root, export_dir)
     export = read_export(export_dir)
     backend_class(backend).check_options(backend_options)
     out_root = Path(out_root).resolve()
@@ -207,7 +207,7 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
         jobs, reports = [], {}
         for scan in scans:
             try:
-                out = scan_output(scan, out_root)
+                out = scan_output(scan, out_root, export_dir)
                 lock = stack.enter_context(OutputLock(out))
                 clean_leftovers(out)
                 jobs.append(_ScanJob(start_scan(scan, facts, out, options), lock))

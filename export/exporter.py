@@ -16,7 +16,7 @@ import onnx
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import atomic_directory, sha256_file
+from ucsnet_deploy.common.fsutil import atomic_directory, check_apart, sha256_file
 from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
 from ucsnet_deploy.common.versions import package_versions
 
@@ -38,7 +38,15 @@ def check_opset(graph, opset: int, name: str) -> None:
 
 
 def _is_previous_export(path: Path) -> bool:
-    return (path / MANIFEST_NAME).is_file()
+    """An export this tool wrote: its manifest says so, and it holds only graphs and JSON (a folder
+    where anything else was put, a run's output or the user's files, is not replaced)."""
+    try:
+        manifest = json.loads((path / MANIFEST_NAME).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        return False
+    return all(p.is_file() and p.suffix in (".onnx", ".json", ".data") for p in path.iterdir())
 
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
@@ -64,6 +72,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         raise UcsError(f"--opset {opset}: newer than this onnx knows ({onnx.defs.onnx_opset_version()}); "
                        f"expected {MIN_OPSET} to {onnx.defs.onnx_opset_version()}")
     checkpoint = Path(checkpoint)
+    check_apart(out_dir, {"CHECKPOINT": checkpoint}, "--out")  # before the export replaces out_dir
     t0 = time.perf_counter()
     model = load_model(checkpoint, config, trust=trust_checkpoint)
     specs = graph_specs(config)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import check_apart
 from ucsnet_deploy.formats import dtu_eval
 
 from .evaluate import evaluate_run, format_table, write_json
@@ -72,6 +73,11 @@ def main(argv=None):
         _positive(flag, value)
     if args.scan_id is not None and args.dtu is None:
         raise UcsError("--scan-id: applies to --dtu")
+    run = Path(args.run)
+    out = Path(args.json) if args.json else run / "eval.json"
+    own = out.resolve() == (run / "eval.json").resolve()  # the run's own metrics file
+    inputs = {"--gt": args.gt, "--points": args.points, "--dtu": args.dtu, **({} if own else {"RUN": run})}
+    check_apart(out, inputs, "--json" if args.json else None)  # before anything is computed
     units = args.units or (dtu_eval.UNITS if args.dtu else None)
     if args.gt is not None:
         result = evaluate_run(args.run, args.gt, units=units)
@@ -86,11 +92,9 @@ def main(argv=None):
         print(format_table(result))
     if clouds:
         print(format_points_table(result))
-    out = Path(args.json) if args.json else Path(args.run) / "eval.json"
     write_json(out, result)
     print(f"wrote {out}")
-    run = Path(args.run)
-    if out == run / "eval.json" and (run / "report.json").is_file():
+    if own and (run / "report.json").is_file():
         from ucsnet_deploy.web.html_report import write_html_report
 
         print(f"wrote {write_html_report(run)} (with the metrics)")

@@ -15,19 +15,30 @@ import shutil
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.fsutil import overlapping_input
 
 LOCK_NAME = ".ucs-run.lock"
 #: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
 
 
-def check_no_overlap(scan_root: Path, out_scan: Path) -> None:
+def check_no_overlap(scan_root: Path, out_scan: Path, export_dir=None) -> None:
     """Refuse an output folder that is, contains or lies inside the input scan (a run would
-    rewrite the scan's own images and cams)."""
+    rewrite the scan's own images and cams) or the export ``export_dir`` (the run's files would
+    mix into it), and one holding a link to a folder (what is written there lands where it points,
+    an input's folder perhaps)."""
     scan_root, out_scan = Path(scan_root).resolve(), Path(out_scan).resolve()
     if out_scan == scan_root or out_scan.is_relative_to(scan_root) or scan_root.is_relative_to(out_scan):
         raise UcsError(f"--out: the output folder {out_scan} would overlap the input scan {scan_root}; "
                        "choose an --out outside the scan (outputs go to OUT/<scan name>/)")
+    if export_dir is not None and overlapping_input(out_scan, {"--model": export_dir}):
+        raise UcsError(f"--out: the output folder {out_scan} would overlap the export {Path(export_dir).resolve()} "
+                       "(--model); choose an --out apart from the export")
+    for root, dirs, _ in os.walk(out_scan):  # nothing when it does not exist yet; links are not followed
+        for name in dirs:
+            if os.path.islink(os.path.join(root, name)):
+                raise UcsError(f"{os.path.join(root, name)}: a link to a folder, inside the output scan; ucs-run "
+                               "writes only into folders of its own (remove the link or choose another --out)")
 
 
 class OutputLock:

@@ -256,17 +256,17 @@ def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspa
                        "and that the machine has the memory for this size (--max-size)") from None
 
 
-def scan_output(scan, out_root: Path) -> Path:
-    """``OUT/<scan>``, checked: outside the scan, writable."""
+def scan_output(scan, out_root: Path, export_dir=None) -> Path:
+    """``OUT/<scan>``, checked: apart from the scan and the export, writable."""
     out = Path(out_root).resolve() / scan.name
-    check_no_overlap(scan.root, out)
+    check_no_overlap(scan.root, out, export_dir)
     _check_writable(out)
     return out
 
 
 def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=None, log=print) -> dict:
     """Process every reference view of one scan; returns its report (also written as JSON)."""
-    out = scan_output(scan, out_root)
+    out = scan_output(scan, out_root, backend.export.export_dir)
     with OutputLock(out):
         clean_leftovers(out)
         return _run_locked(scan, backend, out, options, command_line)
@@ -383,15 +383,16 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
             "settings": dataclasses.asdict(settings), "seconds": time.perf_counter() - t}
 
 
-def open_scans(path, options: RunOptions, out_root=None):
+def open_scans(path, options: RunOptions, out_root=None, export_dir=None):
     """``(scans, unopened)``: the scans under ``path``; under --keep-going also those that cannot be
     opened, as ``(path, ScanError)`` (otherwise the first of them raises). With ``out_root``, an
-    output that would overlap a scan is refused here, before anything is created."""
+    output that would overlap a scan or the export ``export_dir`` is refused here, before anything
+    is created."""
     unopened = []
     scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
     if out_root is not None:
         for scan in scans:
-            check_no_overlap(scan.root, Path(out_root).resolve() / scan.name)
+            check_no_overlap(scan.root, Path(out_root).resolve() / scan.name, export_dir)
     return scans, unopened
 
 
@@ -406,7 +407,7 @@ def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "o
               backend_options: BackendOptions = BackendOptions(), command_line=None, log=print) -> list[dict]:
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``
     in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""
-    scans, unopened = open_scans(path, options, out_root)
+    scans, unopened = open_scans(path, options, out_root, export_dir)
     opened = open_backend(backend, export_dir, backend_options)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads

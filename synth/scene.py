@@ -399,6 +399,18 @@ def view_pairs(scene: Scene) -> list:
     return pairs
 
 
+#: Everything a scan of ucs-synth holds (gt_points.ply also where ucs-demo writes it).
+GENERATED_ENTRIES = {"images", "cams", "depth_gt", "pair.txt", "gt_points.ply"}
+
+
+def is_generated_scan(path: Path) -> bool:
+    """Whether ``path`` is a scan ucs-synth wrote, and so may be replaced: it has pair.txt and
+    depth_gt/ and nothing else but what ucs-synth writes. A scan from a camera (no depth_gt/), or
+    one where other files were put (notes, raw photos), is not replaced."""
+    names = {p.name for p in Path(path).iterdir()}
+    return {"pair.txt", "depth_gt"} <= names <= GENERATED_ENTRIES
+
+
 def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
     """Write ``scene`` in the published layout, replacing ``out_dir`` as a whole (only if it is
     empty or a previous scan): ``images/``, ``cams/``, ``pair.txt`` and ``depth_gt/*.pfm``."""
@@ -408,7 +420,7 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
         raise ValueError(f"image_format: expected 'jpg' or 'png', got {image_format!r}")
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else []
     out_dir = Path(out_dir)
-    with atomic_directory(out_dir, is_replaceable=lambda p: (p / "pair.txt").is_file()) as tmp:
+    with atomic_directory(out_dir, is_replaceable=is_generated_scan) as tmp:
         for sub in ("images", "cams", "depth_gt"):
             (tmp / sub).mkdir()
         for i in range(len(scene.images)):

@@ -107,7 +107,9 @@ def main(argv=None):
     if not args.out:
         raise UcsError("OUT: the output directory is required unless --validate is given")
     from .data import DtuSource, SyntheticSource
-    from .train import TrainSettings, train
+    from .train import TrainSettings, check_training_out, train
+
+    check_training_out(args.out, args.resume)  # before the scenes are rendered
 
     settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
                              bf16=not args.no_bf16, seed=args.seed, threads=args.threads,

@@ -28,6 +28,7 @@ import torch.nn.functional as F
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.fsutil import atomic_path
 from ucsnet_deploy.models import UCSNet, save_checkpoint
 from ucsnet_deploy.models.checkpoint import extract_state_dict, match_state_dict, read_checkpoint
 
@@ -119,10 +120,25 @@ def _finite_update(loss, model) -> bool:
     return bool(torch.stack(checks).all())
 
 
+def check_training_out(out_dir, resume=None) -> None:
+    """Refuse an ``OUT`` that holds another run's checkpoints: training would write its own
+    ``last.ckpt`` over them and mix its ``step{N}.ckpt`` among theirs. Continuing the run in it
+    (``resume`` a checkpoint inside ``OUT``) is what may write there."""
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        return
+    held = sorted(p.name for p in out_dir.glob("*.ckpt") if p.name == "last.ckpt" or p.name.startswith("step"))
+    if held and not (resume is not None and Path(resume).resolve().parent == out_dir.resolve()):
+        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        raise UcsError(f"{out_dir}: holds the checkpoints of a run ({shown}); continue it with --resume "
+                       f"{out_dir / 'last.ckpt'}, or train into an empty folder")
+
+
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
           resume=None, val_samples=(), log=print) -> Path:
     """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last checkpoint."""
     out_dir = Path(out_dir)
+    check_training_out(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
     if settings.threads:
         torch.set_num_threads(settings.threads)
@@ -194,7 +210,8 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
             save_checkpoint(model, last, epoch=epoch, optimizer=opt, step=step, history=history,
                             settings=asdict(settings))
             if settings.keep_checkpoints:
-                shutil.copyfile(last, out_dir / f"step{step}.ckpt")
+                with atomic_path(out_dir / f"step{step}.ckpt") as tmp:  # never half-written, never through a link
+                    shutil.copyfile(last, tmp)
     bar.close()
     model.autocast_dtype = None
     return last

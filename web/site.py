@@ -109,7 +109,8 @@ def build_site(export_dir, out_dir, samples=()) -> Path:
     names = [Path(s).name for s in samples]
     if len(set(names)) != len(names):
         raise UcsError(f"--sample: two samples have the same folder name ({', '.join(names)})")
-    with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file()) as tmp:
+    with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file(),
+                          inputs={"EXPORT_DIR": export_dir, "--sample": list(samples)}) as tmp:
         for name in PAGE_FILES:
             (tmp / name).write_bytes(_package_file(f"templates/site/{name}").read_bytes())
         (tmp / "vendor").mkdir()

@@ -1,0 +1,238 @@
+"""No tool writes over, or deletes, one of its own inputs: an output that is, holds or lies inside
+an input is refused in one line before anything is written, and a folder a tool replaces as a
+whole is replaced only when everything in it is that tool's own.
+
+Each case names the input it puts in harm's way and checks that every file under the test's
+folder is as it was (:class:`~hostile_support.Untouched`)."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hostile_support import Untouched, assert_one_line_error, module_scan, run_argv, scan_copy
+
+MAINS = {
+    "ucs-run": "ucsnet_deploy.runtime.cli",
+    "ucs-eval": "ucsnet_deploy.runtime.eval_cli",
+    "ucs-export": "ucsnet_deploy.export.cli",
+    "ucs-synth": "ucsnet_deploy.synth.cli",
+    "ucs-bench": "ucsnet_deploy.bench.cli",
+    "ucs-demo": "ucsnet_deploy.demo.cli",
+    "ucs-colmap": "ucsnet_deploy.colmap.cli",
+    "ucs-train": "ucsnet_deploy.training.cli",
+}
+
+
+def tool(name: str, argv, capsys) -> tuple[int, str]:
+    capsys.readouterr()
+    rc = importlib.import_module(MAINS[name]).main([str(a) for a in argv])
+    return rc, capsys.readouterr().err
+
+
+def refused_untouched(name, argv, capsys, root: Path, *needles) -> str:
+    """``name argv`` exits 2 with one line holding ``needles``, and nothing under ``root`` changed."""
+    everything = Untouched(root)
+    rc, err = tool(name, argv, capsys)
+    everything.check(f"{name} {' '.join(map(str, argv))}")
+    return assert_one_line_error(rc, err, *needles)
+
+
+@pytest.fixture(scope="module")
+def evaluated(exported, tmp_path_factory) -> Path:
+    """A read-only ``ucs-run`` output of a small generated scan (the scan beside it, with depth_gt/)."""
+    from ucsnet_deploy.runtime.cli import main
+
+    scan = module_scan(tmp_path_factory, "inputs-kept")
+    out = scan.parent / "out"
+    assert main(run_argv(scan, exported, out)) == 0
+    return out / scan.name
+
+
+def _work_copy(evaluated: Path, tmp_path: Path) -> tuple[Path, Path]:
+    """``(scan, run)``: copies a test may put at risk."""
+    scan, run = tmp_path / "scan", tmp_path / "out" / evaluated.name
+    shutil.copytree(evaluated.parent.parent / evaluated.name, scan)
+    shutil.copytree(evaluated, run)
+    return scan, run
+
+
+EVAL_TARGETS = {
+    "a ground-truth depth map": lambda scan, run: scan / "depth_gt" / "00000000.pfm",
+    "the run's report.json": lambda scan, run: run / "report.json",
+    "the run's own depth map": lambda scan, run: run / "depth" / "00000000.pfm",
+    "the ground-truth folder": lambda scan, run: scan / "depth_gt",
+}
+
+
+@pytest.mark.parametrize("case", EVAL_TARGETS)
+def test_ucs_eval_json_onto_an_input_is_refused(case, evaluated, tmp_path, capsys):
+    scan, run = _work_copy(evaluated, tmp_path)
+    target = EVAL_TARGETS[case](scan, run)
+    refused_untouched("ucs-eval", [run, "--gt", scan, "--json", target], capsys, tmp_path, "--json", str(target))
+
+
+def test_ucs_eval_json_onto_the_ground_truth_cloud_is_refused(evaluated, tmp_path, capsys):
+    pytest.importorskip("scipy", reason="ucs-eval --points needs scipy (the eval extra)")
+    from ucsnet_deploy.formats.ply import write_ply
+
+    scan, run = _work_copy(evaluated, tmp_path)
+    cloud = tmp_path / "gt.ply"
+    write_ply(cloud, np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]], np.float32), np.zeros((2, 3), np.uint8))
+    refused_untouched("ucs-eval", [run, "--points", cloud, "--json", cloud], capsys, tmp_path, "--json", str(cloud))
+
+
+def test_ucs_eval_still_writes_its_own_eval_json_and_a_json_elsewhere(evaluated, tmp_path, capsys):
+    scan, run = _work_copy(evaluated, tmp_path)
+    rc, err = tool("ucs-eval", [run, "--gt", scan], capsys)
+    assert rc == 0, err
+    assert "stages" in json.loads((run / "eval.json").read_text())
+    rc, err = tool("ucs-eval", [run, "--gt", scan, "--json", tmp_path / "metrics.json"], capsys)
+    assert rc == 0, err
+    assert (tmp_path / "metrics.json").is_file()
+
+
+RUN_CASES = {
+    # (export, --out) from (a copy of the export, the scan's name): each would mix the run into the export
+    "out_scan_is_the_export": lambda exp, name: (exp / name, exp),
+    "out_is_the_export": lambda exp, name: (exp / "m", exp / "m"),
+    "out_is_inside_the_export": lambda exp, name: (exp / "m", exp / "m" / "results"),
+}
+
+
+@pytest.mark.parametrize("case", RUN_CASES)
+def test_ucs_run_output_overlapping_the_export_is_refused(case, exported, tmp_path, tmp_path_factory, capsys):
+    scan = scan_copy(tmp_path_factory, tmp_path / "in" / "scanA")
+    model, out = RUN_CASES[case](tmp_path / "exp", scan.name)
+    shutil.copytree(exported, model)
+    refused_untouched("ucs-run", run_argv(scan, model, out), capsys, tmp_path, "--out", "--model")
+
+
+def test_ucs_run_does_not_write_through_a_linked_folder_into_the_scan(exported, tmp_path, tmp_path_factory, capsys):
+    scan = scan_copy(tmp_path_factory, tmp_path / "in" / "scanA")
+    out = tmp_path / "out"
+    (out / scan.name).mkdir(parents=True)
+    link = out / scan.name / "images"
+    link.symlink_to(scan / "images", target_is_directory=True)
+    refused_untouched("ucs-run", run_argv(scan, exported, out), capsys, tmp_path, str(link), "link")
+
+
+def test_ucs_export_refuses_an_out_that_holds_its_checkpoint(exported, peaked_checkpoint, tmp_path, capsys):
+    out = tmp_path / "exp"
+    shutil.copytree(exported, out)  # a previous export, otherwise replaceable
+    ckpt = out / "my.ckpt"
+    shutil.copyfile(peaked_checkpoint, ckpt)
+    refused_untouched("ucs-export", [ckpt, "--out", out, "--no-verify"], capsys, tmp_path, "--out", str(ckpt))
+
+
+FOREIGN = {
+    "a manifest of another tool beside a web page": lambda d: (
+        (d / "manifest.json").write_text('{"name": "my app"}\n'), (d / "index.html").write_text("<p>mine</p>\n")),
+    "an export the user added notes to": lambda d: (d / "NOTES.txt").write_text("mine\n"),
+    "an export a run was written into": lambda d: ((d / "depth").mkdir(), (d / "report.json").write_text("{}\n")),
+}
+
+
+@pytest.mark.parametrize("case", FOREIGN)
+def test_ucs_export_replaces_only_a_folder_that_is_all_its_own(case, exported, peaked_checkpoint, tmp_path, capsys):
+    out = tmp_path / "exp"
+    if "export" in case:
+        shutil.copytree(exported, out)
+    else:
+        out.mkdir()
+    FOREIGN[case](out)
+    refused_untouched("ucs-export", [peaked_checkpoint, "--out", out, "--no-verify"], capsys, tmp_path,
+                      str(out), "not a previous output")
+
+
+def _synth(out: Path, capsys) -> tuple[int, str]:
+    return tool("ucs-synth", [out, "--size", "64x48", "--views", "2", "--seed", "3"], capsys)
+
+
+def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_path, capsys):
+    out = tmp_path / "scan"
+    assert _synth(out, capsys)[0] == 0
+    before = (out / "images" / "00000000.jpg").read_bytes()
+    rc, err = tool("ucs-synth", [out, "--size", "64x48", "--views", "2", "--seed", "4"], capsys)
+    assert rc == 0, err  # a scan of its own is replaced
+    assert (out / "images" / "00000000.jpg").read_bytes() != before
+    (out / "NOTES.txt").write_text("mine\n")
+    refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
+                      "not a previous output")
+
+
+def test_ucs_synth_does_not_replace_a_scan_from_a_camera(tmp_path, capsys):
+    out = tmp_path / "scan"
+    assert _synth(out, capsys)[0] == 0
+    shutil.rmtree(out / "depth_gt")  # images, cams and pair.txt: what any MVSNet-layout scan has
+    (out / "gt_points.ply").unlink()
+    refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
+                      "not a previous output")
+
+
+def test_ucs_bench_json_onto_its_checkpoint_is_refused(peaked_checkpoint, tmp_path, capsys):
+    ckpt = tmp_path / "my.ckpt"
+    shutil.copyfile(peaked_checkpoint, ckpt)
+    refused_untouched("ucs-bench", ["--checkpoint", ckpt, "--json", ckpt, "--backends", "onnxruntime:fp32",
+                                    "--size", "160x128", "--views", "2", "--no-memory"], capsys, tmp_path,
+                      "--json", str(ckpt))
+
+
+@pytest.mark.parametrize("part", ["scene", "export", "run"])
+def test_ucs_demo_refuses_a_checkpoint_inside_what_it_replaces(part, peaked_checkpoint, tmp_path, capsys):
+    ckpt = tmp_path / "D" / part / "my.ckpt"
+    ckpt.parent.mkdir(parents=True)
+    shutil.copyfile(peaked_checkpoint, ckpt)
+    refused_untouched("ucs-demo", ["--out", tmp_path / "D", "--checkpoint", ckpt, "--size", "160x128",
+                                   "--views", "3"], capsys, tmp_path, "--checkpoint", str(ckpt))
+
+
+COLMAP_CASES = {
+    # (SOURCE, --images, --out) under the test's folder: each --out, replaced as a whole, would delete an input
+    "source_inside_out": lambda t: (t / "X" / "photos", None, t / "X"),
+    "images_inside_out": lambda t: (t / "ws", t / "X" / "images", t / "X"),
+    "out_inside_images": lambda t: (t / "ws", t / "imgs", t / "imgs" / "scan"),
+}
+
+
+@pytest.mark.parametrize("case", COLMAP_CASES)
+def test_ucs_colmap_out_overlapping_an_input_is_refused_before_anything_runs(case, tmp_path, capsys):
+    source, images, out = COLMAP_CASES[case](tmp_path)
+    for folder in (source, images):
+        if folder is not None:
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / "a.jpg").write_bytes(b"not decoded: the refusal comes first")
+    (source / "sparse").mkdir(exist_ok=True)
+    argv = [source, "--out", out] + (["--images", images] if images else [])
+    refused_untouched("ucs-colmap", argv, capsys, tmp_path, "--out")
+
+
+def test_ucs_train_refuses_an_out_holding_another_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "last.ckpt").write_bytes(b"the checkpoint of an earlier run")
+    (out / "step100.ckpt").write_bytes(b"kept from it")
+    refused_untouched("ucs-train", [out, "--steps", "1", "--size", "64x64"], capsys, tmp_path,
+                      str(out), "--resume")
+
+
+def test_atomic_directory_refuses_to_replace_a_folder_holding_an_input(tmp_path):
+    from ucsnet_deploy.common.errors import UcsError
+    from ucsnet_deploy.common.fsutil import atomic_directory
+
+    out = tmp_path / "site"
+    (out / "sample").mkdir(parents=True)
+    (out / "sample" / "pair.txt").write_text("1\n")
+    everything = Untouched(tmp_path)
+    with pytest.raises(UcsError, match="--sample"):
+        with atomic_directory(out, inputs={"EXPORT_DIR": tmp_path / "exp", "--sample": [out / "sample"]}):
+            pytest.fail("the body ran: the input would have been deleted with the folder")
+    everything.check("atomic_directory")
+    with atomic_directory(out, inputs={"EXPORT_DIR": tmp_path / "exp"}) as tmp:  # apart: replaced
+        (tmp / "index.html").write_text("new\n")
+    assert sorted(p.name for p in out.iterdir()) == ["index.html"]
