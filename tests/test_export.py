@@ -395,7 +395,9 @@ def test_export_refuses_nonempty_directory_that_is_not_an_export(tmp_path, peake
 
 def test_export_replaces_previous_export_as_a_whole(tmp_path, peaked_checkpoint, previous_export,
                                                     cached_graph_export):
-    (previous_export / "stale.txt").write_text("from an older export")
+    # A graph an earlier export wrote and this one does not (a --portable export's): replaced with the rest.
+    # (Files no export writes, a user's notes, keep the folder from being replaced: test_inputs_kept.py.)
+    (previous_export / "ucsnet.onnx").write_bytes(b"from an older, portable export")
     old_manifest = manifest_of(previous_export)
     manifest = export_checkpoint(peaked_checkpoint, previous_export, verify=False, log=quiet)
     assert sorted(p.name for p in previous_export.iterdir()) == sorted(GRAPH_FILES + ("manifest.json",))
