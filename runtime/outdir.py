@@ -28,7 +28,7 @@ def check_no_overlap(scan_root: Path, out_scan: Path, export_dir=None) -> None:
     mix into it), and one holding a link to a folder (what is written there lands where it points,
     an input's folder perhaps)."""
     scan_root, out_scan = Path(scan_root).resolve(), Path(out_scan).resolve()
-    if out_scan == scan_root or out_scan.is_relative_to(scan_root) or scan_root.is_relative_to(out_scan):
+    if overlapping_input(out_scan, {"PATH": scan_root}):
         raise UcsError(f"--out: the output folder {out_scan} would overlap the input scan {scan_root}; "
                        "choose an --out outside the scan (outputs go to OUT/<scan name>/)")
     if export_dir is not None and overlapping_input(out_scan, {"--model": export_dir}):
