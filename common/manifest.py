@@ -15,8 +15,9 @@ FORMAT_VERSION = 1
 GRAPH_NAMES = ("feature", "stage1", "stage2", "stage3")
 
 
-def read_manifest(export_dir, check_files: bool = True) -> dict:
-    """Read and check ``EXPORT_DIR/manifest.json``; with ``check_files`` every graph's sha256 too."""
+def load_manifest(export_dir) -> dict:
+    """``EXPORT_DIR/manifest.json`` read, and checked to be one ucs-export wrote (its ``format``);
+    an :class:`ExportDirError` naming the file otherwise. :func:`read_manifest` checks the rest."""
     export_dir = Path(export_dir)
     path = export_dir / MANIFEST_NAME
     if not export_dir.is_dir():
@@ -33,6 +34,14 @@ def read_manifest(export_dir, check_files: bool = True) -> dict:
         raise ExportDirError(f"{path}: nested too deeply to be a manifest written by ucs-export") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise ExportDirError(f"{path}: key 'format': expected {FORMAT!r}, got {manifest.get('format') if isinstance(manifest, dict) else type(manifest).__name__!r}")
+    return manifest
+
+
+def read_manifest(export_dir, check_files: bool = True) -> dict:
+    """Read and check ``EXPORT_DIR/manifest.json``; with ``check_files`` every graph's sha256 too."""
+    export_dir = Path(export_dir)
+    path = export_dir / MANIFEST_NAME
+    manifest = load_manifest(export_dir)
     if manifest.get("format_version") != FORMAT_VERSION:
         raise ExportDirError(f"{path}: key 'format_version': expected {FORMAT_VERSION}, got {manifest.get('format_version')!r}")
     for key in ("model", "graphs"):

@@ -15,9 +15,9 @@ from pathlib import Path
 import onnx
 
 from ucsnet_deploy.common.config import UCSNetConfig
-from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.errors import ExportDirError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_directory, check_apart, sha256_file
-from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME
+from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME, load_manifest
 from ucsnet_deploy.common.versions import package_versions
 
 from .graphs import DEFAULT_OPSET, MIN_OPSET, export_feature_graph, export_stage_graph, graph_specs
@@ -41,10 +41,8 @@ def _is_previous_export(path: Path) -> bool:
     """An export this tool wrote: its manifest says so, and it holds only graphs and JSON (a folder
     where anything else was put, a run's output or the user's files, is not replaced)."""
     try:
-        manifest = json.loads((path / MANIFEST_NAME).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
-        return False
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        load_manifest(path)
+    except ExportDirError:
         return False
     return all(p.is_file() and p.suffix in (".onnx", ".json", ".data") for p in path.iterdir())
 

@@ -46,6 +46,10 @@ TOOLS = {
     "ucs-export": "ucsnet_deploy.export.cli",
     "ucs-eval": "ucsnet_deploy.runtime.eval_cli",
     "ucs-synth": "ucsnet_deploy.synth.cli",
+    "ucs-bench": "ucsnet_deploy.bench.cli",
+    "ucs-demo": "ucsnet_deploy.demo.cli",
+    "ucs-colmap": "ucsnet_deploy.colmap.cli",
+    "ucs-train": "ucsnet_deploy.training.cli",
 }
 
 _cache: dict = {}

@@ -7,7 +7,6 @@ folder is as it was (:class:`~hostile_support.Untouched`)."""
 
 from __future__ import annotations
 
-import importlib
 import json
 import shutil
 from pathlib import Path
@@ -15,24 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hostile_support import Untouched, assert_one_line_error, module_scan, run_argv, scan_copy
-
-MAINS = {
-    "ucs-run": "ucsnet_deploy.runtime.cli",
-    "ucs-eval": "ucsnet_deploy.runtime.eval_cli",
-    "ucs-export": "ucsnet_deploy.export.cli",
-    "ucs-synth": "ucsnet_deploy.synth.cli",
-    "ucs-bench": "ucsnet_deploy.bench.cli",
-    "ucs-demo": "ucsnet_deploy.demo.cli",
-    "ucs-colmap": "ucsnet_deploy.colmap.cli",
-    "ucs-train": "ucsnet_deploy.training.cli",
-}
+from hostile_support import Untouched, assert_one_line_error, module_scan, run_argv, run_tool, scan_copy
 
 
 def tool(name: str, argv, capsys) -> tuple[int, str]:
-    capsys.readouterr()
-    rc = importlib.import_module(MAINS[name]).main([str(a) for a in argv])
-    return rc, capsys.readouterr().err
+    rc, _, err = run_tool(name, argv, capsys)
+    return rc, err
 
 
 def refused_untouched(name, argv, capsys, root: Path, *needles) -> str:
