@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import ScanError, UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import check_apart
+from ucsnet_deploy.common.fsutil import check_apart, check_replaceable
 from ucsnet_deploy.formats.colmap_model import ColmapCamera, find_model_dir, read_model
 
 from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
@@ -32,7 +32,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     """Write the scan of ``source`` (a folder of photos, or a COLMAP workspace / model folder
     whose images are in ``images`` or ``source/images``) at ``out``; returns ``views.json``'s
     summary: views, registered and unregistered photos, phase times."""
-    from .convert import plan_scan, write_scan
+    from .convert import CONVERTED_ENTRIES, is_converted_scan, plan_scan, write_scan
 
     options = (options or SfmOptions()).validated()
     phases = Phases(log)
@@ -41,6 +41,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     if not source.is_dir():
         raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
     check_apart(out, {"SOURCE": source, "--images": images}, "--out")  # OUT is replaced as a whole
+    check_replaceable(out, is_converted_scan, CONVERTED_ENTRIES)  # before the work, not after it
     model_dir = find_model_dir(source)
     extra = {}
     with tempfile.TemporaryDirectory(prefix=".ucs-colmap-", dir=_existing_parent(out)) as work:
@@ -111,7 +112,7 @@ def build_parser():
     p.add_argument("source", help="a folder of photos, or a COLMAP workspace (images/ and sparse/0/ or sparse/), "
                                   "or a sparse model folder with --images")
     p.add_argument("--out", required=True, help="scan directory to write (replaced as a whole; only an empty "
-                                                "directory or an earlier ucs-colmap scan is replaced)")
+                                                "directory or an earlier ucs-colmap scan with nothing added is replaced)")
     p.add_argument("--images", help="the images of a COLMAP model (default: SOURCE/images)")
     p.add_argument("--camera-model", help="photos: COLMAP camera model of known intrinsics, e.g. PINHOLE "
                                           "(default: SIMPLE_RADIAL, calibrated)")

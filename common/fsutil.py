@@ -102,8 +102,34 @@ def check_apart(out, inputs: dict, out_name: str | None = None) -> None:
                        "inputs are never written over: choose an output apart from every input")
 
 
+def foreign_entries(path, own_entries) -> list[str]:
+    """The names at the top of the folder ``path`` that are not the caller's own, sorted.
+    ``own_entries``: the names it writes, or a test of an entry (a :class:`Path`) that says so."""
+    own = own_entries if callable(own_entries) else (lambda p, names=frozenset(own_entries): p.name in names)
+    return sorted(p.name for p in Path(path).iterdir() if not own(p))
+
+
+def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> None:
+    """Refuse, before any work, the folder ``path`` that :func:`atomic_directory` would refuse to
+    replace: a file, or a non-empty folder that ``is_replaceable`` does not take for a previous
+    output or that holds names beyond ``own_entries`` (the user's notes, files another tool put
+    there: replacing the folder would delete them)."""
+    path = Path(path).absolute()
+    if path.exists() and not path.is_dir():
+        raise UcsError(f"{path}: exists and is not a directory")
+    if not path.exists() or not any(path.iterdir()):
+        return
+    if not is_replaceable(path):
+        raise UcsError(f"{path}: exists, is not empty and is not a previous output; refusing to replace it")
+    foreign = foreign_entries(path, own_entries) if own_entries is not None else []
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise UcsError(f"{path}: holds {shown}, which this tool does not write, so it is not a previous output "
+                       "to replace; refusing to replace it (move those out, or choose another folder)")
+
+
 @contextlib.contextmanager
-def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = None):
+def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = None, own_entries=None):
     """Yield a fresh temporary directory; on success it replaces ``path`` as a whole.
 
     A failure (or interruption) at any point leaves either the previous ``path`` untouched or,
@@ -112,14 +138,14 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
     ``0o777 & ~umask``; what the caller creates inside it keeps the modes it was created with.
     ``inputs`` (``{flag: path or paths}``): what the caller reads; refused when ``path`` is, holds or
     lies inside one of them (see :func:`check_apart`), since replacing ``path`` would delete it.
+    ``own_entries``: the names the caller writes at the top of ``path``; a previous output holding
+    anything else is refused, naming it (:func:`check_replaceable`, which a tool also calls before
+    its work).
     """
     if inputs:
         check_apart(path, inputs)
     path = Path(path).absolute()
-    if path.exists() and not path.is_dir():
-        raise UcsError(f"{path}: exists and is not a directory")
-    if path.exists() and any(path.iterdir()) and not is_replaceable(path):
-        raise UcsError(f"{path}: exists, is not empty and is not a previous output; refusing to replace it")
+    check_replaceable(path, is_replaceable, own_entries)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         clean_stale_directories(path)

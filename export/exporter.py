@@ -16,7 +16,7 @@ import onnx
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ExportDirError, UcsError
-from ucsnet_deploy.common.fsutil import atomic_directory, check_apart, sha256_file
+from ucsnet_deploy.common.fsutil import atomic_directory, check_apart, check_replaceable, sha256_file
 from ucsnet_deploy.common.manifest import FORMAT, FORMAT_VERSION, GRAPH_NAMES, MANIFEST_NAME, load_manifest
 from ucsnet_deploy.common.versions import package_versions
 
@@ -38,13 +38,18 @@ def check_opset(graph, opset: int, name: str) -> None:
 
 
 def _is_previous_export(path: Path) -> bool:
-    """An export this tool wrote: its manifest says so, and it holds only graphs and JSON (a folder
-    where anything else was put, a run's output or the user's files, is not replaced)."""
+    """An export this tool wrote: its manifest says so. It is replaced only when it also holds
+    nothing but graphs and JSON (:func:`_is_export_file`): a folder where anything else was put, a
+    run's output or the user's files, is refused, naming them."""
     try:
         load_manifest(path)
     except ExportDirError:
         return False
-    return all(p.is_file() and p.suffix in (".onnx", ".json", ".data") for p in path.iterdir())
+    return True
+
+
+def _is_export_file(entry: Path) -> bool:
+    return entry.is_file() and entry.suffix in (".onnx", ".json", ".data")
 
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
@@ -71,6 +76,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
                        f"expected {MIN_OPSET} to {onnx.defs.onnx_opset_version()}")
     checkpoint = Path(checkpoint)
     check_apart(out_dir, {"CHECKPOINT": checkpoint}, "--out")  # before the export replaces out_dir
+    check_replaceable(out_dir, _is_previous_export, _is_export_file)
     t0 = time.perf_counter()
     model = load_model(checkpoint, config, trust=trust_checkpoint)
     specs = graph_specs(config)
@@ -98,7 +104,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         "tools": tool_versions(),
         "graphs": {},
     }
-    with atomic_directory(out_dir, _is_previous_export) as tmp:
+    with atomic_directory(out_dir, _is_previous_export, own_entries=_is_export_file) as tmp:
         for i, name in enumerate(GRAPH_NAMES):
             t = time.perf_counter()
             graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)

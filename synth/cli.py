@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import check_replaceable
 
 
 def build_parser():
@@ -16,7 +17,7 @@ def build_parser():
         "published layout: images/, cams/, pair.txt, depth_gt/, and gt_points.ply, the ground-truth "
         "cloud that ucs-eval --points compares with.")
     p.add_argument("out", help="scan directory to write (replaced as a whole; only an empty "
-                               "directory or a previous scan is replaced)")
+                               "directory or a previous ucs-synth scan with nothing added is replaced)")
     p.add_argument("--views", type=int, default=5, help="number of cameras")
     p.add_argument("--size", type=size_type(), default=(640, 480), help="image size WIDTHxHEIGHT")
     p.add_argument("--seed", type=int, default=0, help="scene seed")
@@ -37,8 +38,9 @@ def main(argv=None):
         raise UcsError(f"--size: each side must be at least 16 pixels, got {width}x{height}")
     if args.views < 2:
         raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
-    from .scene import synthesize
+    from .scene import GENERATED_ENTRIES, is_generated_scan, synthesize
 
+    check_replaceable(args.out, is_generated_scan, GENERATED_ENTRIES)  # before rendering, not after it
     from ucsnet_deploy.formats.ply import write_ply
     from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
 

@@ -404,11 +404,11 @@ GENERATED_ENTRIES = {"images", "cams", "depth_gt", "pair.txt", "gt_points.ply"}
 
 
 def is_generated_scan(path: Path) -> bool:
-    """Whether ``path`` is a scan ucs-synth wrote, and so may be replaced: it has pair.txt and
-    depth_gt/ and nothing else but what ucs-synth writes. A scan from a camera (no depth_gt/), or
-    one where other files were put (notes, raw photos), is not replaced."""
-    names = {p.name for p in Path(path).iterdir()}
-    return {"pair.txt", "depth_gt"} <= names <= GENERATED_ENTRIES
+    """Whether ``path`` looks like a scan ucs-synth wrote: it has pair.txt and depth_gt/. A scan
+    from a camera (no depth_gt/) is not one. :func:`write_scan` replaces such a scan only when it
+    also holds nothing else but what ucs-synth writes (:data:`GENERATED_ENTRIES`): one where other
+    files were put (notes, raw photos) is refused, naming them."""
+    return {"pair.txt", "depth_gt"} <= {p.name for p in Path(path).iterdir()}
 
 
 def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
@@ -420,7 +420,7 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
         raise ValueError(f"image_format: expected 'jpg' or 'png', got {image_format!r}")
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else []
     out_dir = Path(out_dir)
-    with atomic_directory(out_dir, is_replaceable=is_generated_scan) as tmp:
+    with atomic_directory(out_dir, is_replaceable=is_generated_scan, own_entries=GENERATED_ENTRIES) as tmp:
         for sub in ("images", "cams", "depth_gt"):
             (tmp / sub).mkdir()
         for i in range(len(scene.images)):

@@ -10,6 +10,7 @@ import stat
 import pytest
 
 import ucsnet_deploy.common.fsutil as fsutil
+from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.fsutil import (atomic_directory, atomic_path, current_umask, write_bytes_atomic,
                                          write_text_atomic)
 
@@ -103,3 +104,37 @@ def test_atomic_directory_and_its_files_follow_the_umask(tmp_path, umask, before
     for f in ("opened.txt", "atomic.txt", "sub/deep.bin"):
         assert mode(out / f) == file_mode, f
 
+
+
+def _own_output(out, names):
+    out.mkdir()
+    for name in names:
+        (out / name).write_text("earlier output\n")
+
+
+def test_atomic_directory_replaces_a_previous_output_holding_only_its_own_entries(tmp_path):
+    out = tmp_path / "out"
+    _own_output(out, ["a.txt", "b"])
+    with atomic_directory(out, own_entries=("a.txt", "b", "c")) as tmp:
+        (tmp / "a.txt").write_text("new\n")
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+    assert (out / "a.txt").read_text() == "new\n"
+
+
+@pytest.mark.parametrize("added", [["NOTES.txt"], [".hidden"], [f"mine{i}" for i in range(7)]])
+def test_atomic_directory_refuses_a_previous_output_the_user_added_to_naming_what_was_added(tmp_path, added):
+    out = tmp_path / "out"
+    _own_output(out, ["a.txt", *added])
+    with pytest.raises(UcsError) as err:
+        with atomic_directory(out, own_entries=("a.txt",)) as tmp:
+            (tmp / "a.txt").write_text("new\n")
+    msg = str(err.value)
+    assert str(out) in msg and "not a previous output" in msg
+    shown = sorted(added)[:5]
+    assert all(name in msg for name in shown)
+    assert all(name not in msg for name in sorted(added)[5:])
+    if len(added) > 5:
+        assert f"and {len(added) - 5} more" in msg
+    assert sorted(p.name for p in out.iterdir()) == sorted(["a.txt", *added])
+    assert (out / "a.txt").read_text() == "earlier output\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left beside it

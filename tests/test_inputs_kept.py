@@ -123,6 +123,8 @@ FOREIGN = {
     "an export the user added notes to": lambda d: (d / "NOTES.txt").write_text("mine\n"),
     "an export a run was written into": lambda d: ((d / "depth").mkdir(), (d / "report.json").write_text("{}\n")),
 }
+#: what the refusal names: the entries that are not graphs or JSON
+NAMED = {"an export the user added notes to": "holds NOTES.txt,", "an export a run was written into": "holds depth,"}
 
 
 @pytest.mark.parametrize("case", FOREIGN)
@@ -134,7 +136,7 @@ def test_ucs_export_replaces_only_a_folder_that_is_all_its_own(case, exported, p
         out.mkdir()
     FOREIGN[case](out)
     refused_untouched("ucs-export", [peaked_checkpoint, "--out", out, "--no-verify"], capsys, tmp_path,
-                      str(out), "not a previous output")
+                      str(out), "not a previous output", *([NAMED[case]] if case in NAMED else []))
 
 
 def _synth(out: Path, capsys) -> tuple[int, str]:
@@ -150,7 +152,7 @@ def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_pat
     assert (out / "images" / "00000000.jpg").read_bytes() != before
     (out / "NOTES.txt").write_text("mine\n")
     refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
-                      "not a previous output")
+                      "NOTES.txt", "not a previous output")
 
 
 def test_ucs_synth_does_not_replace_a_scan_from_a_camera(tmp_path, capsys):
@@ -177,6 +179,21 @@ def test_ucs_demo_refuses_a_checkpoint_inside_what_it_replaces(part, peaked_chec
     shutil.copyfile(peaked_checkpoint, ckpt)
     refused_untouched("ucs-demo", ["--out", tmp_path / "D", "--checkpoint", ckpt, "--size", "160x128",
                                    "--views", "3"], capsys, tmp_path, "--checkpoint", str(ckpt))
+
+
+def test_ucs_colmap_replaces_its_own_scan_and_not_one_the_user_added_to(tmp_path, capsys):
+    from test_colmap_convert import write_workspace
+
+    ws, out = write_workspace(tmp_path / "ws"), tmp_path / "scan"
+    assert tool("ucs-colmap", [ws, "--out", out], capsys)[0] == 0
+    first = out.stat().st_ino
+    rc, err = tool("ucs-colmap", [ws, "--out", out], capsys)
+    assert rc == 0, err  # a scan of its own is replaced, as a whole
+    assert out.stat().st_ino != first and (out / "views.json").is_file()
+    (out / "depth_gt").mkdir()  # the user's ground truth, put beside the converted views
+    (out / "depth_gt" / "00000000.pfm").write_bytes(b"mine")
+    refused_untouched("ucs-colmap", [ws, "--out", out], capsys, tmp_path, str(out), "depth_gt",
+                      "not a previous output")
 
 
 COLMAP_CASES = {

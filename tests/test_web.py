@@ -177,3 +177,18 @@ def test_ucs_web_never_replaces_a_folder_that_is_not_an_earlier_site(export_dir,
     assert web_main([str(export_dir), "--out", str(precious)]) == 2
     assert "refusing to replace it" in capsys.readouterr().err
     assert (precious / "notes.txt").read_text() == "keep me"
+
+
+def test_ucs_web_replaces_its_own_site_and_not_one_the_user_added_to(export_dir, tmp_path, capsys):
+    out = tmp_path / "site"
+    assert web_main([str(export_dir), "--out", str(out)]) == 0
+    first = out.stat().st_ino
+    assert web_main([str(export_dir), "--out", str(out)]) == 0  # an earlier site of its own is replaced
+    assert out.stat().st_ino != first
+    capsys.readouterr()
+    (out / "CNAME").write_text("depth.example.org\n")  # what a user adds to publish the site
+    assert web_main([str(export_dir), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(out) in err and "CNAME" in err and "not a previous output" in err and "Traceback" not in err
+    assert (out / "CNAME").read_text() == "depth.example.org\n"
+    assert (out / "index.html").is_file()

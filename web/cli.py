@@ -17,7 +17,7 @@ def build_parser():
                     "download PFM and PLY. Serve it with cross-origin isolation (COOP/COEP) for threads: --serve.")
     p.add_argument("export", nargs="?", help="export directory with ucsnet.onnx (ucs-export --portable)")
     p.add_argument("--out", required=True, help="site directory to write (replaced as a whole: only an empty "
-                                                "directory or an earlier site), or with --serve alone, to serve")
+                                                "directory or an earlier site with nothing added), or with --serve alone, to serve")
     p.add_argument("--sample", action="append", default=[], metavar="SCAN",
                    help="a scan directory to bundle as a sample (repeatable; default: none)")
     p.add_argument("--serve", type=int, default=None, metavar="PORT",

@@ -32,6 +32,8 @@ from .html_report import KINDS
 MARKER = ".ucs-web-site"
 VENDOR_FILES = ("ort.min.mjs", "ort-wasm-simd-threaded.jsep.mjs", "ort-wasm-simd-threaded.jsep.wasm", "LICENSE")
 PAGE_FILES = ("index.html", "app.js", "style.css")
+#: What :func:`build_site` writes at the top of a site; an earlier site holding more is not replaced.
+SITE_ENTRIES = (*PAGE_FILES, "vendor", "model", "site.json", "samples", MARKER)
 #: WebAssembly (wasm32) gives a page at most 4 GiB of memory.
 WASM_MEMORY_MB = 4096
 #: Working memory of the portable graph per pixel and view: ``ucs-run --portable`` peaked at
@@ -109,7 +111,7 @@ def build_site(export_dir, out_dir, samples=()) -> Path:
     names = [Path(s).name for s in samples]
     if len(set(names)) != len(names):
         raise UcsError(f"--sample: two samples have the same folder name ({', '.join(names)})")
-    with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file(),
+    with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file(), own_entries=SITE_ENTRIES,
                           inputs={"EXPORT_DIR": export_dir, "--sample": list(samples)}) as tmp:
         for name in PAGE_FILES:
             (tmp / name).write_bytes(_package_file(f"templates/site/{name}").read_bytes())
