@@ -102,11 +102,21 @@ def check_apart(out, inputs: dict, out_name: str | None = None) -> None:
                        "inputs are never written over: choose an output apart from every input")
 
 
+#: What a file browser leaves in a folder it shows (Finder, Explorer): not the user's work, so it
+#: does not keep a previous output from being replaced.
+BROWSER_LITTER = frozenset({".DS_Store", "Thumbs.db", "desktop.ini"})
+
+
 def foreign_entries(path, own_entries) -> list[str]:
     """The names at the top of the folder ``path`` that are not the caller's own, sorted.
-    ``own_entries``: the names it writes, or a test of an entry (a :class:`Path`) that says so."""
+    ``own_entries``: the names it writes, or a test of an entry (a :class:`Path`) that says so.
+    A file browser's litter (:data:`BROWSER_LITTER`, macOS ``._*`` files) is not counted."""
     own = own_entries if callable(own_entries) else (lambda p, names=frozenset(own_entries): p.name in names)
-    return sorted(p.name for p in Path(path).iterdir() if not own(p))
+
+    def litter(p: Path) -> bool:
+        return (p.name in BROWSER_LITTER or p.name.startswith("._")) and p.is_file() and not p.is_symlink()
+
+    return sorted(p.name for p in Path(path).iterdir() if not own(p) and not litter(p))
 
 
 def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> None:

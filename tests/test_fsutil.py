@@ -109,19 +109,24 @@ def test_atomic_directory_and_its_files_follow_the_umask(tmp_path, umask, before
 def _own_output(out, names):
     out.mkdir()
     for name in names:
-        (out / name).write_text("earlier output\n")
+        if name.endswith("/"):  # a folder: the user's, whatever its name
+            (out / name).mkdir()
+            (out / name / "mine.txt").write_text("mine\n")
+        else:
+            (out / name).write_text("earlier output\n")
 
 
-def test_atomic_directory_replaces_a_previous_output_holding_only_its_own_entries(tmp_path):
+@pytest.mark.parametrize("litter", [[], [".DS_Store", "._a.txt"], ["Thumbs.db", "desktop.ini"]])
+def test_atomic_directory_replaces_a_previous_output_holding_only_its_own_entries(tmp_path, litter):
     out = tmp_path / "out"
-    _own_output(out, ["a.txt", "b"])
+    _own_output(out, ["a.txt", "b", *litter])  # what a file browser leaves behind does not count
     with atomic_directory(out, own_entries=("a.txt", "b", "c")) as tmp:
         (tmp / "a.txt").write_text("new\n")
     assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
     assert (out / "a.txt").read_text() == "new\n"
 
 
-@pytest.mark.parametrize("added", [["NOTES.txt"], [".hidden"], [f"mine{i}" for i in range(7)]])
+@pytest.mark.parametrize("added", [["NOTES.txt"], [".hidden"], [f"mine{i}" for i in range(7)], [".DS_Store/"]])
 def test_atomic_directory_refuses_a_previous_output_the_user_added_to_naming_what_was_added(tmp_path, added):
     out = tmp_path / "out"
     _own_output(out, ["a.txt", *added])
@@ -130,11 +135,11 @@ def test_atomic_directory_refuses_a_previous_output_the_user_added_to_naming_wha
             (tmp / "a.txt").write_text("new\n")
     msg = str(err.value)
     assert str(out) in msg and "not a previous output" in msg
-    shown = sorted(added)[:5]
-    assert all(name in msg for name in shown)
-    assert all(name not in msg for name in sorted(added)[5:])
+    names = sorted(name.rstrip("/") for name in added)
+    assert all(name in msg for name in names[:5])
+    assert all(name not in msg for name in names[5:])
     if len(added) > 5:
         assert f"and {len(added) - 5} more" in msg
-    assert sorted(p.name for p in out.iterdir()) == sorted(["a.txt", *added])
+    assert sorted(p.name for p in out.iterdir()) == sorted(["a.txt", *names])
     assert (out / "a.txt").read_text() == "earlier output\n"
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left beside it
