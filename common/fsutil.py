@@ -102,9 +102,13 @@ def check_apart(out, inputs: dict, out_name: str | None = None) -> None:
                        "inputs are never written over: choose an output apart from every input")
 
 
-#: What a file browser leaves in a folder it shows (Finder, Explorer): not the user's work, so it
-#: does not keep a previous output from being replaced.
-BROWSER_LITTER = frozenset({".DS_Store", "Thumbs.db", "desktop.ini"})
+#: What a file browser leaves in a folder it shows (Finder, Explorer), lower case: not the user's
+#: work, so it does not keep a previous output from being replaced.
+BROWSER_LITTER = frozenset({".ds_store", "thumbs.db", "desktop.ini"})
+
+
+def _is_litter(p: Path) -> bool:
+    return (p.name.lower() in BROWSER_LITTER or p.name.startswith("._")) and p.is_file() and not p.is_symlink()
 
 
 def foreign_entries(path, own_entries) -> list[str]:
@@ -112,11 +116,7 @@ def foreign_entries(path, own_entries) -> list[str]:
     ``own_entries``: the names it writes, or a test of an entry (a :class:`Path`) that says so.
     A file browser's litter (:data:`BROWSER_LITTER`, macOS ``._*`` files) is not counted."""
     own = own_entries if callable(own_entries) else (lambda p, names=frozenset(own_entries): p.name in names)
-
-    def litter(p: Path) -> bool:
-        return (p.name in BROWSER_LITTER or p.name.startswith("._")) and p.is_file() and not p.is_symlink()
-
-    return sorted(p.name for p in Path(path).iterdir() if not own(p) and not litter(p))
+    return sorted(p.name for p in Path(path).iterdir() if not own(p) and not _is_litter(p))
 
 
 def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> None:
@@ -127,13 +127,14 @@ def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> 
     path = Path(path).absolute()
     if path.exists() and not path.is_dir():
         raise UcsError(f"{path}: exists and is not a directory")
-    if not path.exists() or not any(path.iterdir()):
+    if not path.exists() or all(_is_litter(p) for p in path.iterdir()):
         return
     if not is_replaceable(path):
         raise UcsError(f"{path}: exists, is not empty and is not a previous output; refusing to replace it")
     foreign = foreign_entries(path, own_entries) if own_entries is not None else []
     if foreign:
-        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        names = [n if n.isprintable() else ascii(n) for n in foreign]
+        shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
         raise UcsError(f"{path}: holds {shown}, which this tool does not write, so it is not a previous output "
                        "to replace; refusing to replace it (move those out, or choose another folder)")
 

@@ -39,8 +39,9 @@ def check_opset(graph, opset: int, name: str) -> None:
 
 def _is_previous_export(path: Path) -> bool:
     """An export this tool wrote: its manifest says so. It is replaced only when it also holds
-    nothing but graphs and JSON (:func:`_is_export_file`): a folder where anything else was put, a
-    run's output or the user's files, is refused, naming them."""
+    nothing but what an export writes (:func:`_is_export_file`): a folder where anything else was
+    put, a run's output or the user's files (their own JSON or ONNX files included), is refused,
+    naming them."""
     try:
         load_manifest(path)
     except ExportDirError:
@@ -49,7 +50,12 @@ def _is_previous_export(path: Path) -> bool:
 
 
 def _is_export_file(entry: Path) -> bool:
-    return entry.is_file() and entry.suffix in (".onnx", ".json", ".data")
+    """Whether ``entry`` is a file an export writes: the four graphs, the manifest, and the two
+    files of ``--portable``."""
+    from .portable import FUNCTIONS_FILE, PORTABLE_FILE
+
+    own = {f"{name}.onnx" for name in GRAPH_NAMES} | {MANIFEST_NAME, PORTABLE_FILE, FUNCTIONS_FILE}
+    return entry.name in own and entry.is_file()
 
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,

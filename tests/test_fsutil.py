@@ -11,7 +11,8 @@ import pytest
 
 import ucsnet_deploy.common.fsutil as fsutil
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import (atomic_directory, atomic_path, current_umask, write_bytes_atomic,
+from ucsnet_deploy.common.fsutil import (atomic_directory, atomic_path, check_replaceable, current_umask,
+                                         write_bytes_atomic,
                                          write_text_atomic)
 
 # (umask, file mode, directory mode): the usual one, the private one, a group-shared one.
@@ -116,7 +117,7 @@ def _own_output(out, names):
             (out / name).write_text("earlier output\n")
 
 
-@pytest.mark.parametrize("litter", [[], [".DS_Store", "._a.txt"], ["Thumbs.db", "desktop.ini"]])
+@pytest.mark.parametrize("litter", [[], [".DS_Store", "._a.txt"], ["Thumbs.db", "desktop.ini"], [".ds_store"]])
 def test_atomic_directory_replaces_a_previous_output_holding_only_its_own_entries(tmp_path, litter):
     out = tmp_path / "out"
     _own_output(out, ["a.txt", "b", *litter])  # what a file browser leaves behind does not count
@@ -143,3 +144,20 @@ def test_atomic_directory_refuses_a_previous_output_the_user_added_to_naming_wha
     assert sorted(p.name for p in out.iterdir()) == sorted(["a.txt", *names])
     assert (out / "a.txt").read_text() == "earlier output\n"
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folder left beside it
+
+
+def test_a_folder_holding_only_a_file_browsers_litter_counts_as_empty(tmp_path):
+    out = tmp_path / "made-in-finder"
+    _own_output(out, [".DS_Store"])
+    with atomic_directory(out, is_replaceable=lambda p: False, own_entries=()) as tmp:
+        (tmp / "a.txt").write_text("new\n")
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+
+
+def test_a_foreign_name_with_a_line_break_is_shown_escaped_on_the_one_line(tmp_path):
+    out = tmp_path / "out"
+    _own_output(out, ["a.txt", "evil\nname"])
+    with pytest.raises(UcsError) as err:
+        check_replaceable(out, own_entries=("a.txt",))
+    msg = str(err.value)
+    assert "\n" not in msg and "'evil\\nname'" in msg, msg

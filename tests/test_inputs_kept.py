@@ -122,13 +122,24 @@ FOREIGN = {
         (d / "manifest.json").write_text('{"name": "my app"}\n'), (d / "index.html").write_text("<p>mine</p>\n")),
     "an export the user added notes to": lambda d: (d / "NOTES.txt").write_text("mine\n"),
     "an export a run was written into": lambda d: ((d / "depth").mkdir(), (d / "report.json").write_text("{}\n")),
+    "an export the user put their own JSON and graph in": lambda d: (
+        (d / "my_calibration.json").write_text("{}\n"), (d / "old_int8.onnx").write_bytes(b"mine")),
 }
-#: what the refusal names: the entries that are not graphs or JSON
-NAMED = {"an export the user added notes to": "holds NOTES.txt,", "an export a run was written into": "holds depth,"}
+#: what the refusal names: the entries an export does not write
+NAMED = {"an export the user added notes to": "holds NOTES.txt,",
+         "an export a run was written into": "holds depth, report.json,",
+         "an export the user put their own JSON and graph in": "holds my_calibration.json, old_int8.onnx,"}
 
 
 @pytest.mark.parametrize("case", FOREIGN)
-def test_ucs_export_replaces_only_a_folder_that_is_all_its_own(case, exported, peaked_checkpoint, tmp_path, capsys):
+def test_ucs_export_replaces_only_a_folder_that_is_all_its_own(case, exported, peaked_checkpoint, tmp_path, capsys,
+                                                               monkeypatch):
+    import ucsnet_deploy.models
+
+    def loaded(*args, **kwargs):
+        raise AssertionError("the checkpoint was loaded before the refusal")
+
+    monkeypatch.setattr(ucsnet_deploy.models, "load_model", loaded)  # the refusal comes before the work
     out = tmp_path / "exp"
     if "export" in case:
         shutil.copytree(exported, out)
@@ -143,7 +154,7 @@ def _synth(out: Path, capsys) -> tuple[int, str]:
     return tool("ucs-synth", [out, "--size", "64x48", "--views", "2", "--seed", "3"], capsys)
 
 
-def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_path, capsys):
+def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_path, capsys, monkeypatch):
     out = tmp_path / "scan"
     assert _synth(out, capsys)[0] == 0
     before = (out / "images" / "00000000.jpg").read_bytes()
@@ -151,6 +162,12 @@ def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_pat
     assert rc == 0, err  # a scan of its own is replaced
     assert (out / "images" / "00000000.jpg").read_bytes() != before
     (out / "NOTES.txt").write_text("mine\n")
+    import ucsnet_deploy.synth.scene
+
+    def rendered(*args, **kwargs):
+        raise AssertionError("the scene was rendered before the refusal")
+
+    monkeypatch.setattr(ucsnet_deploy.synth.scene, "synthesize", rendered)  # the refusal comes before the work
     refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
                       "NOTES.txt", "not a previous output")
 
