@@ -32,7 +32,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     """Write the scan of ``source`` (a folder of photos, or a COLMAP workspace / model folder
     whose images are in ``images`` or ``source/images``) at ``out``; returns ``views.json``'s
     summary: views, registered and unregistered photos, phase times."""
-    from .convert import CONVERTED_ENTRIES, is_converted_scan, plan_scan, write_scan
+    from .convert import REPLACE_RULE, plan_scan, write_scan
 
     options = (options or SfmOptions()).validated()
     phases = Phases(log)
@@ -41,7 +41,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     if not source.is_dir():
         raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
     check_apart(out, {"SOURCE": source, "--images": images}, "--out")  # OUT is replaced as a whole
-    check_replaceable(out, is_converted_scan, CONVERTED_ENTRIES)  # before the work, not after it
+    check_replaceable(out, **REPLACE_RULE)  # before the work, not after it
     model_dir = find_model_dir(source)
     extra = {}
     with tempfile.TemporaryDirectory(prefix=".ucs-colmap-", dir=_existing_parent(out)) as work:

@@ -249,16 +249,18 @@ def source_fingerprint(plan: ScanPlan) -> str:
     return h.hexdigest()
 
 
-#: What :func:`write_scan` writes at the top of a scan; a previous scan holding more is not replaced.
-CONVERTED_ENTRIES = ("images", "cams", "pair.txt", "sparse", "views.json")
-
-
 def is_converted_scan(path) -> bool:
     """Whether ``path`` holds a scan this module wrote (and so may be replaced by a new one)."""
     try:
         return read_views(path) is not None
     except ScanError:
         return False
+
+
+#: When :func:`write_scan` may replace a folder (``check_replaceable``'s and ``atomic_directory``'s
+#: terms): a previous scan of this module holding nothing but what it writes.
+REPLACE_RULE = {"is_replaceable": is_converted_scan,
+                "own_entries": ("images", "cams", "pair.txt", "sparse", "views.json")}
 
 
 def read_8bit(path, flags=None) -> np.ndarray:
@@ -309,7 +311,7 @@ def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, 
     out_dir = Path(out_dir)
     if plan.missing and not skip_missing:
         raise next(iter(plan.missing.values()))
-    with atomic_directory(out_dir, is_replaceable=is_converted_scan, own_entries=CONVERTED_ENTRIES) as tmp:
+    with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
         (tmp / "images").mkdir()
         (tmp / "cams").mkdir()
         records = []

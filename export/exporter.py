@@ -8,6 +8,7 @@ durations are logged instead.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
@@ -49,13 +50,20 @@ def _is_previous_export(path: Path) -> bool:
     return True
 
 
-def _is_export_file(entry: Path) -> bool:
-    """Whether ``entry`` is a file an export writes: the four graphs, the manifest, and the two
-    files of ``--portable``."""
+@functools.cache
+def _export_files() -> frozenset:
+    """The files an export writes: the four graphs, the manifest, and the two of ``--portable``."""
     from .portable import FUNCTIONS_FILE, PORTABLE_FILE
 
-    own = {f"{name}.onnx" for name in GRAPH_NAMES} | {MANIFEST_NAME, PORTABLE_FILE, FUNCTIONS_FILE}
-    return entry.name in own and entry.is_file()
+    return frozenset({f"{name}.onnx" for name in GRAPH_NAMES} | {MANIFEST_NAME, PORTABLE_FILE, FUNCTIONS_FILE})
+
+
+def _is_export_file(entry: Path) -> bool:
+    return entry.name in _export_files() and entry.is_file()
+
+
+#: When an export may replace a folder (``check_replaceable``'s and ``atomic_directory``'s terms).
+REPLACE_RULE = {"is_replaceable": _is_previous_export, "own_entries": _is_export_file}
 
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
@@ -82,7 +90,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
                        f"expected {MIN_OPSET} to {onnx.defs.onnx_opset_version()}")
     checkpoint = Path(checkpoint)
     check_apart(out_dir, {"CHECKPOINT": checkpoint}, "--out")  # before the export replaces out_dir
-    check_replaceable(out_dir, _is_previous_export, _is_export_file)
+    check_replaceable(out_dir, **REPLACE_RULE)  # before the checkpoint is loaded
     t0 = time.perf_counter()
     model = load_model(checkpoint, config, trust=trust_checkpoint)
     specs = graph_specs(config)
@@ -110,7 +118,7 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         "tools": tool_versions(),
         "graphs": {},
     }
-    with atomic_directory(out_dir, _is_previous_export, own_entries=_is_export_file) as tmp:
+    with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
         for i, name in enumerate(GRAPH_NAMES):
             t = time.perf_counter()
             graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)

@@ -7,7 +7,6 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import check_replaceable
 
 
 def build_parser():
@@ -38,9 +37,8 @@ def main(argv=None):
         raise UcsError(f"--size: each side must be at least 16 pixels, got {width}x{height}")
     if args.views < 2:
         raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
-    from .scene import GENERATED_ENTRIES, is_generated_scan, synthesize
+    from .scene import synthesize
 
-    check_replaceable(args.out, is_generated_scan, GENERATED_ENTRIES)  # before rendering, not after it
     from ucsnet_deploy.formats.ply import write_ply
     from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
-from ucsnet_deploy.common.fsutil import atomic_directory
+from ucsnet_deploy.common.fsutil import atomic_directory, check_replaceable
 from ucsnet_deploy.formats.base import Camera
 from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
 from ucsnet_deploy.formats.pfm import write_pfm
@@ -411,6 +411,10 @@ def is_generated_scan(path: Path) -> bool:
     return {"pair.txt", "depth_gt"} <= {p.name for p in Path(path).iterdir()}
 
 
+#: When ``write_scan`` may replace a folder (``check_replaceable``'s and ``atomic_directory``'s terms).
+REPLACE_RULE = {"is_replaceable": is_generated_scan, "own_entries": GENERATED_ENTRIES}
+
+
 def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
     """Write ``scene`` in the published layout, replacing ``out_dir`` as a whole (only if it is
     empty or a previous scan): ``images/``, ``cams/``, ``pair.txt`` and ``depth_gt/*.pfm``."""
@@ -420,7 +424,7 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
         raise ValueError(f"image_format: expected 'jpg' or 'png', got {image_format!r}")
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else []
     out_dir = Path(out_dir)
-    with atomic_directory(out_dir, is_replaceable=is_generated_scan, own_entries=GENERATED_ENTRIES) as tmp:
+    with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
         for sub in ("images", "cams", "depth_gt"):
             (tmp / sub).mkdir()
         for i in range(len(scene.images)):
@@ -440,6 +444,7 @@ def synthesize(out_dir, seed: int = 0, views: int = 5, width: int = 640, height:
     """Render and write one scan; returns a short summary. ``family`` ``planes`` is this
     module's ring of planes and boxes, any other a :mod:`ucsnet_deploy.synth.world` family."""
     t0 = time.perf_counter()
+    check_replaceable(out_dir, **REPLACE_RULE)  # before rendering, not after it
     if family == "planes":
         scene = render_scene(seed, views, width, height)
     else:

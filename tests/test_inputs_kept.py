@@ -167,7 +167,7 @@ def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_pat
     def rendered(*args, **kwargs):
         raise AssertionError("the scene was rendered before the refusal")
 
-    monkeypatch.setattr(ucsnet_deploy.synth.scene, "synthesize", rendered)  # the refusal comes before the work
+    monkeypatch.setattr(ucsnet_deploy.synth.scene, "render_scene", rendered)  # the refusal comes before the work
     refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
                       "NOTES.txt", "not a previous output")
 
