@@ -201,14 +201,20 @@ def _rgb(path: Path) -> np.ndarray:
     return cv2.cvtColor(read_8bit(path), cv2.COLOR_BGR2RGB)
 
 
+#: When a workspace may be replaced (``check_replaceable``'s and ``atomic_directory``'s terms): one
+#: this module wrote (its ``stereo/fusion.cfg``), holding nothing but what it writes.
+REPLACE_RULE = {"is_replaceable": lambda p: (p / "stereo" / "fusion.cfg").is_file(),
+                "own_entries": ("images", "sparse", "stereo")}
+
+
 def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
                            min_confidence: float = FusionSettings().min_confidence) -> Path:
     """Write the COLMAP dense workspace of the views ``view_ids`` of an ``ucs-run`` output.
 
     ``run_scan_dir``: ``OUT/<scan>``; ``scan``: the scan the run read (its pairs, names and
     sparse points); ``out_dir``: where (default ``OUT/<scan>/colmap``), replaced as a whole only
-    if empty or an earlier one. Depth below ``min_confidence`` (the fusion's threshold) is left
-    out. Returns ``out_dir``.
+    if empty or an earlier one with nothing added (:data:`REPLACE_RULE`). Depth below
+    ``min_confidence`` (the fusion's threshold) is left out. Returns ``out_dir``.
     """
     run = Path(run_scan_dir)
     out = Path(out_dir) if out_dir is not None else run / "colmap"
@@ -218,7 +224,7 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
     image_ids = ({int(r["id"]): int(r["image_id"]) for r in meta["views"]} if meta is not None
                  else {v: v + 1 for v in view_ids})
     cameras, images, views = {}, {}, {}
-    with atomic_directory(out, is_replaceable=lambda p: (p / "stereo" / "fusion.cfg").is_file()) as tmp:
+    with atomic_directory(out, **REPLACE_RULE) as tmp:
         for sub in ("images", "stereo/depth_maps", "stereo/normal_maps"):
             (tmp / sub).mkdir(parents=True)
         for v in view_ids:

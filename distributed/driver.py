@@ -28,7 +28,7 @@ from ucsnet_deploy.backends import BackendOptions, backend_class
 from ucsnet_deploy.backends.export_dir import ExportInfo, read_export
 from ucsnet_deploy.common.errors import ScanError, UcsError
 from ucsnet_deploy.common.tables import format_table
-from ucsnet_deploy.runtime.outdir import OutputLock, clean_leftovers
+from ucsnet_deploy.runtime.outdir import OutputLock, claim_output, clean_leftovers
 from ucsnet_deploy.runtime.pipeline import Timer
 from ucsnet_deploy.runtime.report import format_summary
 from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, scan_output,
@@ -209,6 +209,7 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
             try:
                 out = scan_output(scan, out_root, export_dir)
                 lock = stack.enter_context(OutputLock(out))
+                claim_output(out, options.colmap_output)
                 clean_leftovers(out)
                 jobs.append(_ScanJob(start_scan(scan, facts, out, options), lock))
             except ScanError as exc:

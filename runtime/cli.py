@@ -43,7 +43,8 @@ def build_parser():
     p.add_argument("--colmap-output", action="store_true",
                    help="also write OUT/<scan>/colmap/: the depth and normal maps as a COLMAP dense workspace "
                         "(stereo/depth_maps/*.geometric.bin, normal_maps, fusion.cfg, sparse/ in the scan's world "
-                        "frame) for colmap stereo_fusion or pycolmap.stereo_fusion")
+                        "frame) for colmap stereo_fusion or pycolmap.stereo_fusion; an earlier one is replaced "
+                        "only with nothing added (write stereo_fusion's output elsewhere)")
     add_backend_arguments(p)
     p.add_argument("--portable", action="store_true", help="the same as --backend portable")
     p.add_argument("--overwrite", action="store_true", help="redo views whose outputs are complete")

@@ -15,11 +15,17 @@ import shutil
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import overlapping_input
+from ucsnet_deploy.common.fsutil import check_replaceable, overlapping_input
 
 LOCK_NAME = ".ucs-run.lock"
 #: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
+#: Where a run keeps its views' records; made before anything else is written, so a folder that
+#: has it is an output of ucs-run (one whose first run was killed included).
+RECORDS = "records"
+#: The names a run writes (or removes) at the top of an output scan folder.
+RUN_ENTRIES = frozenset({"depth", "confidence", "interval", "cams", "images", "preview", RECORDS, "input",
+                         *PRODUCTS})
 
 
 def check_no_overlap(scan_root: Path, out_scan: Path, export_dir=None) -> None:
@@ -84,6 +90,49 @@ class OutputLock:
             self._fd = None
 
 
+def check_output(out_scan: Path, colmap_output: bool = False) -> None:
+    """Refuse, before a run writes or removes anything, an output scan folder that is not its to
+    write: one that is not an output of ucs-run (no ``records/``) but holds names a run writes or
+    removes (someone's ``images/``, a COLMAP project in ``colmap/``: the run would write into them
+    or delete them); with ``colmap_output``, a ``colmap/`` the run could not replace
+    (:func:`check_workspace`). Anything else at the top is left as it is; a folder that does not
+    exist yet passes."""
+    out_scan = Path(out_scan)
+    if not out_scan.is_dir():
+        return
+    if not (out_scan / RECORDS).is_dir():
+        taken = sorted(str(p) for p in out_scan.iterdir() if p.name in RUN_ENTRIES)
+        if taken:
+            shown = ", ".join(taken[:3]) + (f" and {len(taken) - 3} more" if len(taken) > 3 else "")
+            raise UcsError(f"{out_scan}: not an output of ucs-run (it has no {RECORDS}/ folder), but it holds {shown}, "
+                           "names a run writes: it would write into them or remove them, so the folder is refused "
+                           "(choose another --out, or move those out)")
+    if colmap_output:
+        check_workspace(out_scan, "--colmap-output replaces it")
+
+
+def claim_output(out_scan: Path, colmap_output: bool = False) -> None:
+    """:func:`check_output`, then mark ``out_scan`` as the run's (its ``records/``) before anything
+    else is written there. Call it holding the lock."""
+    check_output(out_scan, colmap_output)
+    try:
+        (Path(out_scan) / RECORDS).mkdir(exist_ok=True)
+    except OSError as exc:
+        raise UcsError(f"{Path(out_scan) / RECORDS}: cannot be created ({exc.strerror})") from None
+
+
+def check_workspace(out_scan: Path, why: str) -> None:
+    """Refuse ``OUT/<scan>/colmap/`` where a run must replace or remove it (``why`` says which)
+    but it is not a workspace of ucs-run's, or it holds what the user added (COLMAP's own
+    ``fused.ply``, say): those would be deleted with it."""
+    from ucsnet_deploy.colmap.dense_output import REPLACE_RULE
+
+    try:
+        check_replaceable(Path(out_scan) / "colmap", **REPLACE_RULE)
+    except UcsError as exc:
+        raise UcsError(f"{exc}; {why}") from None
+
+
 def clean_leftovers(out_scan: Path) -> list[Path]:
     """Remove what a killed run left half-written: temporary files and partial folders (see the
     module's convention), in the folder and its subfolders. Call it holding the lock."""
@@ -100,6 +149,10 @@ def clean_leftovers(out_scan: Path) -> list[Path]:
 
 
 def remove_products(out_scan: Path) -> None:
+    """Remove the scan's products (:data:`PRODUCTS`); a ``colmap/`` holding more than the
+    workspace a run wrote is refused first (:func:`check_workspace`)."""
+    if (Path(out_scan) / "colmap").exists():
+        check_workspace(out_scan, "this run changes the maps it was made from, so it would be removed")
     for name in PRODUCTS:
         path = Path(out_scan) / name
         if path.is_dir():

@@ -38,7 +38,7 @@ from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, prepare_for_size, run_view
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
-from .outdir import OutputLock, check_no_overlap, clean_leftovers, remove_products
+from .outdir import OutputLock, check_no_overlap, check_output, claim_output, clean_leftovers, remove_products
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
 
@@ -268,6 +268,7 @@ def run_scan(scan, backend, out_root: Path, options: RunOptions, command_line=No
     """Process every reference view of one scan; returns its report (also written as JSON)."""
     out = scan_output(scan, out_root, backend.export.export_dir)
     with OutputLock(out):
+        claim_output(out, options.colmap_output)
         clean_leftovers(out)
         return _run_locked(scan, backend, out, options, command_line)
 
@@ -386,13 +387,14 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
 def open_scans(path, options: RunOptions, out_root=None, export_dir=None):
     """``(scans, unopened)``: the scans under ``path``; under --keep-going also those that cannot be
     opened, as ``(path, ScanError)`` (otherwise the first of them raises). With ``out_root``, an
-    output that would overlap a scan or the export ``export_dir`` is refused here, before anything
-    is created."""
+    output that would overlap a scan or the export ``export_dir``, or that is not a run's to write
+    (:func:`~.outdir.check_output`), is refused here, before anything is created."""
     unopened = []
     scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
     if out_root is not None:
         for scan in scans:
             check_no_overlap(scan.root, Path(out_root).resolve() / scan.name, export_dir)
+            check_output(Path(out_root).resolve() / scan.name, options.colmap_output)
     return scans, unopened
 
 

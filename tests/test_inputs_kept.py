@@ -257,3 +257,53 @@ def test_atomic_directory_refuses_to_replace_a_folder_holding_an_input(tmp_path)
     with atomic_directory(out, inputs={"EXPORT_DIR": tmp_path / "exp"}) as tmp:  # apart: replaced
         (tmp / "index.html").write_text("new\n")
     assert sorted(p.name for p in out.iterdir()) == ["index.html"]
+
+
+def _someone_s_project(folder: Path) -> None:
+    """What a person might keep in a folder of their own named like a scan: photos, and a COLMAP
+    project in ``colmap/``."""
+    (folder / "images").mkdir(parents=True)
+    (folder / "images" / "IMG_0001.JPG").write_bytes(b"\xff\xd8 a photo")
+    (folder / "colmap" / "sparse" / "0").mkdir(parents=True)
+    (folder / "colmap" / "sparse" / "0" / "cameras.txt").write_text("1 PINHOLE 640 480 500 500 320 240\n")
+
+
+def test_ucs_run_refuses_an_output_scan_folder_that_is_not_a_run_s(exported, tmp_path, tmp_path_factory, capsys):
+    scan = scan_copy(tmp_path_factory, tmp_path / "scan")
+    _someone_s_project(tmp_path / "out" / scan.name)
+    target = tmp_path / "out" / scan.name
+    err = refused_untouched("ucs-run", run_argv(scan, exported, tmp_path / "out"), capsys, tmp_path,
+                            f"{target / 'colmap'}, {target / 'images'}", "records/")
+    assert "not an output of ucs-run" in err
+
+
+def test_ucs_run_writes_beside_what_else_a_new_output_folder_holds(exported, tmp_path, tmp_path_factory, capsys):
+    scan = scan_copy(tmp_path_factory, tmp_path / "scan")
+    target = tmp_path / "out" / scan.name
+    target.mkdir(parents=True)
+    (target / "NOTES.txt").write_text("my notes\n")
+    rc, err = tool("ucs-run", run_argv(scan, exported, tmp_path / "out", "--views", 2), capsys)
+    assert rc == 0, err
+    assert (target / "NOTES.txt").read_text() == "my notes\n"
+    assert (target / "depth" / "00000000.pfm").is_file() and (target / "records" / "00000000.json").is_file()
+
+
+@pytest.mark.parametrize("rerun", [("--colmap-output",), ("--views", 2)], ids=["replaced", "removed"])
+def test_ucs_run_keeps_what_the_user_added_to_its_colmap_workspace(rerun, exported, evaluated, tmp_path, capsys):
+    from ucsnet_deploy.runtime.cli import main
+
+    scan, run = _work_copy(evaluated, tmp_path)
+    assert main(run_argv(scan, exported, run.parent, "--colmap-output")) == 0
+    assert (run / "colmap" / "stereo" / "fusion.cfg").is_file()
+    # COLMAP's own fusion of the workspace, written where its documentation puts it.
+    (run / "colmap" / "fused.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nend_header\n")
+    (run / "colmap" / "fused.ply.vis").write_bytes(b"\0" * 8)
+    err = refused_untouched("ucs-run", run_argv(scan, exported, run.parent, *rerun), capsys, tmp_path,
+                            str(run / "colmap"), "fused.ply, fused.ply.vis")
+    assert "which this tool does not write" in err
+    # Without the additions, the same run goes ahead.
+    (run / "colmap" / "fused.ply").unlink()
+    (run / "colmap" / "fused.ply.vis").unlink()
+    rc, err = tool("ucs-run", run_argv(scan, exported, run.parent, *rerun), capsys)
+    assert rc == 0, err
+    assert (run / "colmap").is_dir() == (rerun[0] == "--colmap-output")

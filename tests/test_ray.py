@@ -267,8 +267,9 @@ def test_scan_failing_on_a_worker_is_named_and_the_others_finish_under_keep_goin
     shutil.copytree(scans / "alpha", root / "alpha")
     shutil.copytree(scans / "beta", root / "broken")
     out = tmp_path / "out"
-    # A file where the worker must make the folder depth/: each of its writes fails there.
-    (out / "broken").mkdir(parents=True)
+    # A file where the worker must make the folder depth/ (in an earlier run's output, so the run
+    # takes the folder): each of its writes fails there.
+    (out / "broken" / "records").mkdir(parents=True)
     (out / "broken" / "depth").write_text("not a folder")
     assert ucs_run(root, exported, out, *RAY_LOCAL, "--keep-going") == 1
     err = capfd.readouterr().err
