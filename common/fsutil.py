@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -111,12 +112,55 @@ def _is_litter(p: Path) -> bool:
     return (p.name.lower() in BROWSER_LITTER or p.name.startswith("._")) and p.is_file() and not p.is_symlink()
 
 
+#: The list of what :func:`atomic_directory` published, inside the folder it published: a later
+#: replacement checks every entry below the top against it, not only the names at the top.
+CONTENTS_NAME = ".ucs-contents.json"
+
+
+def _tree(root: Path) -> list[str]:
+    """Every entry under ``root`` (links not followed) as a relative POSIX path, folders with a
+    trailing ``/``, sorted; :data:`CONTENTS_NAME` at the top left out."""
+    found = []
+    for base, dirs, files in os.walk(root):
+        rel = Path(base).relative_to(root)
+        found += [f"{(rel / d).as_posix()}/" for d in dirs]
+        found += [(rel / f).as_posix() for f in files if not (rel == Path(".") and f == CONTENTS_NAME)]
+    return sorted(found)
+
+
+def _listed(path: Path) -> set[str] | None:
+    """The entries :data:`CONTENTS_NAME` lists, or None without a readable one (an output older
+    than the listing: only its top is checked)."""
+    try:
+        listed = json.loads((path / CONTENTS_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return set(listed) if isinstance(listed, list) and all(isinstance(e, str) for e in listed) else None
+
+
 def foreign_entries(path, own_entries) -> list[str]:
-    """The names at the top of the folder ``path`` that are not the caller's own, sorted.
-    ``own_entries``: the names it writes, or a test of an entry (a :class:`Path`) that says so.
-    A file browser's litter (:data:`BROWSER_LITTER`, macOS ``._*`` files) is not counted."""
+    """What the folder ``path`` holds that the caller did not write, sorted: the names at its top
+    that are not the caller's own (``own_entries``: the names it writes, or a test of an entry, a
+    :class:`Path`, that says so), and, below those, each entry the listing of the publishing
+    :func:`atomic_directory` (:data:`CONTENTS_NAME`) lacks, as a relative path (a folder not
+    listed is named, not its contents). A file browser's litter (:data:`BROWSER_LITTER`, macOS
+    ``._*`` files) is not counted, at any depth."""
+    path = Path(path)
     own = own_entries if callable(own_entries) else (lambda p, names=frozenset(own_entries): p.name in names)
-    return sorted(p.name for p in Path(path).iterdir() if not own(p) and not _is_litter(p))
+    foreign = [p.name for p in path.iterdir() if not own(p) and not _is_litter(p) and p.name != CONTENTS_NAME]
+    listed = _listed(path)
+    if listed is not None:
+        unlisted_dirs = []
+        for rel in _tree(path):
+            top = rel.split("/", 1)[0]
+            if "/" not in rel.rstrip("/") or top in foreign or rel in listed or _is_litter(path / rel):
+                continue
+            if any(rel.startswith(d) for d in unlisted_dirs):
+                continue
+            if rel.endswith("/"):
+                unlisted_dirs.append(rel)
+            foreign.append(rel)
+    return sorted(foreign)
 
 
 def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> None:
@@ -151,7 +195,8 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
     lies inside one of them (see :func:`check_apart`), since replacing ``path`` would delete it.
     ``own_entries``: the names the caller writes at the top of ``path``; a previous output holding
     anything else is refused, naming it (:func:`check_replaceable`, which a tool also calls before
-    its work).
+    its work). With ``own_entries``, a folder published with subfolders lists what it holds
+    (:data:`CONTENTS_NAME`), so that what is added below the top is found too.
     """
     if inputs:
         check_apart(path, inputs)
@@ -166,6 +211,12 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
         raise UcsError(f"{path.parent}: cannot write here ({exc.strerror})") from None
     try:
         yield tmp
+        try:
+            tree = _tree(tmp) if own_entries is not None else []  # a tool's output, which it may replace
+            if any(rel.endswith("/") for rel in tree):  # only a folder with subfolders needs the list
+                (tmp / CONTENTS_NAME).write_text(json.dumps(tree, indent=0) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise UcsError(f"{path}: cannot be written ({exc.strerror or exc})") from None
         _chmod_as_created(tmp, 0o777)
         old = None
         if path.exists():

@@ -123,7 +123,7 @@ def test_atomic_directory_replaces_a_previous_output_holding_only_its_own_entrie
     _own_output(out, ["a.txt", "b", *litter])  # what a file browser leaves behind does not count
     with atomic_directory(out, own_entries=("a.txt", "b", "c")) as tmp:
         (tmp / "a.txt").write_text("new\n")
-    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]  # no subfolder: no listing either
     assert (out / "a.txt").read_text() == "new\n"
 
 
@@ -161,3 +161,60 @@ def test_a_foreign_name_with_a_line_break_is_shown_escaped_on_the_one_line(tmp_p
         check_replaceable(out, own_entries=("a.txt",))
     msg = str(err.value)
     assert "\n" not in msg and "'evil\\nname'" in msg, msg
+
+
+def _published(out):
+    """A folder as :func:`atomic_directory` publishes it for a tool: ``a.txt``, ``images/`` with
+    two files and a subfolder, ``sparse/0/``."""
+    with atomic_directory(out, own_entries=("a.txt", "images", "sparse")) as tmp:
+        (tmp / "a.txt").write_text("new\n")
+        (tmp / "images" / "deep").mkdir(parents=True)
+        for name in ("00000000.jpg", "00000001.jpg", "deep/x.bin"):
+            (tmp / "images" / name).write_bytes(b"own")
+        (tmp / "sparse" / "0").mkdir(parents=True)
+    assert (out / fsutil.CONTENTS_NAME).is_file()
+
+
+@pytest.mark.parametrize("added, named", [
+    (["images/IMG_0001.JPG"], ["images/IMG_0001.JPG"]),
+    (["images/deep/notes.txt"], ["images/deep/notes.txt"]),
+    (["images/raw/", "images/raw/a.cr2", "images/raw/b.cr2"], ["images/raw/"]),  # the folder, not its contents
+    (["sparse/0/cameras.txt"], ["sparse/0/cameras.txt"]),
+])
+def test_what_the_user_added_below_the_top_of_a_published_folder_is_refused_by_name(tmp_path, added, named):
+    out = tmp_path / "out"
+    _published(out)
+    for rel in added:
+        (out / rel).mkdir() if rel.endswith("/") else (out / rel).write_bytes(b"the user's")
+    with pytest.raises(UcsError) as err:
+        check_replaceable(out, own_entries=("a.txt", "images", "sparse"))
+    msg = str(err.value)
+    assert all(n in msg for n in named), msg
+    assert "a.cr2" not in msg and "00000000.jpg" not in msg, msg
+    assert all((out / rel).exists() for rel in added)
+
+
+def test_a_published_folder_with_litter_below_its_top_or_files_removed_is_still_replaced(tmp_path):
+    out = tmp_path / "out"
+    _published(out)
+    (out / "images" / ".DS_Store").write_bytes(b"finder")
+    (out / "images" / "deep" / "._x.bin").write_bytes(b"finder")
+    (out / "images" / "00000001.jpg").unlink()
+    with atomic_directory(out, own_entries=("a.txt", "images", "sparse")) as tmp:
+        (tmp / "a.txt").write_text("newer\n")
+    assert (out / "a.txt").read_text() == "newer\n" and not (out / "images").exists()
+
+
+@pytest.mark.parametrize("listing", [None, "not json", '{"a": 1}'])
+def test_without_a_readable_listing_only_the_top_of_a_folder_is_checked(tmp_path, listing):
+    out = tmp_path / "out"
+    _published(out)
+    (out / "images" / "extra.jpg").write_bytes(b"?")
+    if listing is None:
+        (out / fsutil.CONTENTS_NAME).unlink()  # an output written before the listing existed
+    else:
+        (out / fsutil.CONTENTS_NAME).write_text(listing)
+    check_replaceable(out, own_entries=("a.txt", "images", "sparse"))
+    (out / "NOTES.txt").write_text("mine\n")
+    with pytest.raises(UcsError, match="NOTES.txt"):
+        check_replaceable(out, own_entries=("a.txt", "images", "sparse"))

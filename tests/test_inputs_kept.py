@@ -170,6 +170,11 @@ def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_pat
     monkeypatch.setattr(ucsnet_deploy.synth.scene, "render_scene", rendered)  # the refusal comes before the work
     refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
                       "NOTES.txt", "not a previous output")
+    (out / "NOTES.txt").unlink()
+    (out / "depth_gt" / "laser").mkdir()  # below the top: the user's own folder inside the scan's
+    (out / "depth_gt" / "laser" / "scan.ply").write_bytes(b"mine")
+    refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
+                      "depth_gt/laser/", "not a previous output")
 
 
 def test_ucs_synth_does_not_replace_a_scan_from_a_camera(tmp_path, capsys):
@@ -210,6 +215,10 @@ def test_ucs_colmap_replaces_its_own_scan_and_not_one_the_user_added_to(tmp_path
     (out / "depth_gt").mkdir()  # the user's ground truth, put beside the converted views
     (out / "depth_gt" / "00000000.pfm").write_bytes(b"mine")
     refused_untouched("ucs-colmap", [ws, "--out", out], capsys, tmp_path, str(out), "depth_gt",
+                      "not a previous output")
+    shutil.rmtree(out / "depth_gt")
+    (out / "images" / "IMG_0001.CR2").write_bytes(b"the raw photo, kept beside its converted view")
+    refused_untouched("ucs-colmap", [ws, "--out", out], capsys, tmp_path, str(out), "images/IMG_0001.CR2",
                       "not a previous output")
 
 
