@@ -40,7 +40,8 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import atomic_directory, write_text_atomic
 from ucsnet_deploy.formats.base import Camera
-from ucsnet_deploy.formats.colmap_model import MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, write_model
+from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, check_image_name,
+                                                write_model)
 from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
 from ucsnet_deploy.synth.scene import angle_weight, depth_range
 
@@ -350,4 +351,15 @@ def read_views(scan_dir) -> dict | None:
         raise ScanError(f"{path}: not JSON ({exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != SCAN_FORMAT:
         raise ScanError(f"{path}: expected a {SCAN_FORMAT} file (written by ucs-colmap)")
+    views = meta.get("views")
+    if not isinstance(views, list) or not all(isinstance(r, dict) for r in views):
+        raise ScanError(f"{path}: expected 'views' to be a list of objects (written by ucs-colmap)")
+    for k, r in enumerate(views):
+        try:
+            int(r["id"]), int(r["image_id"])
+        except (KeyError, TypeError, ValueError):
+            raise ScanError(f"{path}: views[{k}]: expected integer 'id' and 'image_id'") from None
+        if not isinstance(r.get("name"), str):
+            raise ScanError(f"{path}: views[{k}]: expected a string 'name'")
+        check_image_name(r["name"], f"{path}: views[{k}]")
     return meta

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import glob
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -241,19 +243,41 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: The random part ``tempfile`` puts in the names it makes: eight of ``[a-z0-9_]``.
+_RANDOM = r"[a-z0-9_]{8}"
+
+
+def staged_file_name(name: str) -> re.Pattern:
+    """The names :func:`atomic_path` stages a file ``name`` under: ``.<name>.<random>.tmp``."""
+    return re.compile(rf"\.{re.escape(name)}\.{_RANDOM}\.tmp")
+
+
+#: Any file :func:`atomic_path` staged, whatever its name.
+STAGED_FILE = re.compile(rf"\..+\.{_RANDOM}\.tmp")
+
+
+def _staged_directory(name: str) -> re.Pattern:
+    """The names :func:`atomic_directory` stages (and moves aside) a folder ``name`` under:
+    ``.<name>.<pid>.<random>.partial`` and ``.old``; nothing else (a user's ``.name.2024.old``)."""
+    return re.compile(rf"\.{re.escape(name)}\.(\d+)\.{_RANDOM}\.(partial|old)")
+
+
 def clean_stale_directories(path) -> list[Path]:
     """Remove what a killed :func:`atomic_directory` of ``path`` left beside it: ``.partial``
     folders of dead writers; a ``.old`` folder (the previous ``path``, moved aside just before the
-    new one took its place) is put back where the new one never arrived, else removed."""
+    new one took its place) is put back where the new one never arrived, else removed. Only names
+    in the form it stages under are touched."""
     path = Path(path)
     done = []
-    for entry in path.parent.glob(f".{path.name}.*"):
-        parts = entry.name[len(path.name) + 2:].split(".")
-        if len(parts) < 3 or not parts[0].isdigit() or parts[-1] not in ("partial", "old") or not entry.is_dir():
+    staged = _staged_directory(path.name)
+    for entry in path.parent.glob(f".{glob.escape(path.name)}.*"):
+        m = staged.fullmatch(entry.name)
+        if m is None or not entry.is_dir() or entry.is_symlink():
             continue
-        if _pid_alive(int(parts[0])) and int(parts[0]) != os.getpid():
+        pid, kind = int(m.group(1)), m.group(2)
+        if _pid_alive(pid) and pid != os.getpid():
             continue
-        if parts[-1] == "old" and not path.exists():
+        if kind == "old" and not path.exists():
             os.replace(entry, path)
         else:
             shutil.rmtree(entry, ignore_errors=True)

@@ -336,7 +336,7 @@ def read_images_binary(path):
         (iid,) = f.unpack("<I", f"image #{k + 1}'s id")
         pose = f.unpack("<7d", f"image {iid}'s pose (qvec, tvec)")
         (cid,) = f.unpack("<I", f"image {iid}'s camera id")
-        name = f.string(f"image {iid}'s name")
+        name = check_image_name(f.string(f"image {iid}'s name"), f.at(start))
         (n,) = f.unpack("<Q", f"image {iid}'s number of 2D points")
         rec = f.array(np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<u8")]), n, f"image {iid}'s {n} 2D points")
         q = np.array(pose[:4])
@@ -479,10 +479,23 @@ def read_images_text(path):
         ids = np.array([_parse_point_id(ptok[j + 2], path, pline) for j in range(0, len(ptok), 3)], np.int64)
         if iid in images:
             raise ScanError(f"{here}: image {iid} is defined twice")
-        images[iid] = ColmapImage(iid, q, np.array(pose[4:]), cid, tok[9], xys, ids)
+        images[iid] = ColmapImage(iid, q, np.array(pose[4:]), cid, check_image_name(tok[9], here), xys, ids)
         at[iid] = here
         k += 2
     return images, at
+
+
+def check_image_name(name: str, here: str) -> str:
+    """``name``, an image's name in a model (``here``: where it was read): a path relative to the
+    images folder, as COLMAP writes it. Refused: an empty name, an absolute one (``/``, ``\\``, a
+    drive letter), one with a ``..`` part or a NUL: images are read and written under that name,
+    and such a name would reach outside the folder."""
+    parts = name.replace("\\", "/").split("/")
+    if (not name or name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or "\0" in name
+            or ".." in parts):
+        raise ScanError(f"{here}: image name {name!r}: expected a path inside the images folder (relative, "
+                        "without '..')")
+    return name
 
 
 def _parse_point_id(token, path, line) -> int:

@@ -11,13 +11,18 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
 import shutil
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import check_replaceable, overlapping_input
+from ucsnet_deploy.common.fsutil import (STAGED_FILE, check_replaceable, clean_stale_directories,
+                                         overlapping_input, staged_file_name)
 
 LOCK_NAME = ".ucs-run.lock"
+#: The name of the file a run makes to test that it can write (``tempfile``'s random part after it).
+WRITE_TEST_PREFIX = ".write-test-"
+WRITE_TEST = re.compile(rf"{re.escape(WRITE_TEST_PREFIX)}[a-z0-9_]{{8}}")
 #: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
 #: Where a run keeps its views' records; made before anything else is written, so a folder that
@@ -134,17 +139,28 @@ def check_workspace(out_scan: Path, why: str) -> None:
 
 
 def clean_leftovers(out_scan: Path) -> list[Path]:
-    """Remove what a killed run left half-written: temporary files and partial folders (see the
-    module's convention), in the folder and its subfolders. Call it holding the lock."""
+    """Remove what a killed run left half-written, in the forms the run stages under (the
+    module's convention): at the top, temporaries of the names a run writes (:data:`RUN_ENTRIES`),
+    its write test, and staged folders (:func:`~ucsnet_deploy.common.fsutil.clean_stale_directories`);
+    inside the run's own folders, staged files. Nothing else, and nothing in the user's folders,
+    is touched. Call it holding the lock."""
+    out_scan = Path(out_scan)
     removed = []
-    for path in Path(out_scan).rglob(".*"):
-        name = path.name
-        if path.is_file() and (name.endswith(".tmp") or name.startswith(".write-test-")):
+    if not out_scan.is_dir():
+        return removed
+    top = [staged_file_name(name) for name in RUN_ENTRIES] + [WRITE_TEST]
+    for path in out_scan.iterdir():
+        if path.is_file() and not path.is_symlink() and any(p.fullmatch(path.name) for p in top):
             path.unlink(missing_ok=True)
             removed.append(path)
-        elif path.is_dir() and (name.endswith(".partial") or name.endswith(".old")):
-            shutil.rmtree(path, ignore_errors=True)
-            removed.append(path)
+    for name in RUN_ENTRIES:
+        removed += clean_stale_directories(out_scan / name)
+        folder = out_scan / name
+        if folder.is_dir() and not folder.is_symlink():
+            for path in folder.iterdir():
+                if path.is_file() and not path.is_symlink() and STAGED_FILE.fullmatch(path.name):
+                    path.unlink(missing_ok=True)
+                    removed.append(path)
     return removed
 
 

@@ -38,7 +38,8 @@ from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, prepare_for_size, run_view
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
-from .outdir import OutputLock, check_no_overlap, check_output, claim_output, clean_leftovers, remove_products
+from .outdir import (WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output, claim_output, clean_leftovers,
+                     remove_products)
 from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
 
@@ -95,7 +96,7 @@ def _completed_record(out: Path, vid: int, identity: dict, sources=None):
 def _check_writable(out: Path):
     try:
         out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+        with tempfile.NamedTemporaryFile(dir=out, prefix=WRITE_TEST_PREFIX):
             pass
     except OSError as exc:
         raise UcsError(f"{out}: output directory cannot be written ({exc.strerror})") from None
@@ -395,6 +396,11 @@ def open_scans(path, options: RunOptions, out_root=None, export_dir=None):
         for scan in scans:
             check_no_overlap(scan.root, Path(out_root).resolve() / scan.name, export_dir)
             check_output(Path(out_root).resolve() / scan.name, options.colmap_output)
+    if options.colmap_output:  # the workspace names its files after views.json's names: checked now
+        from ucsnet_deploy.colmap.convert import read_views
+
+        for scan in scans:
+            read_views(scan.root)
     return scans, unopened
 
 

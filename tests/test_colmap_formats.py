@@ -231,6 +231,30 @@ def test_text_image_without_points_may_end_the_file(tmp_path):
     assert len(model.images[1].xys) == 0 and len(model.images[2].xys) == 0
 
 
+ESCAPING_NAMES = ["/tmp/victim.jpg", "../../victim.jpg", "sub/../../victim.jpg", "..\\victim.jpg",
+                  "C:/Users/me/victim.jpg", "\\\\server\\share\\v.jpg"]
+
+
+@pytest.mark.parametrize("name", ESCAPING_NAMES)
+def test_an_image_name_reaching_outside_the_images_folder_is_refused_where_it_is_read(tmp_path, name):
+    # Images are read, and written back (ucs-run --colmap-output), under the model's names.
+    m = text_model(tmp_path, images=f"# h\n1 1 0 0 0 0 0 0 1 {name}\n\n")
+    msg = error_of(m)
+    assert f"{m / 'images.txt'}:2:" in msg and repr(name) in msg and "inside the images folder" in msg, msg
+    b = tmp_path / "b"
+    model = read_model(text_model(tmp_path, images="1 1 0 0 0 0 0 0 1 a.png\n\n"))
+    model.images[1].name = name
+    write_model(b, model, binary=True)
+    msg = error_of(b)
+    assert f"{b / 'images.bin'} (byte " in msg and repr(name) in msg, msg
+
+
+def test_image_names_in_subfolders_and_with_dots_are_read(tmp_path):
+    names = ["sub/a.png", "x..y.png", "./b.png", ".hidden/c.png"]
+    images = "".join(f"{k + 1} 1 0 0 0 0 0 0 1 {n}\n\n" for k, n in enumerate(names))
+    assert [im.name for im in read_model(text_model(tmp_path, images=images)).images.values()] == names
+
+
 def test_track_naming_an_unknown_image_is_refused(tmp_path):
     m = text_model(tmp_path, points="5 0 0 1 255 0 0 0.5 1 0 9 0\n")
     msg = error_of(m)

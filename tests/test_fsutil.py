@@ -218,3 +218,19 @@ def test_without_a_readable_listing_only_the_top_of_a_folder_is_checked(tmp_path
     (out / "NOTES.txt").write_text("mine\n")
     with pytest.raises(UcsError, match="NOTES.txt"):
         check_replaceable(out, own_entries=("a.txt", "images", "sparse"))
+
+
+def test_only_folders_in_the_form_atomic_directory_stages_are_cleaned_beside_it(tmp_path):
+    out = tmp_path / "sy"
+    dead = 2 ** 22 + 12345  # above Linux's default pid_max (4194304): no process has it
+    staged = tmp_path / f".sy.{dead}.abcd_123.partial"
+    staged.mkdir()
+    users = [tmp_path / ".sy.20240501.pre-fix.old", tmp_path / ".sy.1.backup.partial", tmp_path / ".sy.old"]
+    for folder in users:
+        folder.mkdir()
+        (folder / "keep.txt").write_text("backup\n")
+    with atomic_directory(out) as tmp:
+        (tmp / "a.txt").write_text("new\n")
+    assert not staged.exists()
+    assert all((folder / "keep.txt").read_text() == "backup\n" for folder in users)
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]  # no user folder was put in its place

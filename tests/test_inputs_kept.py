@@ -316,3 +316,57 @@ def test_ucs_run_keeps_what_the_user_added_to_its_colmap_workspace(rerun, export
     rc, err = tool("ucs-run", run_argv(scan, exported, run.parent, *rerun), capsys)
     assert rc == 0, err
     assert (run / "colmap").is_dir() == (rerun[0] == "--colmap-output")
+
+
+def test_a_model_naming_an_image_outside_its_folder_is_refused_and_nothing_is_written_there(exported, tmp_path,
+                                                                                            capsys):
+    from test_colmap_convert import write_workspace
+
+    ws = write_workspace(tmp_path / "ws")
+    victim = tmp_path / "elsewhere" / "victim.png"
+    victim.parent.mkdir()
+    shutil.copyfile(ws / "images" / "a_view.png", victim)
+    images_txt = ws / "sparse" / "0" / "images.txt"
+    images_txt.write_text(images_txt.read_text().replace(" a_view.png", f" {victim}"))
+    refused_untouched("ucs-run", run_argv(ws, exported, tmp_path / "out", "--colmap-output"), capsys, tmp_path,
+                      f"{images_txt}:", repr(str(victim)), "inside the images folder")
+    images_txt.write_text(images_txt.read_text().replace(f" {victim}", " ../elsewhere/victim.png"))
+    everything = Untouched(tmp_path)
+    rc, err = tool("ucs-colmap", [ws, "--out", tmp_path / "scan"], capsys)  # it says what it reads first
+    everything.check("ucs-colmap")
+    last = err.strip().splitlines()[-1]
+    assert rc == 2 and last.startswith("error: ") and f"{images_txt}:" in last, err
+    assert "'../elsewhere/victim.png'" in last and "Traceback" not in err, err
+
+
+def test_a_converted_scan_whose_views_json_names_a_path_outside_is_refused(exported, tmp_path, capsys):
+    from test_colmap_convert import write_workspace
+
+    ws, scan = write_workspace(tmp_path / "ws"), tmp_path / "scan"
+    assert tool("ucs-colmap", [ws, "--out", scan], capsys)[0] == 0
+    meta = json.loads((scan / "views.json").read_text())
+    meta["views"][0]["name"] = "../../outside.png"
+    (scan / "views.json").write_text(json.dumps(meta))
+    refused_untouched("ucs-run", run_argv(scan, exported, tmp_path / "out", "--colmap-output"), capsys, tmp_path,
+                      str(scan / "views.json"), "views[0]", "'../../outside.png'")
+
+
+def test_a_rerun_cleans_only_its_own_leftovers_and_keeps_the_user_s_dot_files(evaluated, exported, tmp_path,
+                                                                                capsys):
+    scan, run = _work_copy(evaluated, tmp_path)
+    mine = [run / "mynotes" / ".thesis-figures.old" / "fig1.txt", run / "mynotes" / ".draft.tmp",
+            run / ".git.partial" / "HEAD", run / ".notes.tmp", run / "depth" / ".my.own.tmp"]
+    for path in mine:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("precious\n")
+    # What a killed run leaves: a staged map, a staged report, a staged workspace.
+    leftovers = [run / "depth" / ".00000000.pfm.k2j4_x9a.tmp", run / ".report.json.0abcdefg.tmp",
+                 run / f".colmap.{2 ** 22 + 7}.qwertyui.partial" / "stereo" / "fusion.cfg"]
+    for path in leftovers:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("half\n")
+    rc, err = tool("ucs-run", run_argv(scan, exported, run.parent), capsys)
+    assert rc == 0, err
+    assert all(path.read_text() == "precious\n" for path in mine)
+    assert not any(path.exists() for path in leftovers)
+    assert not (run / f".colmap.{2 ** 22 + 7}.qwertyui.partial").exists()
