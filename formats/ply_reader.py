@@ -13,6 +13,7 @@ order. Header lines in messages are 1-based.
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,9 @@ SCALAR_TYPES = {
 FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 #: A header longer than this is not a PLY header (protects against reading a huge wrong file).
 MAX_HEADER_LINES = 10_000
+#: Nor is one of more bytes than this: a file without line ends (a binary file, a device) is
+#: refused after reading this much, not read to its end.
+MAX_HEADER_BYTES = 1 << 20
 
 
 class _Element:
@@ -41,14 +45,32 @@ class _Element:
         return any(code is None for _, code in self.properties)
 
 
+class _HeaderLines:
+    """``next_line()``: the header's next line, never reading more than :data:`MAX_HEADER_BYTES`
+    in all (a longer header, or a line without end, is refused naming the file)."""
+
+    def __init__(self, f, path):
+        self.f, self.path, self.used = f, path, 0
+
+    def next_line(self) -> bytes:
+        raw = self.f.readline(MAX_HEADER_BYTES - self.used + 1)
+        self.used += len(raw)
+        if self.used > MAX_HEADER_BYTES:
+            raise UcsError(f"{self.path}: no 'end_header' within the first {MAX_HEADER_BYTES >> 20} MiB: "
+                           "not a PLY header (expected short text lines 'ply', 'format', 'element', "
+                           "'property', 'end_header')")
+        return raw
+
+
 def _read_header(f, path):
     """``(format, elements, header_lines)`` with ``f`` left at the first data byte."""
-    first = f.readline()
+    lines = _HeaderLines(f, path)
+    first = lines.next_line()
     if first.rstrip(b"\r\n") != b"ply":
         raise UcsError(f"{where(path, 1)}: not a PLY file: expected 'ply' on the first line, got {first[:40]!r}")
     fmt, elements = None, []
     for number in range(2, MAX_HEADER_LINES):
-        raw = f.readline()
+        raw = lines.next_line()
         if not raw:
             raise UcsError(f"{path}: truncated PLY header: no 'end_header' line")
         try:
@@ -102,13 +124,7 @@ def read_ply_vertices(path) -> dict[str, np.ndarray]:
     has no ``vertex`` element, or is shorter than its header announces.
     """
     path = Path(path)
-    try:
-        f = open(path, "rb")
-    except FileNotFoundError:
-        raise UcsError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise UcsError(f"{path}: cannot read ({exc.strerror})") from None
-    with f:
+    with open_regular(path, "a PLY file") as f:
         fmt, elements, header_lines = _read_header(f, path)
         names = [el.name for el in elements]
         if "vertex" not in names:
@@ -122,6 +138,52 @@ def read_ply_vertices(path) -> dict[str, np.ndarray]:
         if fmt == "ascii":
             return _read_ascii(f, path, elements[:k], vertex, header_lines)
         return _read_binary(f, path, elements[:k], vertex, FORMATS[fmt])
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def check_regular(path, expected: str) -> None:
+    """Refuse, naming it, a ``path`` that is missing or is not a regular file (a link to one is
+    fine), without opening it: a device or a FIFO would be read without end, or wait for a writer."""
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        what = "a link to nothing" if os.path.islink(path) else "no such file"
+        raise UcsError(f"{path}: {what}; expected {expected}") from None
+    except OSError as exc:
+        raise UcsError(f"{path}: cannot read ({exc.strerror}); expected {expected}") from None
+    if not stat.S_ISREG(mode):
+        raise UcsError(f"{path}: not a regular file ({_kind(mode)}); expected {expected}")
+
+
+def open_regular(path, expected: str):
+    """``path`` opened for reading in binary; anything but a regular file (a link to one is fine)
+    is refused naming it, before a byte is read: a device or a FIFO would be read without end, or
+    wait for a writer. ``expected`` names what the file should be, for the message."""
+    path = Path(path)
+    try:
+        # O_NONBLOCK: opening a FIFO must not wait for a writer (regular files ignore the flag).
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise UcsError(f"{path}: no such file; expected {expected}") from None
+    except OSError as exc:
+        raise UcsError(f"{path}: cannot read ({exc.strerror}); expected {expected}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise UcsError(f"{path}: not a regular file ({_kind(mode)}); expected {expected}")
+        os.set_blocking(fd, True)
+    except BaseException:
+        os.close(fd)
+        raise
+    return os.fdopen(fd, "rb")
 
 
 def _read_binary(f, path, before, vertex, endian):
@@ -144,12 +206,18 @@ def _read_binary(f, path, before, vertex, endian):
 
 def _read_ascii(f, path, before, vertex, header_lines):
     line_no = header_lines
+    # Every vertex line holds at least one character and a separator per value: a count the
+    # file's size cannot hold is refused before an array of that count is made.
+    left = os.fstat(f.fileno()).st_size - f.tell()
+    width = len(vertex.properties)
+    if vertex.count * 2 * width > left + 1:
+        raise UcsError(f"{where(path, vertex.line)}: truncated: the header announces {vertex.count} vertices, "
+                       f"more than the {left} bytes after it can hold in ascii")
     for el in before:  # in ascii every row of every element is one line, lists included
         for _ in range(el.count):
             if not f.readline():
                 raise UcsError(f"{path}: truncated: the file ends inside element {el.name!r}")
             line_no += 1
-    width = len(vertex.properties)
     values = np.empty((vertex.count, width), np.float64)
     for i in range(vertex.count):
         raw = f.readline()

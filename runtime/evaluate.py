@@ -17,6 +17,8 @@ caller knows it (``mm`` for DTU and ucs-synth scans).
 from __future__ import annotations
 
 import json
+import math
+import os
 from pathlib import Path
 
 import cv2
@@ -26,9 +28,17 @@ from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.tables import format_table as format_table_text
 
 from ucsnet_deploy.formats.pfm import read_pfm
+from ucsnet_deploy.formats.ply_reader import check_regular
+
+from .outdir import RUN_ENTRIES
 
 STAGE_SUFFIX = {"stage1": "_stage1", "stage2": "_stage2", "stage3": ""}
+#: Each stage's maps are stage 3's size divided by this (the network size is a multiple of 32).
+STAGE_DIVISOR = {"stage1": 4, "stage2": 2, "stage3": 1}
+STAGE_WORD = {1: "the size", 2: "half the size", 4: "a quarter of the size"}
 THRESHOLDS = (0.01, 0.02, 0.05)
+#: The largest float32: per-pixel values beyond it are kept in float64.
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 def _gt_dir(gt) -> Path:
@@ -46,12 +56,47 @@ def units_label(units: str | None) -> str:
     return f"[{units}]" if units else "[depth units]"
 
 
+def read_map(path, what: str = "depth map") -> np.ndarray:
+    """A single-channel PFM (h, w) float32: anything but a regular file (or a link to one) and a
+    3-channel PFM are refused naming the file; ``what`` names the map for the message."""
+    check_regular(path, f"a 1-channel {what} (PFM)")
+    data = read_pfm(path)
+    if data.ndim != 2:
+        raise UcsError(f"{path}: a 3-channel PFM ('PF'), expected a 1-channel {what} ('Pf')")
+    return data
+
+
 def read_depth_gt(path) -> np.ndarray:
     """A ground-truth depth map (h, w) float32; a 3-channel PFM is refused."""
-    depth = read_pfm(path)
-    if depth.ndim != 2:
-        raise UcsError(f"{path}: a 3-channel PFM ('PF'); expected a single-channel depth map ('Pf')")
-    return depth
+    return read_map(path, "ground-truth depth map")
+
+
+def _wxh(shape) -> str:
+    return f"{shape[1]}x{shape[0]}"
+
+
+def check_not_in_run(run_dir, path, flag: str) -> None:
+    """Refuse a ground truth ``path`` (given as ``flag``) that is the run folder itself or lies
+    inside one of the entries ucs-run writes there (``depth/``, ``interval/``, ``fused.ply``...):
+    the run's own output compared with itself says nothing. Links are followed."""
+    run, target = Path(run_dir).resolve(), Path(path).resolve()
+    if target == run:
+        raise UcsError(f"{flag} {path}: is the run folder {run_dir} itself; expected ground truth from "
+                       "elsewhere, not the run's own output")
+    if target.is_relative_to(run):
+        first = target.relative_to(run).parts[0]
+        if first in RUN_ENTRIES:
+            rel = "is" if target == run / first else "lies in"
+            raise UcsError(f"{flag} {path}: {rel} {Path(run_dir) / first}, which ucs-run writes; expected "
+                           "ground truth from elsewhere, not the run's own output")
+
+
+def check_ground_truth_dir(run_dir, gt) -> None:
+    """:func:`check_not_in_run` of ``--gt`` as given and of the folder of ``<id>.pfm`` it means."""
+    check_not_in_run(run_dir, gt, "--gt")
+    effective = _gt_dir(gt)
+    if effective != Path(gt):
+        check_not_in_run(run_dir, effective, "--gt")
 
 
 def has_ground_truth(depth: np.ndarray) -> np.ndarray:
@@ -73,16 +118,67 @@ def _to_size(gt: np.ndarray, h: int, w: int) -> np.ndarray:
     return cv2.resize(gt, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
+def _finite_or_none(value) -> float | None:
+    """``value`` as a float, None where it is not finite (JSON has no NaN or infinity)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _compact(values: np.ndarray) -> np.ndarray:
+    """Per-pixel float64 values as float32 where they fit (half the memory), else as they are."""
+    if values.size == 0 or float(np.abs(values).max()) <= _F32_MAX:
+        return values.astype(np.float32)
+    return values
+
+
+def _mean(values: np.ndarray) -> float | None:
+    return _finite_or_none(np.mean(values, dtype=np.float64))  # float64 sums: no float32 overflow
+
+
+def _median(values: np.ndarray) -> float | None:
+    # float64: the midpoint of two float32 values near the largest float32 overflows in float32.
+    return _finite_or_none(np.median(values.astype(np.float64), overwrite_input=True))
+
+
 def _metrics(err_abs, rel, covered, length) -> dict:
     if err_abs.size == 0:
         return {"pixels": 0}
-    out = {"pixels": int(err_abs.size), "mean_abs": float(err_abs.mean()), "median_abs": float(np.median(err_abs)),
-           "mean_rel": float(rel.mean()), "median_rel": float(np.median(rel))}
+    out = {"pixels": int(err_abs.size), "mean_abs": _mean(err_abs), "median_abs": _median(err_abs),
+           "mean_rel": _mean(rel), "median_rel": _median(rel)}
     for t in THRESHOLDS:
         out[f"within_{round(t * 100)}pct"] = float((rel <= t).mean())
     out["interval_coverage"] = float(covered.mean())
-    out["interval_mean_length"] = float(length.mean())
+    out["interval_mean_length"] = _mean(length)
     return out
+
+
+def _read_view_maps(run_dir: Path, vid: int) -> dict:
+    """``{stage: (depth, interval)}`` of view ``vid``, each checked: 1-channel, stage 3's size
+    divided by the stage's divisor, and each interval the size of its depth map; a half-width
+    that is not finite and non-negative where the depth is finite is refused."""
+    depth_dir, interval_dir = run_dir / "depth", run_dir / "interval"
+    paths = {stage: (depth_dir / f"{vid:08d}{suffix}.pfm", interval_dir / f"{vid:08d}{suffix}.pfm")
+             for stage, suffix in STAGE_SUFFIX.items()}
+    full_path = paths["stage3"][0]
+    full = read_map(full_path, "depth map").shape
+    maps = {}
+    for stage, (depth_path, interval_path) in paths.items():
+        depth = read_map(depth_path, "depth map")
+        k = STAGE_DIVISOR[stage]
+        want = (full[0] // k, full[1] // k)
+        if depth.shape != want:
+            raise UcsError(f"{depth_path}: {_wxh(depth.shape)}, expected {_wxh(want)}: {STAGE_WORD[k]} of "
+                           f"{full_path} ({_wxh(full)}), as ucs-run writes {stage}")
+        interval = read_map(interval_path, "interval map (half-widths)")
+        if interval.shape != depth.shape:
+            raise UcsError(f"{interval_path}: {_wxh(interval.shape)}, expected {_wxh(depth.shape)} like {depth_path}")
+        with np.errstate(invalid="ignore"):
+            bad = np.isfinite(depth) & ~(np.isfinite(interval) & (interval >= 0))
+        if bad.any():
+            raise UcsError(f"{interval_path}: {int(bad.sum())} pixel(s) with a half-width that is not finite "
+                           f"or is negative where {depth_path} has a depth; expected finite half-widths >= 0")
+        maps[stage] = (depth, interval)
+    return maps
 
 
 def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
@@ -104,26 +200,26 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
     per_view, without = [], []
     for vid in ids:
         gt_path = gt_dir / f"{vid:08d}.pfm"
-        if not gt_path.is_file():
+        if not os.path.lexists(gt_path):
             without.append(vid)
             continue
-        gt_full = read_depth_gt(gt_path)
-        maps = {stage: (read_pfm(depth_dir / f"{vid:08d}{suffix}.pfm"),
-                        read_pfm(run_dir / "interval" / f"{vid:08d}{suffix}.pfm"))
-                for stage, suffix in STAGE_SUFFIX.items()}
+        gt_full = read_depth_gt(gt_path)  # a link to nothing, a FIFO or a device is refused
+        maps = _read_view_maps(run_dir, vid)
         # The run's size is stage 3's (full network resolution); the other stages scale from it.
         _check_size(gt_full.shape, maps["stage3"][0].shape, gt_path, depth_dir / f"{vid:08d}.pfm")
         entry = {"id": vid}
         for stage, (depth, interval) in maps.items():
             g = _to_size(gt_full, *depth.shape)
             valid = has_ground_truth(g) & np.isfinite(depth)
-            e = np.abs(depth[valid] - g[valid])
-            rel = e / g[valid]
+            # float64: a difference or a ratio of float32 depths may not fit in float32.
+            g_valid = g[valid].astype(np.float64)
+            e = np.abs(depth[valid].astype(np.float64) - g_valid)
+            rel = e / g_valid
             cov = e <= interval[valid]
-            length = 2 * interval[valid]
-            for k, v in zip(("abs", "rel", "cov", "len"), (e, rel, cov, length)):
+            length = 2 * interval[valid].astype(np.float64)
+            for k, v in zip(("abs", "rel", "cov", "len"), (_compact(e), _compact(rel), cov, _compact(length))):
                 acc[stage][k].append(v)
-            entry[stage] = {"median_rel": float(np.median(rel)) if rel.size else None}
+            entry[stage] = {"median_rel": _finite_or_none(np.median(rel)) if rel.size else None}
         per_view.append(entry)
     if not per_view:
         raise UcsError(f"{gt_dir}: no ground truth for any of the run's {len(ids)} view(s): expected "
@@ -149,7 +245,7 @@ def format_table(result: dict) -> str:
         if not m.get("pixels"):
             rows.append((stage, "  no pixels with ground truth"))
         else:
-            rows.append((stage, [fmt(m[k]) for k, _, _, fmt in cols]))
+            rows.append((stage, ["-" if m.get(k) is None else fmt(m[k]) for k, _, _, fmt in cols]))
     lines = [format_table_text([name for _, name, _, _ in cols], rows, label_width=8,
                                units=[unit for _, _, unit, _ in cols])]
     without = result.get("views_without_ground_truth") or []
@@ -161,6 +257,7 @@ def format_table(result: dict) -> str:
 
 
 def write_json(path, result: dict) -> None:
+    """``result`` as strict JSON (no NaN or Infinity: an undefined value is already None), atomically."""
     from ucsnet_deploy.common.fsutil import write_text_atomic
 
-    write_text_atomic(path, json.dumps(result, indent=2) + "\n")
+    write_text_atomic(path, json.dumps(result, indent=2, allow_nan=False) + "\n")

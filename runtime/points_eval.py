@@ -108,13 +108,24 @@ def nearest_distances(query: np.ndarray, reference: np.ndarray, max_dist: float 
     return d
 
 
+def _finite_or_none(value) -> float | None:
+    """``value`` as a float, None where it is not finite (a mean that overflowed): JSON has no
+    NaN or infinity."""
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
 def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
-    """Mean and median over the distances below ``max_dist`` (all where None), with counts."""
-    below = d[d < max_dist] if max_dist is not None else d
+    """Mean and median over the distances below ``max_dist`` (the finite ones where None), with
+    counts; a mean or median over no distance is None (undefined), never NaN or infinity.
+
+    An infinite distance (a point with nothing to be near: the other cloud is empty) is an
+    outlier whatever ``max_dist`` is."""
+    below = d[d < max_dist] if max_dist is not None else d[np.isfinite(d)]
     return {"points": int(d.size), "within_max_dist": int(below.size),
             "fraction_within_max_dist": float(below.size / d.size) if d.size else None,
-            "mean": float(below.mean()) if below.size else None,
-            "median": float(np.median(below)) if below.size else None}
+            "mean": _finite_or_none(below.mean()) if below.size else None,
+            "median": _finite_or_none(np.median(below)) if below.size else None}
 
 
 def _finite(points) -> np.ndarray:
@@ -142,17 +153,24 @@ def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsampl
     out["accuracy"] = distance_summary(nearest_distances(acc_from, gt, max_dist, workers), max_dist)
     out["completeness"] = distance_summary(nearest_distances(comp_from, fused, max_dist, workers), max_dist)
     means = (out["accuracy"]["mean"], out["completeness"]["mean"])
-    out["overall"] = None if None in means else float(sum(means) / 2)
+    out["overall"] = None if None in means else _finite_or_none(means[0] / 2 + means[1] / 2)
     return out
 
 
 def _read_fused(path: Path) -> np.ndarray:
-    if not path.is_file():
+    """The fused cloud's points; refused unless it is a regular file (or a link to one) holding
+    at least one finite point."""
+    if not path.exists() and not path.is_symlink():
         raise UcsError(f"{path}: no such file; expected the fused cloud that ucs-run --fuse writes")
     try:
-        return read_ply(path).points
+        points = read_ply(path).points
     except (ValueError, StopIteration) as exc:
         raise UcsError(f"{path}: not a point cloud as ucs-run writes it ({exc})") from None
+    if not np.isfinite(points).all(axis=1).any():
+        raise UcsError(f"{path}: no finite points ({len(points)} in all); expected the fused cloud of "
+                       f"ucs-run --fuse with at least one point (a lower --fuse-confidence or "
+                       f"--fuse-min-views keeps more)")
+    return points
 
 
 def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = None,

@@ -1,0 +1,355 @@
+"""ucs-eval on hostile inputs: empty or non-finite fused clouds, devices and FIFOs in place of
+files, endless PLY headers, maps of the wrong size or channel count, a --json that is a folder,
+and a run's own maps given as ground truth. Each ends in one line naming the file or flag and
+what was expected, exit 2, nothing written, and eval.json, where written, is strict JSON.
+
+Runs are made by hand (160x128 at stage 3, as ucs-run writes them at that size), so that every
+case is exact and the module needs no model."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ucsnet_deploy.formats.pfm import write_pfm
+from ucsnet_deploy.formats.ply import write_ply
+
+from hostile_support import Untouched, assert_one_line_error, run_child, run_tool
+
+W, H = 160, 128
+GT_DEPTH = 100.0
+STAGES = (("_stage1", 4), ("_stage2", 2), ("", 1))
+
+
+def _strict_json(path: Path):
+    """``path`` parsed as strict JSON: NaN, Infinity and -Infinity are refused."""
+    def refuse(name):
+        raise AssertionError(f"{path}: holds {name}, which is not JSON")
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def _cloud(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1, 1, (n, 3)).astype(np.float32) + np.float32(GT_DEPTH)
+
+
+def make_run(root: Path, ids=(0,)) -> tuple[Path, Path, Path]:
+    """``(RUN, GT scan, GT.ply)``: a run folder as ucs-run --fuse writes it (depth, confidence and
+    interval per stage, fused.ply), a scan holding depth_gt/ and a ground-truth cloud."""
+    run, scan = root / "out" / "scan", root / "gtscan"
+    for vid in ids:
+        name = f"{vid:08d}"
+        write_pfm(scan / "depth_gt" / f"{name}.pfm", np.full((H, W), GT_DEPTH, np.float32))
+        for suffix, s in STAGES:
+            shape = (H // s, W // s)
+            write_pfm(run / "depth" / f"{name}{suffix}.pfm", np.full(shape, GT_DEPTH * 1.01, np.float32))
+            write_pfm(run / "confidence" / f"{name}{suffix}.pfm", np.full(shape, 0.9, np.float32))
+            write_pfm(run / "interval" / f"{name}{suffix}.pfm", np.full(shape, 2.0, np.float32))
+    write_ply(run / "fused.ply", _cloud(200, 1), np.zeros((200, 3), np.uint8))
+    gt_ply = root / "gt_points.ply"
+    write_ply(gt_ply, _cloud(300, 2), np.zeros((300, 3), np.uint8))
+    return run, scan, gt_ply
+
+
+@pytest.fixture
+def made(tmp_path):
+    return make_run(tmp_path)
+
+
+def _eval(capsys, *argv):
+    return run_tool("ucs-eval", [str(a) for a in argv], capsys)
+
+
+# --------------------------------------------------------------------------------------------
+# 1. empty and non-finite fused clouds; eval.json is strict JSON
+
+
+@pytest.mark.parametrize("kind", ["empty", "nan", "inf"])
+def test_a_fused_cloud_without_finite_points_is_refused(made, tmp_path, capsys, kind):
+    pytest.importorskip("scipy.spatial")
+    run, _, gt_ply = made
+    if kind == "empty":
+        pts = np.zeros((0, 3), np.float32)
+    else:
+        pts = _cloud(50, 3)
+        pts[:, 1] = np.nan if kind == "nan" else np.inf
+    write_ply(run / "fused.ply", pts, np.zeros((len(pts), 3), np.uint8))
+    before = Untouched(tmp_path)
+    rc, out, err = _eval(capsys, run, "--points", gt_ply)
+    assert_one_line_error(rc, err, run / "fused.ply", "no finite points")
+    assert "inf" not in out and "100" not in out
+    before.check("ucs-eval")
+
+
+def test_eval_json_is_strict_json_for_extreme_depths(made, capsys):
+    # Depths near float32's largest value: means taken in float32 overflow to inf.
+    run, scan, _ = made
+    write_pfm(run / "depth" / "00000000.pfm", np.full((H, W), 3e38, np.float32))
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0, err
+    stage3 = _strict_json(run / "eval.json")["stages"]["stage3"]
+    assert stage3["mean_abs"] == pytest.approx(3e38, rel=1e-6)
+    assert stage3["median_abs"] == pytest.approx(3e38, rel=1e-6)
+
+
+@pytest.mark.parametrize("bad", [np.inf, np.nan, -1.0])
+def test_an_interval_map_with_non_finite_or_negative_half_widths_is_refused(made, tmp_path, capsys, bad):
+    run, scan, _ = made
+    iv = np.full((H, W), 2.0, np.float32)
+    iv[:4] = bad
+    path = run / "interval" / "00000000.pfm"
+    write_pfm(path, iv)
+    before = Untouched(tmp_path)
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert_one_line_error(rc, err, path, "expected")
+    before.check("ucs-eval")
+
+
+def test_undefined_cloud_metrics_are_null_not_nan(tmp_path):
+    pytest.importorskip("scipy.spatial")
+    from ucsnet_deploy.runtime.evaluate import write_json
+    from ucsnet_deploy.runtime.points_eval import compare_clouds
+
+    r = compare_clouds(np.zeros((0, 3)), _cloud(20, 4), max_dist=None)
+    assert r["completeness"]["mean"] is None and r["overall"] is None
+    write_json(tmp_path / "e.json", {"points": r})
+    _strict_json(tmp_path / "e.json")
+
+
+# --------------------------------------------------------------------------------------------
+# 2. devices, FIFOs, endless headers, out of memory
+
+
+def _child_eval(tmp_path, *argv):
+    # A child with a time and memory cap: a reader that never stops must not take the machine.
+    return run_child("ucs-eval", [str(a) for a in argv], tmp_path / "logs", timeout=60, rss_cap_mb=1500)
+
+
+def _fifo(path: Path) -> Path:
+    os.mkfifo(path)
+    return path
+
+
+@pytest.mark.parametrize("where", ["points-device", "points-fifo", "fused-device-link", "fused-fifo-link"])
+def test_a_cloud_that_is_not_a_regular_file_is_refused(made, tmp_path, where):
+    pytest.importorskip("scipy.spatial")
+    run, _, gt_ply = made
+    points, named = gt_ply, None
+    if where == "points-device":
+        points = named = Path("/dev/zero")
+    elif where == "points-fifo":
+        points = named = _fifo(tmp_path / "gt.fifo")
+    else:
+        target = Path("/dev/zero") if where == "fused-device-link" else _fifo(tmp_path / "fused.fifo")
+        (run / "fused.ply").unlink()
+        (run / "fused.ply").symlink_to(target)
+        named = run / "fused.ply"
+    r = _child_eval(tmp_path, run, "--points", points)
+    assert r.killed_by_test is None, f"ucs-eval {r.killed_by_test}"
+    assert_one_line_error(r.rc, r.stderr, named, "not a regular file")
+    assert not (run / "eval.json").exists()
+
+
+def test_clouds_linked_to_regular_files_are_read(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, gt_ply = made
+    (tmp_path / "elsewhere.ply").write_bytes((run / "fused.ply").read_bytes())
+    (run / "fused.ply").unlink()
+    (run / "fused.ply").symlink_to(tmp_path / "elsewhere.ply")
+    link = tmp_path / "gt_link.ply"
+    link.symlink_to(gt_ply)
+    rc, out, err = _eval(capsys, run, "--points", link)
+    assert rc == 0, err
+    assert _strict_json(run / "eval.json")["points"]["fused_points"] == 200
+
+
+def test_a_ground_truth_depth_map_that_is_a_fifo_is_refused(made, tmp_path):
+    run, scan, _ = made
+    gt = scan / "depth_gt" / "00000000.pfm"
+    gt.unlink()
+    _fifo(gt)
+    r = _child_eval(tmp_path, run, "--gt", scan)
+    assert r.killed_by_test is None, f"ucs-eval {r.killed_by_test}"
+    assert_one_line_error(r.rc, r.stderr, gt, "not a regular file")
+
+
+def test_a_ply_header_longer_than_a_mebibyte_is_refused(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    # 5000 comment lines of 250 bytes (1.25 MB: within the header's line limit), then a valid header.
+    comment = b"comment " + b"x" * 241 + b"\n"
+    path = tmp_path / "long_header.ply"
+    path.write_bytes(b"ply\nformat ascii 1.0\n" + comment * 5000
+                     + b"element vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
+                       b"end_header\n100 100 100\n")
+    rc, _, err = _eval(capsys, run, "--points", path)
+    line = assert_one_line_error(rc, err, path, "header")
+    assert "MiB" in line
+
+
+def test_a_ply_header_line_without_end_is_refused_in_a_short_line(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    path = tmp_path / "no_newline.ply"
+    path.write_bytes(b"ply\n" + b"a" * (8 << 20))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    line = assert_one_line_error(rc, err, path, "header")
+    assert len(line) < 500
+
+
+def test_an_ascii_ply_announcing_more_vertices_than_its_bytes_is_refused(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    path = tmp_path / "bomb.ply"
+    path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 999999999999\nproperty float x\n"
+                     b"property float y\nproperty float z\nend_header\n1 2 3\n")
+    r = _child_eval(tmp_path, run, "--points", path)
+    assert r.killed_by_test is None, f"ucs-eval {r.killed_by_test}"
+    assert_one_line_error(r.rc, r.stderr, path, "999999999999")
+
+
+def test_out_of_memory_advice_names_options_of_ucs_eval(made, capsys, monkeypatch):
+    pytest.importorskip("scipy.spatial")
+    from ucsnet_deploy.runtime import points_eval
+
+    run, _, gt_ply = made
+
+    def exhausted(*a, **k):
+        raise MemoryError
+
+    monkeypatch.setattr(points_eval, "compare_clouds", exhausted)
+    rc, _, err = _eval(capsys, run, "--points", gt_ply)
+    line = assert_one_line_error(rc, err, "out of memory", "--downsample", code=1)
+    assert "--max-size" not in line and "--views" not in line
+    assert not (run / "eval.json").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# 3. every map checked for its channel count and its size against what it is compared with
+
+
+def _three(shape):
+    return np.full((*shape, 3), GT_DEPTH, np.float32)
+
+
+CASES = {
+    # name: (file under RUN, what is written, needles beyond the path)
+    "interval-stage1-size": ("interval/00000000_stage1.pfm", lambda: np.full((10, 10), 2.0, np.float32),
+                             ("10x10", "40x32", "depth/00000000_stage1.pfm")),
+    "interval-stage3-size": ("interval/00000000.pfm", lambda: np.full((H // 2, W // 2), 2.0, np.float32),
+                             ("80x64", "160x128")),
+    "depth-stage2-3ch": ("depth/00000000_stage2.pfm", lambda: _three((H // 2, W // 2)),
+                         ("3-channel", "1-channel")),
+    "depth-stage3-3ch": ("depth/00000000.pfm", lambda: _three((H, W)), ("3-channel", "1-channel")),
+    "interval-stage2-3ch": ("interval/00000000_stage2.pfm", lambda: _three((H // 2, W // 2)),
+                            ("3-channel", "1-channel")),
+    "depth-stage1-size": ("depth/00000000_stage1.pfm", lambda: np.full((10, 10), GT_DEPTH, np.float32),
+                          ("10x10", "40x32", "depth/00000000.pfm")),
+    "depth-stage2-size": ("depth/00000000_stage2.pfm", lambda: np.full((H, W), GT_DEPTH, np.float32),
+                          ("160x128", "80x64")),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_a_map_of_the_wrong_size_or_channel_count_is_refused_naming_it(made, tmp_path, capsys, case):
+    run, scan, _ = made
+    rel, make, needles = CASES[case]
+    write_pfm(run / rel, make())
+    before = Untouched(tmp_path)
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert_one_line_error(rc, err, run / rel, "expected", *needles)
+    before.check("ucs-eval")
+
+
+def test_a_three_channel_ground_truth_is_refused(made, capsys):
+    run, scan, _ = made
+    path = scan / "depth_gt" / "00000000.pfm"
+    write_pfm(path, _three((H, W)))
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert_one_line_error(rc, err, path, "3-channel")
+
+
+# --------------------------------------------------------------------------------------------
+# 4. a --json that cannot be written is refused before anything is computed
+
+
+def test_a_json_that_is_a_directory_is_refused_before_computing(made, tmp_path, capsys):
+    run, scan, _ = made
+    target = tmp_path / "metrics"
+    target.mkdir()
+    before = Untouched(tmp_path)
+    rc, out, err = _eval(capsys, run, "--gt", scan, "--json", target)
+    assert_one_line_error(rc, err, "--json", target, "directory")
+    assert out == ""  # no table: nothing was computed
+    before.check("ucs-eval")
+
+
+def test_a_json_under_a_file_is_refused_before_computing(made, tmp_path, capsys):
+    run, scan, _ = made
+    (tmp_path / "plain").write_text("x")
+    rc, out, err = _eval(capsys, run, "--gt", scan, "--json", tmp_path / "plain" / "eval.json")
+    assert_one_line_error(rc, err, "--json", tmp_path / "plain")
+    assert out == ""
+
+
+def test_a_runs_eval_json_that_is_a_directory_is_refused_before_computing(made, capsys):
+    run, scan, _ = made
+    (run / "eval.json").mkdir()
+    rc, out, err = _eval(capsys, run, "--gt", scan)
+    assert_one_line_error(rc, err, run / "eval.json", "directory")
+    assert out == ""
+
+
+def test_a_json_elsewhere_is_written(made, tmp_path, capsys):
+    run, scan, _ = made
+    rc, _, err = _eval(capsys, run, "--gt", scan, "--json", tmp_path / "new" / "m.json")
+    assert rc == 0, err
+    assert set(_strict_json(tmp_path / "new" / "m.json")["stages"]) == {"stage1", "stage2", "stage3"}
+
+
+# --------------------------------------------------------------------------------------------
+# 5. the run's own maps are not ground truth
+
+
+@pytest.mark.parametrize("gt", ["RUN", "RUN/depth", "RUN/interval", "RUN/confidence", "link-to-RUN/depth"])
+def test_a_ground_truth_inside_the_run_is_refused(made, tmp_path, capsys, gt):
+    run, _, _ = made
+    if gt.startswith("link"):
+        path = tmp_path / "gt_link"
+        path.symlink_to(run / "depth")
+    else:
+        path = run / gt[4:] if gt != "RUN" else run
+    before = Untouched(tmp_path)
+    rc, out, err = _eval(capsys, run, "--gt", path)
+    assert_one_line_error(rc, err, "--gt", path)
+    assert out == ""
+    before.check("ucs-eval")
+
+
+def test_the_runs_fused_cloud_as_ground_truth_cloud_is_refused(made, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    rc, out, err = _eval(capsys, run, "--points", run / "fused.ply")
+    assert_one_line_error(rc, err, "--points", run / "fused.ply")
+    assert out == ""
+
+
+def test_ground_truth_elsewhere_or_beside_the_runs_folders_is_accepted(made, tmp_path, capsys):
+    run, scan, _ = made
+    rc, _, err = _eval(capsys, run, "--gt", scan)  # a scan holding depth_gt/
+    assert rc == 0, err
+    rc, _, err = _eval(capsys, run, "--gt", scan / "depth_gt")  # a folder of <id>.pfm
+    assert rc == 0, err
+    # A folder of the user's own inside the run folder (not one ucs-run writes) is fine too.
+    own = run / "my_gt"
+    own.mkdir()
+    (own / "00000000.pfm").write_bytes((scan / "depth_gt" / "00000000.pfm").read_bytes())
+    rc, _, err = _eval(capsys, run, "--gt", own, "--json", tmp_path / "m.json")
+    assert rc == 0, err
+    stage3 = _strict_json(tmp_path / "m.json")["stages"]["stage3"]
+    assert stage3["pixels"] == W * H and math.isclose(stage3["median_rel"], 0.01, rel_tol=1e-5)
