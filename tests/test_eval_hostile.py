@@ -178,28 +178,23 @@ def test_a_ground_truth_depth_map_that_is_a_fifo_is_refused(made, tmp_path):
     assert_one_line_error(r.rc, r.stderr, gt, "not a regular file")
 
 
-def test_a_ply_header_longer_than_a_mebibyte_is_refused(made, tmp_path, capsys):
-    pytest.importorskip("scipy.spatial")
-    run, _, _ = made
+LONG_HEADERS = {
     # 5000 comment lines of 250 bytes (1.25 MB: within the header's line limit), then a valid header.
-    comment = b"comment " + b"x" * 241 + b"\n"
-    path = tmp_path / "long_header.ply"
-    path.write_bytes(b"ply\nformat ascii 1.0\n" + comment * 5000
-                     + b"element vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
-                       b"end_header\n100 100 100\n")
-    rc, _, err = _eval(capsys, run, "--points", path)
-    line = assert_one_line_error(rc, err, path, "header")
-    assert "MiB" in line
+    "longer_than_a_mebibyte": b"ply\nformat ascii 1.0\n" + (b"comment " + b"x" * 241 + b"\n") * 5000
+    + b"element vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n100 100 100\n",
+    "a_line_without_end": b"ply\n" + b"a" * (8 << 20),
+}
 
 
-def test_a_ply_header_line_without_end_is_refused_in_a_short_line(made, tmp_path, capsys):
+@pytest.mark.parametrize("case", LONG_HEADERS)
+def test_a_ply_header_that_does_not_end_within_a_mebibyte_is_refused_in_a_short_line(case, made, tmp_path, capsys):
     pytest.importorskip("scipy.spatial")
     run, _, _ = made
-    path = tmp_path / "no_newline.ply"
-    path.write_bytes(b"ply\n" + b"a" * (8 << 20))
+    path = tmp_path / f"{case}.ply"
+    path.write_bytes(LONG_HEADERS[case])
     rc, _, err = _eval(capsys, run, "--points", path)
     line = assert_one_line_error(rc, err, path, "header")
-    assert len(line) < 500
+    assert "MiB" in line and len(line) < 500
 
 
 def test_an_ascii_ply_announcing_more_vertices_than_its_bytes_is_refused(made, tmp_path, capsys):
