@@ -12,6 +12,7 @@ bench and the API call too): which views to do, their inputs, their files, the s
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import datetime
 import json
 import sys
@@ -24,7 +25,7 @@ import numpy as np
 
 from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.common.errors import ScanError, UcsError
-from ucsnet_deploy.common.fsutil import write_text_atomic
+from ucsnet_deploy.common.fsutil import sha256_file, write_text_atomic
 from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
@@ -78,19 +79,40 @@ def _record_path(out: Path, vid: int) -> Path:
     return out / "records" / f"{vid:08d}.json"
 
 
-def _completed_record(out: Path, vid: int, identity: dict, sources=None):
+def _completed_record(out: Path, vid: int, identity: dict, sources=None, inputs=None):
     """The view's record if its outputs are complete and were made with ``identity`` (and, where
-    given, all of ``sources``: a view that had to do without a bad source view is not done)."""
+    given, all of ``sources``: a view that had to do without a bad source view is not done; and
+    from ``inputs``, the fingerprints of the views it read: a view whose image or camera, or one
+    of its sources', has changed since is not done)."""
     path = _record_path(out, vid)
     try:
         rec = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if rec.get("identity") != identity or not all(p.is_file() for p in view_files(out, vid)):
+    if not isinstance(rec, dict) or rec.get("identity") != identity \
+            or not all(p.is_file() for p in view_files(out, vid)):
         return None
     if sources is not None and rec.get("view", {}).get("sources") != list(sources):
         return None
+    if inputs is not None and (None in inputs.values() or rec.get("inputs") != inputs):
+        return None
     return rec
+
+
+def view_fingerprint(scan, vid: int) -> str | None:
+    """What view ``vid`` brings to any view's outputs, as a SHA-256: its image file's bytes and
+    its camera as read (poses, intrinsics, depth bounds). None where either cannot be read (the
+    run then reads the view, and says what is wrong with it)."""
+    try:
+        cam = scan.camera(vid)
+        h = hashlib.sha256(sha256_file(scan.image_path(vid)).encode())
+    except (ScanError, OSError):
+        return None
+    for a in (cam.extrinsic, cam.intrinsic):
+        h.update(np.ascontiguousarray(a, np.float64).tobytes())
+    h.update(repr((float(cam.depth_min), float(cam.depth_interval), cam.depth_num,
+                   None if cam.depth_max is None else float(cam.depth_max))).encode())
+    return h.hexdigest()
 
 
 def _check_writable(out: Path):
@@ -123,11 +145,19 @@ class _ScanRun:
         self.identity = run_identity(backend, options)
         self.notes, self.failed, self.bad_views = [], [], {}
         self.plan = [select_sources(entry, options.views) for entry in scan.pairs]
+        self._fingerprints = {}
         self.todo = [(r, s) for r, s in self.plan
-                     if options.overwrite or _completed_record(out, r, self.identity, s) is None]
+                     if options.overwrite or _completed_record(out, r, self.identity, s, self.inputs_of(r, s)) is None]
         done = {r for r, _ in self.todo}
         self.skipped = [r for r, _ in self.plan if r not in done]
         self.cams, self.images, self.feature_ms = {}, {}, {}
+
+    def inputs_of(self, ref, srcs) -> dict:
+        """``{view id (str): fingerprint}`` of the views view ``ref``'s outputs are made from."""
+        for v in (ref, *srcs):
+            if v not in self._fingerprints:
+                self._fingerprints[v] = view_fingerprint(self.scan, v)
+        return {str(v): self._fingerprints[v] for v in (ref, *srcs)}
 
     def fail(self, vid, exc):
         if not self.options.keep_going:
@@ -213,7 +243,8 @@ class _ScanRun:
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
                  "warm_up": warm_up, **(extra or {})}
-        write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry}))
+        write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry,
+                                                                   "inputs": self.inputs_of(ref, usable)}))
         return entry
 
 

@@ -422,6 +422,46 @@ def test_rerun_with_other_options_or_other_sources_redoes_the_view(base_scan, ex
     assert report_of(out)["skipped"] == [ref]
 
 
+def _users_of(rep: dict, vid: int) -> set[int]:
+    """The reference views whose outputs were made from view ``vid`` (itself or a source)."""
+    return {v["id"] for v in rep["views"] if v["id"] == vid or vid in v["sources"]}
+
+
+def test_rerun_after_an_input_changed_redoes_exactly_the_views_made_from_it(base_scan, exported, tmp_path):
+    scan = copy_scan(base_scan, tmp_path / "scan", refs={0, 2, 4})
+    out = tmp_path / "out" / scan.name
+    args = ("--max-size", MAX_SIZE, "--views", "2")
+    assert ucs_run(scan, exported, tmp_path / "out", *args) == 0
+    rep = report_of(out)
+    refs = sorted(v["id"] for v in rep["views"])
+    assert refs == [0, 2, 4]
+    # Another photo under view 1's name: only the views that read view 1 are stale.
+    shutil.copyfile(base_scan / "images" / "00000003.jpg", scan / "images" / "00000001.jpg")
+    stale = _users_of(rep, 1)
+    assert 0 < len(stale) < len(refs), f"the scan's pairs do not tell the views apart: {rep['views']}"
+    assert ucs_run(scan, exported, tmp_path / "out", *args) == 0
+    rep = report_of(out)
+    assert sorted(rep["skipped"]) == sorted(set(refs) - stale)
+    # A camera edited (view 4's depth line, as a hand-tuned range would be): its users are redone.
+    cam = scan / "cams" / "00000004_cam.txt"
+    lines = cam.read_text().splitlines()
+    d_min, interval = lines[11].split()[:2]
+    lines[11] = f"{float(d_min) * 0.9!r} {interval}"
+    cam.write_text("\n".join(lines) + "\n")
+    assert ucs_run(scan, exported, tmp_path / "out", *args) == 0
+    rep2 = report_of(out)
+    assert sorted(rep2["skipped"]) == sorted(set(refs) - _users_of(rep, 4))
+    # A new scene under the scan's name: every view is redone, none is mixed in from the old one.
+    other = tmp_path / "other" / scan.name
+    synthesize(other, seed=22, views=5, width=WIDTH, height=HEIGHT)
+    write_pair(other / "pair.txt", [p for p in read_pair(other / "pair.txt") if p[0] in {0, 2, 4}])
+    assert ucs_run(other, exported, tmp_path / "out", *args) == 0
+    assert report_of(out)["skipped"] == []
+    fresh = tmp_path / "fresh"
+    assert ucs_run(other, exported, fresh, *args) == 0
+    assert compared_files(out) == compared_files(fresh / scan.name)
+
+
 # --------------------------------------------------------------------------------------------
 # Sources, torch, roots of scans
 
