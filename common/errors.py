@@ -48,11 +48,22 @@ def _write_crash_log(prog: str) -> str | None:
     path = os.path.join(folder, f"{prog}-{stamp}-{os.getpid()}.log")
     try:
         os.makedirs(folder, exist_ok=True)
-        with open(path, "w", encoding="utf-8") as f:
+        with open(path, "w", encoding="utf-8", errors="backslashreplace") as f:
             f.write(f"{prog} {' '.join(sys.argv[1:])}\n\n{traceback.format_exc()}")
     except OSError:
         return None
     return path
+
+
+def _printable_streams() -> None:
+    """Let stdout and stderr print any path: a file name that is not valid in the terminal's
+    encoding (bytes of another encoding, which Python holds as lone surrogates) is printed as its
+    escape instead of failing the command."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text stream that can be reconfigured
+            pass
 
 
 def cli_entry(main):
@@ -63,6 +74,7 @@ def cli_entry(main):
     @functools.wraps(main)
     def wrapper(argv=None):
         prog = main.__module__.rsplit(".", 2)[-2] if "." in main.__module__ else "ucsnet-deploy"
+        _printable_streams()
         try:
             return main(argv)
         except UcsError as exc:

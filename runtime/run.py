@@ -20,7 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ucsnet_deploy.backends import BackendOptions, open_backend
@@ -30,7 +29,7 @@ from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
 from ucsnet_deploy.formats.base import check_baseline, check_depth_range
-from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, load_image
 from ucsnet_deploy.formats.mvsnet import find_image, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
@@ -402,7 +401,8 @@ def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:
         name = f"{ref:08d}"
         cam = read_cam(out / "cams" / f"{name}_cam.txt")
         # The output folder's own image (.jpg from ucs-run, .png from the Node runner).
-        img = cv2.cvtColor(cv2.imread(str(find_image(out, ref))), cv2.COLOR_BGR2RGB)
+        # Decoded from its bytes: cv2.imread crashes on a path that is not UTF-8 (OpenCV 5.1).
+        img = np.rint(load_image(find_image(out, ref), max_pixels=None) * 255).astype(np.uint8)
         maps[ref] = ViewMaps(read_pfm(out / "depth" / f"{name}.pfm"), read_pfm(out / "confidence" / f"{name}.pfm"),
                              cam.intrinsic, cam.extrinsic, img)
     # Consistency is checked against the scan's ranked sources, more of them than the network used.

@@ -637,3 +637,18 @@ def test_eval_refuses_a_three_channel_ground_truth_in_one_line(reference_run, gt
     rc, _, err = run_tool("ucs-eval", [reference_run, "--gt", gt_copy, "--json", result_path], capsys)
     assert_one_line_error(rc, err, str(bad), re.compile(r"(?i)channel|\bPF\b|colou?r|single"))
     assert not result_path.exists()
+
+
+def test_a_scan_folder_whose_name_is_not_utf8_runs_fuses_and_reports(tmp_path_factory, exported, tmp_path, capsys):
+    # A folder named in another encoding (Latin-1 "scan\xe9" from an old camera or archive):
+    # Python sees its byte as a lone surrogate, which some libraries cannot take.
+    name = os.fsdecode(b"sc\xe9an")
+    scan = scan_copy(tmp_path_factory, tmp_path / "in" / name)
+    rc, _, err, out = checked_run(capsys, tmp_path, scan, exported, "--fuse")
+    assert rc == 0, err
+    report = (out / name / "report.html").read_bytes()
+    report.decode("utf-8")  # the page is UTF-8, the name shown as its escape
+    assert b"sc\\udce9an" in report
+    assert (out / name / "fused.ply").stat().st_size > 1000
+    rc, _, err = run_tool("ucs-eval", [out / name, "--gt", scan], capsys)
+    assert rc == 0, err

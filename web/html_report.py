@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import write_text_atomic
+from ucsnet_deploy.common.fsutil import write_bytes_atomic
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.formats.ply import read_ply
@@ -529,5 +529,7 @@ def write_html_report(out_scan_dir, report: dict | None = None) -> Path:
     if not out.is_dir():
         raise UcsError(f"{out}: no such directory; expected an output scan directory OUT/<scan> of ucs-run")
     path = out / "report.html"
-    write_text_atomic(path, render_html(out))
+    # A name that is not UTF-8 on disk (a folder named in another encoding) reaches the page as
+    # lone surrogates: shown as their escapes, not refused.
+    write_bytes_atomic(path, render_html(out).encode("utf-8", "backslashreplace"))
     return path
