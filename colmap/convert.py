@@ -261,7 +261,8 @@ def is_converted_scan(path) -> bool:
 #: When :func:`write_scan` may replace a folder (``check_replaceable``'s and ``atomic_directory``'s
 #: terms): a previous scan of this module holding nothing but what it writes.
 REPLACE_RULE = {"is_replaceable": is_converted_scan,
-                "own_entries": ("images", "cams", "pair.txt", "sparse", "views.json")}
+                "own_entries": {"images": r"\d{8}\.\w+", "cams": r"\d{8}_cam\.txt", "pair.txt": None,
+                                "sparse": r"(cameras|images|points3D)\.(bin|txt)", "views.json": None}}
 
 
 def read_8bit(path, flags=None) -> np.ndarray:

@@ -204,7 +204,7 @@ def _rgb(path: Path) -> np.ndarray:
 #: When a workspace may be replaced (``check_replaceable``'s and ``atomic_directory``'s terms): one
 #: this module wrote (its ``stereo/fusion.cfg``), holding nothing but what it writes.
 REPLACE_RULE = {"is_replaceable": lambda p: (p / "stereo" / "fusion.cfg").is_file(),
-                "own_entries": ("images", "sparse", "stereo")}
+                "own_entries": {"images": None, "sparse": r"(cameras|images|points3D)\.bin", "stereo": None}}
 
 
 def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,

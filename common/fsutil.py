@@ -145,12 +145,22 @@ def foreign_entries(path, own_entries) -> list[str]:
     that are not the caller's own (``own_entries``: the names it writes, or a test of an entry, a
     :class:`Path`, that says so), and, below those, each entry the listing of the publishing
     :func:`atomic_directory` (:data:`CONTENTS_NAME`) lacks, as a relative path (a folder not
-    listed is named, not its contents). A file browser's litter (:data:`BROWSER_LITTER`, macOS
-    ``._*`` files) is not counted, at any depth."""
+    listed is named, not its contents). Where there is no listing (an output older than it, or
+    copied without its hidden files) and ``own_entries`` is a dict, each of its values that is a
+    pattern names the files a flat folder of that name may hold: any other entry in it is
+    foreign. A file browser's litter (:data:`BROWSER_LITTER`, macOS ``._*`` files) is not
+    counted, at any depth."""
     path = Path(path)
     own = own_entries if callable(own_entries) else (lambda p, names=frozenset(own_entries): p.name in names)
     foreign = [p.name for p in path.iterdir() if not own(p) and not _is_litter(p) and p.name != CONTENTS_NAME]
     listed = _listed(path)
+    if listed is None and isinstance(own_entries, dict):  # no list: the flat folders' names are checked
+        for name, pattern in own_entries.items():
+            folder = path / name
+            if pattern is None or not folder.is_dir() or folder.is_symlink():
+                continue
+            foreign += [f"{name}/{p.name}" + ("/" if p.is_dir() else "") for p in folder.iterdir()
+                        if not _is_litter(p) and not (p.is_file() and re.fullmatch(pattern, p.name))]
     if listed is not None:
         unlisted_dirs = []
         for rel in _tree(path):

@@ -400,7 +400,8 @@ def view_pairs(scene: Scene) -> list:
 
 
 #: Everything a scan of ucs-synth holds (gt_points.ply also where ucs-demo writes it).
-GENERATED_ENTRIES = {"images", "cams", "depth_gt", "pair.txt", "gt_points.ply"}
+GENERATED_ENTRIES = {"images": r"\d{8}\.(jpg|png)", "cams": r"\d{8}_cam\.txt", "depth_gt": r"\d{8}\.pfm",
+                     "pair.txt": None, "gt_points.ply": None}
 
 
 def is_generated_scan(path: Path) -> bool:

@@ -234,3 +234,19 @@ def test_only_folders_in_the_form_atomic_directory_stages_are_cleaned_beside_it(
     assert not staged.exists()
     assert all((folder / "keep.txt").read_text() == "backup\n" for folder in users)
     assert sorted(p.name for p in out.iterdir()) == ["a.txt"]  # no user folder was put in its place
+
+
+def test_without_a_listing_a_tool_s_flat_folders_may_hold_only_its_own_file_names(tmp_path):
+    own = {"a.txt": None, "images": r"\d{8}\.jpg", "sparse": None}
+    out = tmp_path / "out"
+    _published(out)
+    (out / fsutil.CONTENTS_NAME).unlink()  # copied with `cp -r out/* elsewhere/`, say
+    shutil.rmtree(out / "images" / "deep")
+    (out / "images" / ".DS_Store").write_bytes(b"finder")
+    (out / "sparse" / "mine.txt").write_text("not checked: sparse has no pattern\n")
+    check_replaceable(out, own_entries=own)
+    (out / "images" / "IMG_0001.CR2").write_bytes(b"raw")
+    (out / "images" / "raw").mkdir()
+    with pytest.raises(UcsError) as err:
+        check_replaceable(out, own_entries=own)
+    assert "images/IMG_0001.CR2, images/raw/" in str(err.value), err.value

@@ -175,6 +175,11 @@ def test_ucs_synth_replaces_its_own_scan_and_not_one_holding_other_files(tmp_pat
     (out / "depth_gt" / "laser" / "scan.ply").write_bytes(b"mine")
     refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
                       "depth_gt/laser/", "not a previous output")
+    shutil.rmtree(out / "depth_gt" / "laser")
+    (out / ".ucs-contents.json").unlink()  # as after `cp -r scan/* copy/`: only the names are checked
+    (out / "cams" / "calibration notes.txt").write_text("mine\n")
+    refused_untouched("ucs-synth", [out, "--size", "64x48", "--views", "2"], capsys, tmp_path, str(out),
+                      "cams/calibration notes.txt", "not a previous output")
 
 
 def test_ucs_synth_does_not_replace_a_scan_from_a_camera(tmp_path, capsys):
