@@ -45,7 +45,7 @@ from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, Colma
 from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
 from ucsnet_deploy.synth.scene import angle_weight, depth_range
 
-from .cameras import intrinsic_matrix, needs_undistortion, project, undistort_image
+from .cameras import focal_and_centre, intrinsic_matrix, needs_undistortion, project, undistort_image
 
 PUBLISHED = UCSNetConfig()
 MAX_SOURCES = 10
@@ -185,8 +185,13 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
         cam = model.cameras[im.camera_id]
         try:
             project(cam, np.zeros(1), np.zeros(1))
+            fx, fy = focal_and_centre(cam)[:2]
         except ScanError as exc:
             raise ScanError(f"{_model_file(model, 'cameras')}: {exc} (image {im.name})") from None
+        if not (np.isfinite(cam.params).all() and fx > 0 and fy > 0):
+            raise ScanError(f"{_model_file(model, 'cameras')}: camera {cam.camera_id} ({cam.model}, image {im.name}): "
+                            f"expected finite parameters and positive focal lengths, got "
+                            f"{', '.join(f'{v:g}' for v in cam.params)}")
         if first is None:
             first = (cam, im)
         elif (cam.width, cam.height) != (first[0].width, first[0].height):
@@ -266,15 +271,23 @@ REPLACE_RULE = {"is_replaceable": is_converted_scan,
 
 
 def read_8bit(path, flags=None) -> np.ndarray:
-    """The image file decoded as OpenCV does (BGR, 8 bit; ``flags`` default ``IMREAD_COLOR``);
-    a :class:`ScanError` naming a missing, empty or undecodable one."""
+    """The image file decoded as OpenCV does (BGR, 8 bit; ``flags`` default ``IMREAD_COLOR``),
+    in its stored pixel grid: an EXIF orientation is not applied, as COLMAP does not apply it
+    (its cameras and poses are of the stored pixels). A :class:`ScanError` names a missing,
+    empty, undecodable or oversized one."""
     import cv2
 
     try:
         raw = np.fromfile(path, np.uint8)
     except OSError:
         raise ScanError(f"{path}: no such file or not readable") from None
-    img = cv2.imdecode(raw, cv2.IMREAD_COLOR if flags is None else flags) if raw.size else None
+    flags = cv2.IMREAD_COLOR if flags is None else flags
+    if flags != cv2.IMREAD_UNCHANGED:  # which ignores the orientation already
+        flags |= cv2.IMREAD_IGNORE_ORIENTATION
+    try:
+        img = cv2.imdecode(raw, flags) if raw.size else None
+    except cv2.error as exc:  # a header announcing more pixels than OpenCV decodes, say
+        raise ScanError(f"{path}: cannot be decoded ({str(exc).strip().splitlines()[-1][:160]})") from None
     if img is None:
         raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
     return img

@@ -16,6 +16,7 @@ Convention: parameters in COLMAP's pixel convention (the top-left pixel's centre
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -61,11 +62,16 @@ class SfmOptions:
 
 
 def camera_params_list(text: str) -> list[float]:
+    """``--camera-params``: finite numbers, the first (a focal length in every COLMAP model) positive."""
     try:
-        return [float(t) for t in text.split(",")]
+        values = [float(t) for t in text.split(",")]
     except ValueError:
         raise UcsError(f"--camera-params: expected comma-separated numbers such as 700,700,320,240, "
                        f"got {text!r}") from None
+    if not all(math.isfinite(v) for v in values) or not values[0] > 0:
+        raise UcsError(f"--camera-params: expected finite numbers starting with a positive focal length "
+                       f"(pixels), got {text!r}")
+    return values
 
 
 class Phases:
@@ -94,9 +100,27 @@ def require_pycolmap():
 
 
 def list_photos(folder) -> list[str]:
-    """The photos directly in ``folder`` (by suffix, any case), sorted by name."""
+    """The photos directly in ``folder`` (by suffix, any case), sorted by name. Refused, before
+    any work, naming it: a photo that is a link to nothing, and a name a COLMAP model cannot
+    carry (bytes that are not UTF-8, a backslash, which COLMAP reads as a folder separator)."""
     folder = Path(folder)
-    return sorted(p.name for p in folder.iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    names = []
+    for p in folder.iterdir():
+        if p.suffix.lower() not in PHOTO_SUFFIXES or p.is_dir():
+            continue
+        if not p.exists():
+            raise ScanError(f"{p}: a link to nothing; expected a photo (remove the link or restore its target)")
+        try:
+            p.name.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ScanError(f"{p}: the name is not UTF-8 (bytes of another encoding), which a COLMAP model "
+                            "cannot hold; rename the photo") from None
+        if "\\" in p.name:
+            raise ScanError(f"{p}: the name holds a backslash, which COLMAP reads as a folder separator; "
+                            "rename the photo")
+        if p.is_file():
+            names.append(p.name)
+    return sorted(names)
 
 
 def photo_size(folder, names) -> tuple[int, int]:

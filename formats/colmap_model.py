@@ -205,7 +205,12 @@ def read_model(folder) -> SparseModel:
         cameras = read_cameras_text(folder / "cameras.txt")
         images, image_at = read_images_text(folder / "images.txt")
         points, point_at = read_points_text(points_path)
+    named = {}
     for img in images.values():
+        if img.name in named:
+            raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} is named {img.name!r}, as image "
+                            f"{named[img.name]} is; expected one image per name")
+        named[img.name] = img.image_id
         if img.camera_id not in cameras:
             raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} ({img.name}) names camera "
                             f"{img.camera_id}, which {folder / f'cameras.{ext}'} does not define")
@@ -491,8 +496,8 @@ def check_image_name(name: str, here: str) -> str:
     drive letter), one with a ``..`` part or a NUL: images are read and written under that name,
     and such a name would reach outside the folder."""
     parts = name.replace("\\", "/").split("/")
-    if (not name or name.startswith(("/", "\\")) or (len(name) > 1 and name[1] == ":") or "\0" in name
-            or ".." in parts):
+    drive = len(parts[0]) == 2 and parts[0][1] == ":" and parts[0][0].isascii() and parts[0][0].isalpha()
+    if not name or name.startswith(("/", "\\")) or drive or "\0" in name or ".." in parts:
         raise ScanError(f"{here}: image name {name!r}: expected a path inside the images folder (relative, "
                         "without '..')")
     return name

@@ -72,7 +72,9 @@ def check_pixels(path, size, max_pixels: int | None) -> None:
 
 
 def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 1) -> np.ndarray:
-    """RGB float32 (H, W, 3) in [0, 1]: the 8-bit image divided by 255.
+    """RGB float32 (H, W, 3) in [0, 1]: the 8-bit image divided by 255, in its stored pixel grid:
+    an EXIF orientation is not applied, since cameras (COLMAP's, MVSNet cam files) describe the
+    stored pixels, as their width and height do.
 
     ``reduce`` (1, 2, 4 or 8): decode at that fraction of the size (JPEG scales in its DCT, so
     the full-size image is never held); ``max_pixels``: refuse larger images before decoding.
@@ -83,7 +85,7 @@ def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 
     check_pixels(path, image_size(path), max_pixels)
     raw = np.frombuffer(read_bytes(path), np.uint8)
     flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
-            8: cv2.IMREAD_REDUCED_COLOR_8}[reduce]
+            8: cv2.IMREAD_REDUCED_COLOR_8}[reduce] | cv2.IMREAD_IGNORE_ORIENTATION
     try:
         bgr = cv2.imdecode(raw, flag) if raw.size else None
     except cv2.error as exc:

@@ -287,6 +287,34 @@ def test_camera_without_a_pinhole_equivalent_is_refused(tmp_path, capsys):
     refused(capsys, tmp_path, ws, expect=[str(cams), "EQUIRECTANGULAR", "b_view.png"])
 
 
+@pytest.mark.parametrize("params, expect", [("-500 -500 80 48", ["camera 1", "positive focal lengths"]),
+                                            ("500 0 80 48", ["camera 1", "positive focal lengths"]),
+                                            ("500 nan 80 48", [":2:", "fy", "finite number"])])
+def test_a_camera_without_finite_parameters_and_positive_focal_lengths_is_refused(params, expect, tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    cams = ws / "sparse" / "0" / "cameras.txt"
+    cams.write_text(cams.read_text().replace(f"1 PINHOLE {W} {H} {' '.join(map(str, PINHOLE))}",
+                                             f"1 PINHOLE {W} {H} {params}"))
+    refused(capsys, tmp_path, ws, expect=[str(cams), *expect])
+
+
+def test_two_images_of_one_name_are_refused(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    images = ws / "sparse" / "0" / "images.txt"
+    images.write_text(images.read_text().replace(" c_view.png", " a_view.png"))
+    refused(capsys, tmp_path, ws, expect=[str(images), "'a_view.png'", "one image per name"])
+
+
+@pytest.mark.parametrize("params", ["nan,500,80,48", "-500,-500,80,48", "inf,1,2,3"])
+def test_camera_params_that_are_not_finite_or_start_without_a_positive_focal_are_refused(params, tmp_path,
+                                                                                         capsys):
+    (tmp_path / "photos").mkdir()
+    for k in range(2):
+        cv2.imwrite(str(tmp_path / "photos" / f"p{k}.png"), texture(k))
+    refused(capsys, tmp_path, tmp_path / "photos", "--camera-model", "PINHOLE", f"--camera-params={params}",
+            expect=["--camera-params", "positive focal length"])
+
+
 def test_ucs_run_takes_a_pinhole_workspace_as_its_path(tmp_path, exported):
     from ucsnet_deploy.formats.pfm import read_pfm
     from ucsnet_deploy.runtime.cli import main as run_main

@@ -250,7 +250,7 @@ def test_an_image_name_reaching_outside_the_images_folder_is_refused_where_it_is
 
 
 def test_image_names_in_subfolders_and_with_dots_are_read(tmp_path):
-    names = ["sub/a.png", "x..y.png", "./b.png", ".hidden/c.png"]
+    names = ["sub/a.png", "x..y.png", "./b.png", ".hidden/c.png", "x:1.png", "ab:/c.png"]
     images = "".join(f"{k + 1} 1 0 0 0 0 0 0 1 {n}\n\n" for k, n in enumerate(names))
     assert [im.name for im in read_model(text_model(tmp_path, images=images)).images.values()] == names
 

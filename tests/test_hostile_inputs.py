@@ -652,3 +652,58 @@ def test_a_scan_folder_whose_name_is_not_utf8_runs_fuses_and_reports(tmp_path_fa
     assert (out / name / "fused.ply").stat().st_size > 1000
     rc, _, err = run_tool("ucs-eval", [out / name, "--gt", scan], capsys)
     assert rc == 0, err
+
+
+def _with_exif_orientation(jpeg: bytes, orientation: int) -> bytes:
+    """``jpeg`` with an EXIF APP1 segment holding only the Orientation tag (0x0112)."""
+    import struct
+
+    tiff = b"II*\x00" + struct.pack("<I", 8) + struct.pack("<H", 1) \
+        + struct.pack("<HHIHH", 0x0112, 3, 1, orientation, 0) + struct.pack("<I", 0)
+    payload = b"Exif\x00\x00" + tiff
+    assert jpeg[:2] == b"\xff\xd8"
+    return jpeg[:2] + b"\xff\xe1" + struct.pack(">H", len(payload) + 2) + payload + jpeg[2:]
+
+
+@pytest.mark.parametrize("orientation", [3, 6, 8])
+def test_an_exif_orientation_is_not_applied_where_cameras_describe_the_stored_pixels(orientation, tmp_path):
+    import cv2
+
+    from ucsnet_deploy.colmap.convert import read_8bit
+    from ucsnet_deploy.formats.images import image_size, load_image
+
+    rng = np.random.default_rng(orientation)
+    bgr = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)  # not square: a 90-degree turn shows
+    ok, buf = cv2.imencode(".jpg", bgr)
+    plain, tagged = tmp_path / "plain.jpg", tmp_path / "tagged.jpg"
+    plain.write_bytes(buf.tobytes())
+    tagged.write_bytes(_with_exif_orientation(buf.tobytes(), orientation))
+    turned = cv2.imdecode(np.frombuffer(tagged.read_bytes(), np.uint8), cv2.IMREAD_COLOR)
+    assert not np.array_equal(turned, cv2.imdecode(buf, cv2.IMREAD_COLOR)), "OpenCV ignored the tag: vacuous"
+    assert image_size(tagged) == (64, 48)
+    assert np.array_equal(load_image(tagged), load_image(plain))
+    assert np.array_equal(read_8bit(tagged), read_8bit(plain))
+    for reduce in (2, 4):
+        assert np.array_equal(load_image(tagged, reduce=reduce), load_image(plain, reduce=reduce))
+
+
+@pytest.mark.parametrize("bad", [b"v\xff.jpg", b"..\\b.jpg", "dangling link"])
+def test_a_photo_a_colmap_model_cannot_carry_is_refused_before_structure_from_motion(bad, tmp_path, capsys):
+    from ucsnet_deploy.colmap.sfm import list_photos
+    from ucsnet_deploy.common.errors import ScanError
+
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for k in range(3):
+        (photos / f"x:{k}.jpg").write_bytes(b"not decoded: the refusal comes first")
+    if bad == "dangling link":
+        name = "gone.jpg"
+        (photos / name).symlink_to(tmp_path / "nowhere.jpg")
+    else:
+        name = os.fsdecode(bad)
+        (photos / name).write_bytes(b"x")
+    with pytest.raises(ScanError) as err:
+        list_photos(photos)
+    assert str(photos / name) in str(err.value)
+    (photos / name).unlink()
+    assert list_photos(photos) == ["x:0.jpg", "x:1.jpg", "x:2.jpg"]  # a colon is a name's own character
