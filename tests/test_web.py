@@ -192,3 +192,29 @@ def test_ucs_web_replaces_its_own_site_and_not_one_the_user_added_to(export_dir,
     assert str(out) in err and "CNAME" in err and "not a previous output" in err and "Traceback" not in err
     assert (out / "CNAME").read_text() == "depth.example.org\n"
     assert (out / "index.html").is_file()
+
+
+@pytest.mark.parametrize("written", ["sub/..", "."])
+def test_a_sample_goes_by_its_folder_s_own_name_however_the_path_is_written(written, export_dir, scan, tmp_path,
+                                                                            monkeypatch):
+    work = tmp_path / "work"
+    shutil.copytree(scan, work / "garden")
+    (work / "garden" / "sub").mkdir()
+    monkeypatch.chdir(work / "garden" if written == "." else work)
+    sample = written if written == "." else f"garden/{written}"
+    assert web_main([str(export_dir), "--out", str(tmp_path / "site"), "--sample", sample]) == 0
+    index = json.loads((tmp_path / "site" / "samples" / "index.json").read_text())
+    assert [entry["name"] for entry in index] == ["garden"]
+    assert (tmp_path / "site" / "samples" / "garden" / "pair.txt").is_file()
+    assert not (tmp_path / "site" / "pair.txt").exists()
+
+
+def test_a_sample_whose_folder_name_is_not_utf8_is_refused_naming_it(export_dir, scan, tmp_path, capsys):
+    import os
+
+    odd = tmp_path / os.fsdecode(b"scan\xff")
+    shutil.copytree(scan, odd)
+    assert web_main([str(export_dir), "--out", str(tmp_path / "site"), "--sample", str(odd)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--sample" in err and "not UTF-8" in err, err
+    assert not (tmp_path / "site").exists()

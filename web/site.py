@@ -99,7 +99,23 @@ def _copy_sample(scan_dir: Path, dest: Path) -> dict:
     for rel in files:
         (dest / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(scan_dir / rel, dest / rel)
-    return {"name": scan_dir.name, "files": files}
+    return {"name": dest.name, "files": files}
+
+
+def sample_name(scan_dir) -> str:
+    """The name a sample scan goes by in the site (``samples/<name>/``, the page's list): its
+    folder's own name, however the path was written (``scan/..``, ``.``). Refused: a name the
+    page cannot carry (bytes that are not UTF-8, control characters)."""
+    name = Path(scan_dir).resolve().name
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise UcsError(f"--sample {scan_dir}: the folder name is not UTF-8 (bytes of another encoding), which "
+                       "the page cannot show or fetch; rename the folder") from None
+    if not name or not name.isprintable():
+        raise UcsError(f"--sample {scan_dir}: the folder name {name!r} cannot be a sample's name in the site "
+                       "(expected printable characters); rename the folder")
+    return name
 
 
 def build_site(export_dir, out_dir, samples=()) -> Path:
@@ -108,7 +124,7 @@ def build_site(export_dir, out_dir, samples=()) -> Path:
     directories bundled for the page's sample list. Returns ``out_dir``."""
     manifest, graph = read_portable_export(export_dir)
     out = Path(out_dir)
-    names = [Path(s).name for s in samples]
+    names = [sample_name(s) for s in samples]
     if len(set(names)) != len(names):
         raise UcsError(f"--sample: two samples have the same folder name ({', '.join(names)})")
     with atomic_directory(out, is_replaceable=lambda p: (p / MARKER).is_file(), own_entries=SITE_ENTRIES,
@@ -125,7 +141,7 @@ def build_site(export_dir, out_dir, samples=()) -> Path:
                     "colours": colour_tables(), "min_confidence": FusionSettings().min_confidence,
                     "wasm_memory_mb": WASM_MEMORY_MB, "bytes_per_pixel_view": BYTES_PER_PIXEL_VIEW}
         (tmp / "site.json").write_text(json.dumps(settings) + "\n", encoding="utf-8")
-        index = [_copy_sample(Path(s), tmp / "samples" / Path(s).name) for s in samples]
+        index = [_copy_sample(Path(s), tmp / "samples" / name) for s, name in zip(samples, names)]
         (tmp / "samples").mkdir(exist_ok=True)
         (tmp / "samples" / "index.json").write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
         (tmp / MARKER).write_text("written by ucs-web; a later ucs-web --out here replaces this folder\n")
