@@ -7,6 +7,7 @@ are the same sessions with those execution providers first.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -56,8 +57,13 @@ def create_session(path, threads, providers):
     """An onnxruntime session of the graph at ``path`` (an :class:`ExportDirError` naming it on failure)."""
     import onnxruntime as ort
 
+    source = str(path)
     try:
-        return ort.InferenceSession(str(path), sess_options=session_options(threads), providers=providers)
+        source.encode("utf-8")
+    except UnicodeEncodeError:  # a folder named in another encoding: onnxruntime takes no such path,
+        source = Path(path).read_bytes()  # but the graph's bytes (an export's graphs hold their weights)
+    try:
+        return ort.InferenceSession(source, sess_options=session_options(threads), providers=providers)
     except Exception as exc:  # onnxruntime raises its own untyped errors for bad graphs
         raise ExportDirError(f"{path}: onnxruntime cannot load this graph ({str(exc).splitlines()[0][:200]})") from None
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -257,3 +258,11 @@ def test_the_manifests_opset_is_the_graphs_opset(exported):
         model = onnx.load(exported / graph["file"], load_external_data=False)
         default = [o.version for o in model.opset_import if o.domain in ("", "ai.onnx")]
         assert default == [manifest["opset"]], f"{name}: graph opset {default}, manifest {manifest['opset']}"
+
+
+def test_an_export_in_a_folder_whose_name_is_not_utf8_loads_in_onnxruntime(exported, tmp_path):
+    from ucsnet_deploy.backends.onnxruntime import create_session
+
+    odd = Path(shutil.copytree(exported, tmp_path / os.fsdecode(b"export\xff")))
+    session = create_session(odd / "feature.onnx", 1, ["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()]
