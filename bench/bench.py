@@ -188,6 +188,105 @@ def _export_is_of(export_dir: Path, checkpoint: Path, planes=None) -> bool:
         return False
 
 
+#: The file ucs-bench puts in a work dir it makes (``--work-dir``): the folder is the bench's own to
+#: reuse, and the file records the exports the bench wrote there (by their manifest's SHA-256),
+#: so that an export put there by someone else is never replaced.
+WORK_MARKER = ".ucs-bench-work.json"
+
+
+def export_dir_name(planes=None) -> str:
+    """The folder of the work dir holding the export for ``planes`` (None: the published planes)."""
+    return "export" if planes is None else "export_planes_" + "-".join(map(str, planes))
+
+
+def _manifest_digest(export_dir: Path) -> str | None:
+    from ucsnet_deploy.common.fsutil import sha256_file
+
+    try:
+        return sha256_file(Path(export_dir) / "manifest.json")
+    except OSError:
+        return None
+
+
+def read_work_marker(work_dir) -> dict | None:
+    """The marker of a work dir the bench made (``{"tool": "ucs-bench", "exports": {name: sha256}}``);
+    None where there is none; a file of that name that is not one is refused, naming it."""
+    path = Path(work_dir) / WORK_MARKER
+    if not path.exists() and not path.is_symlink():
+        return None
+    try:
+        marker = json.loads(path.read_text(encoding="utf-8")) if path.is_file() and not path.is_symlink() else None
+    except (OSError, ValueError):
+        marker = None
+    if not (isinstance(marker, dict) and marker.get("tool") == "ucs-bench" and isinstance(marker.get("exports"), dict)):
+        raise UcsError(f"--work-dir {work_dir}: {path} is not the marker ucs-bench writes; choose another --work-dir")
+    return marker
+
+
+def check_work_dir(work_dir, checkpoint, planes_list=(None,)) -> None:
+    """Refuse, before any work, a ``--work-dir`` the bench may not use: a file; an existing folder
+    holding anything without the bench's marker (:data:`WORK_MARKER`: the user's files, an export
+    of theirs, which the bench would write among or replace); in a folder of the bench's, an
+    export the bench would replace (not one of ``checkpoint`` with the planes of ``planes_list``)
+    that it did not write, or that changed since it did. A folder that does not exist, or an
+    empty one, passes."""
+    from ucsnet_deploy.common.fsutil import BROWSER_LITTER
+
+    from ucsnet_deploy.runtime.outdir import OutputLock
+
+    work = Path(work_dir)
+    if work.exists() and not work.is_dir():
+        raise UcsError(f"--work-dir {work}: exists and is not a directory; give a new or empty folder, "
+                       "or one an earlier ucs-bench made")
+    if not work.is_dir():
+        return
+    lock = OutputLock(work, tool="ucs-bench").path.name
+    held = sorted(p.name for p in work.iterdir()
+                  if p.name not in (WORK_MARKER, lock) and p.name.lower() not in BROWSER_LITTER)
+    marker = read_work_marker(work)
+    if marker is None:
+        if held:
+            shown = ", ".join(n if n.isprintable() else ascii(n) for n in held[:5]) + (
+                f" and {len(held) - 5} more" if len(held) > 5 else "")
+            raise UcsError(f"--work-dir {work}: holds {shown}, and ucs-bench did not make this folder (it has no "
+                           f"{WORK_MARKER}); the bench would write among those or replace them: give a new or "
+                           "empty folder, or one an earlier ucs-bench made")
+        return
+    for planes in planes_list:
+        export_dir = work / export_dir_name(planes)
+        if not export_dir.exists() and not export_dir.is_symlink():
+            continue
+        if export_dir.is_symlink() or not export_dir.is_dir():
+            raise UcsError(f"--work-dir {work}: {export_dir} is not a folder the bench wrote (a link or a file); "
+                           "move it out or choose another --work-dir")
+        if _export_is_of(export_dir, Path(checkpoint), planes):
+            continue  # reused as it is, not replaced
+        if marker["exports"].get(export_dir.name) != _manifest_digest(export_dir):
+            raise UcsError(f"--work-dir {work}: {export_dir} is an export ucs-bench did not write (or one changed "
+                           "since it did), and this benchmark would replace it; move it out or choose another "
+                           "--work-dir")
+
+
+def claim_work_dir(work_dir) -> None:
+    """Make ``work_dir`` (where missing) and mark it as the bench's (:data:`WORK_MARKER`); call it
+    after :func:`check_work_dir`, holding the work dir's lock."""
+    from ucsnet_deploy.common.fsutil import write_text_atomic
+
+    work = Path(work_dir)
+    if read_work_marker(work) is None:
+        write_text_atomic(work / WORK_MARKER, json.dumps({"tool": "ucs-bench", "exports": {}}, indent=2) + "\n")
+
+
+def _record_export(work_dir: Path, export_dir: Path) -> None:
+    """Note in a marked work dir that the bench wrote ``export_dir`` (it may replace it later)."""
+    from ucsnet_deploy.common.fsutil import write_text_atomic
+
+    marker = read_work_marker(work_dir)
+    if marker is not None:
+        marker["exports"][export_dir.name] = _manifest_digest(export_dir)
+        write_text_atomic(Path(work_dir) / WORK_MARKER, json.dumps(marker, indent=2) + "\n")
+
+
 def parse_contender(name: str):
     """``BACKEND:PRECISION[:keep|:release]`` (``ucs-run --keep-buffers`` or ``--release-buffers``;
     neither: the backend's default), BACKEND a name of the backend registry, to
@@ -253,9 +352,10 @@ def run_bench(width=640, height=480, views=5, backends=("onnxruntime:fp32",), re
     if not (scan_dir / "pair.txt").is_file():
         synthesize(scan_dir, seed=HELD_OUT_SEED, views=views, width=width, height=height)
     config = UCSNetConfig(planes=tuple(planes)) if planes else UCSNetConfig()
-    export_dir = tmp / ("export" if planes is None else "export_planes_" + "-".join(map(str, planes)))
+    export_dir = tmp / export_dir_name(planes)
     if not _export_is_of(export_dir, checkpoint, planes):  # a work dir reused with another checkpoint re-exports
         export_checkpoint(checkpoint, export_dir, config=config, verify=False, log=lambda m: None)
+        _record_export(tmp, export_dir)
     view = load_view(scan_dir, views, read_export(export_dir).config, max_size=(width, height))
     model = load_model(checkpoint, config)
     ops = get_ops("fast")

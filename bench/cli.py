@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 import tempfile
+from pathlib import Path
 
-from ucsnet_deploy.common.cliargs import make_parser, size_type
+from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import check_apart, write_text_atomic
 
@@ -15,7 +16,7 @@ def build_parser():
                                  "the runtime's backends side by side on a generated scan: per-step latency, peak "
                                  "memory, depth parity against the published path.")
     p.add_argument("--size", type=size_type(32), default=(640, 480), help="scan size WIDTHxHEIGHT, multiples of 32")
-    p.add_argument("--views", type=int, default=5, help="views per reference view, itself included")
+    p.add_argument("--views", type=number_type(int, minimum=2), default=5, help="views per reference view, itself included")
     p.add_argument("--backends", default=None,
                    help="comma-separated BACKEND:PRECISION[:keep|:release], e.g. "
                         "auto:fp32,openvino:bf16,onnxruntime:fp32 (:keep and :release: OpenVINO keeps its buffers "
@@ -25,30 +26,28 @@ def build_parser():
                         "auto:bf16 (what ucs-run runs without flags and with --precision bf16; bf16 where OpenVINO "
                         "is installed), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "
                         "has them")
-    p.add_argument("--reps", type=int, default=5, help="measured repetitions, after --warmup")
-    p.add_argument("--warmup", type=int, default=1, help="repetitions run first and not counted (a --sweep's other configurations: 1 each)")
-    p.add_argument("--threads", type=int, default=2, help="threads of every contender (PyTorch, backends, kernels)")
+    p.add_argument("--reps", type=number_type(int, minimum=1), default=5, help="measured repetitions, after --warmup")
+    p.add_argument("--warmup", type=number_type(int, minimum=0), default=1, help="repetitions run first and not counted (a --sweep's other configurations: 1 each)")
+    p.add_argument("--threads", type=number_type(int, minimum=1), default=2, help="threads of every contender (PyTorch, backends, kernels)")
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")
     p.add_argument("--sweep", action="store_true",
                    help="also run a sweep: 320x256 to 1280x960 at 5 views; 3, 5 and 9 views and planes 32/16/8 to "
                         "128/64/16 at 640x480 (PyTorch and the backends); then print how time grows with "
                         "pixels, planes x pixels and views, and peak memory (unless --no-memory)")
-    p.add_argument("--sweep-reps", type=int, default=3, help="measured repetitions per sweep configuration")
-    p.add_argument("--work-dir", default=None, help="keep the generated scan and export here (reused)")
-    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--sweep-reps", type=number_type(int, minimum=1), default=3, help="measured repetitions per sweep configuration")
+    p.add_argument("--work-dir", default=None,
+                   help="keep the generated scan and export here (reused): a new or empty folder, which the bench "
+                        "marks as its own, or one it made before")
+    p.add_argument("--json", default=None, help="write the results to this file (apart from --work-dir and --checkpoint)")
     return p
 
 
 @cli_entry
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    if args.reps < 1 or args.views < 2:
-        raise UcsError("--reps must be >= 1 and --views >= 2")
     from .bench import parse_contender
 
-    if args.sweep_reps < 1:
-        raise UcsError("--sweep-reps must be >= 1")
     if args.backends is None:
         from ucsnet_deploy.backends.auto import openvino_import_error
         from ucsnet_deploy.backends.onnxruntime import available_providers
@@ -60,15 +59,60 @@ def main(argv=None):
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:
         parse_contender(b)  # a misspelt contender fails before the scan and export are made
-    if args.json:
-        from ucsnet_deploy.models.bundled import bundled_checkpoint
+    from ucsnet_deploy.models.bundled import bundled_checkpoint
 
-        check_apart(args.json, {"--checkpoint": args.checkpoint or bundled_checkpoint()}, "--json")
+    checkpoint = args.checkpoint or bundled_checkpoint()
+    if args.json:
+        _check_json(args.json, {"--checkpoint": checkpoint, "--work-dir": args.work_dir})
     if args.work_dir:
-        return _bench(args, backends, args.work_dir)
+        return _bench_in_work_dir(args, backends, Path(args.work_dir), checkpoint)
     # One scratch directory for every configuration (one export), removed afterwards.
     with tempfile.TemporaryDirectory(prefix="ucs-bench-") as work_dir:
         return _bench(args, backends, work_dir)
+
+
+def _check_json(path, inputs: dict) -> None:
+    """Refuse, before the benchmark, a ``--json`` that cannot be written or would be written over
+    an input: a directory, a path under a file, one that is, holds or lies inside ``inputs``."""
+    target = Path(path)
+    if target.is_dir():
+        raise UcsError(f"--json {target}: is a directory; expected the path of the file to write the results to")
+    parent = target.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UcsError(f"--json {target}: {parent} is a file, not a folder the results could be written in")
+    check_apart(target, inputs, "--json")
+
+
+def _export_planes(args) -> list:
+    """The planes of every export this run uses (None: the published ones), as run_bench names them."""
+    planes = [None]
+    if args.sweep:
+        from .bench import DEFAULT_PLANES, sweep_configs
+
+        planes += [p for (_, _, _, p) in sweep_configs() if p != DEFAULT_PLANES and p not in planes]
+    return planes
+
+
+def _bench_in_work_dir(args, backends, work: Path, checkpoint) -> int:
+    """:func:`_bench` in the user's ``--work-dir``: refused before any work where it is not the
+    bench's own (:func:`~.bench.check_work_dir`), then marked as the bench's and held locked for
+    the run's life (a second bench there is refused, naming the process)."""
+    from ucsnet_deploy.runtime.outdir import OutputLock
+
+    from .bench import check_work_dir, claim_work_dir
+
+    planes = _export_planes(args)
+    check_work_dir(work, checkpoint, planes)  # nothing written yet
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UcsError(f"--work-dir {work}: cannot be created ({exc.strerror or exc})") from None
+    with OutputLock(work, tool="ucs-bench", what="work dir"):
+        check_work_dir(work, checkpoint, planes)  # again, holding the lock
+        claim_work_dir(work)
+        return _bench(args, backends, str(work))
 
 
 def _bench(args, backends, work_dir) -> int:

@@ -53,11 +53,16 @@ def check_no_overlap(scan_root: Path, out_scan: Path, export_dir=None) -> None:
 
 
 class OutputLock:
-    """An exclusive lock on one output scan folder, held while a run writes into it; the kernel
-    releases it when the process ends, however it ends, so a killed run leaves no stale lock."""
+    """An exclusive lock on one output folder, held while a run writes into it; the kernel
+    releases it when the process ends, however it ends, so a killed run leaves no stale lock.
 
-    def __init__(self, out_scan: Path):
-        self.path = Path(out_scan) / LOCK_NAME
+    By default ucs-run's lock on an output scan (:data:`LOCK_NAME`); another tool names itself
+    (``tool``: its lock file is ``.<tool>.lock``) and what the folder is to it (``what``), which
+    the refusal of a second writer states."""
+
+    def __init__(self, out_scan: Path, tool: str = "ucs-run", what: str = "output scan"):
+        self.tool, self.what = tool, what
+        self.path = Path(out_scan) / (LOCK_NAME if tool == "ucs-run" else f".{tool}.lock")
         self._fd = None
 
     def __enter__(self):
@@ -71,7 +76,7 @@ class OutputLock:
             except BlockingIOError:
                 holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
                 os.close(fd)
-                raise UcsError(f"{self.path.parent}: another ucs-run ({holder}) is writing this output scan; "
+                raise UcsError(f"{self.path.parent}: another {self.tool} ({holder}) is writing this {self.what}; "
                                "wait for it to finish or stop it, then run again") from None
             # The holder before us removes the file as it lets go: a lock on a removed file guards
             # nothing, so take the one at the path now.

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from ucsnet_deploy.common.cliargs import make_parser, size_type
+from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 from ucsnet_deploy.synth.seeds import TRAIN_SEED_BASE, VAL_SEED_BASE
@@ -30,6 +30,18 @@ def _stages(text: str) -> tuple:
     return tuple(sorted({int(x) - 1 for x in parts}))
 
 
+#: Counts that must be at least one (steps, samples per step, scenes, threads ...), and at least zero.
+POSITIVE = number_type(int, minimum=1)
+COUNT = number_type(int, minimum=0)
+
+
+def _views(text: str) -> int:
+    try:
+        return number_type(int, minimum=2)(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc} (a reference view and at least one source)") from None
+
+
 def build_parser():
     p = make_parser("ucs-train", "Train UCS-Net as published; writes checkpoints in the official format to "
                                  "OUT/last.ckpt.")
@@ -43,17 +55,18 @@ def build_parser():
                    help="train nothing: write OUT/average.ckpt, the uniform mean of these checkpoints' weights "
                         "(late checkpoints of one run: stochastic weight averaging)")
     p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
-    p.add_argument("--steps", type=int, default=6000, help="optimizer steps in all")
-    p.add_argument("--batch", type=int, default=2, help="samples per step")
-    p.add_argument("--steps-per-epoch", type=int, default=250, help="steps between validation and checkpoints")
-    p.add_argument("--scenes", type=int, default=400, help="generated training scenes")
-    p.add_argument("--val-scenes", type=int, default=8, help="generated validation scenes")
+    p.add_argument("--steps", type=POSITIVE, default=6000, help="optimizer steps in all")
+    p.add_argument("--batch", type=POSITIVE, default=2, help="samples per step")
+    p.add_argument("--steps-per-epoch", type=POSITIVE, default=250, help="steps between validation and checkpoints")
+    p.add_argument("--scenes", type=POSITIVE, default=400, help="generated training scenes")
+    p.add_argument("--val-scenes", type=COUNT, default=8, help="generated validation scenes")
     p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size")
-    p.add_argument("--views", type=int, default=3, help="views per sample, reference included")
+    p.add_argument("--views", type=_views, default=3,
+                   help="views per sample, reference included (MVS needs a reference and at least one source)")
     p.add_argument("--resume", default=None, help="checkpoint to resume from (model, optimizer, step)")
     p.add_argument("--seed", type=int, default=0, help="run seed: initialisation, sampling, training scenes")
     p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+    p.add_argument("--threads", type=POSITIVE, default=None, help="torch threads (default: all cores)")
     g = p.add_argument_group("--generator world")
     g.add_argument("--generator", choices=("planes", "world"), default="planes",
                    help="generated scenes: synth.scene planes and boxes (default) or the synth.world families")
@@ -61,12 +74,12 @@ def build_parser():
                    help="training families (default: every family but the held-out ones)")
     g.add_argument("--val-families", type=_families, default=None,
                    help="validation families (default: the held-out ones)")
-    g.add_argument("--pool", type=int, default=48, help="scenes kept rendered")
-    g.add_argument("--reuse", type=float, default=4.0,
+    g.add_argument("--pool", type=POSITIVE, default=48, help="scenes kept rendered")
+    g.add_argument("--reuse", type=number_type(float, above=0), default=4.0,
                    help="samples per rendered scene on average")
-    g.add_argument("--legacy-fraction", type=float, default=0.1,
+    g.add_argument("--legacy-fraction", type=number_type(float, minimum=0, maximum=1), default=0.1,
                    help="fraction of new scenes from synth.scene")
-    p.add_argument("--warmup", type=int, default=500,
+    p.add_argument("--warmup", type=COUNT, default=500,
                    help="steps of learning-rate warm-up from a third (500 as published)")
     p.add_argument("--keep-checkpoints", action="store_true", help="also keep OUT/step{N}.ckpt at every epoch")
     p.add_argument("--loss-in-intervals", action="store_true",
@@ -106,8 +119,7 @@ def main(argv=None):
         return 0
     if not args.out:
         raise UcsError("OUT: the output directory is required unless --validate is given")
-    from .data import DtuSource, SyntheticSource
-    from .train import TrainSettings, check_training_out, train
+    from .train import TrainSettings, check_resume, check_training_out
 
     check_training_out(args.out, args.resume)  # before the scenes are rendered
 
@@ -116,6 +128,45 @@ def main(argv=None):
                              loss_in_intervals=args.loss_in_intervals, keep_checkpoints=args.keep_checkpoints,
                              warmup=args.warmup,
                              fp32_stages=args.fp32_stages)
+    if args.resume:
+        check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
+    return _train_locked(args, settings)
+
+
+def _train_locked(args, settings) -> int:
+    """Train into ``args.out`` holding its lock for the run's life (scenes included), so that a
+    second run into the same folder is refused instead of mixing its checkpoints with this one's;
+    a folder this run made and left empty (refused, failed) is removed."""
+    import os
+    from pathlib import Path
+
+    from ucsnet_deploy.runtime.outdir import OutputLock
+
+    from .train import check_training_out
+
+    out = Path(args.out)
+    made = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UcsError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+    try:
+        with OutputLock(out, tool="ucs-train", what="training output folder"):
+            check_training_out(out, args.resume)  # again, holding the lock: a run may have finished meanwhile
+            return _train(args, settings)
+    finally:
+        if made:
+            try:
+                os.rmdir(out)  # only where empty: nothing was written
+            except OSError:
+                pass
+
+
+def _train(args, settings) -> int:
+    from .data import DtuSource, SyntheticSource
+    from .train import train
+
+    w, h = args.size
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
         val = []

@@ -27,10 +27,10 @@ import torch
 import torch.nn.functional as F
 
 from ucsnet_deploy.common.config import UCSNetConfig
-from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.errors import CheckpointError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_path
 from ucsnet_deploy.models import UCSNet, save_checkpoint
-from ucsnet_deploy.models.checkpoint import extract_state_dict, match_state_dict, read_checkpoint
+from ucsnet_deploy.models.checkpoint import check_weights, extract_state_dict, match_state_dict, read_checkpoint
 
 STAGE_WEIGHTS = (0.5, 1.0, 2.0)
 
@@ -125,6 +125,8 @@ def check_training_out(out_dir, resume=None) -> None:
     ``last.ckpt`` over them and mix its ``step{N}.ckpt`` among theirs. Continuing the run in it
     (``resume`` a checkpoint inside ``OUT``) is what may write there."""
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UcsError(f"{out_dir}: exists and is not a directory; OUT is the folder the checkpoints are written to")
     if not out_dir.is_dir():
         return
     held = sorted(p.name for p in out_dir.glob("*.ckpt") if p.name == "last.ckpt" or p.name.startswith("step"))
@@ -132,6 +134,90 @@ def check_training_out(out_dir, resume=None) -> None:
         shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
         raise UcsError(f"{out_dir}: holds the checkpoints of a run ({shown}); continue it with --resume "
                        f"{out_dir / 'last.ckpt'}, or train into an empty folder")
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f"a {type(value).__name__}"
+
+
+def _load_optimizer(opt, state, path) -> None:
+    """Load the checkpoint's ``optimizer`` into ``opt`` (Adam over UCS-Net's parameters), refusing,
+    naming the key, a state that does not fit: one the first update would fail on (or write NaN
+    into the weights from)."""
+    def refuse(why):
+        raise CheckpointError(f"{path}: key 'optimizer' {why}; resume from a checkpoint ucs-train wrote "
+                              "(its Adam state over UCS-Net's parameters)")
+
+    if not isinstance(state, dict):
+        refuse(f"is {_shown(state)}, not a state_dict")
+    try:
+        opt.load_state_dict(state)
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError, RuntimeError) as exc:
+        refuse(f"does not fit this network ({type(exc).__name__}: {' '.join(str(exc).split())[:160]})")
+    for g in opt.param_groups:
+        betas = g.get("betas")
+        if not (isinstance(betas, (tuple, list)) and len(betas) == 2
+                and all(isinstance(b, (int, float)) and 0 <= b < 1 for b in betas)):
+            refuse(f"has betas {_shown(betas)}, expected two numbers in [0, 1)")
+        for key in ("eps", "weight_decay"):
+            v = g.get(key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                refuse(f"has {key} {_shown(v)}, expected a finite number >= 0")
+    for i, p in enumerate(q for g in opt.param_groups for q in g["params"]):
+        st = opt.state.get(p)
+        if not st:
+            continue
+        step = st.get("step")
+        if not (isinstance(step, torch.Tensor) and step.numel() == 1 and bool(torch.isfinite(step).all())
+                and float(step) >= 0) and not (isinstance(step, (int, float)) and not isinstance(step, bool)
+                                               and math.isfinite(step) and step >= 0):
+            refuse(f"has step {_shown(step)} for parameter {i}, expected a count >= 0")
+        for key in ("exp_avg", "exp_avg_sq"):
+            t = st.get(key)
+            if not isinstance(t, torch.Tensor) or tuple(t.shape) != tuple(p.shape):
+                got = f"shape {tuple(t.shape)}" if isinstance(t, torch.Tensor) else _shown(t)
+                refuse(f"has {key} of parameter {i} as {got}, expected shape {tuple(p.shape)}")
+            if not bool(torch.isfinite(t).all()):
+                refuse(f"has non-finite values in {key} of parameter {i}")
+
+
+def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
+    """Load the checkpoint ``resume`` into ``model`` and ``opt``; its ``(step, history)``. Refused,
+    naming the file and key: weights that are not finite or not UCS-Net's, a ``step`` that is not
+    a count, a ``history`` that is not a list of epoch records, an optimizer state that does not
+    fit, and a ``step`` at or past ``steps`` (nothing would be trained, nor written)."""
+    obj = read_checkpoint(resume)
+    state = extract_state_dict(obj, resume)
+    check_weights(state, resume)
+    match_state_dict(model, state, resume)
+    step, history = 0, []
+    if isinstance(obj, dict):
+        step = obj.get("step", 0)
+        if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+            raise CheckpointError(f"{resume}: key 'step' is {_shown(step)}, expected a whole number >= 0 "
+                                  "(the optimizer steps the run had done)")
+        history = obj.get("history")
+        history = [] if history is None else history
+        if not isinstance(history, list) or not all(isinstance(h, dict) for h in history):
+            raise CheckpointError(f"{resume}: key 'history' is {_shown(history)}, expected a list of epoch "
+                                  "records (dicts)")
+        if obj.get("optimizer") is not None:
+            _load_optimizer(opt, obj["optimizer"], resume)
+    if step >= steps:
+        raise UcsError(f"{resume} is at step {step}, --steps {steps} leaves nothing to train: give a larger --steps")
+    return step, list(history)
+
+
+def _model_and_optimizer(settings: TrainSettings, config: UCSNetConfig | None = None):
+    model = UCSNet(config)
+    return model, torch.optim.Adam(model.parameters(), lr=settings.lr, betas=(0.9, 0.999))
+
+
+def check_resume(resume, settings: TrainSettings, config: UCSNetConfig | None = None) -> None:
+    """Refuse, before any scene is generated, a checkpoint :func:`train` could not continue
+    (:func:`load_resume`); it is loaded into a network of its own."""
+    load_resume(resume, *_model_and_optimizer(settings, config), settings.steps)
 
 
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
@@ -144,17 +230,11 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
     rng = np.random.default_rng(settings.seed)
-    model = UCSNet(config)
-    opt = torch.optim.Adam(model.parameters(), lr=settings.lr, betas=(0.9, 0.999))
+    model, opt = _model_and_optimizer(settings, config)
     step = 0
     history = []
     if resume:
-        obj = read_checkpoint(resume)
-        match_state_dict(model, extract_state_dict(obj, resume), resume)
-        if isinstance(obj, dict) and obj.get("optimizer"):
-            opt.load_state_dict(obj["optimizer"])
-        step = int(obj.get("step", 0)) if isinstance(obj, dict) else 0
-        history = list(obj.get("history", [])) if isinstance(obj, dict) else []
+        step, history = load_resume(resume, model, opt, settings.steps)
         rng = np.random.default_rng([settings.seed, step])
         log(f"resumed from {resume} at step {step}")
     model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
