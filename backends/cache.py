@@ -33,11 +33,16 @@ def cache_root() -> Path | None:
 
 def cache_dir(kind: str) -> Path | None:
     """The folder for ``kind`` (``"openvino"``, ``"numba"``), created; None where caching is off
-    or the folder cannot be made (then everything is compiled in each process, as without a cache)."""
+    or the folder cannot be made or named to the compilers (a path that is not UTF-8): then
+    everything is compiled in each process, as without a cache."""
     root = cache_root()
     if root is None:
         return None
     path = root / kind
+    try:
+        str(path).encode("utf-8")  # OpenVINO takes no path that is not UTF-8: no cache, as if off
+    except UnicodeEncodeError:
+        return None
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError:

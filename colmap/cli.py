@@ -5,13 +5,14 @@ A thin layer over :func:`convert_source`, which a user can also import.
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import ScanError, UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import check_apart, check_replaceable
+from ucsnet_deploy.common.fsutil import check_apart, check_replaceable, clean_dead_workdirs
 from ucsnet_deploy.formats.colmap_model import ColmapCamera, find_model_dir, read_model
 
 from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
@@ -26,6 +27,11 @@ def _two_view_camera(options: SfmOptions, size) -> ColmapCamera:
 
     return ColmapCamera(1, options.camera_model, size[0], size[1],
                         np.array(camera_params_list(options.camera_params)))
+
+
+#: The temporary folder of a conversion (the SfM database and model), beside ``--out``: the
+#: converting process's pid follows it, so a later run removes the one a killed run left.
+WORK_PREFIX = ".ucs-colmap-"
 
 
 def convert_source(source, out, images=None, options: SfmOptions | None = None, log=None) -> dict:
@@ -44,10 +50,14 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     check_replaceable(out, **REPLACE_RULE)  # before the work, not after it
     model_dir = find_model_dir(source)
     extra = {}
-    with tempfile.TemporaryDirectory(prefix=".ucs-colmap-", dir=_existing_parent(out)) as work:
+    parent = _existing_parent(out)
+    clean_dead_workdirs(parent, WORK_PREFIX)  # what a killed conversion left beside its output
+    with tempfile.TemporaryDirectory(prefix=f"{WORK_PREFIX}{os.getpid()}-", dir=parent) as work:
         if model_dir is not None:
             if options.camera_params is not None:
                 raise UcsError("--camera-params: applies to photos; a COLMAP model has its own cameras")
+            if options.camera_model is not None:
+                raise UcsError("--camera-model: applies to photos; a COLMAP model has its own cameras")
             images_dir = Path(images) if images is not None else source / "images"
             if not images_dir.is_dir():
                 raise ScanError(f"{images_dir}: no such folder: the workspace's images are missing (the model is "

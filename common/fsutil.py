@@ -181,6 +181,8 @@ def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> 
     output or that holds names beyond ``own_entries`` (the user's notes, files another tool put
     there: replacing the folder would delete them)."""
     path = Path(path).absolute()
+    if path.is_symlink():  # replacing it would put a folder where the link was, and leave its target
+        raise UcsError(f"{path}: a link (to {os.readlink(path)}); give the folder itself, not a link to it")
     if path.exists() and not path.is_dir():
         raise UcsError(f"{path}: exists and is not a directory")
     if not path.exists() or all(_is_litter(p) for p in path.iterdir()):
@@ -291,6 +293,27 @@ def clean_stale_directories(path) -> list[Path]:
             os.replace(entry, path)
         else:
             shutil.rmtree(entry, ignore_errors=True)
+        done.append(entry)
+    return done
+
+
+def clean_dead_workdirs(parent, prefix: str) -> list[Path]:
+    """Remove the folders ``<prefix><pid>-<random>`` in ``parent`` (what ``tempfile`` makes with
+    that prefix and a pid) whose process is gone: a killed run's scratch. Nothing else."""
+    pattern = re.compile(rf"{re.escape(prefix)}(\d+)-{_RANDOM}")
+    done = []
+    try:
+        entries = list(Path(parent).iterdir())
+    except OSError:
+        return done
+    for entry in entries:
+        m = pattern.fullmatch(entry.name)
+        if m is None or entry.is_symlink() or not entry.is_dir():
+            continue
+        pid = int(m.group(1))
+        if pid == os.getpid() or _pid_alive(pid):
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
         done.append(entry)
     return done
 

@@ -117,3 +117,14 @@ def test_numbas_own_cache_setting_is_left_as_it_was():
     from ucsnet_deploy.custom_ops import fast  # noqa: F401 (decorating the kernels sets it for a moment)
 
     assert numba.config.CACHE_DIR == os.environ.get("NUMBA_CACHE_DIR", "")
+
+
+def test_a_cache_folder_whose_name_is_not_utf8_means_no_cache_not_an_error(monkeypatch, tmp_path, exported):
+    import os
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / os.fsdecode(b"cache\xff")))
+    assert cache_dir("openvino") is None
+    pytest.importorskip("openvino", reason="OpenVINO (a dependency of the package) cannot be imported here")
+    from ucsnet_deploy.backends import open_backend
+
+    assert open_backend("openvino", exported, threads=1).describe()["cache_dir"] is None

@@ -250,3 +250,26 @@ def test_without_a_listing_a_tool_s_flat_folders_may_hold_only_its_own_file_name
     with pytest.raises(UcsError) as err:
         check_replaceable(out, own_entries=own)
     assert "images/IMG_0001.CR2, images/raw/" in str(err.value), err.value
+
+
+def test_a_link_is_not_replaced_by_a_folder_of_its_own(tmp_path):
+    real = tmp_path / "real"
+    _own_output(real, ["a.txt"])
+    link = tmp_path / "site"
+    link.symlink_to(real, target_is_directory=True)
+    with pytest.raises(UcsError, match="a link"):
+        with atomic_directory(link, own_entries=("a.txt",)) as tmp:
+            (tmp / "a.txt").write_text("new\n")
+    assert link.is_symlink() and (real / "a.txt").read_text() == "earlier output\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["real", "site"]
+
+
+def test_only_dead_processes_scratch_folders_are_cleaned(tmp_path):
+    dead = tmp_path / f".ucs-colmap-{2 ** 22 + 99}-abcd_123"
+    alive = tmp_path / f".ucs-colmap-{os.getpid()}-abcd_123"
+    users = [tmp_path / ".ucs-colmap-notes", tmp_path / f".ucs-colmap-{2 ** 22 + 99}-my-backup"]
+    for folder in (dead, alive, *users):
+        folder.mkdir()
+        (folder / "x").write_text("x\n")
+    assert fsutil.clean_dead_workdirs(tmp_path, ".ucs-colmap-") == [dead]
+    assert not dead.exists() and alive.exists() and all(u.exists() for u in users)
