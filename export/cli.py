@@ -37,7 +37,8 @@ def build_parser():
     p.add_argument("--no-verify", action="store_true", help="skip verification against PyTorch")
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="allow a checkpoint that needs code execution to load (only for files you trust)")
-    p.add_argument("--threads", type=int, default=None, help="onnxruntime threads for verification (default: onnxruntime's own choice)")
+    p.add_argument("--threads", type=int, default=None, help="threads for verification, onnxruntime's and the PyTorch reference's (default: "
+                        "their own choice)")
     p.add_argument("--portable", action="store_true",
                    help="also write ucsnet.onnx: the whole network, warp, variance and hypotheses "
                         "included, in standard ONNX operators for any runtime (inputs: images, per-stage "

@@ -8,6 +8,7 @@ durations are logged instead.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import time
@@ -60,6 +61,24 @@ def _export_files() -> frozenset:
 
 def _is_export_file(entry: Path) -> bool:
     return entry.name in _export_files() and entry.is_file()
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """PyTorch's reference runs on ``threads`` threads while the block runs (None: as the process
+    has it), so that the verification written in the manifest, whose last digits follow the order
+    of PyTorch's sums, is the same in every process: a re-export is byte-identical."""
+    if threads is None:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 #: When an export may replace a folder (``check_replaceable``'s and ``atomic_directory``'s terms).
@@ -131,7 +150,8 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         if verify:
             t = time.perf_counter()
             graphs = open_backend("onnxruntime", tmp, BackendOptions(threads=threads), manifest=manifest)
-            result = verify_export(model, graphs, cases)
+            with torch_threads(threads):
+                result = verify_export(model, graphs, cases)
             manifest["verification"] = result
             log(f"verified against PyTorch in {time.perf_counter() - t:.1f} s: depth relative error of the graphs "
                 f"{result['worst_depth_max_rel']:.2e} (max), of the chain {result['worst_chained_depth_p99_rel']:.2e} "
@@ -143,8 +163,9 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         if portable:
             from .portable import write_portable
 
-            manifest["portable"] = write_portable(model, config, opset, tmp, manifest, verify=verify,
-                                                  cases=cases, threads=threads, log=log)
+            with torch_threads(threads):
+                manifest["portable"] = write_portable(model, config, opset, tmp, manifest, verify=verify,
+                                                      cases=cases, threads=threads, log=log)
         (tmp / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     log(f"exported {checkpoint} to {out_dir} in {time.perf_counter() - t0:.1f} s")
     return manifest
