@@ -230,7 +230,7 @@ def check_work_dir(work_dir, checkpoint, planes_list=(None,)) -> None:
     export the bench would replace (not one of ``checkpoint`` with the planes of ``planes_list``)
     that it did not write, or that changed since it did. A folder that does not exist, or an
     empty one, passes."""
-    from ucsnet_deploy.common.fsutil import BROWSER_LITTER
+    from ucsnet_deploy.common.fsutil import foreign_entries
 
     from ucsnet_deploy.runtime.outdir import OutputLock
 
@@ -241,8 +241,7 @@ def check_work_dir(work_dir, checkpoint, planes_list=(None,)) -> None:
     if not work.is_dir():
         return
     lock = OutputLock(work, tool="ucs-bench").path.name
-    held = sorted(p.name for p in work.iterdir()
-                  if p.name not in (WORK_MARKER, lock) and p.name.lower() not in BROWSER_LITTER)
+    held = foreign_entries(work, (WORK_MARKER, lock))
     marker = read_work_marker(work)
     if marker is None:
         if held:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import check_apart, write_text_atomic
+from ucsnet_deploy.common.fsutil import check_apart, check_file_writable, write_text_atomic
 
 
 def build_parser():
@@ -63,26 +63,13 @@ def main(argv=None):
 
     checkpoint = args.checkpoint or bundled_checkpoint()
     if args.json:
-        _check_json(args.json, {"--checkpoint": checkpoint, "--work-dir": args.work_dir})
+        check_file_writable(args.json, f"--json {args.json}", "the results")
+        check_apart(args.json, {"--checkpoint": checkpoint, "--work-dir": args.work_dir}, "--json")
     if args.work_dir:
         return _bench_in_work_dir(args, backends, Path(args.work_dir), checkpoint)
     # One scratch directory for every configuration (one export), removed afterwards.
     with tempfile.TemporaryDirectory(prefix="ucs-bench-") as work_dir:
         return _bench(args, backends, work_dir)
-
-
-def _check_json(path, inputs: dict) -> None:
-    """Refuse, before the benchmark, a ``--json`` that cannot be written or would be written over
-    an input: a directory, a path under a file, one that is, holds or lies inside ``inputs``."""
-    target = Path(path)
-    if target.is_dir():
-        raise UcsError(f"--json {target}: is a directory; expected the path of the file to write the results to")
-    parent = target.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UcsError(f"--json {target}: {parent} is a file, not a folder the results could be written in")
-    check_apart(target, inputs, "--json")
 
 
 def _export_planes(args) -> list:

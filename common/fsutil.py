@@ -81,6 +81,26 @@ def write_text_atomic(path, text: str) -> None:
     write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def check_file_writable(out, name: str, what: str = "the output") -> None:
+    """Refuse, before any work, a file that could not be written as a whole: a directory,
+    something other than a file (a FIFO, a device), or a path under a file or in a folder that
+    cannot be written. ``name``: how the message names it (``--json FILE``); ``what``: what is
+    to be written there (``the metrics``)."""
+    out = Path(out)
+    if out.is_dir():
+        raise UcsError(f"{name}: a directory; expected the path of a file to write {what} to")
+    if os.path.lexists(out) and not out.is_symlink() and not out.is_file():
+        raise UcsError(f"{name}: not a regular file; expected the path of a file to write {what} to "
+                       "(it is replaced as a whole)")
+    parent = out.absolute().parent
+    while not os.path.lexists(parent) and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UcsError(f"{name}: {parent} is not a directory; expected the folder of the file to write {what} to")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UcsError(f"{name}: the folder {parent} cannot be written (permission denied); choose another path")
+
+
 def overlapping_input(out, inputs: dict):
     """The first ``(flag, path)`` of ``inputs`` (flag: a path or a list of paths; None skipped) that
     ``out`` is, holds or lies inside, symlinks followed; None when every input is apart from it."""
@@ -256,22 +276,22 @@ def _pid_alive(pid: int) -> bool:
 
 
 #: The random part ``tempfile`` puts in the names it makes: eight of ``[a-z0-9_]``.
-_RANDOM = r"[a-z0-9_]{8}"
+TEMPFILE_RANDOM = r"[a-z0-9_]{8}"
 
 
 def staged_file_name(name: str) -> re.Pattern:
     """The names :func:`atomic_path` stages a file ``name`` under: ``.<name>.<random>.tmp``."""
-    return re.compile(rf"\.{re.escape(name)}\.{_RANDOM}\.tmp")
+    return re.compile(rf"\.{re.escape(name)}\.{TEMPFILE_RANDOM}\.tmp")
 
 
 #: Any file :func:`atomic_path` staged, whatever its name.
-STAGED_FILE = re.compile(rf"\..+\.{_RANDOM}\.tmp")
+STAGED_FILE = re.compile(rf"\..+\.{TEMPFILE_RANDOM}\.tmp")
 
 
 def _staged_directory(name: str) -> re.Pattern:
     """The names :func:`atomic_directory` stages (and moves aside) a folder ``name`` under:
     ``.<name>.<pid>.<random>.partial`` and ``.old``; nothing else (a user's ``.name.2024.old``)."""
-    return re.compile(rf"\.{re.escape(name)}\.(\d+)\.{_RANDOM}\.(partial|old)")
+    return re.compile(rf"\.{re.escape(name)}\.(\d+)\.{TEMPFILE_RANDOM}\.(partial|old)")
 
 
 def clean_stale_directories(path) -> list[Path]:
@@ -300,7 +320,7 @@ def clean_stale_directories(path) -> list[Path]:
 def clean_dead_workdirs(parent, prefix: str) -> list[Path]:
     """Remove the folders ``<prefix><pid>-<random>`` in ``parent`` (what ``tempfile`` makes with
     that prefix and a pid) whose process is gone: a killed run's scratch. Nothing else."""
-    pattern = re.compile(rf"{re.escape(prefix)}(\d+)-{_RANDOM}")
+    pattern = re.compile(rf"{re.escape(prefix)}(\d+)-{TEMPFILE_RANDOM}")
     done = []
     try:
         entries = list(Path(parent).iterdir())

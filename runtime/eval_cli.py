@@ -5,13 +5,12 @@ point cloud)."""
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import check_apart
+from ucsnet_deploy.common.fsutil import check_apart, check_file_writable
 from ucsnet_deploy.formats import dtu_eval
 
 from .evaluate import check_ground_truth_dir, check_not_in_run, evaluate_run, format_table, write_json
@@ -62,25 +61,6 @@ def _positive(name: str, value):
         raise UcsError(f"{name}: expected a positive number, got {value:g}")
 
 
-def _check_writable(out: Path, name: str) -> None:
-    """Refuse, before anything is computed, a metrics file that could not be written as a whole:
-    a directory, something other than a file (a FIFO, a device), or a path under a file or in a
-    folder that cannot be written. ``name``: how the message names it (``--json FILE``)."""
-    if out.is_dir():
-        raise UcsError(f"{name}: a directory; expected the path of a file to write the metrics to")
-    if os.path.lexists(out) and not out.is_symlink() and not out.is_file():
-        raise UcsError(f"{name}: not a regular file; expected the path of a file to write the metrics to "
-                       "(it is replaced as a whole)")
-    parent = out.absolute().parent
-    while not os.path.lexists(parent) and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UcsError(f"{name}: {parent} is not a directory; expected the metrics file's folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UcsError(f"{name}: the folder {parent} cannot be written (permission denied); "
-                       "choose another --json")
-
-
 def _out_of_memory(clouds: bool) -> int:
     advice = ("give --downsample V to thin both point clouds to one point per voxel of size V, or free memory"
               if clouds else "free memory, or evaluate on a machine with more")
@@ -119,7 +99,7 @@ def _main(args, clouds: bool):
         check_not_in_run(run, args.points, "--points")
     inputs = {"--gt": args.gt, "--points": args.points, "--dtu": args.dtu, **({} if own else {"RUN": run})}
     check_apart(out, inputs, "--json" if args.json else None)
-    _check_writable(out, f"--json {out}" if args.json else str(out))
+    check_file_writable(out, f"--json {out}" if args.json else str(out), "the metrics")
     units = args.units or (dtu_eval.UNITS if args.dtu else None)
     if args.gt is not None:
         result = evaluate_run(args.run, args.gt, units=units)

@@ -118,7 +118,7 @@ def _to_size(gt: np.ndarray, h: int, w: int) -> np.ndarray:
     return cv2.resize(gt, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
-def _finite_or_none(value) -> float | None:
+def finite_or_none(value) -> float | None:
     """``value`` as a float, None where it is not finite (JSON has no NaN or infinity)."""
     value = float(value)
     return value if math.isfinite(value) else None
@@ -132,12 +132,12 @@ def _compact(values: np.ndarray) -> np.ndarray:
 
 
 def _mean(values: np.ndarray) -> float | None:
-    return _finite_or_none(np.mean(values, dtype=np.float64))  # float64 sums: no float32 overflow
+    return finite_or_none(np.mean(values, dtype=np.float64))  # float64 sums: no float32 overflow
 
 
 def _median(values: np.ndarray) -> float | None:
     # float64: the midpoint of two float32 values near the largest float32 overflows in float32.
-    return _finite_or_none(np.median(values.astype(np.float64), overwrite_input=True))
+    return finite_or_none(np.median(values.astype(np.float64), overwrite_input=True))
 
 
 def _metrics(err_abs, rel, covered, length) -> dict:
@@ -219,7 +219,7 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
             length = 2 * interval[valid].astype(np.float64)
             for k, v in zip(("abs", "rel", "cov", "len"), (_compact(e), _compact(rel), cov, _compact(length))):
                 acc[stage][k].append(v)
-            entry[stage] = {"median_rel": _finite_or_none(np.median(rel)) if rel.size else None}
+            entry[stage] = {"median_rel": finite_or_none(np.median(rel)) if rel.size else None}
         per_view.append(entry)
     if not per_view:
         raise UcsError(f"{gt_dir}: no ground truth for any of the run's {len(ids)} view(s): expected "

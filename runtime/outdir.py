@@ -16,13 +16,13 @@ import shutil
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.common.fsutil import (STAGED_FILE, check_replaceable, clean_stale_directories,
+from ucsnet_deploy.common.fsutil import (STAGED_FILE, TEMPFILE_RANDOM, check_replaceable, clean_stale_directories,
                                          overlapping_input, staged_file_name)
 
 LOCK_NAME = ".ucs-run.lock"
 #: The name of the file a run makes to test that it can write (``tempfile``'s random part after it).
 WRITE_TEST_PREFIX = ".write-test-"
-WRITE_TEST = re.compile(rf"{re.escape(WRITE_TEST_PREFIX)}[a-z0-9_]{{8}}")
+WRITE_TEST = re.compile(rf"{re.escape(WRITE_TEST_PREFIX)}{TEMPFILE_RANDOM}")
 #: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
 #: Where a run keeps its views' records; made before anything else is written, so a folder that

@@ -31,7 +31,7 @@ from ucsnet_deploy.formats import dtu_eval
 from ucsnet_deploy.formats.ply import read_ply
 from ucsnet_deploy.formats.ply_reader import read_ply_points
 
-from .evaluate import has_ground_truth, read_depth_gt, units_label
+from .evaluate import finite_or_none, has_ground_truth, read_depth_gt, units_label
 
 EXTRA = "eval"
 
@@ -108,13 +108,6 @@ def nearest_distances(query: np.ndarray, reference: np.ndarray, max_dist: float 
     return d
 
 
-def _finite_or_none(value) -> float | None:
-    """``value`` as a float, None where it is not finite (a mean that overflowed): JSON has no
-    NaN or infinity."""
-    value = float(value)
-    return value if np.isfinite(value) else None
-
-
 def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
     """Mean and median over the distances below ``max_dist`` (the finite ones where None), with
     counts; a mean or median over no distance is None (undefined), never NaN or infinity.
@@ -124,8 +117,8 @@ def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
     below = d[d < max_dist] if max_dist is not None else d[np.isfinite(d)]
     return {"points": int(d.size), "within_max_dist": int(below.size),
             "fraction_within_max_dist": float(below.size / d.size) if d.size else None,
-            "mean": _finite_or_none(below.mean()) if below.size else None,
-            "median": _finite_or_none(np.median(below)) if below.size else None}
+            "mean": finite_or_none(below.mean()) if below.size else None,
+            "median": finite_or_none(np.median(below)) if below.size else None}
 
 
 def _finite(points) -> np.ndarray:
@@ -153,7 +146,7 @@ def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsampl
     out["accuracy"] = distance_summary(nearest_distances(acc_from, gt, max_dist, workers), max_dist)
     out["completeness"] = distance_summary(nearest_distances(comp_from, fused, max_dist, workers), max_dist)
     means = (out["accuracy"]["mean"], out["completeness"]["mean"])
-    out["overall"] = None if None in means else _finite_or_none(means[0] / 2 + means[1] / 2)
+    out["overall"] = None if None in means else finite_or_none(means[0] / 2 + means[1] / 2)
     return out
 
 

@@ -145,8 +145,10 @@ class _ScanRun:
         self.notes, self.failed, self.bad_views = [], [], {}
         self.plan = [select_sources(entry, options.views) for entry in scan.pairs]
         self._fingerprints = {}
+        # Inputs are hashed only for views with a record to compare them with (not on a first run).
         self.todo = [(r, s) for r, s in self.plan
-                     if options.overwrite or _completed_record(out, r, self.identity, s, self.inputs_of(r, s)) is None]
+                     if options.overwrite or not _record_path(out, r).is_file()
+                     or _completed_record(out, r, self.identity, s, self.inputs_of(r, s)) is None]
         done = {r for r, _ in self.todo}
         self.skipped = [r for r, _ in self.plan if r not in done]
         self.cams, self.images, self.feature_ms = {}, {}, {}
