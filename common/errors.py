@@ -66,6 +66,33 @@ def _printable_streams() -> None:
             pass
 
 
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader has gone (poll reports an error on its write end): a
+    broken pipe elsewhere (a socket, a child's pipe) is an error to report, not this."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _reader_went_away() -> int:
+    """stdout's reader closed the pipe (``ucs-... | head``): what was written stays written; stop
+    quietly, as command-line tools do, with the shell's status for SIGPIPE."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's final flush then goes nowhere
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+    return 141
+
+
 def cli_entry(main):
     """Wrap a command-line ``main`` so that no traceback reaches the user: user errors print one
     line and exit 2; a file-system error names its path (exit 1); anything unexpected prints one
@@ -76,11 +103,15 @@ def cli_entry(main):
         prog = main.__module__.rsplit(".", 2)[-2] if "." in main.__module__ else "ucsnet-deploy"
         _printable_streams()
         try:
-            return main(argv)
+            rc = main(argv)
+            sys.stdout.flush()  # here, where a closed pipe is caught, not at the interpreter's exit
+            return rc
         except UcsError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         except OSError as exc:  # a full disk, a missing permission, a vanished file
+            if isinstance(exc, BrokenPipeError) and _stdout_closed():
+                return _reader_went_away()
             name = exc.filename or "a file"
             hint = " (the disk is full: free space and run again; finished views are kept)" if exc.errno == 28 else ""
             print(f"error: {name}: {exc.strerror or exc}{hint}", file=sys.stderr)

@@ -151,3 +151,24 @@ def test_published_weights_record_the_interval_scale_to_run_with_and_a_bad_one_w
     publish(tmp_path / "s.ckpt", tmp_path / "w2.ckpt", {}, weights_only=True, inference={"interval_scale": 2.0})
     assert load_model(tmp_path / "w2.ckpt").config.interval_scale == 2.0
     assert json.loads((tmp_path / "w2.json").read_text())["inference"] == {"interval_scale": 2.0}
+
+
+@pytest.mark.parametrize("mode", ["average", "validate"])
+def test_a_second_average_or_validation_into_a_busy_folder_is_refused_naming_the_holder(tmp_path, capsys,
+                                                                                       monkeypatch, mode):
+    import os
+
+    from ucsnet_deploy.runtime.outdir import OutputLock
+    from ucsnet_deploy.training import average, validate
+
+    a = tmp_path / "a.ckpt"
+    _checkpoint(a, 1, 1, 1)
+    out = tmp_path / "o"
+    out.mkdir()
+    monkeypatch.setattr(average, "average_checkpoints", lambda *a, **k: pytest.fail("averaged while busy"))
+    monkeypatch.setattr(validate, "main_validate", lambda *a, **k: pytest.fail("validated while busy"))
+    with OutputLock(out, tool=f"ucs-train-{'average' if mode == 'average' else 'validation'}", what="x"):
+        rc = train_cli.main([str(out), f"--{mode}", str(a)])
+    err = capsys.readouterr().err
+    assert rc == 2 and str(out) in err and f"pid {os.getpid()}" in err and "Traceback" not in err, err
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == []

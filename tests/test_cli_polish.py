@@ -133,3 +133,42 @@ def test_ucs_demo_refuses_bad_options_before_writing_anything(args, needle, tmp_
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and "internal error" not in err, err
     assert not out.exists()  # no scene and no export before the refusal
+
+
+_PRINTER = """
+import sys
+from ucsnet_deploy.common.errors import cli_entry
+
+@cli_entry
+def main(argv):
+    if sys.argv[1] == "other":  # a broken pipe that is not stdout's: an error to report
+        raise BrokenPipeError(32, "Broken pipe")
+    for i in range(int(sys.argv[1])):
+        print("line", i)
+    return 0
+
+raise SystemExit(main())
+"""
+
+
+@pytest.mark.parametrize("lines", [30, 200000])  # all in the buffer at exit; many blocks while running
+def test_a_reader_that_closes_the_pipe_early_stops_the_tool_quietly(lines):
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-c", _PRINTER, str(lines)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    assert p.stdout.readline() == b"line 0\n"  # as `| head -1`: read one line, then close
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141 and err == "", err  # the shell's status for SIGPIPE, nothing said
+    done = subprocess.run([sys.executable, "-c", _PRINTER, str(lines)], capture_output=True)
+    assert done.returncode == 0 and done.stdout.count(b"\n") == lines  # a reader that stays: all of it
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_reported():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _PRINTER, "other"], capture_output=True, text=True)
+    assert done.returncode == 1 and "Broken pipe" in done.stderr and "Traceback" not in done.stderr, done.stderr

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
@@ -118,7 +119,9 @@ def main(argv=None):
 
         if not args.out:
             raise UcsError("OUT: the output directory is required with --average (it gets average.ckpt)")
-        print(f"wrote {average_checkpoints(args.average, args.out)} (mean of {len(args.average)} checkpoints)")
+        with _folder_lock(args.out, "average"):
+            written = average_checkpoints(args.average, args.out)
+        print(f"wrote {written} (mean of {len(args.average)} checkpoints)")
         return 0
     if args.validate:
         from pathlib import Path
@@ -129,11 +132,10 @@ def main(argv=None):
             import torch
 
             torch.set_num_threads(args.threads)
-        if args.out:
-            Path(args.out).mkdir(parents=True, exist_ok=True)
-        main_validate(args.validate, (w, h), args.val_scenes, views=args.views, pairs=args.pair,
-                      pair_downscale=args.pair_downscale,
-                      out_json=Path(args.out) / "validation.json" if args.out else None)
+        with _folder_lock(args.out, "validation") if args.out else contextlib.nullcontext():
+            main_validate(args.validate, (w, h), args.val_scenes, views=args.views, pairs=args.pair,
+                          pair_downscale=args.pair_downscale,
+                          out_json=Path(args.out) / "validation.json" if args.out else None)
         return 0
     if not args.out:
         raise UcsError("OUT: the output directory is required unless --validate is given")
@@ -152,6 +154,23 @@ def main(argv=None):
     if args.resume:
         check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
     return _train_locked(args, settings)
+
+
+@contextlib.contextmanager
+def _folder_lock(out, mode: str):
+    """Hold OUT's lock for one ``--average`` or ``--validate`` run (``mode``), so that a second such
+    run into the same folder is refused instead of racing this one's file; OUT is made if missing."""
+    from pathlib import Path
+
+    from ucsnet_deploy.runtime.outdir import OutputLock
+
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UcsError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+    with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
+        yield
 
 
 def _train_locked(args, settings) -> int:
