@@ -124,5 +124,9 @@ def _main(args, clouds: bool):
     if own and (run / "report.json").is_file():
         from ucsnet_deploy.web.html_report import write_html_report
 
-        print(f"wrote {write_html_report(run)} (with the metrics)")
+        try:
+            page = write_html_report(run)
+        except UcsError as exc:  # the metrics stand; the page beside them could not be redrawn
+            raise UcsError(f"{out} is written, but {run / 'report.html'} was not redrawn with it: {exc}") from None
+        print(f"wrote {page} (with the metrics)")
     return 0

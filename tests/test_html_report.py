@@ -261,3 +261,47 @@ def test_missing_report_json_is_a_user_error_naming_the_file(tmp_path):
     with pytest.raises(UcsError, match=r"report\.json: cannot be read as JSON"):
         write_html_report(tmp_path)
     assert not (tmp_path / "report.html").exists()
+
+
+@pytest.mark.parametrize("edit, needle", [
+    (lambda r: r.__setitem__("views", {"0": r["views"][0]}), "'views'"),
+    (lambda r: r["views"][0].pop("id"), "views[0]: key 'id' missing"),
+    (lambda r: r["views"][0].__setitem__("id", "00000000"), "views[0].id"),
+    (lambda r: r["views"][0].__setitem__("size", [320]), "views[0].size"),
+    (lambda r: r["views"][0].__setitem__("depth_range", ["near", 5]), "views[0].depth_range"),
+    (lambda r: r["views"][0].__setitem__("sources", [1.5]), "views[0].sources"),
+    (lambda r: r["views"][0].__setitem__("latency_ms", {"total": "fast"}), "views[0].latency_ms"),
+    (lambda r: r.__setitem__("summary", []), "'summary'"),
+    (lambda r: r.__setitem__("notes", "one note"), "'notes'"),
+    (lambda r: r.clear() or r.update({"layout": "other"}) or None, None),  # nothing the page needs: drawn
+])
+def test_ucs_eval_on_a_run_whose_report_json_the_page_cannot_be_drawn_from(run_dir, tmp_path, tmp_path_factory, capsys,
+                                                                          edit, needle):
+    """An older layout or a hand edit of report.json: ucs-eval's metrics are written and the
+    refusal to redraw the page names report.json's key; the old page is left as it was."""
+    out = tmp_path / run_dir.name
+    shutil.copytree(run_dir, out)
+    report = json.loads((out / "report.json").read_text())
+    edit(report)
+    (out / "report.json").write_text(json.dumps(report))
+    before = (out / "report.html").read_bytes()
+    (out / "eval.json").unlink()
+    capsys.readouterr()
+    rc = eval_main([str(out), "--gt", str(png_scan(tmp_path_factory))])
+    err = capsys.readouterr().err
+    assert (out / "eval.json").is_file() and "stages" in json.loads((out / "eval.json").read_text())
+    if needle is None:
+        assert rc == 0, err
+        assert "UCS-Net run" in (out / "report.html").read_text()
+        return
+    assert rc == 2 and "Traceback" not in err and "internal error" not in err, err
+    assert str(out / "report.json") in err and needle in err and "was not redrawn" in err, err
+    assert (out / "report.html").read_bytes() == before
+
+
+def test_a_hand_made_eval_json_is_refused_by_the_page_naming_it(run_dir, tmp_path):
+    out = tmp_path / run_dir.name
+    shutil.copytree(run_dir, out)
+    (out / "eval.json").write_text(json.dumps({"stages": [1, 2, 3]}))
+    with pytest.raises(UcsError, match=r"eval\.json: not the metrics file"):
+        write_html_report(out)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
 import shlex
 from importlib import resources
 from pathlib import Path
@@ -487,11 +488,69 @@ def _viewer_section(data: dict) -> str:
             f'</canvas><p id="viewer-message" hidden></p></div></section>')
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _ms_table(v) -> bool:
+    return v is None or (isinstance(v, dict) and all(x is None or _is_number(x) for x in v.values()))
+
+
+#: What the page reads of each view of report.json, and what each must be (absent: allowed, but
+#: for the first three).
+_VIEW_KEYS = {
+    "id": ("a view number (an integer >= 0)", lambda v: _is_int(v) and v >= 0),
+    "size": ("[width, height] in pixels", lambda v: isinstance(v, list) and len(v) == 2
+             and all(_is_int(x) and x > 0 for x in v)),
+    "depth_range": ("[near, far] (two numbers)", lambda v: isinstance(v, list) and len(v) == 2
+                    and all(_is_number(x) for x in v)),
+    "sources": ("a list of view numbers", lambda v: isinstance(v, list) and all(_is_int(x) and x >= 0 for x in v)),
+    "latency_ms": ("milliseconds per part (numbers or null)", _ms_table),
+    "peak_rss_mb": ("a number of MB", lambda v: v is None or _is_number(v)),
+}
+_REPORT_KEYS = {
+    "views": ("a list of views", lambda v: isinstance(v, list) and all(isinstance(x, dict) for x in v)),
+    "summary": ("an object", lambda v: isinstance(v, dict) and all(_ms_table(v.get(k)) for k in
+                                                                    ("latency_ms_mean", "latency_ms_median"))),
+    "versions": ("an object", lambda v: v is None or isinstance(v, dict)),
+    **{key: ("a list", lambda v: v is None or isinstance(v, list))
+       for key in ("providers", "command_line", "notes", "skipped", "failed")},
+}
+
+
+def check_report(report, path: Path) -> None:
+    """Refuse a report.json the page cannot be drawn from (another tool's file, a hand edit, an
+    older layout), naming the key and what it must be."""
+    if not isinstance(report, dict):
+        raise UcsError(f"{path}: expected a JSON object (the report ucs-run writes), got {type(report).__name__}")
+    for key, (what, ok) in _REPORT_KEYS.items():
+        if key in report and not ok(report[key]):
+            raise UcsError(f"{path}: key {key!r}: expected {what}")
+    for i, view in enumerate(report.get("views", [])):
+        for key, (what, ok) in _VIEW_KEYS.items():
+            if key not in view:
+                if key in ("id", "size", "depth_range"):
+                    raise UcsError(f"{path}: views[{i}]: key {key!r} missing; expected {what}")
+            elif not ok(view[key]):
+                raise UcsError(f"{path}: views[{i}].{key}: expected {what}, got {json.dumps(view[key])[:80]}")
+
+
 def render_html(out_scan_dir) -> str:
     """The page of :func:`write_html_report`, as text."""
     out = Path(out_scan_dir)
     report = _read_json(out / "report.json", required=True)
+    check_report(report, out / "report.json")
     evaluation = _read_json(out / "eval.json", required=False)
+    if evaluation is not None and not (isinstance(evaluation, dict)
+                                       and isinstance(evaluation.get("stages", {}), dict)
+                                       and all(isinstance(m, dict) for m in evaluation.get("stages", {}).values())
+                                       and isinstance(evaluation.get("ground_truth", ""), (str, type(None)))):
+        raise UcsError(f"{out / 'eval.json'}: not the metrics file ucs-eval writes (an object whose 'stages' "
+                       "holds one object per stage)")
     views_html, medians = _views_section(out, report, evaluation)
     viewer = _viewer_data(out, report.get("views", []), medians)
     three = _data_uri("text/javascript", _asset_bytes("vendor/three/three.module.min.js"))
