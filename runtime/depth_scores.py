@@ -58,6 +58,10 @@ def format_parallax_line(table: dict) -> str:
                      for name, b in table.items())
 
 
+#: Pixels per block of :func:`parallax_2pct` (its float64 working arrays stay near 50 MB).
+PARALLAX_BLOCK = 1 << 17
+
+
 def parallax_2pct(K_ref, E_ref, depth_ref, sources, out_scale=(1.0, 1.0)) -> np.ndarray:
     """(H, W) float32 parallax of the reference view (intrinsics ``K_ref`` of the depth map's
     pixel grid, world-to-camera ``E_ref``, ground-truth ``depth_ref``) over ``sources``, a list
@@ -69,17 +73,29 @@ def parallax_2pct(K_ref, E_ref, depth_ref, sources, out_scale=(1.0, 1.0)) -> np.
     x and y (the run's, where the ground truth is at another size)."""
     depth = np.asarray(depth_ref, np.float64)
     h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    rays = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3) @ np.linalg.inv(np.asarray(K_ref, np.float64)[:3, :3]).T
+    K_inv = np.linalg.inv(np.asarray(K_ref, np.float64)[:3, :3])
     to_world = np.linalg.inv(np.asarray(E_ref, np.float64))
+    views = []
+    for K, E, src_depth in sources:
+        own_depth = None if isinstance(src_depth, tuple) else np.asarray(src_depth, np.float64)
+        views.append((np.asarray(E, np.float64) @ to_world,  # reference camera to source camera
+                      np.asarray(K, np.float64)[:3, :3], own_depth,
+                      src_depth if own_depth is None else own_depth.shape))
+    best = np.zeros((h, w), np.float32)
+    rows = max(1, PARALLAX_BLOCK // max(w, 1))  # a block of rows at a time: working arrays of a few MB
+    for r0 in range(0, h, rows):
+        best[r0:r0 + rows] = _parallax_rows(depth[r0:r0 + rows], r0, K_inv, views, out_scale)
+    return best
+
+
+def _parallax_rows(depth, r0: int, K_inv, views, out_scale) -> np.ndarray:
+    """:func:`parallax_2pct` of the rows ``r0 ..`` whose ground truth is ``depth``."""
+    h, w = depth.shape
+    v, u = np.mgrid[r0:r0 + h, 0:w].astype(np.float64)
+    rays = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3) @ K_inv.T
     z = np.where(np.isfinite(depth), depth, 0.0).reshape(-1, 1)
     best = np.zeros(h * w)
-    for K, E, src_depth in sources:
-        M = np.asarray(E, np.float64) @ to_world  # reference camera to source camera
-        Ks = np.asarray(K, np.float64)[:3, :3]
-        own_depth = None if isinstance(src_depth, tuple) else np.asarray(src_depth, np.float64)
-        hs, ws = src_depth if own_depth is None else own_depth.shape
-
+    for M, Ks, own_depth, (hs, ws) in views:
         def project(scale):
             c = (rays * z * scale) @ M[:3, :3].T + M[:3, 3]
             p = c @ Ks.T
