@@ -192,6 +192,11 @@ def read_obs_mask(path) -> ObservationMask:
     if res.size != 1 or res.dtype.kind not in "iuf" or not np.isfinite(res).all() or float(res.ravel()[0]) <= 0:
         raise UcsError(f"{path}: Res: expected one positive voxel size, got {res.ravel()[:4].tolist()}")
     bb = bb.astype(np.float64)
+    if not (bb[1] > bb[0]).all():
+        raise UcsError(f"{path}: BB: expected its second row (max) above its first (min) on every axis, got "
+                       f"min {bb[0].tolist()} max {bb[1].tolist()}")
+    if mask.size == 0:
+        raise UcsError(f"{path}: ObsMask: an empty grid (shape {mask.shape}); expected the scan's observed voxels")
     return ObservationMask(mask.astype(bool), bb[0].copy(), float(res.ravel()[0]), bb[1].copy())
 
 

@@ -66,7 +66,7 @@ def _read_header(f, path):
     """``(format, elements, header_lines)`` with ``f`` left at the first data byte."""
     lines = _HeaderLines(f, path)
     first = lines.next_line()
-    if first.rstrip(b"\r\n") != b"ply":
+    if first.rstrip() != b"ply":  # trailing blanks or CR LF tolerated, as other readers do
         raise UcsError(f"{where(path, 1)}: not a PLY file: expected 'ply' on the first line, got {first[:40]!r}")
     fmt, elements = None, []
     for number in range(2, MAX_HEADER_LINES):
@@ -93,6 +93,9 @@ def _read_header(f, path):
         elif key == "element":
             if len(tokens) != 3 or not tokens[2].isdigit():
                 raise UcsError(f"{where(path, number)}: expected 'element NAME COUNT', got {' '.join(tokens)!r}")
+            if any(el.name == tokens[1] for el in elements):
+                raise UcsError(f"{where(path, number)}: element {tokens[1]!r} appears twice; expected each "
+                               "element once")
             elements.append(_Element(tokens[1], int(tokens[2]), number))
         elif key == "property":
             if not elements:
@@ -136,8 +139,8 @@ def read_ply_vertices(path) -> dict[str, np.ndarray]:
             raise UcsError(f"{where(path, vertex.line)}: the 'vertex' element has list properties; "
                            f"expected scalars only")
         if fmt == "ascii":
-            return _read_ascii(f, path, elements[:k], vertex, header_lines)
-        return _read_binary(f, path, elements[:k], vertex, FORMATS[fmt])
+            return _read_ascii(f, path, elements[:k], vertex, header_lines, last=k == len(elements) - 1)
+        return _read_binary(f, path, elements[:k], vertex, FORMATS[fmt], elements[k + 1:])
 
 
 def _kind(mode: int) -> str:
@@ -186,7 +189,7 @@ def open_regular(path, expected: str):
     return os.fdopen(fd, "rb")
 
 
-def _read_binary(f, path, before, vertex, endian):
+def _read_binary(f, path, before, vertex, endian, after=()):
     offset = f.tell()
     for el in before:
         if el.has_lists:
@@ -199,12 +202,19 @@ def _read_binary(f, path, before, vertex, endian):
     if size < needed:
         raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices "
                        f"({needed} bytes up to their end), the file has {size} bytes")
+    if all(el.count == 0 or not el.has_lists for el in after):  # the file's whole size is known
+        whole = needed + sum(el.count * np.dtype([(n, endian + c) for n, c in el.properties]).itemsize
+                             for el in after if el.count)
+        if size - whole >= max(dtype.itemsize, 1):  # room for more vertices than announced
+            raise UcsError(f"{where(path, vertex.line)}: the header announces {vertex.count} vertices "
+                           f"({whole} bytes in all), the file has {size} bytes: {size - whole} more than "
+                           "announced (a vertex count lower than the data?)")
     f.seek(offset)
     rec = np.fromfile(f, dtype=dtype, count=vertex.count)
     return {n: rec[n].astype(c) for n, c in vertex.properties}  # native byte order
 
 
-def _read_ascii(f, path, before, vertex, header_lines):
+def _read_ascii(f, path, before, vertex, header_lines, last=False):
     line_no = header_lines
     # Every vertex line holds at least one character and a separator per value: a count the
     # file's size cannot hold is refused before an array of that count is made.
@@ -218,6 +228,7 @@ def _read_ascii(f, path, before, vertex, header_lines):
             if not f.readline():
                 raise UcsError(f"{path}: truncated: the file ends inside element {el.name!r}")
             line_no += 1
+    first = line_no + 1  # the first vertex's line
     values = np.empty((vertex.count, width), np.float64)
     for i in range(vertex.count):
         raw = f.readline()
@@ -230,10 +241,35 @@ def _read_ascii(f, path, before, vertex, header_lines):
             raise UcsError(f"{where(path, line_no)}: expected {width} values for a vertex "
                            f"({' '.join(n for n, _ in vertex.properties)}), got {len(tokens)}")
         try:
+            if b"_" in raw:  # Python's float() reads 1_0 as 10; a PLY number has no underscore
+                raise ValueError
             values[i] = [float(t) for t in tokens]
         except ValueError:
             raise UcsError(f"{where(path, line_no)}: expected numbers, got {raw.strip()[:60]!r}") from None
+    for j, (name, code) in enumerate(vertex.properties):
+        _check_ascii_type(path, first, name, code, values[:, j])
+    if last:  # nothing may follow the last element but blank lines
+        for rest in iter(f.readline, b""):
+            line_no += 1
+            if rest.strip():
+                raise UcsError(f"{where(path, line_no)}: more data after the {vertex.count} vertices the header "
+                               f"announces (line {vertex.line}); expected the file to end (a vertex count "
+                               "lower than the data?)")
     return {n: values[:, j].astype(c) for j, (n, c) in enumerate(vertex.properties)}
+
+
+def _check_ascii_type(path, first: int, name, code, column) -> None:
+    """Refuse an ascii value its declared integer type cannot hold (300 in a uchar, 6.7 in an
+    int), naming its line, rather than wrap or truncate it."""
+    if code[0] not in "iu":
+        return
+    info = np.iinfo(code)
+    bad = np.flatnonzero((column != np.floor(column)) | (column < info.min) | (column > info.max))
+    if bad.size:
+        i = int(bad[0])
+        raise UcsError(f"{where(path, first + i)}: vertex {i}'s {name} is {column[i]:g}, which its "
+                       f"declared type ({np.dtype(code).name}) cannot hold; expected an integer in "
+                       f"{info.min}..{info.max}")
 
 
 def read_ply_points(path) -> np.ndarray:

@@ -27,7 +27,8 @@ def scores(rel: np.ndarray) -> dict:
     rel = np.asarray(rel)
     if rel.size == 0:
         return {"pixels": 0}
-    out = {"pixels": int(rel.size), "median_rel": float(np.median(rel))}
+    median = float(np.median(rel))
+    out = {"pixels": int(rel.size), "median_rel": median if np.isfinite(median) else None}  # JSON: no infinity
     out.update({f"within_{round(t * 100)}pct": float((rel <= t).mean()) for t in THRESHOLDS})
     return out
 

@@ -105,6 +105,10 @@ def _main(args, clouds: bool):
     inputs = {"--gt": args.gt, "--points": args.points, "--dtu": args.dtu, **({} if own else {"RUN": run})}
     check_apart(out, inputs, "--json" if args.json else None)
     check_file_writable(out, f"--json {out}" if args.json else str(out), "the metrics")
+    if own and (run / "report.json").is_file():  # the page redrawn at the end: its report must be readable
+        from ucsnet_deploy.web.html_report import read_report
+
+        read_report(run)
     units = args.units or (dtu_eval.UNITS if args.dtu else None)
     if args.gt is not None:
         result = evaluate_run(args.run, args.gt, units=units)

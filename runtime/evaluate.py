@@ -99,6 +99,11 @@ def check_ground_truth_dir(run_dir, gt) -> None:
         check_not_in_run(run_dir, effective, "--gt")
 
 
+#: Relative poses of the run's cams and the --gt scan's agreeing to this (rotation entries;
+#: translation as a fraction of its length) are the same cameras.
+CAMERA_TOLERANCE = 1e-3
+
+
 def has_ground_truth(depth: np.ndarray) -> np.ndarray:
     """Pixels with ground truth: finite and positive (0, negative, NaN and inf mean none)."""
     with np.errstate(invalid="ignore"):
@@ -272,7 +277,7 @@ class _Parallax:
         scale = (shape[1] / gt_full.shape[1], shape[0] / gt_full.shape[0])
         par = parallax_2pct(K, E, np.where(has_ground_truth(gt_full), gt_full, 0.0), sources, scale)
         self.par.append(_to_size(par, *shape)[valid])
-        self.rel.append(rel.astype(np.float32))
+        self.rel.append(_compact(rel))  # float32 where every value fits
 
     def table(self) -> dict | None:
         from .depth_scores import by_parallax
@@ -280,6 +285,37 @@ class _Parallax:
         if self.reason is not None or not self.rel:
             return None
         return by_parallax(np.concatenate(self.rel), np.concatenate(self.par))
+
+
+def _cameras_differ(run_dir: Path, scan: Path, ids: list[int]) -> list[int]:
+    """Views whose pose relative to the first evaluated view differs between the run's cams and
+    those of ``scan`` (the --gt scan): ground truth of another scan, or of the same views at
+    another scale. Relative poses do not depend on the world frame, which may differ freely.
+    Empty where either side has no cams to compare."""
+    from ucsnet_deploy.common.errors import ScanError
+    from ucsnet_deploy.formats.mvsnet import cam_path, read_cam
+
+    poses = []
+    for vid in ids:
+        a, b = cam_path(run_dir, vid), cam_path(scan, vid)
+        if not (a.is_file() and b.is_file()):
+            continue
+        try:
+            poses.append((vid, np.asarray(read_cam(a).extrinsic, np.float64),
+                          np.asarray(read_cam(b).extrinsic, np.float64)))
+        except (ScanError, UcsError):
+            return []  # a cam file that cannot be read: the breakdown's note says so
+    if len(poses) < 2:
+        return []
+    _, run0, gt0 = poses[0]
+    differ = []
+    for vid, run_e, gt_e in poses[1:]:
+        r, g = run_e @ np.linalg.inv(run0), gt_e @ np.linalg.inv(gt0)
+        size = max(float(np.linalg.norm(r[:3, 3])), 1e-12)
+        if np.abs(r[:3, :3] - g[:3, :3]).max() > CAMERA_TOLERANCE or \
+                np.linalg.norm(r[:3, 3] - g[:3, 3]) > CAMERA_TOLERANCE * size:
+            differ.append(vid)
+    return differ
 
 
 def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
@@ -298,6 +334,7 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
     if not ids:
         raise UcsError(f"{depth_dir}: no depth maps")
     acc = {s: {"abs": [], "rel": [], "cov": [], "len": []} for s in STAGE_SUFFIX}
+    no_depth = dict.fromkeys(STAGE_SUFFIX, 0)  # ground-truth pixels where the run has no depth
     per_view, without = [], []
     parallax = _Parallax(run_dir, gt)
     for vid in ids:
@@ -312,7 +349,9 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
         entry = {"id": vid}
         for stage, (depth, interval) in maps.items():
             g = _to_size(gt_full, *depth.shape)
-            valid = has_ground_truth(g) & np.isfinite(depth)
+            known = has_ground_truth(g)
+            valid = known & np.isfinite(depth)
+            no_depth[stage] += int(known.sum() - valid.sum())
             # float64: a difference or a ratio of float32 depths may not fit in float32.
             g_valid = g[valid].astype(np.float64)
             e = np.abs(depth[valid].astype(np.float64) - g_valid)
@@ -329,8 +368,16 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
         raise UcsError(f"{gt_dir}: no ground truth for any of the run's {len(ids)} view(s): expected "
                        f"<id>.pfm files such as {gt_dir / f'{ids[0]:08d}.pfm'}")
     stages = {s: _metrics(*(np.concatenate(a[k]) for k in ("abs", "rel", "cov", "len"))) for s, a in acc.items()}
+    if all(m["pixels"] == 0 and no_depth[s] == 0 for s, m in stages.items()):
+        raise UcsError(f"{gt_dir}: its depth maps of the run's view(s) hold no ground truth (every pixel is 0, "
+                       "negative, NaN or infinite); expected positive depths where the scene is known")
+    for s, m in stages.items():  # left out of the metrics above: counted, never silently dropped
+        m["pixels_without_depth"] = no_depth[s]
     out = {"run": str(run_dir), "ground_truth": str(gt_dir), "units": units, "views": per_view,
            "views_without_ground_truth": without, "stages": stages}
+    differ = _cameras_differ(run_dir, Path(gt), [e["id"] for e in per_view])
+    if differ:
+        out["ground_truth_cameras_differ"] = differ
     table = parallax.table()
     if table is not None:
         out["stage3_by_parallax"] = table
@@ -355,7 +402,7 @@ def format_table(result: dict) -> str:
     rows = []
     for stage, m in result["stages"].items():
         if not m.get("pixels"):
-            rows.append((stage, "  no pixels with ground truth"))
+            rows.append((stage, "  no pixels with both ground truth and a depth"))
         else:
             rows.append((stage, ["-" if m.get(k) is None else fmt(m[k]) for k, _, _, fmt in cols]))
     lines = [format_table_text([name for _, name, _, _ in cols], rows, label_width=8,
@@ -371,6 +418,17 @@ def format_table(result: dict) -> str:
                          + ", ".join(f"{v:08d}" for v in result["stage3_by_parallax_occlusion_unchecked"]) + ")")
     elif result.get("stage3_by_parallax_missing"):
         lines.append(f"note: no stage-3 breakdown by parallax: {result['stage3_by_parallax_missing']}")
+    for stage, m in result["stages"].items():
+        if m.get("pixels_without_depth"):
+            total = m["pixels_without_depth"] + m.get("pixels", 0)
+            lines.append(f"note: {stage}: {m['pixels_without_depth']} of {total} pixels with ground truth have no "
+                         "depth in the run (not finite) and are left out of its figures")
+    if result.get("ground_truth_cameras_differ"):
+        ids = result["ground_truth_cameras_differ"]
+        lines.append(f"note: the cameras of --gt place {len(ids)} view(s) otherwise than the run's cams do "
+                     f"(relative to view {result['views'][0]['id']:08d}): "
+                     + ", ".join(f"{v:08d}" for v in ids[:8]) + (" ..." if len(ids) > 8 else "")
+                     + "; is it the ground truth of another scan, or at another scale?")
     without = result.get("views_without_ground_truth") or []
     if without:
         total = len(without) + len(result["views"])

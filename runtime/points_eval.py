@@ -33,7 +33,6 @@ import numpy as np
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import dtu_eval
-from ucsnet_deploy.formats.ply import read_ply
 from ucsnet_deploy.formats.ply_reader import read_ply_points
 
 from .evaluate import finite_or_none, has_ground_truth, read_depth_gt, units_label
@@ -52,11 +51,16 @@ def require_scipy(what: str = "--points") -> None:
                        f"'ucsnet-deploy[{EXTRA}]'") from None
 
 
-def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
-    """Ascending indices of one point per occupied voxel of size ``voxel`` (the first one)."""
+def voxel_downsample(points: np.ndarray, voxel: float, what: str = "--downsample") -> np.ndarray:
+    """Ascending indices of one point per occupied voxel of size ``voxel`` (the first one);
+    ``what`` names the voxel size in the refusal of one too small for the cloud's extent."""
     if len(points) == 0:
         return np.zeros(0, np.int64)
-    cells = np.floor(np.asarray(points, np.float64) / voxel).astype(np.int64)
+    scaled = np.floor(np.asarray(points, np.float64) / voxel)
+    if not float(np.abs(scaled).max()) < 2.0 ** 62:  # not in int64: every point would share one voxel
+        raise UcsError(f"{what} {voxel:g}: the cloud reaches {float(np.abs(points).max()):g} from the origin, "
+                       f"over 2^62 voxels of that size; expected a voxel size that is a length in the scene")
+    cells = scaled.astype(np.int64)
     cells -= cells.min(axis=0)
     span = cells.max(axis=0) + 1
     if float(np.prod(span.astype(np.float64))) < 2.0 ** 62:
@@ -250,9 +254,13 @@ def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsampl
     require_scipy()
     if downsample and reduce_dst:
         raise ValueError("compare_clouds: give downsample or reduce_dst, not both")
+    read = {"fused": len(fused), "ground_truth": len(ground_truth)}
     fused, gt = _finite(fused), _finite(ground_truth)
     out = {"max_dist": max_dist, "downsample": downsample,
-           "fused_points": int(len(fused)), "ground_truth_points": int(len(gt))}
+           "fused_points": int(len(fused)), "ground_truth_points": int(len(gt)),
+           # points with a NaN or infinite coordinate: left out of everything, counted here
+           "fused_points_not_finite": int(read["fused"] - len(fused)),
+           "ground_truth_points_not_finite": int(read["ground_truth"] - len(gt))}
     if downsample:
         fused, gt = fused[voxel_downsample(fused, downsample)], gt[voxel_downsample(gt, downsample)]
         out["fused_points_downsampled"], out["ground_truth_points_downsampled"] = int(len(fused)), int(len(gt))
@@ -282,7 +290,7 @@ def _read_fused(path: Path) -> np.ndarray:
     if not path.exists() and not path.is_symlink():
         raise UcsError(f"{path}: no such file; expected the fused cloud that ucs-run --fuse writes")
     try:
-        points = read_ply(path).points
+        points = read_ply_points(path)  # float64: coordinates far from the origin keep their digits
     except (ValueError, StopIteration) as exc:
         raise UcsError(f"{path}: not a point cloud as ucs-run writes it ({exc})") from None
     if not np.isfinite(points).all(axis=1).any():
@@ -365,8 +373,12 @@ def format_points_table(result: dict) -> str:
         reduced = f"DTU reduction {r['dst']:g} {unit} (seed {r['seed']}): fused {r['fused_points_after']} points"
     else:
         reduced = "no reduction"
-    lines = [f"points: {Path(p['fused']).name} ({p['fused_points']} points) against "
-             f"{p['ground_truth']} ({p['ground_truth_points']} points); max dist {cut}; {reduced}"]
+    def count(key):
+        bad = p.get(f"{key}_not_finite") or 0
+        return f"{p[key]} points" + (f"; {bad} with a NaN or infinite coordinate left out" if bad else "")
+
+    lines = [f"points: {Path(p['fused']).name} ({count('fused_points')}) against "
+             f"{p['ground_truth']} ({count('ground_truth_points')}); max dist {cut}; {reduced}"]
     if "dtu" in p:
         lines.append(f"  DTU scan {p['dtu']['scan_id']}: accuracy over the fused points in the observation "
                      f"mask, completeness over the reference points above the ground plane")
@@ -430,5 +442,5 @@ def ground_truth_cloud(scan_dir, spacing: float | None = None):
     spacing = float(np.median(footprints)) if spacing is None else float(spacing)
     if not spacing > 0:
         raise UcsError(f"spacing: expected a positive voxel size, got {spacing}")
-    keep = voxel_downsample(all_points, spacing)
+    keep = voxel_downsample(all_points, spacing, "the ground-truth cloud's spacing")
     return all_points[keep].astype(np.float32), all_colours[keep]

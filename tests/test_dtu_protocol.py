@@ -264,3 +264,19 @@ def test_a_missing_reference_cloud_names_its_path_and_the_points_archive(tmp_pat
     stl.unlink()
     rc, err = _eval(capsys, run, "--dtu", dtu)
     assert_one_line_error(rc, err, stl, "Points archive", "Points/stl/stl003_total.ply")
+
+
+@pytest.mark.parametrize("case", ["inverted", "flat", "empty"])
+def test_an_observation_mask_whose_box_is_inverted_or_grid_empty_is_refused(tmp_path, capsys, case):
+    """BB's max row not above its min row on every axis, or a 0-voxel grid: no point could be in
+    the mask, so every measure would be silently empty."""
+    pts = _f32(ORIGIN + np.random.default_rng(1).uniform(0, 20, (50, 3)))
+    dtu, run = _layout(tmp_path, pts, pts)
+    bb = {"inverted": np.stack([ORIGIN + 40, ORIGIN]), "flat": np.stack([ORIGIN, ORIGIN + [40, 40, 0]]),
+          "empty": np.stack([ORIGIN, ORIGIN + 40])}[case]
+    mask = np.ones((0, 10, 5) if case == "empty" else SHAPE, bool)
+    path = dtu / "ObsMask" / "ObsMask3_10.mat"
+    scipy_io.savemat(path, {"ObsMask": mask, "BB": bb, "Res": np.array([[RES]])})
+    rc, err = _eval(capsys, run, "--dtu", dtu)
+    assert_one_line_error(rc, err, path, "ObsMask" if case == "empty" else "BB")
+    assert not (run / "eval.json").exists()

@@ -348,3 +348,163 @@ def test_ground_truth_elsewhere_or_beside_the_runs_folders_is_accepted(made, tmp
     assert rc == 0, err
     stage3 = _strict_json(tmp_path / "m.json")["stages"]["stage3"]
     assert stage3["pixels"] == W * H and math.isclose(stage3["median_rel"], 0.01, rel_tol=1e-5)
+
+
+# --------------------------------------------------------------------------------------------
+# Counts that lie, values their type cannot hold, points dropped, coordinates far from the origin
+
+
+def _ply_bytes(points: np.ndarray, announced: int | None = None, ascii_rows: list[str] | None = None,
+               types: str = "float", extra_element: bytes = b"") -> bytes:
+    n = len(points) if ascii_rows is None else len(ascii_rows)
+    fmt = "ascii" if ascii_rows is not None else "binary_little_endian"
+    head = (f"ply\nformat {fmt} 1.0\nelement vertex {n if announced is None else announced}\n"
+            + "".join(f"property {types} {a}\n" for a in "xyz")).encode() + extra_element + b"end_header\n"
+    if ascii_rows is not None:
+        return head + "".join(r + "\n" for r in ascii_rows).encode()
+    return head + np.asarray(points, "<f4").tobytes()
+
+
+@pytest.mark.parametrize("case", ["binary", "ascii"])
+def test_a_ply_announcing_fewer_vertices_than_it_holds_is_refused(made, tmp_path, capsys, case):
+    """A header whose vertex count is lower than the data would measure a part of the cloud."""
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    pts = _cloud(40, 3)
+    rows = [" ".join(f"{v:.6f}" for v in p) for p in pts] if case == "ascii" else None
+    path = tmp_path / "short.ply"
+    path.write_bytes(_ply_bytes(pts, announced=20, ascii_rows=rows))
+    rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
+    assert_one_line_error(rc, err, path, "20 vertices")
+    assert not (tmp_path / "e.json").exists()
+    path.write_bytes(_ply_bytes(pts, ascii_rows=rows) + (b"\n\n" if case == "ascii" else b"\0"))  # a stray end
+    rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
+    assert rc == 0, err
+    assert _strict_json(tmp_path / "e.json")["points"]["ground_truth_points"] == 40
+
+
+def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    second = b"element vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+    path = tmp_path / "twice.ply"
+    path.write_bytes(_ply_bytes(_cloud(10, 4), extra_element=second))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    assert_one_line_error(rc, err, f"{path}:7", "'vertex' appears twice")
+
+
+@pytest.mark.parametrize("value, type_name", [("300", "uchar"), ("-1", "uchar"), ("6.7", "int"), ("1_0", "float")])
+def test_an_ascii_value_its_declared_type_cannot_hold_is_refused_naming_its_line(made, tmp_path, capsys,
+                                                                                 value, type_name):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    rows = ["1 2 3", "4 5 6", f"7 {value} 9"]
+    path = tmp_path / "typed.ply"
+    path.write_bytes(_ply_bytes(None, ascii_rows=rows, types=type_name))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    assert_one_line_error(rc, err, f"{path}:10")  # header of 7 lines, the third vertex
+
+
+def test_points_with_a_non_finite_coordinate_are_counted_where_they_are_left_out(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    gt = _cloud(40, 5)
+    gt[[1, 7, 30], [0, 2, 1]] = [np.nan, np.inf, -np.inf]
+    path = tmp_path / "holes.ply"
+    write_ply(path, gt, np.zeros((40, 3), np.uint8))
+    rc, out, err = _eval(capsys, run, "--points", path)
+    assert rc == 0, err
+    p = _strict_json(run / "eval.json")["points"]
+    assert (p["ground_truth_points"], p["ground_truth_points_not_finite"]) == (37, 3)
+    assert (p["fused_points"], p["fused_points_not_finite"]) == (200, 0)
+    assert "3 with a NaN or infinite coordinate left out" in out
+
+
+def test_coordinates_far_from_the_origin_keep_their_digits(tmp_path, capsys):
+    """Double coordinates near 5e6 (UTM-like) with a 0-1 m spread: the distances are those of
+    a brute-force search on the float64 values (float32 keeps 0.5 m steps there)."""
+    pytest.importorskip("scipy.spatial")
+    rng = np.random.default_rng(8)
+    offset = np.array([5.1e6, 4.3e6, 120.0])
+    fused, gt = offset + rng.uniform(0, 1, (60, 3)), offset + rng.uniform(0, 1, (50, 3))
+    run = tmp_path / "out" / "scan"
+    run.mkdir(parents=True)
+
+    def double_ply(path, p):
+        path.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex %d\nproperty double x\n"
+                         b"property double y\nproperty double z\nend_header\n" % len(p) + p.astype("<f8").tobytes())
+
+    double_ply(run / "fused.ply", fused)
+    double_ply(tmp_path / "gt.ply", gt)
+    rc, _, err = _eval(capsys, run, "--points", tmp_path / "gt.ply")
+    assert rc == 0, err
+    p = _strict_json(run / "eval.json")["points"]
+    d = np.sqrt(((fused[:, None] - gt[None]) ** 2).sum(-1))
+    assert math.isclose(p["accuracy"]["mean"], d.min(1).mean(), rel_tol=1e-9)
+    assert math.isclose(p["completeness"]["mean"], d.min(0).mean(), rel_tol=1e-9)
+
+
+def test_a_downsample_voxel_too_small_for_the_clouds_extent_is_refused(made, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, gt_ply = made
+    rc, _, err = _eval(capsys, run, "--points", gt_ply, "--downsample", "1e-300")
+    assert_one_line_error(rc, err, "--downsample", "2^62")
+    assert not (run / "eval.json").exists()
+
+
+def test_ground_truth_without_a_single_valid_pixel_is_refused(made, capsys):
+    run, scan, _ = made
+    write_pfm(scan / "depth_gt" / "00000000.pfm", np.full((H, W), np.nan, np.float32))
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert_one_line_error(rc, err, str(scan / "depth_gt"), "no ground truth")
+    assert not (run / "eval.json").exists()
+
+
+def test_ground_truth_pixels_where_the_run_has_no_depth_are_counted(made, capsys):
+    run, scan, _ = made
+    depth = np.full((H, W), GT_DEPTH * 1.01, np.float32)
+    depth[:32] = np.nan  # a quarter of the rows
+    write_pfm(run / "depth" / "00000000.pfm", depth)
+    rc, out, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0, err
+    s3 = _strict_json(run / "eval.json")["stages"]["stage3"]
+    assert (s3["pixels"], s3["pixels_without_depth"]) == (H * W * 3 // 4, H * W // 4)
+    assert f"{H * W // 4} of {H * W} pixels" in out
+
+
+def test_a_tiny_positive_ground_truth_gives_strict_json_not_an_internal_error(made, capsys):
+    run, scan, _ = made
+    write_pfm(scan / "depth_gt" / "00000000.pfm", np.full((H, W), 1e-38, np.float32))
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0 and "internal error" not in err, err
+    assert _strict_json(run / "eval.json")["stages"]["stage3"]["within_2pct"] == 0.0
+
+
+def _write_cam(path: Path, E: np.ndarray) -> None:
+    from ucsnet_deploy.formats.base import Camera
+    from ucsnet_deploy.formats.mvsnet import write_cam
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_cam(path, Camera(E, np.array([[200.0, 0, W / 2], [0, 200.0, H / 2], [0, 0, 1]]), 50.0, 1.0))
+
+
+def test_ground_truth_whose_cameras_place_the_views_otherwise_gets_a_note(made, capsys):
+    """Relative poses are compared (the world frame may differ freely; the scale may not)."""
+    run, scan, _ = make_run(made[0].parents[1] / "cams", ids=(0, 1))
+    frame = np.eye(4)
+    frame[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    frame[:3, 3] = [5, -2, 7]  # another world frame: the same cameras
+    poses = {0: np.eye(4), 1: np.eye(4)}
+    poses[1][0, 3] = -10.0
+    for vid, E in poses.items():
+        _write_cam(run / "cams" / f"{vid:08d}_cam.txt", E)
+        _write_cam(scan / "cams" / f"{vid:08d}_cam.txt", E @ np.linalg.inv(frame))
+    rc, out, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0, err
+    assert "ground_truth_cameras_differ" not in _strict_json(run / "eval.json") and "otherwise" not in out
+    twice = poses[1].copy()
+    twice[0, 3] = -20.0  # the same views at twice the scale: another ground truth
+    _write_cam(scan / "cams" / "00000001_cam.txt", twice @ np.linalg.inv(frame))
+    rc, out, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0, err
+    assert _strict_json(run / "eval.json")["ground_truth_cameras_differ"] == [1] and "00000001" in out

@@ -277,8 +277,8 @@ def test_missing_report_json_is_a_user_error_naming_the_file(tmp_path):
 ])
 def test_ucs_eval_on_a_run_whose_report_json_the_page_cannot_be_drawn_from(run_dir, tmp_path, tmp_path_factory, capsys,
                                                                           edit, needle):
-    """An older layout or a hand edit of report.json: ucs-eval's metrics are written and the
-    refusal to redraw the page names report.json's key; the old page is left as it was."""
+    """An older layout or a hand edit of report.json: ucs-eval refuses before any work (it would
+    redraw the page from it), naming report.json's key; nothing is written, the old page is kept."""
     out = tmp_path / run_dir.name
     shutil.copytree(run_dir, out)
     report = json.loads((out / "report.json").read_text())
@@ -289,14 +289,14 @@ def test_ucs_eval_on_a_run_whose_report_json_the_page_cannot_be_drawn_from(run_d
     capsys.readouterr()
     rc = eval_main([str(out), "--gt", str(png_scan(tmp_path_factory))])
     err = capsys.readouterr().err
-    assert (out / "eval.json").is_file() and "stages" in json.loads((out / "eval.json").read_text())
     if needle is None:
         assert rc == 0, err
+        assert "stages" in json.loads((out / "eval.json").read_text())
         assert "UCS-Net run" in (out / "report.html").read_text()
         return
     assert rc == 2 and "Traceback" not in err and "internal error" not in err, err
-    assert str(out / "report.json") in err and needle in err and "was not redrawn" in err, err
-    assert (out / "report.html").read_bytes() == before
+    assert str(out / "report.json") in err and needle in err, err
+    assert not (out / "eval.json").exists() and (out / "report.html").read_bytes() == before
 
 
 def test_a_hand_made_eval_json_is_refused_by_the_page_naming_it(run_dir, tmp_path):

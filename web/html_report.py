@@ -539,11 +539,18 @@ def check_report(report, path: Path) -> None:
                 raise UcsError(f"{path}: views[{i}].{key}: expected {what}, got {json.dumps(view[key])[:80]}")
 
 
+def read_report(out_scan_dir) -> dict:
+    """``OUT/<scan>/report.json``, refused (naming the key) where the page cannot be drawn from it."""
+    path = Path(out_scan_dir) / "report.json"
+    report = _read_json(path, required=True)
+    check_report(report, path)
+    return report
+
+
 def render_html(out_scan_dir) -> str:
     """The page of :func:`write_html_report`, as text."""
     out = Path(out_scan_dir)
-    report = _read_json(out / "report.json", required=True)
-    check_report(report, out / "report.json")
+    report = read_report(out)
     evaluation = _read_json(out / "eval.json", required=False)
     if evaluation is not None and not (isinstance(evaluation, dict)
                                        and isinstance(evaluation.get("stages", {}), dict)
