@@ -205,7 +205,10 @@ def _read_binary(f, path, before, vertex, endian, after=()):
     if all(el.count == 0 or not el.has_lists for el in after):  # the file's whole size is known
         whole = needed + sum(el.count * np.dtype([(n, endian + c) for n, c in el.properties]).itemsize
                              for el in after if el.count)
-        if size - whole >= max(dtype.itemsize, 1):  # room for more vertices than announced
+        extra = size - whole
+        # Whole vertices more than announced: a count lower than the data (other trailing bytes, a
+        # writer's padding or a final newline, are left alone as other readers do).
+        if extra > 0 and dtype.itemsize and extra % dtype.itemsize == 0:
             raise UcsError(f"{where(path, vertex.line)}: the header announces {vertex.count} vertices "
                            f"({whole} bytes in all), the file has {size} bytes: {size - whole} more than "
                            "announced (a vertex count lower than the data?)")
