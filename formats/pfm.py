@@ -45,6 +45,9 @@ def read_pfm(path) -> np.ndarray:
     channels = 3 if kind == b"PF" else 1
     expected = w * h * channels * 4
     payload = data[m.end():]
+    if len(payload) == expected + 1 and m.group(0).endswith(b"\r") and payload[:1] == b"\n":
+        raise ScanError(f"{path}: bad PFM header: its lines end in CR LF (a Windows text file); PFM's header "
+                        "lines end in LF alone, the float data starting right after the scale's LF")
     if len(payload) != expected:
         what = "truncated" if len(payload) < expected else "trailing data"
         raise ScanError(f"{path}: {what}: expected {expected} bytes of float data for "

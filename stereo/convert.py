@@ -78,19 +78,45 @@ def scaled_intrinsics(K: np.ndarray, n: int) -> np.ndarray:
     return K
 
 
+class _QuietOpenCV:
+    """OpenCV's own log lines (``[ WARN:0@...] ... grfmt_png.cpp`` on a corrupt PNG) silenced while
+    a pair's files are decoded: the error that names the file is ours, one line."""
+
+    def __enter__(self):
+        import cv2
+
+        self._level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        return self
+
+    def __exit__(self, *exc):
+        import cv2
+
+        cv2.utils.logging.setLogLevel(self._level)
+        return False
+
+
+def _decode(path: Path, flags=None) -> np.ndarray:
+    """The image file as OpenCV decodes it (:func:`ucsnet_deploy.colmap.convert.read_8bit`),
+    OpenCV's log silenced."""
+    from ucsnet_deploy.colmap.convert import read_8bit
+
+    with _QuietOpenCV():
+        return read_8bit(path, flags)
+
+
 def _read_image(path: Path) -> np.ndarray:
     """RGB uint8 (H, W, 3)."""
     import cv2
 
-    from ucsnet_deploy.colmap.convert import read_8bit
-
-    return cv2.cvtColor(read_8bit(path), cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(_decode(path), cv2.COLOR_BGR2RGB)
 
 
 def _ground_truth(folder: Path, calib: mb.Calib, shape) -> tuple[np.ndarray | None, Path | None]:
-    """The left view's ground-truth depth (0 where unknown: an infinite, NaN or exactly 0
+    """The left view's ground-truth depth (float64; 0 where unknown: an infinite, NaN or exactly 0
     disparity, or one at or behind infinity, d + doffs <= 0) and its file; (None, None) where
-    the pair has none."""
+    the pair has none. Float64, so that a depth float32 cannot hold is not lost before
+    :func:`depth_bounds` names the baseline or focal length that make it."""
     from ucsnet_deploy.formats.pfm import read_pfm
 
     gt_path = mb.ground_truth_file(folder)
@@ -104,8 +130,8 @@ def _ground_truth(folder: Path, calib: mb.Calib, shape) -> tuple[np.ndarray | No
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ok = np.isfinite(disp) & (disp != 0) & (disp + calib.doffs > 0)
         depth = np.where(ok, calib.depth(np.where(ok, disp, 1.0)), 0.0)
-    depth = np.where(np.isfinite(depth) & (depth < 3e38), depth, 0.0)
-    return depth.astype(np.float32), gt_path
+    depth = np.where(np.isfinite(depth), depth, 0.0)
+    return depth, gt_path
 
 
 #: Bounds from the ground truth leave out this fraction of its pixels at each end (a few wrong
@@ -118,6 +144,8 @@ def _disparity_bounds(calib: mb.Calib, given, gt_depth) -> tuple[float, float, s
     if given is not None:
         lo, hi = given
         return lo, hi, "--disparity-range"
+    if (calib.vmin is None) != (calib.vmax is None):
+        return _one_bound_stated(calib, gt_depth)
     stated = calib.vmin is not None and calib.vmax is not None and (calib.vmin, calib.vmax) != (0, 0)
     if stated:
         if not calib.vmax > calib.vmin:
@@ -125,12 +153,54 @@ def _disparity_bounds(calib: mb.Calib, given, gt_depth) -> tuple[float, float, s
                            f"({calib.at('vmin')}); expected the scene's smallest and largest disparity")
         return calib.vmin, calib.vmax, f"{calib.path} vmin/vmax"
     if gt_depth is not None and (gt_depth > 0).any():
-        d = calib.baseline * calib.K0[0, 0] / gt_depth[gt_depth > 0].astype(np.float64) - calib.doffs
-        lo, hi = np.quantile(d, [GT_TAIL, 1 - GT_TAIL])
-        return float(lo), float(hi), "the ground truth, 0.1 % cut at each end (calib.txt states no vmin/vmax)"
+        lo, hi = _ground_truth_bounds(calib, gt_depth)
+        return lo, hi, "the ground truth, 0.1 % cut at each end (calib.txt states no vmin/vmax)"
     raise UcsError(f"{calib.at('vmax') if 'vmax' in calib.lines else calib.path}: no disparity bounds (vmin/vmax "
                    "are missing or 0) and no ground truth to take them from; give --disparity-range LO,HI "
                    "(pixels at full resolution; --disparity-range=LO,HI where LO is negative)")
+
+
+def _ground_truth_bounds(calib: mb.Calib, gt_depth) -> tuple[float, float]:
+    """The ground truth's disparity bounds, GT_TAIL cut at each end."""
+    d = calib.baseline * calib.K0[0, 0] / gt_depth[gt_depth > 0].astype(np.float64) - calib.doffs
+    lo, hi = np.quantile(d, [GT_TAIL, 1 - GT_TAIL])
+    return float(lo), float(hi)
+
+
+def _one_bound_stated(calib: mb.Calib, gt_depth) -> tuple[float, float, str]:
+    """calib.txt states one of vmin/vmax: that one, and the other from the ground truth."""
+    given, other = ("vmin", "vmax") if calib.vmin is not None else ("vmax", "vmin")
+    value = getattr(calib, given)
+    if gt_depth is None or not (gt_depth > 0).any():
+        raise UcsError(f"{calib.at(given)}: {given}={value:g} is given but {other} is not, and the pair has no "
+                       f"ground truth to take {other} from; add {other} to {calib.path.name} or give "
+                       "--disparity-range LO,HI (pixels at full resolution; --disparity-range=LO,HI where LO "
+                       "is negative)")
+    gt_lo, gt_hi = _ground_truth_bounds(calib, gt_depth)
+    lo, hi = (value, gt_hi) if given == "vmin" else (gt_lo, value)
+    return lo, hi, (f"{calib.at(given)} {given}={value:g}, {other} from the ground truth (0.1 % cut; "
+                    f"calib.txt states no {other})")
+
+
+def _float32_depths(calib: mb.Calib, near: float, far: float, lo: float, hi: float, source: str) -> None:
+    """Refuse depths float32 cannot hold (the depth maps', the network's): below its smallest
+    normal number or beyond the range :func:`~ucsnet_deploy.formats.base.check_depth_range` takes."""
+    tiny = float(np.finfo(np.float32).tiny)
+    d_max = UCSNetConfig().depth_max(*_published(near, far))
+    if near >= tiny and d_max < 3e38:
+        return
+    side = f"below float32's smallest normal number {tiny:.3g}" if near < tiny else "beyond float32's range"
+    raise UcsError(f"{calib.at('baseline')}: baseline={calib.baseline:g} with the focal length "
+                   f"{calib.K0[0, 0]:g} ({calib.at('cam0')}) and the disparities {lo:g}-{hi:g} ({source}) give "
+                   f"depths {near:.3g}-{far:.3g}, {side}: the depth maps (float32) cannot hold them; expected the "
+                   "baseline in the scene's unit (mm in Middlebury) and the focal length in pixels")
+
+
+def _published(near: float, far: float) -> tuple[float, float]:
+    """``(d_min, interval)`` the cams state for the depths ``near``-``far`` (published rule)."""
+    from ucsnet_deploy.synth.scene import depth_range
+
+    return depth_range(np.array([near, far]), margin=0.0)
 
 
 def depth_bounds(calib: mb.Calib, lo: float, hi: float, source: str) -> tuple[float, float]:
@@ -153,7 +223,31 @@ def depth_bounds(calib: mb.Calib, lo: float, hi: float, source: str) -> tuple[fl
                        f"{near:.6g}-{far:.6g}, wider than the {MAX_DEPTH_RATIO:g} x a scene spans that ucs-run "
                        "takes (a disparity of 0 is infinitely far); give the scene's bounds with "
                        "--disparity-range LO,HI")
+    _float32_depths(calib, near, far, lo, hi, source)
     return near, far
+
+
+def _check_cameras(calib: mb.Calib, cams, source: str) -> None:
+    """The checks the scan readers (:func:`~ucsnet_deploy.formats.base.check_geometry`) and
+    ``ucs-run`` (:func:`~ucsnet_deploy.formats.base.check_depth_range`,
+    :func:`~ucsnet_deploy.formats.base.check_baseline`) apply to the scan's cameras, applied
+    before it is written, so that a scan written is one they take; the message names calib.txt's
+    lines and where the disparity bounds came from."""
+    import dataclasses
+
+    from ucsnet_deploy.formats.base import check_baseline, check_depth_range, check_geometry
+
+    # As read_cam reads them back: where the depth line was read, and how many values it has.
+    cams = [dataclasses.replace(cam, depth_source=f"{source} (view {i}'s depth range)",
+                                depth_values=2 if cam.depth_num is None else 4) for i, cam in enumerate(cams)]
+    for i, (cam, key) in enumerate(zip(cams, ("cam0", "cam1"))):
+        check_geometry(cam.extrinsic, cam.intrinsic,
+                       f"{calib.at('baseline')}: baseline={calib.baseline:g} (view {i}'s extrinsic)",
+                       f"{calib.at(key)}: {key} (view {i}'s intrinsic as scaled and cropped)")
+    depth_range = UCSNetConfig().depth_range(cams[0])
+    check_depth_range(cams[0], depth_range, "the published rule")
+    check_baseline(cams[0], cams[1], depth_range[1], 0, 1,
+                   f"{calib.at('baseline')}: baseline={calib.baseline:g} with the depths of {source}")
 
 
 def _previous_scan(path: Path) -> bool:
@@ -179,23 +273,63 @@ def _check_writable(out: Path) -> None:
         raise UcsError(f"{out}: cannot be created: {parent} is not writable")
 
 
+#: What mask0nocc.png holds (Middlebury 2014, ETH3D): non-occluded, occluded, no ground truth.
+MASK_VALUES = {255: "non-occluded", 128: "occluded", 0: "unknown"}
+#: A 16-bit mask is read as 8-bit where every value is a multiple of this (the exact widening of
+#: an 8-bit value v to v * 257: 255 -> 65535, 128 -> 32896), divided back; refused otherwise.
+WIDENING_16BIT = 257
+
+
+def read_nonocc_mask(path: Path) -> np.ndarray:
+    """``mask0nocc.png`` as its one 8-bit channel, refused (naming the file and what it must hold)
+    where it is not such a mask: a colour image whose channels differ, a 16-bit one whose values
+    are not widened 8-bit ones (multiples of 257, which are divided back), values other than
+    255, 128 and 0, or no pixel of 255."""
+    import cv2
+
+    holds = "255 where the right view also sees the pixel, 128 where it is occluded, 0 where unknown"
+    if not path.is_file():
+        what = "not a file" if path.exists() else "no such file"
+        raise ScanError(f"{path}: {what} (--nonoccluded keeps the ground truth where this mask is 255)")
+    mask = _decode(path, cv2.IMREAD_UNCHANGED)
+    if mask.dtype not in (np.uint8, np.uint16):
+        raise ScanError(f"{path}: {mask.dtype} pixels; expected an 8-bit mask ({holds})")
+    if mask.ndim == 3:
+        colour = mask[..., :3] if mask.shape[2] >= 3 else mask[..., :1]
+        if mask.shape[2] in (2, 4) and not (mask[..., -1] == np.iinfo(mask.dtype).max).all():
+            raise ScanError(f"{path}: has a transparency channel that is not opaque everywhere; expected a "
+                            f"one-channel mask ({holds})")
+        if not (colour == colour[..., :1]).all():
+            raise ScanError(f"{path}: a colour image whose channels differ; expected a one-channel mask ({holds})")
+        mask = colour[..., 0]
+    if mask.dtype == np.uint16:
+        if (mask % WIDENING_16BIT).any():
+            raise ScanError(f"{path}: a 16-bit image whose values are not 8-bit ones widened (multiples of "
+                            f"{WIDENING_16BIT}: 65535, 32896, 0); expected an 8-bit mask ({holds})")
+        mask = (mask // WIDENING_16BIT).astype(np.uint8)
+    values = np.unique(mask)
+    other = [int(v) for v in values if int(v) not in MASK_VALUES]
+    if other:
+        shown = ", ".join(map(str, other[:5])) + (", ..." if len(other) > 5 else "")
+        raise ScanError(f"{path}: holds the value{'s' if len(other) > 1 else ''} {shown}; expected a mask of "
+                        f"{holds} (only 255, 128, 0)")
+    if 255 not in values:
+        raise ScanError(f"{path}: no pixel is 255 (non-occluded), so --nonoccluded would keep no ground truth; "
+                        f"expected {holds}")
+    return mask
+
+
 def _nonoccluded(folder: Path, gt, gt_path):
     """The ground truth kept only where ``mask0nocc.png`` (Middlebury 2014, ETH3D) is 255: the
     pixels the right view also sees (128: occluded, 0: no ground truth)."""
-    import cv2
-
-    from ucsnet_deploy.colmap.convert import read_8bit
-
     mask_path = folder / mb.NONOCC_MASK
     if gt is None:
         raise UcsError(f"--nonoccluded: {folder} has no ground truth ({' or '.join(mb.GT_NAMES)}) to mask")
-    if not mask_path.is_file():
-        raise ScanError(f"{mask_path}: no such file (--nonoccluded keeps the ground truth where this mask is 255)")
-    mask = read_8bit(mask_path, cv2.IMREAD_GRAYSCALE)
+    mask = read_nonocc_mask(mask_path)
     if mask.shape != gt.shape:
         raise ScanError(f"{mask_path}: {mask.shape[1]}x{mask.shape[0]} pixels, but {gt_path.name} is "
                         f"{gt.shape[1]}x{gt.shape[0]}")
-    return np.where(mask == 255, gt, 0.0).astype(np.float32)
+    return np.where(mask == 255, gt, 0.0)
 
 
 @dataclass
@@ -215,8 +349,9 @@ class Pair:
 
 
 def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: bool = False, log=print) -> Pair:
-    """Read the pair folder ``folder`` (:mod:`.middlebury`) as :func:`convert_pair` writes it."""
-    from ucsnet_deploy.synth.scene import depth_range
+    """Read the pair folder ``folder`` (:mod:`.middlebury`) as :func:`convert_pair` writes it;
+    cameras the scan readers or ``ucs-run`` would refuse are refused here (:func:`_check_cameras`)."""
+    from ucsnet_deploy.formats.mvsnet import published_camera
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -237,11 +372,18 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
         if stated is not None and stated != n:
             raise ScanError(f"{calib.at(key)}: {key}={stated}, but {mb.IMAGES[0]} has {n} pixels there")
     gt, gt_path = _ground_truth(folder, calib, left.shape[:2])
+    # Why the scan ends up without ground truth, where it does: the first step that left no pixel.
+    lost = None
+    if gt is not None and not (gt > 0).any():
+        lost = f"{gt_path}: no pixel has a known disparity"
     if nonoccluded:
         gt = _nonoccluded(folder, gt, gt_path)
+        if lost is None and not (gt > 0).any():
+            lost = (f"{folder / mb.NONOCC_MASK}: no pixel with a known disparity in {gt_path.name} is 255 "
+                    "(non-occluded), so --nonoccluded keeps none")
     lo, hi, source = _disparity_bounds(calib, disparity_range, gt)
     near, far = depth_bounds(calib, lo, hi, source)
-    d_min, interval = depth_range(np.array([near, far]), margin=0.0)
+    d_min, interval = _published(near, far)
 
     n = downscale
     if min(left.shape[:2]) // n < MULTIPLE:
@@ -250,7 +392,17 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
                        + f" less than {MULTIPLE} on a side, the smallest the network takes")
     images = [np.clip(np.rint(_block_mean(im, n)), 0, 255).astype(np.uint8) for im in (left, right)]
     K0, K1 = scaled_intrinsics(calib.K0, n), scaled_intrinsics(calib.K1, n)
+    if gt is not None:
+        # float32 from here (the depth maps'); depths it cannot hold, far outside the range
+        # depth_bounds took, are unknown.
+        tiny = float(np.finfo(np.float32).tiny)
+        gt = np.where((gt >= tiny) & (gt < 3e38), gt, 0.0).astype(np.float32)
+        if lost is None and not (gt > 0).any():
+            lost = f"{gt_path}: none of its known disparities gives a depth float32 holds"
     depth = downscale_depth(gt, n) if gt is not None else None
+    if lost is None and depth is not None and not (depth > 0).any():
+        lost = (f"{gt_path}: no {n}x{n} block (--downscale {n}) has all its depths known and agreeing to "
+                f"{BLOCK_AGREEMENT:.0%}")
     # Cropped (centred) to the network's multiple, so that ucs-run resizes nothing and its depth
     # maps lie on the ground truth's pixels; a crop only moves the principal points.
     h, w = images[0].shape[:2]
@@ -258,12 +410,17 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
     crop = (slice(y0, y0 + h // MULTIPLE * MULTIPLE), slice(x0, x0 + w // MULTIPLE * MULTIPLE))
     images = [np.ascontiguousarray(im[crop]) for im in images]
     depth = depth[crop] if depth is not None else None
+    if lost is None and depth is not None and not (depth > 0).any():
+        lost = (f"{gt_path}: its known pixels all lie outside the centred crop to "
+                f"{images[0].shape[1]}x{images[0].shape[0]} (sides a multiple of {MULTIPLE})")
     for K in (K0, K1):
         K[0, 2] -= x0
         K[1, 2] -= y0
     E0, E1 = np.eye(4), np.eye(4)
     E1[0, 3] = -calib.baseline
+    _check_cameras(calib, [published_camera(E, K, d_min, interval) for E, K in ((E0, K0), (E1, K1))], source)
     summary = {"source": str(folder.resolve()), "calib": str(calib.path.resolve()),
+               # The ground-truth file read, where the scan holds its depth (depth_gt/); None where not.
                "ground_truth": str(gt_path.resolve()) if gt_path else None, "nonoccluded_only": nonoccluded,
                "downscale": n,
                "size": [int(images[0].shape[1]), int(images[0].shape[0])],
@@ -274,7 +431,9 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
         known = depth > 0
         summary["ground_truth_pixels"] = int(known.sum())
         if not known.any():
-            log(f"warning: {gt_path}: no pixel has a known disparity; the scan has no ground truth")
+            log(f"warning: {lost}; the scan has no ground truth")
+            summary["ground_truth"] = None
+            summary["ground_truth_not_written"] = f"{lost} (read {gt_path.resolve()})"
             depth = None
         else:
             d_max = UCSNetConfig().depth_max(d_min, interval)
@@ -286,18 +445,31 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
     return Pair(images, [K0, K1], [E0, E1], d_min, interval, depth, summary)
 
 
-def pair_sgbm(pair: Pair) -> tuple[np.ndarray, dict]:
+def pair_sgbm(pair: Pair, log=None) -> tuple[np.ndarray, dict]:
     """OpenCV SGBM's depth of the left view over the pair's depth range, and its record:
-    the share it fills and, with ground truth, its scores (holes as misses, and on its pixels)."""
+    the share it fills, the disparities it searched and, with ground truth, its scores (holes
+    as misses, and on its pixels). A search the image is too narrow for is clamped to what it
+    allows (:func:`.sgbm.search_width`), said in the record and, with ``log``, as a warning."""
     from ucsnet_deploy.runtime.depth_scores import relative_error, scores
 
-    from .sgbm import sgbm_depth
+    from .sgbm import search_width, sgbm_depth
 
     K0 = pair.K[0]
     baseline, doffs = -pair.E[1][0, 3], pair.summary["doffs"]
     near = pair.summary["depth_bounds"][0]
-    depth = sgbm_depth(pair.images[0], pair.images[1], K0[0, 0], baseline, doffs, K0[0, 0] * baseline / near - doffs)
-    record = {"filled": float((depth > 0).mean())}
+    with np.errstate(over="ignore", divide="ignore"):
+        wanted = float(K0[0, 0] * baseline / near - doffs)
+    width = pair.images[0].shape[1]
+    num, clamped = search_width(wanted, width)
+    depth = sgbm_depth(pair.images[0], pair.images[1], K0[0, 0], baseline, doffs, wanted)
+    record = {"filled": float((depth > 0).mean()), "disparities_searched": [0, num - 1]}
+    if clamped:
+        note = (f"the depth range's nearest depth needs disparities up to {wanted:.6g} px, but a {width}-pixel-wide "
+                f"view allows SGBM a search of at most {num} disparities, leaving the {num} leftmost columns "
+                f"unscored: searched 0-{num - 1} px (clamped), nearer points are holes")
+        record["search_clamped"] = note
+        if log is not None:
+            log(f"warning: --sgbm: {note}")
     if pair.depth is not None:
         m = pair.depth > 0
         rel = relative_error(depth[m], pair.depth[m])
@@ -328,7 +500,7 @@ def convert_pair(folder, out, downscale: int = 1, disparity_range=None, sgbm: bo
     d_min, interval = pair.d_min, pair.interval
     sgbm_map = None
     if sgbm:
-        sgbm_map, summary["sgbm"] = pair_sgbm(pair)
+        sgbm_map, summary["sgbm"] = pair_sgbm(pair, log)
     with atomic_directory(out, inputs={"PAIR": folder}, **REPLACE_RULE) as tmp:
         for sub in ("images", "cams"):
             (tmp / sub).mkdir()

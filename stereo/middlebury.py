@@ -122,5 +122,14 @@ def read_calib(path) -> Calib:
 
 
 def ground_truth_file(folder) -> Path | None:
-    found = [Path(folder) / n for n in GT_NAMES if (Path(folder) / n).is_file()]
-    return found[0] if found else None
+    """The pair's ground-truth disparity file (the first of :data:`GT_NAMES` there), None where
+    it has none; a name that is there but not a file (a folder) is refused, not taken for none."""
+    for n in GT_NAMES:
+        path = Path(folder) / n
+        if path.is_file():
+            return path
+        if path.exists() or path.is_symlink():
+            what = "a folder" if path.is_dir() else "a link to nothing" if not path.exists() else "not a file"
+            raise ScanError(f"{path}: {what}; expected the left view's ground-truth disparity (a PFM file), "
+                            f"or no {n} where the pair has none")
+    return None

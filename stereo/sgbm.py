@@ -3,16 +3,36 @@ figures are given beside (validation, ``ucs-stereo --sgbm``)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+#: OpenCV's SGBM searches disparities in steps of this many (``numDisparities`` is a multiple).
+STEP = 16
+
+
+def search_width(max_disparity: float, width: int) -> tuple[int, bool]:
+    """``(numDisparities, clamped)``: the search SGBM runs for disparities up to ``max_disparity``
+    on an image ``width`` pixels wide. The search is ``max_disparity + 1`` rounded up to
+    :data:`STEP`, but at most the largest multiple of STEP below ``width``: SGBM scores only the
+    columns right of its search (a pixel ``d`` from the left edge has no match beyond ``d``), so a
+    search as wide as the image leaves no pixel to score and OpenCV fails to allocate it.
+    ``clamped``: whether that limit (or a ``max_disparity`` that is not a finite number) cut it."""
+    widest = max((int(width) - 1) // STEP * STEP, STEP)
+    wanted = max(float(max_disparity), 0.0) + 1 if math.isfinite(max_disparity) else math.inf
+    if wanted > widest:
+        return widest, True
+    return int(math.ceil(wanted / STEP) * STEP), False
 
 
 def sgbm_depth(left, right, f, baseline, doffs, max_disparity: float) -> np.ndarray:
     """OpenCV SGBM (3-way, 5x5 blocks, the P1/P2 the OpenCV docs suggest) of the RGB uint8
     ``left`` and ``right`` images turned into depth ``f * baseline / (d + doffs)``; 0 where SGBM
-    gives no disparity. ``max_disparity``: the largest disparity searched (rounded up to 16)."""
+    gives no disparity. ``max_disparity``: the largest disparity searched (rounded up to 16, and
+    at most what the image's width allows: :func:`search_width`)."""
     import cv2
 
-    num = int(np.ceil((max(max_disparity, 0) + 1) / 16) * 16)
+    num, _ = search_width(max_disparity, left.shape[1])
     block = 5
     sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=num, blockSize=block,
                                  P1=8 * 3 * block**2, P2=32 * 3 * block**2, disp12MaxDiff=1,
