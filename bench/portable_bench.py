@@ -34,6 +34,7 @@ import numpy as np
 from ucsnet_deploy.bench.bench import load_view
 from ucsnet_deploy.common.cliargs import size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
+from ucsnet_deploy.common.fsutil import check_apart, check_file_writable, write_text_atomic
 from ucsnet_deploy.runtime.report import RssSampler
 
 CONTENDERS = ("portable", "split_cold", "split_amortised")
@@ -115,6 +116,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.views < 2 or args.threads < 1 or args.repeats < 1:
         raise UcsError("--views >= 2, --threads >= 1, --repeats >= 1")
+    if args.json:  # before the benchmark: a whole file, apart from the export it reads
+        check_file_writable(args.json, f"--json {args.json}", "the results")
+        check_apart(args.json, {"EXPORT": args.export}, "--json")
     result = bench_portable(args.export, *args.size, views=args.views, threads=args.threads, repeats=args.repeats,
                             log=lambda m: print(m, file=sys.stderr))
     w, h = result["size"]
@@ -124,7 +128,7 @@ def main(argv=None):
     e = result["portable_vs_split_depth_rel"]
     print(f"  depth, portable vs split: relative difference p99 {e['p99']:.2e}, max {e['max']:.2e}")
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+        write_text_atomic(args.json, json.dumps(result, indent=2) + "\n")
     return 0
 
 

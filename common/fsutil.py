@@ -42,6 +42,28 @@ def _chmod_as_created(path: Path, mode: int) -> None:
     os.chmod(path, mode & ~current_umask())
 
 
+def sync_file(path) -> None:
+    """Flush ``path``'s data to the disk (before a rename publishes it: after a power cut the new
+    name never shows a file whose data were lost). A file system that cannot sync is left be."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EROFS):
+            raise
+    finally:
+        os.close(fd)
+
+
+def _sync_tree(root: Path) -> None:
+    """:func:`sync_file` every regular file below ``root`` (a staged folder, before its swap)."""
+    for folder, _, files in os.walk(root):
+        for name in files:
+            p = os.path.join(folder, name)
+            if os.path.isfile(p) and not os.path.islink(p):
+                sync_file(p)
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it onto ``path`` only on success.
@@ -59,6 +81,7 @@ def atomic_path(path):
     try:
         yield tmp
         _chmod_as_created(tmp, 0o666)
+        sync_file(tmp)
         os.replace(tmp, path)
     except OSError as exc:
         with contextlib.suppress(OSError):
@@ -252,6 +275,10 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
         except OSError as exc:
             raise UcsError(f"{path}: cannot be written ({exc.strerror or exc})") from None
         _chmod_as_created(tmp, 0o777)
+        _sync_tree(tmp)
+        # Again at the swap: what was added to the previous output while this one was made (the
+        # user's notes) would go with it.
+        check_replaceable(path, is_replaceable, own_entries)
         old = None
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".old", dir=path.parent))

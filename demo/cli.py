@@ -35,9 +35,8 @@ def main(argv=None):
     from ucsnet_deploy.runtime.evaluate import evaluate_run, format_table, write_json
     from ucsnet_deploy.runtime.run import RunOptions, run_scans
     from ucsnet_deploy.backends import BackendOptions
-    from ucsnet_deploy.formats.ply import write_ply
     from ucsnet_deploy.models.bundled import bundled_checkpoint
-    from ucsnet_deploy.runtime.points_eval import evaluate_points, format_points_table, ground_truth_cloud
+    from ucsnet_deploy.runtime.points_eval import evaluate_points, format_points_table
     from ucsnet_deploy.web.html_report import write_html_report
     from ucsnet_deploy.synth.scene import synthesize
 
@@ -56,7 +55,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     scene_dir = out / "scene"
     print(f"[1/4] generating held-out scene (seed {args.seed}, {w}x{h}, {args.views} views) -> {scene_dir}")
-    synthesize(scene_dir, seed=args.seed, views=args.views, width=w, height=h)
+    synthesize(scene_dir, seed=args.seed, views=args.views, width=w, height=h, cloud=True)
     export_dir = out / "export"
     print(f"[2/4] exporting {ckpt.name} -> {export_dir}")
     export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m))
@@ -69,8 +68,6 @@ def main(argv=None):
     result = evaluate_run(scan_out, scene_dir, units="mm")  # the generated scenes are in millimetres
     print(format_table(result))
     try:
-        points, colours = ground_truth_cloud(scene_dir)
-        write_ply(scene_dir / "gt_points.ply", points, colours)
         result["points"] = evaluate_points(scan_out, scene_dir / "gt_points.ply", max_dist=20.0)
         print(format_points_table(result))
     except UcsError as exc:  # scipy (the eval extra) is optional

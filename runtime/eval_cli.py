@@ -78,9 +78,22 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     clouds = args.points is not None or args.dtu is not None
     try:
-        return _main(args, clouds)
+        return _locked(args, clouds)
     except MemoryError:  # cli_entry's advice names ucs-run's options
         return _out_of_memory(clouds)
+
+
+def _locked(args, clouds: bool):
+    """:func:`_main` holding ucs-run's lock on RUN where the metrics go into it (RUN/eval.json and
+    its report.html): a run rewriting the folder meanwhile would mix its maps into the figures."""
+    run = Path(args.run)
+    own = args.json is None or Path(args.json).resolve() == (run / "eval.json").resolve()
+    if not (own and run.is_dir()):
+        return _main(args, clouds)
+    from .outdir import OutputLock
+
+    with OutputLock(run, by="ucs-eval"):
+        return _main(args, clouds)
 
 
 def _main(args, clouds: bool):

@@ -60,8 +60,10 @@ class OutputLock:
     (``tool``: its lock file is ``.<tool>.lock``) and what the folder is to it (``what``), which
     the refusal of a second writer states."""
 
-    def __init__(self, out_scan: Path, tool: str = "ucs-run", what: str = "output scan"):
-        self.tool, self.what = tool, what
+    def __init__(self, out_scan: Path, tool: str = "ucs-run", what: str = "output scan", by: str | None = None):
+        # by: the program holding the lock, where another than ``tool`` takes its lock (ucs-eval
+        # writing into a run's folder holds ucs-run's), named to a second writer.
+        self.tool, self.what, self.by = tool, what, by or tool
         self.path = Path(out_scan) / (LOCK_NAME if tool == "ucs-run" else f".{tool}.lock")
         self._fd = None
 
@@ -76,7 +78,7 @@ class OutputLock:
             except BlockingIOError:
                 holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
                 os.close(fd)
-                raise UcsError(f"{self.path.parent}: another {self.tool} ({holder}) is writing this {self.what}; "
+                raise UcsError(f"{self.path.parent}: another run ({holder}) is writing this {self.what}; "
                                "wait for it to finish or stop it, then run again") from None
             # The holder before us removes the file as it lets go: a lock on a removed file guards
             # nothing, so take the one at the path now.
@@ -88,7 +90,7 @@ class OutputLock:
                 break
             os.close(fd)
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        os.pwrite(fd, f"{self.by} pid {os.getpid()}".encode(), 0)
         self._fd = fd
         return self
 

@@ -44,14 +44,9 @@ def main(argv=None):
         raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
     from .scene import synthesize
 
-    from ucsnet_deploy.formats.ply import write_ply
-    from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
-
     info = synthesize(args.out, seed=args.seed, views=args.views, width=width, height=height,
-                      image_format=args.format, family=args.family)
+                      image_format=args.format, family=args.family, cloud=True)
     print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
           f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
-    points, colours = ground_truth_cloud(args.out)
-    write_ply(Path(args.out) / "gt_points.ply", points, colours)
-    print(f"wrote {Path(args.out) / 'gt_points.ply'}: {len(points)} ground-truth points")
+    print(f"wrote {Path(args.out) / 'gt_points.ply'}: {info['cloud_points']} ground-truth points")
     return 0

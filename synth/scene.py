@@ -416,9 +416,13 @@ def is_generated_scan(path: Path) -> bool:
 REPLACE_RULE = {"is_replaceable": is_generated_scan, "own_entries": GENERATED_ENTRIES}
 
 
-def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
+def write_scan(out_dir, scene: Scene, image_format: str = "jpg", cloud: bool = False,
+               info: dict | None = None) -> Path:
     """Write ``scene`` in the published layout, replacing ``out_dir`` as a whole (only if it is
-    empty or a previous scan): ``images/``, ``cams/``, ``pair.txt`` and ``depth_gt/*.pfm``."""
+    empty or a previous scan): ``images/``, ``cams/``, ``pair.txt`` and ``depth_gt/*.pfm``; with
+    ``cloud`` also ``gt_points.ply``, the ground-truth cloud, made in the same staged folder (so
+    the scan and its cloud are published together or not at all), its size in ``info``
+    (``cloud_points``) where given."""
     import cv2
 
     if image_format not in ("jpg", "png"):
@@ -437,13 +441,22 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg") -> Path:
             write_cam(tmp / "cams" / f"{i:08d}_cam.txt", scene.camera(i))
             write_pfm(tmp / "depth_gt" / f"{i:08d}.pfm", scene.depths[i])
         write_pair(tmp / "pair.txt", view_pairs(scene))
+        if cloud:
+            from ucsnet_deploy.formats.ply import write_ply
+            from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
+
+            points, colours = ground_truth_cloud(tmp)
+            write_ply(tmp / "gt_points.ply", points, colours)
+            if info is not None:
+                info["cloud_points"] = len(points)
     return out_dir
 
 
 def synthesize(out_dir, seed: int = 0, views: int = 5, width: int = 640, height: int = 480,
-               image_format: str = "jpg", family: str = "planes") -> dict:
+               image_format: str = "jpg", family: str = "planes", cloud: bool = False) -> dict:
     """Render and write one scan; returns a short summary. ``family`` ``planes`` is this
-    module's ring of planes and boxes, any other a :mod:`ucsnet_deploy.synth.world` family."""
+    module's ring of planes and boxes, any other a :mod:`ucsnet_deploy.synth.world` family;
+    ``cloud``: with its ground-truth cloud ``gt_points.ply`` (:func:`write_scan`)."""
     t0 = time.perf_counter()
     check_replaceable(out_dir, **REPLACE_RULE)  # before rendering, not after it
     if family == "planes":
@@ -452,8 +465,10 @@ def synthesize(out_dir, seed: int = 0, views: int = 5, width: int = 640, height:
         from .world import render_world
 
         scene = render_world(family, seed, views, width, height)
-    write_scan(out_dir, scene, image_format)
+    written = {"cloud_points": None}
+    write_scan(out_dir, scene, image_format, cloud, written)
     valid = scene.depths[scene.depths > 0]
     views = len(scene.images)
-    return {"views": views, "width": width, "height": height, "depth_lo": float(valid.min()),
+    return {"views": views, "width": width, "height": height, "cloud_points": written["cloud_points"],
+            "depth_lo": float(valid.min()),
             "depth_hi": float(valid.max()), "seconds": time.perf_counter() - t0}

@@ -172,3 +172,19 @@ def test_a_second_average_or_validation_into_a_busy_folder_is_refused_naming_the
     err = capsys.readouterr().err
     assert rc == 2 and str(out) in err and f"pid {os.getpid()}" in err and "Traceback" not in err, err
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == []
+
+
+@pytest.mark.parametrize("case", ["json_over_ckpt", "dest_over_ckpt", "json_over_dest"])
+def test_publish_never_writes_over_its_input_checkpoint_or_its_own_copy(tmp_path, capsys, case):
+    from ucsnet_deploy.training.provenance import main as publish_main
+
+    ckpt = tmp_path / "run.ckpt"
+    _checkpoint(ckpt, 1, 10, 1)
+    before = _sha(ckpt)
+    dest, json_path = tmp_path / "pub.ckpt", tmp_path / "pub.json"
+    argv = {"json_over_ckpt": [ckpt, dest, "--json", ckpt], "dest_over_ckpt": [ckpt, ckpt, "--weights-only"],
+            "json_over_dest": [ckpt, dest, "--json", dest]}[case]
+    assert publish_main([str(a) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert "overlaps the input" in err and "Traceback" not in err, err
+    assert _sha(ckpt) == before and not dest.exists() and not json_path.exists()

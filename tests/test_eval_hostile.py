@@ -508,3 +508,21 @@ def test_ground_truth_whose_cameras_place_the_views_otherwise_gets_a_note(made, 
     rc, out, err = _eval(capsys, run, "--gt", scan)
     assert rc == 0, err
     assert _strict_json(run / "eval.json")["ground_truth_cameras_differ"] == [1] and "00000001" in out
+
+
+def test_ucs_eval_into_a_run_that_ucs_run_is_writing_is_refused_naming_it(made, tmp_path, capsys):
+    """A run rewriting the folder would mix its maps into the figures (and clear eval.json)."""
+    from ucsnet_deploy.runtime.outdir import OutputLock
+
+    run, scan, _ = made
+    with OutputLock(run):  # as ucs-run holds it
+        rc, _, err = _eval(capsys, run, "--gt", scan)
+        assert_one_line_error(rc, err, str(run), f"ucs-run pid {os.getpid()}")
+        assert not (run / "eval.json").exists()
+        rc, _, err = _eval(capsys, run, "--gt", scan, "--json", tmp_path / "elsewhere.json")
+        assert rc == 0, err  # a copy of the figures elsewhere reads the run, writes nothing into it
+    with OutputLock(run, by="ucs-eval"):  # a second ucs-eval is named as such
+        rc, _, err = _eval(capsys, run, "--gt", scan)
+        assert_one_line_error(rc, err, f"ucs-eval pid {os.getpid()}")
+    rc, _, err = _eval(capsys, run, "--gt", scan)
+    assert rc == 0 and (run / "eval.json").is_file() and not (run / ".ucs-run.lock").exists(), err

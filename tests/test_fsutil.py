@@ -273,3 +273,44 @@ def test_only_dead_processes_scratch_folders_are_cleaned(tmp_path):
         (folder / "x").write_text("x\n")
     assert fsutil.clean_dead_workdirs(tmp_path, ".ucs-colmap-") == [dead]
     assert not dead.exists() and alive.exists() and all(u.exists() for u in users)
+
+
+def test_a_file_the_user_adds_to_the_previous_output_while_a_run_works_is_kept(tmp_path):
+    """The previous output is checked again at the swap: what was added meanwhile would go with it."""
+    out = tmp_path / "scan"
+    with atomic_directory(out, own_entries={"a.txt"}) as tmp:
+        (tmp / "a.txt").write_text("first")
+    with pytest.raises(UcsError, match="my_notes.txt"):
+        with atomic_directory(out, own_entries={"a.txt"}) as tmp:
+            (out / "my_notes.txt").write_text("notes added while the second run works")
+            (tmp / "a.txt").write_text("second")
+    assert (out / "my_notes.txt").read_text().startswith("notes") and (out / "a.txt").read_text() == "first"
+    assert [p.name for p in tmp_path.iterdir()] == ["scan"]  # no staged folder left beside it
+
+
+def test_published_files_are_synced_to_the_disk_before_their_rename(tmp_path, monkeypatch):
+    """After a power cut a published name never shows a file whose data were lost: each file's
+    data are synced before the rename that publishes it (a file alone, or a staged folder)."""
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        events.append(("sync", os.path.basename(os.readlink(f"/proc/self/fd/{fd}"))))
+        return real_fsync(fd)
+
+    def replace(src, dst):
+        events.append(("rename", os.path.basename(str(dst))))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    fsutil.write_text_atomic(tmp_path / "eval.json", "{}")
+    assert events[-1] == ("rename", "eval.json") and events[-2][0] == "sync" and events[-2][1].startswith(".eval.json.")
+    events.clear()
+    with atomic_directory(tmp_path / "d") as tmp:
+        (tmp / "f.pfm").write_bytes(b"data")
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "g.txt").write_text("more")
+    synced = {name for kind, name in events if kind == "sync"}
+    assert {"f.pfm", "g.txt"} <= synced and events[-1] == ("rename", "d")
+    assert all(kind == "sync" for kind, _ in events[:-1]), events

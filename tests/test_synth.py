@@ -170,3 +170,23 @@ def test_ucs_synth_rejects_a_bad_size_or_seed_without_writing(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert args[0] in err and "internal error" not in err and "Traceback" not in err, err
     assert not (tmp_path / "s").exists()
+
+
+def test_an_interrupted_rebuild_keeps_the_previous_scan_with_its_cloud(tmp_path, monkeypatch):
+    """The ground-truth cloud is made in the staged scan: a run stopped while it is made leaves
+    the previous scan whole (with its gt_points.ply), never a new scan without one."""
+    from ucsnet_deploy.runtime import points_eval
+
+    out = tmp_path / "scan"
+    assert cli.main([str(out), "--seed", "1", "--views", "2", "--size", "160x128"]) == 0
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert (out / "gt_points.ply").relative_to(out) in before
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(points_eval, "ground_truth_cloud", interrupted)
+    assert cli.main([str(out), "--seed", "2", "--views", "2", "--size", "160x128"]) == 130
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert after == before
+    assert [p.name for p in tmp_path.iterdir()] == ["scan"]

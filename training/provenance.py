@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from ucsnet_deploy.common.errors import UcsError, cli_entry
-from ucsnet_deploy.common.fsutil import atomic_path, sha256_file, write_text_atomic
+from ucsnet_deploy.common.fsutil import atomic_path, check_apart, sha256_file, write_text_atomic
 from ucsnet_deploy.models.checkpoint import INFERENCE_KEY, read_checkpoint, recorded_settings
 
 
@@ -39,6 +39,9 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
     """Copy ``ckpt`` to ``dest`` (whole, or only the weights) and write its provenance JSON;
     ``inference``: the settings the weights are to be run with, recorded in the file
     (:data:`~ucsnet_deploy.models.checkpoint.INFERENCE_KEY`) and the JSON."""
+    json_path = Path(json_path) if json_path else Path(dest).with_suffix(".json")
+    check_apart(dest, {"CKPT": ckpt}, "DEST")  # a copy over its own source would lose what it drops
+    check_apart(json_path, {"CKPT": ckpt, "DEST": dest}, "--json")
     obj = read_checkpoint(ckpt)
     if not isinstance(obj, dict) or "model" not in obj:
         raise UcsError(f"{ckpt}: expected a checkpoint written by ucs-train (a dict with 'model')")
@@ -57,7 +60,7 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
         info["averaged_from"] = obj["averaged_from"]
     if inference:
         info[INFERENCE_KEY] = dict(inference)
-    _write_json(info, Path(json_path) if json_path else dest.with_suffix(".json"))
+    _write_json(info, json_path)
     return info
 
 
@@ -66,6 +69,7 @@ def record_inference(dest, inference: dict, note: str, json_path=None) -> dict:
     its provenance JSON (``bytes``, ``sha256``, ``inference``, ``note`` appended to ``notes``)."""
     dest = Path(dest)
     json_path = Path(json_path) if json_path else dest.with_suffix(".json")
+    check_apart(json_path, {"DEST": dest}, "--json")
     obj = read_checkpoint(dest)
     recorded_settings({INFERENCE_KEY: inference}, "inference")
     info = json.loads(json_path.read_text())
@@ -91,7 +95,10 @@ def main(argv=None):
     args = p.parse_args(argv)
     prov = {"commands": args.command, "notes": args.note}
     if args.validation:
-        prov["validation"] = json.loads(Path(args.validation).read_text())
+        try:
+            prov["validation"] = json.loads(Path(args.validation).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UcsError(f"--validation {args.validation}: cannot be read as JSON ({exc})") from None
     info = publish(args.ckpt, args.dest, prov, args.weights_only, args.json,
                    {"interval_scale": args.interval_scale} if args.interval_scale is not None else None)
     print(f"wrote {args.dest} ({info['bytes'] / 2**20:.1f} MiB, step {info['step']}) and its provenance")
