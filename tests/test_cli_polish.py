@@ -136,6 +136,7 @@ def test_ucs_demo_refuses_bad_options_before_writing_anything(args, needle, tmp_
 
 
 _PRINTER = """
+import os
 import sys
 from ucsnet_deploy.common.errors import cli_entry
 
@@ -144,7 +145,10 @@ def main(argv):
     if sys.argv[1] == "other":  # a broken pipe that is not stdout's: an error to report
         raise BrokenPipeError(32, "Broken pipe")
     for i in range(int(sys.argv[1])):
-        print("line", i)
+        print("line", i, flush=i == 0)  # the first line out at once, the rest in the buffer
+    if sys.argv[2:] == ["wait"]:
+        while os.read(0, 1024):  # until the reader has gone (os.read: stdout's buffer stays unflushed)
+            pass
     return 0
 
 raise SystemExit(main())
@@ -156,13 +160,14 @@ def test_a_reader_that_closes_the_pipe_early_stops_the_tool_quietly(lines):
     import subprocess
     import sys
 
-    p = subprocess.Popen([sys.executable, "-c", _PRINTER, str(lines)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE)
+    p = subprocess.Popen([sys.executable, "-c", _PRINTER, str(lines), "wait"], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert p.stdout.readline() == b"line 0\n"  # as `| head -1`: read one line, then close
     p.stdout.close()
+    p.stdin.close()  # only now may the tool write the rest
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 141 and err == "", err  # the shell's status for SIGPIPE, nothing said
-    done = subprocess.run([sys.executable, "-c", _PRINTER, str(lines)], capture_output=True)
+    done = subprocess.run([sys.executable, "-c", _PRINTER, str(lines)], capture_output=True, stdin=subprocess.DEVNULL)
     assert done.returncode == 0 and done.stdout.count(b"\n") == lines  # a reader that stays: all of it
 
 
