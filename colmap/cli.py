@@ -13,7 +13,7 @@ from pathlib import Path
 from ucsnet_deploy.common.cliargs import make_parser
 from ucsnet_deploy.common.errors import ScanError, UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import check_apart, check_replaceable, clean_dead_workdirs
-from ucsnet_deploy.formats.colmap_model import ColmapCamera, find_model_dir, read_model
+from ucsnet_deploy.formats.colmap_model import ColmapCamera, choose_model, read_model
 
 from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
                   run_sfm)
@@ -38,26 +38,66 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     """Write the scan of ``source`` (a folder of photos, or a COLMAP workspace / model folder
     whose images are in ``images`` or ``source/images``) at ``out``; returns ``views.json``'s
     summary: views, registered and unregistered photos, phase times."""
-    from .convert import REPLACE_RULE, plan_scan, write_scan
+    from .convert import REPLACE_RULE
 
     options = (options or SfmOptions()).validated()
     phases = Phases(log)
-    say = phases.log
     source, out = Path(source), Path(out)
     if not source.is_dir():
         raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
     check_apart(out, {"SOURCE": source, "--images": images}, "--out")  # OUT is replaced as a whole
     check_replaceable(out, **REPLACE_RULE)  # before the work, not after it
-    model_dir = find_model_dir(source)
+    model_dir, model_notes = choose_model(source)
+    _check_options_apply(options, images, source, model_dir)
+    # Work goes beside OUT; folders above it that are missing are made only when the scan is
+    # published, and removed again if that fails.
+    created = _missing_parents(out)
+    try:
+        return _convert(source, out, images, options, phases, model_dir, model_notes)
+    except BaseException:
+        for folder in created:  # deepest first; only those still empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
+
+
+def _check_options_apply(options: SfmOptions, images, source: Path, model_dir) -> None:
+    """Refuse, before the work, an option that does not apply to SOURCE (a photo option given
+    with a COLMAP model, ``--images`` given with photos), naming it: it would be ignored."""
+    if model_dir is not None:
+        given = [flag for flag, on in (("--camera-params", options.camera_params is not None),
+                                       ("--camera-model", options.camera_model is not None),
+                                       ("--matcher", options.matcher != "auto"),
+                                       ("--max-image-size", options.max_image_size != -1)) if on]
+        if given:
+            raise UcsError(f"{given[0]}: applies to photos (structure from motion); {source} holds a COLMAP model "
+                           f"({model_dir}) with its own cameras and poses: leave the option out")
+    elif images is not None:
+        raise UcsError(f"--images: applies to a COLMAP model; {source} holds none (no sparse/ model), so its "
+                       "photos are used: leave --images out, or give the workspace holding the model as SOURCE")
+
+
+def _missing_parents(out: Path) -> list[Path]:
+    """The folders above ``out`` that do not exist yet, deepest first."""
+    missing = []
+    p = out.absolute().parent
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phases, model_dir, model_notes) -> dict:
+    from .convert import plan_scan, write_scan
+
+    say = phases.log
     extra = {}
     parent = _existing_parent(out)
     clean_dead_workdirs(parent, WORK_PREFIX)  # what a killed conversion left beside its output
     with tempfile.TemporaryDirectory(prefix=f"{WORK_PREFIX}{os.getpid()}-", dir=parent) as work:
         if model_dir is not None:
-            if options.camera_params is not None:
-                raise UcsError("--camera-params: applies to photos; a COLMAP model has its own cameras")
-            if options.camera_model is not None:
-                raise UcsError("--camera-model: applies to photos; a COLMAP model has its own cameras")
             images_dir = Path(images) if images is not None else source / "images"
             if not images_dir.is_dir():
                 raise ScanError(f"{images_dir}: no such folder: the workspace's images are missing (the model is "
@@ -70,14 +110,22 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
             images_dir = source
             names = list_photos(source)
             if len(names) < 2:
+                no_model = ("sparse/ holds no COLMAP model (cameras and images, .bin or .txt, in sparse/, sparse/N "
+                            "or SOURCE itself)" if (source / "sparse").is_dir()
+                            else "no COLMAP model (sparse/) is there")
                 raise ScanError(f"{source}: {len(names)} photo(s) ({', '.join(names) or 'none'}; .jpg, .png, .tif "
-                                "or .bmp); at least two are needed, and no COLMAP model (sparse/) is there")
+                                f"or .bmp); at least two are needed, and {no_model}")
             size = photo_size(source, names)
             say(f"{len(names)} photos {size[0]}x{size[1]} in {source}")
             if len(names) == 2:
                 from .two_view import two_view_model
 
                 camera = _two_view_camera(options, size)
+                unused = [flag for flag, on in (("--matcher", options.matcher != "auto"),
+                                                ("--max-image-size", options.max_image_size != -1)) if on]
+                if unused:
+                    print(f"warning: {', '.join(unused)}: not used for two photos (their own two-view path matches "
+                          "OpenCV SIFT features at full size)", file=sys.stderr)
                 with phases.phase("two views", "essential matrix and triangulation"):
                     model = two_view_model(source, names, camera, log=say)
                 extra["method"] = "two views (essential matrix, known intrinsics)"
@@ -93,6 +141,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
                 print(f"warning: not registered, left out: {', '.join(unregistered)}", file=sys.stderr)
         with phases.phase("plan", "views, depth ranges, source views"):
             plan = plan_scan(model, images_dir)
+        plan.notes[:0] = model_notes
         for note in plan.notes:
             print(f"note: {note}", file=sys.stderr)
         undistorted = sum(v.undistort for v in plan.views)
@@ -106,9 +155,11 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
 
 
 def _existing_parent(out: Path) -> Path:
-    """Where temporary work goes: beside ``out`` (same disk as the scan it becomes)."""
+    """Where temporary work goes: beside ``out`` (same disk as the scan it becomes), or in the
+    nearest folder above it that exists (none is created for it)."""
     p = out.absolute().parent
-    p.mkdir(parents=True, exist_ok=True)
+    while not p.exists() and p != p.parent:
+        p = p.parent
     return p
 
 
@@ -119,11 +170,12 @@ def build_parser():
                     "two-view path) or a COLMAP workspace (a sparse model with its images, or an undistorted "
                     "dense workspace) into a scan in the published layout that ucs-run reads.",
         epilog=f"Photos need pycolmap: {COLMAP_EXTRA}.")
-    p.add_argument("source", help="a folder of photos, or a COLMAP workspace (images/ and sparse/0/ or sparse/), "
-                                  "or a sparse model folder with --images")
+    p.add_argument("source", help="a folder of photos, or a COLMAP workspace (images/ and sparse/N/ or sparse/; "
+                                  "of several models the one with the most images, said in a note), or a sparse "
+                                  "model folder with --images")
     p.add_argument("--out", required=True, help="scan directory to write (replaced as a whole; only an empty "
                                                 "directory or an earlier ucs-colmap scan with nothing added is replaced)")
-    p.add_argument("--images", help="the images of a COLMAP model (default: SOURCE/images)")
+    p.add_argument("--images", help="a COLMAP model: where its images are (default: SOURCE/images)")
     p.add_argument("--camera-model", help="photos: COLMAP camera model of known intrinsics, e.g. PINHOLE "
                                           "(default: SIMPLE_RADIAL, calibrated)")
     p.add_argument("--camera-params", help="photos: the model's parameters, e.g. fx,fy,cx,cy for PINHOLE, in "

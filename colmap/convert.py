@@ -20,7 +20,16 @@ their camera depths (a stray point does not stretch it), widened on each side by
 published rule ``d_max = d_min + 1.06 * 191.5 * interval`` reaches the far end
 (:meth:`UCSNetConfig.depth_interval`). A view that observes fewer than ``MIN_DEPTH_POINTS``
 takes the points of the whole model that lie in its view, with a note; where there are none
-either, it is refused.
+either, it is refused. A range that ``ucs-run`` would refuse (wider than
+:data:`~ucsnet_deploy.formats.base.MAX_DEPTH_RATIO`: points far nearer the camera than the rest)
+is refused here, naming the view, with the checks ``ucs-run`` applies
+(:func:`~ucsnet_deploy.formats.base.check_depth_range`); a source it would refuse
+(:func:`~ucsnet_deploy.formats.base.check_baseline`: at the reference's centre, or too far away)
+is left out of ``pair.txt`` with a note.
+
+Before any of that, each view's camera is held to its own observations: the median distance
+between a 2D point and the projection of its 3D point (through the camera model, distortion
+included) above ``MAX_MEDIAN_REPROJECTION_PX`` is refused, naming the view and the likely causes.
 
 Convention: as :mod:`ucsnet_deploy.formats.base` states it. Extrinsics are COLMAP's
 world-to-camera poses, unchanged, so the scan's world frame (and unit) is the model's;
@@ -39,7 +48,7 @@ import numpy as np
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import atomic_directory, write_text_atomic
-from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, Camera, check_baseline, check_depth_range, check_geometry
 from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, check_image_name,
                                                 write_model)
 from ucsnet_deploy.formats.exif import upright
@@ -53,6 +62,13 @@ MAX_SOURCES = 10
 DEPTH_PERCENTILES = (1.0, 99.0)
 DEPTH_MARGIN = 0.10
 MIN_DEPTH_POINTS = 3
+#: The largest median reprojection error (pixels) of a view's observations that is taken: COLMAP's
+#: mapper keeps no observation beyond 4 px (its ``filter_max_reproj_error``), so no COLMAP model's
+#: median reaches it, and real models' medians are under a pixel (0.2 px in pycolmap's model of a
+#: generated 320x256 scene). A camera that does not fit its model gives more, growing with the
+#: image size: poses written camera-to-world 7 px at 160x128 and 15 px at 320x256, cx and cy
+#: swapped 45 px at 320x256.
+MAX_MEDIAN_REPROJECTION_PX = 4.0
 #: What ``views.json`` says it is; a scan directory holding it may be replaced by a new conversion.
 SCAN_FORMAT = "ucsnet-deploy/colmap-scan"
 #: Image files copied as they are (by their lower-case suffix) and the scan's name for them.
@@ -139,6 +155,44 @@ def _in_view(view_camera: ColmapCamera, image: ColmapImage, xyz: np.ndarray) -> 
     return z[inside]
 
 
+def reprojection_errors(model: SparseModel, image: ColmapImage) -> np.ndarray:
+    """Pixel distances between each of ``image``'s 2D points that observes a 3D point and that
+    point's projection through the image's pose and its camera model (distortion included:
+    :func:`.cameras.project`); inf where the point is behind the camera or projects nowhere."""
+    obs = np.flatnonzero(image.point3D_ids >= 0)
+    if obs.size == 0:
+        return np.zeros(0)
+    X = np.array([model.points[int(p)].xyz for p in image.point3D_ids[obs]]).reshape(-1, 3)
+    xc = X @ image.rotation.T + image.tvec
+    z = xc[:, 2]
+    front = z > 0
+    with np.errstate(all="ignore"):
+        zs = np.where(front, z, 1.0)
+        u, v = project(model.cameras[image.camera_id], xc[:, 0] / zs, xc[:, 1] / zs)
+        err = np.hypot(u - image.xys[obs, 0], v - image.xys[obs, 1])
+    return np.where(front & np.isfinite(err), err, np.inf)
+
+
+def _check_reprojection(model: SparseModel, vid: int, image: ColmapImage, images_file: str) -> None:
+    err = reprojection_errors(model, image)
+    if err.size < MIN_DEPTH_POINTS:
+        return  # too few for a median to say anything
+    median = float(np.median(err))
+    if median <= MAX_MEDIAN_REPROJECTION_PX:
+        return
+    behind = int(np.isinf(err).sum())
+    cam = model.cameras[image.camera_id]
+    found = (f"{behind} of its {err.size} observed points lie behind the camera (or project nowhere)"
+             if np.isinf(median) else
+             f"its {err.size} observed points reproject a median {median:.3g} px from their 2D points"
+             + (f" ({behind} lie behind the camera)" if behind else "")
+             + f", where a model's own cameras give at most {MAX_MEDIAN_REPROJECTION_PX:g} px")
+    raise ScanError(f"{images_file}: image {image.name} (view {vid}, image id {image.image_id}): {found}: its pose or "
+                    f"camera {cam.camera_id} ({cam.model} {cam.width}x{cam.height}) does not fit the model; likely "
+                    "causes: poses written camera-to-world instead of COLMAP's world-to-camera, cx and cy swapped, "
+                    "or a camera of another image size")
+
+
 def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:
     """(V, V) MVSNet view-selection scores over shared points (0 on the diagonal)."""
     V = len(seen)
@@ -156,20 +210,36 @@ def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) ->
     return scores
 
 
-def rank_sources(scores: np.ndarray, centres: np.ndarray, max_sources: int = MAX_SOURCES):
-    """``pairs`` as :class:`~ucsnet_deploy.formats.base.Scan` holds them, and the views that share
-    no point with any other (given their nearest cameras instead, with score 0)."""
+def rank_sources(scores: np.ndarray, centres: np.ndarray, max_sources: int = MAX_SOURCES, refuse=None):
+    """``(pairs, isolated, dropped)``: ``pairs`` as :class:`~ucsnet_deploy.formats.base.Scan` holds
+    them; the views that share no point with any usable other (given their nearest usable cameras
+    instead); ``{(ref, source): why}`` for the sources ``refuse(ref, source)`` (a reason, or None:
+    usable) left out where they would have been listed. A view may end with no source."""
     V = len(scores)
-    pairs, isolated = [], []
+    pairs, isolated, dropped = [], [], {}
+
+    def first_usable(i, ranked):
+        kept = []
+        for j in ranked:
+            why = dropped.get((i, j)) or (refuse(i, j) if refuse is not None else None)
+            if why:
+                dropped[(i, j)] = why
+                continue
+            kept.append(j)
+            if len(kept) == max_sources:
+                break
+        return kept
+
     for i in range(V):
         dist = np.linalg.norm(centres - centres[i], axis=1)
         others = [j for j in range(V) if j != i]
         positive = sorted((j for j in others if scores[i, j] > 0), key=lambda j: (-scores[i, j], dist[j]))
-        if not positive:
+        kept = first_usable(i, positive)
+        if not kept:
             isolated.append(i)
-            positive = sorted(others, key=lambda j: dist[j])
-        pairs.append((i, [(j, float(scores[i, j])) for j in positive[:max_sources]]))
-    return pairs, isolated
+            kept = first_usable(i, sorted(others, key=lambda j: dist[j]))
+        pairs.append((i, [(j, float(scores[i, j])) for j in kept]))
+    return pairs, isolated, dropped
 
 
 def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
@@ -201,6 +271,12 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
             raise ScanError(f"{images_file}: image {im.name} is {cam.width}x{cam.height} (camera "
                             f"{cam.camera_id}), but {first[1].name} is {first[0].width}x{first[0].height}; "
                             "all views of a scan must be the same size")
+    cameras_file = _model_file(model, "cameras")
+    for vid, im in enumerate(ordered):
+        cam = model.cameras[im.camera_id]
+        check_geometry(im.extrinsic, intrinsic_matrix(cam), f"{images_file}: image {im.name} (view {vid})'s pose",
+                       f"{cameras_file}: camera {cam.camera_id} (image {im.name})")
+        _check_reprojection(model, vid, im, images_file)
     missing = {}
     for vid, im in enumerate(ordered):
         src = images_dir / im.name
@@ -212,6 +288,10 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
             missing[vid] = err
 
     xyz = np.array([model.points[pid].xyz for pid in sorted(model.points)]).reshape(-1, 3)
+    if len(xyz) < MIN_DEPTH_POINTS:
+        raise ScanError(f"{_model_file(model, 'points3D')}: the model has {len(xyz)} sparse point(s); depth ranges "
+                        f"come from them and need at least {MIN_DEPTH_POINTS} in each view: the points are missing "
+                        "(an empty points3D, or a model written without them)")
     seen_by_image = observed_points(model)
     seen = [seen_by_image[im.image_id] for im in ordered]
     centres = np.array([im.centre for im in ordered])
@@ -231,12 +311,66 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
                     f"{depths.size} points of the other views that lie in its view")
             notes.append(note)
         d_min, d_max = _range_of(depths)
-        views.append(View(vid, im, cam, images_dir / im.name, d_min, d_max, len(seen[vid]), note))
-    pairs, isolated = rank_sources(view_scores(centres, seen, xyz), centres)
+        view = View(vid, im, cam, images_dir / im.name, d_min, d_max, len(seen[vid]), note)
+        _check_range(view, depths, images_file)
+        views.append(view)
+    scores = view_scores(centres, seen, xyz)
+    refuse = _baseline_rule(views, images_file)
+    pairs, isolated, dropped = rank_sources(scores, centres, refuse=refuse)
+    for (ref, s), why in dropped.items():
+        notes.append(f"view {ref} ({ordered[ref].name}): view {s} ({ordered[s].name}) left out of its sources: {why}")
     for vid in isolated:
-        notes.append(f"view {vid} ({ordered[vid].name}) shares no sparse point with any other view: its "
+        shared = "any usable" if (scores[vid] > 0).any() else "any other"
+        notes.append(f"view {vid} ({ordered[vid].name}) shares no sparse point with {shared} view: its "
                      "sources are the nearest cameras")
+    for ref, sources in pairs:
+        if not sources:
+            why = next(w for (r, _), w in dropped.items() if r == ref)
+            raise ScanError(f"{images_file}: image {ordered[ref].name} (view {ref}) has no usable source view "
+                            f"(ucs-run would refuse each): {why}")
     return ScanPlan(model, images_dir, views, pairs, notes, missing)
+
+
+def _as_read_back(view: View, images_file: str) -> Camera:
+    """The view's camera as ``ucs-run`` reads it back from its cam file (where its depth line is,
+    how many values it has)."""
+    import dataclasses
+
+    cam = view.scan_camera()
+    return dataclasses.replace(cam, depth_source=f"{images_file}: image {view.image.name} (view {view.view_id})",
+                               depth_values=2 if cam.depth_num is None else 4)
+
+
+def _check_range(view: View, depths: np.ndarray, images_file: str) -> None:
+    """:func:`check_depth_range` on the view's range as ``ucs-run`` reads it, before anything is
+    written; the message says where the range came from."""
+    cam = _as_read_back(view, images_file)
+    lo, hi = np.percentile(depths, DEPTH_PERCENTILES)
+    try:
+        check_depth_range(cam, PUBLISHED.depth_range(cam), f"from its {depths.size} sparse depths: percentiles "
+                          f"{DEPTH_PERCENTILES[0]:g} to {DEPTH_PERCENTILES[1]:g}, {lo:.6g} to {hi:.6g}, widened by "
+                          f"{DEPTH_MARGIN:.0%} of the span")
+    except ScanError as exc:
+        wide = hi > MAX_DEPTH_RATIO * lo
+        raise ScanError(f"{exc}: ucs-run would refuse it" + ("; the model's points in this view lie at very "
+                        "different depths (points far nearer the camera than the rest: outliers of the model?)"
+                        if wide else "")) from None
+
+
+def _baseline_rule(views: list[View], images_file: str):
+    """``refuse(ref, source)`` for :func:`rank_sources`: why :func:`check_baseline` (which
+    ``ucs-run`` applies to each source it uses) refuses the pair, or None."""
+    cams = [_as_read_back(v, images_file) for v in views]
+    d_max = [PUBLISHED.depth_range(c)[1] for c in cams]
+
+    def refuse(ref: int, source: int):
+        try:
+            check_baseline(cams[ref], cams[source], d_max[ref], ref, source, images_file)
+        except ScanError as exc:
+            return str(exc).split(": ", 1)[-1]
+        return None
+
+    return refuse
 
 
 # --------------------------------------------------------------------------------------------

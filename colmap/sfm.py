@@ -33,6 +33,9 @@ PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
 EXHAUSTIVE_LIMIT = 100
 MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
 DEFAULT_MODEL = "SIMPLE_RADIAL"
+#: The camera models ``--camera-model`` takes: every COLMAP model with focal lengths and a
+#: principal point, which an image is undistorted to (:mod:`.cameras`); not EQUIRECTANGULAR.
+SFM_MODELS = tuple(m.name for m in MODELS_BY_NAME.values() if m.params[0] in ("f", "fx"))
 #: The extra that brings pycolmap (pyproject's optional dependencies).
 COLMAP_EXTRA = "pip install 'ucsnet-deploy[colmap]'"
 
@@ -48,19 +51,30 @@ class SfmOptions:
     verbose: bool = False
 
     def validated(self) -> "SfmOptions":
+        """Every option checked, before any work: the matcher; the camera model (one this
+        toolkit can undistort to a pinhole); its parameters (as many as the model has, finite,
+        every focal length positive)."""
         if self.matcher not in MATCHERS:
             raise UcsError(f"--matcher: expected one of {', '.join(MATCHERS)}, got {self.matcher!r}")
-        if self.camera_params is not None:
-            model = MODELS_BY_NAME.get(self.camera_model or "")
+        if self.camera_params is not None and self.camera_model is None:
+            raise UcsError(f"--camera-params needs --camera-model (one of {', '.join(SFM_MODELS)}); got None")
+        if self.camera_model is not None:
+            model = MODELS_BY_NAME.get(self.camera_model)
             if model is None:
-                raise UcsError(f"--camera-params needs --camera-model (one of {', '.join(MODELS_BY_NAME)}); "
-                               f"got {self.camera_model!r}")
+                raise UcsError(f"--camera-model: expected one of {', '.join(SFM_MODELS)}, got {self.camera_model!r}")
+            if model.name not in SFM_MODELS:
+                raise UcsError(f"--camera-model {model.name}: has no pinhole equivalent (a panorama cannot be "
+                               f"undistorted to one), so no scan can be made of it; expected one of "
+                               f"{', '.join(SFM_MODELS)}")
+        if self.camera_params is not None:
             params = camera_params_list(self.camera_params)
             if len(params) != len(model.params):
                 raise UcsError(f"--camera-params: {model.name} takes {len(model.params)} values "
                                f"({','.join(model.params)}), got {len(params)}")
-        elif self.camera_model is not None and self.camera_model not in MODELS_BY_NAME:
-            raise UcsError(f"--camera-model: expected one of {', '.join(MODELS_BY_NAME)}, got {self.camera_model!r}")
+            for name, value in zip(model.params, params):
+                if name in ("f", "fx", "fy") and not value > 0:
+                    raise UcsError(f"--camera-params: {name} (a focal length, pixels) of {model.name} "
+                                   f"({','.join(model.params)}) is {value:g}: expected a positive number")
         return self
 
 

@@ -93,6 +93,8 @@ ORTHONORMAL_TOLERANCE = 1e-3
 MAX_DEPTH_RATIO = 1e3
 #: Cameras farther apart than this many d_max see no point in common.
 MAX_BASELINE_OVER_DEPTH = 1e3
+#: Coordinates (a camera's translation, a model's points) beyond this are beyond any scene's size.
+MAX_SCENE_COORDINATE = 1e15
 
 
 def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) -> None:
@@ -115,7 +117,7 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
                         f"identity by {err:.3g}; its scale is about {scale:.3g}): expected a world-to-camera "
                         "rotation")
     t = E[:3, 3]
-    if not np.all(np.abs(t) < 1e15):
+    if not np.all(np.abs(t) < MAX_SCENE_COORDINATE):
         raise ScanError(f"{rotation_at}: the extrinsic's translation {t.tolist()} is beyond any scene's size")
     if not (K[0, 0] > 0 and K[1, 1] > 0):
         raise ScanError(f"{intrinsic_at}: the focal lengths (fx {K[0, 0]:g}, fy {K[1, 1]:g}) must be positive")

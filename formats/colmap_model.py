@@ -19,6 +19,7 @@ Binary data is little-endian.
 
 from __future__ import annotations
 
+import posixpath
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError, where
 from ucsnet_deploy.common.fsutil import write_bytes_atomic, write_text_atomic
 
+from .base import MAX_SCENE_COORDINATE
 from .textfile import parse_float, parse_int, read_bytes, read_lines
 
 
@@ -70,6 +72,13 @@ MODELS_BY_NAME = {m.name: m for m in CAMERA_MODELS.values()}
 NO_POINT = -1
 _NO_POINT_U64 = (1 << 64) - 1
 MODEL_FILES = ("cameras", "images", "points3D")
+#: The largest camera id, image id and 2D point index COLMAP holds (its ``camera_t``, ``image_t``
+#: and ``point2D_t`` are uint32).
+MAX_UINT32 = (1 << 32) - 1
+#: The largest 3D point id read. COLMAP's ``point3D_t`` is uint64 (2**64 - 1 meaning "none");
+#: ids are held here in int64 (-1: none), which holds every id COLMAP gives (it numbers its
+#: points from 1, one at a time), so a larger one is a corrupt file.
+MAX_POINT_ID = (1 << 63) - 1
 
 
 @dataclass(eq=False)
@@ -135,9 +144,22 @@ class SparseModel:
 # Rotations
 
 
+def quaternion_norm(q) -> float:
+    """``|q|`` without overflow or underflow: the largest component is divided out first (the
+    norm of ``(1e200, 1e200, 0, 0)`` squares past float range)."""
+    q = np.asarray(q, np.float64)
+    m = float(np.abs(q).max())
+    if not (0 < m < np.inf):
+        return m
+    return m * float(np.linalg.norm(q / m))
+
+
 def qvec_to_rotation(q) -> np.ndarray:
-    """The rotation of the unit quaternion ``(w, x, y, z)`` (normalised first)."""
-    w, x, y, z = np.asarray(q, np.float64) / np.linalg.norm(q)
+    """The rotation of the unit quaternion ``(w, x, y, z)`` (normalised first, safely: see
+    :func:`quaternion_norm`)."""
+    q = np.asarray(q, np.float64)
+    q = q / np.abs(q).max()
+    w, x, y, z = q / np.linalg.norm(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -177,18 +199,81 @@ def model_encoding(folder) -> str | None:
     return None
 
 
-def find_model_dir(path) -> Path | None:
-    """The model folder of ``path``: itself, ``sparse/0`` or ``sparse`` (in that order)."""
+def find_models(path) -> list[Path]:
+    """The model folders of ``path``: itself where it is one; else each numbered ``sparse/N``
+    that holds one (COLMAP's mapper writes one per reconstruction, numbered in the order it made
+    them), in number order, then ``sparse`` itself (an undistorted workspace's)."""
     path = Path(path)
-    for candidate in (path, path / "sparse" / "0", path / "sparse"):
-        if model_encoding(candidate) is not None:
-            return candidate
-    return None
+    if model_encoding(path) is not None:
+        return [path]
+    sparse = path / "sparse"
+    if not sparse.is_dir():
+        return []
+    numbered = sorted((p for p in sparse.iterdir() if p.name.isascii() and p.name.isdigit() and p.is_dir()),
+                      key=lambda p: int(p.name))
+    return [p for p in numbered if model_encoding(p) is not None] + ([sparse] if model_encoding(sparse) else [])
+
+
+def choose_model(path) -> tuple[Path | None, list[str]]:
+    """The model folder of ``path`` (None: none) and notes on the choice, to be said to the user.
+
+    Where :func:`find_models` finds several, the one with the most registered images is read (the
+    first of them on a tie): COLMAP numbers its models in the order it made them, not by size, so
+    ``sparse/0`` may be a fragment. The note names every other model and how to read another.
+    Where the folder holds both encodings, the binary one is read, as COLMAP reads it, and the
+    note says so (the text files are not compared with it).
+    """
+    models = find_models(path)
+    if not models:
+        return None, []
+    notes = []
+    chosen = models[0]
+    if len(models) > 1:
+        counts = [len(_read_images(m)[0]) for m in models]
+        best = int(np.argmax(counts))
+        chosen = models[best]
+        others = ", ".join(f"{m} ({n} images)" for m, n in zip(models, counts) if m != chosen)
+        notes.append(f"{Path(path) / 'sparse'} holds {len(models)} models: {chosen} is read, the one with the most "
+                     f"registered images ({counts[best]}); not read: {others}. To convert another, give its folder "
+                     f"as SOURCE with --images {Path(path) / 'images'}")
+    if model_encoding(chosen) == "bin" and all((chosen / f"{stem}.txt").is_file() for stem in ("cameras", "images")):
+        notes.append(f"{chosen} holds the model in both encodings: the .bin files are read (as COLMAP reads them), "
+                     "the .txt files are not")
+    return chosen, notes
+
+
+def find_model_dir(path) -> Path | None:
+    """The model folder of ``path`` that :func:`choose_model` chooses."""
+    return choose_model(path)[0]
+
+
+@dataclass(frozen=True)
+class _Entries:
+    """Where a record's entries (2D points, track elements) are, for messages: one text line, or
+    the byte offset of entry 0 and each entry's size."""
+
+    path: Path
+    line: int | None = None
+    offset: int = 0
+    size: int = 0
+
+    def at(self, k: int) -> str:
+        if self.line is not None:
+            return where(self.path, self.line)
+        return f"{self.path} (byte {self.offset + self.size * k})"
+
+
+def _read_images(folder):
+    folder = Path(folder)
+    if model_encoding(folder) == "bin":
+        return read_images_binary(folder / "images.bin")
+    return read_images_text(folder / "images.txt")
 
 
 def read_model(folder) -> SparseModel:
     """The model in ``folder`` (binary where both encodings are there), checked: every image's
-    camera and every track's image exists."""
+    camera exists, no two images name one file, and images and points agree on every
+    observation (:func:`_check_observations`)."""
     folder = Path(folder)
     ext = model_encoding(folder)
     if ext is None:
@@ -196,21 +281,29 @@ def read_model(folder) -> SparseModel:
                         "(or cameras.txt and images.txt), with points3D beside them")
     points_path = folder / f"points3D.{ext}"
     if not points_path.is_file():
-        raise ScanError(f"{points_path}: no such file (a sparse model has cameras, images and points3D)")
+        other = folder / f"points3D.{'txt' if ext == 'bin' else 'bin'}"
+        also = (f"; {other.name} is there, but a model is in one encoding: convert it to .{ext} (colmap "
+                "model_converter)" if other.is_file() else "")
+        raise ScanError(f"{points_path}: no such file (a sparse model has cameras, images and points3D){also}")
     if ext == "bin":
         cameras = read_cameras_binary(folder / "cameras.bin")
-        images, image_at = read_images_binary(folder / "images.bin")
-        points, point_at = read_points_binary(points_path)
+        images, image_at, obs_at = read_images_binary(folder / "images.bin")
+        points, point_at, track_at = read_points_binary(points_path)
     else:
         cameras = read_cameras_text(folder / "cameras.txt")
-        images, image_at = read_images_text(folder / "images.txt")
-        points, point_at = read_points_text(points_path)
+        images, image_at, obs_at = read_images_text(folder / "images.txt")
+        points, point_at, track_at = read_points_text(points_path)
     named = {}
     for img in images.values():
-        if img.name in named:
-            raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} is named {img.name!r}, as image "
-                            f"{named[img.name]} is; expected one image per name")
-        named[img.name] = img.image_id
+        # One file, however spelled: "./a.jpg", "a.jpg" and "sub//a.jpg", "sub/a.jpg" are one each.
+        key = posixpath.normpath(img.name)
+        if key in named:
+            first = images[named[key]]
+            same = ("as image" if first.name == img.name
+                    else f"which names the same file as {first.name!r}, the name of image")
+            raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} is named {img.name!r}, {same} "
+                            f"{first.image_id}; expected one image per name")
+        named[key] = img.image_id
         if img.camera_id not in cameras:
             raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} ({img.name}) names camera "
                             f"{img.camera_id}, which {folder / f'cameras.{ext}'} does not define")
@@ -219,7 +312,68 @@ def read_model(folder) -> SparseModel:
         if unknown:
             raise ScanError(f"{point_at[pt.point3D_id]}: point {pt.point3D_id}'s track names image "
                             f"{unknown[0]}, which {folder / f'images.{ext}'} does not define")
+    _check_observations(images, points, obs_at, track_at, folder / f"images.{ext}", points_path)
     return SparseModel(cameras, images, points, folder)
+
+
+def _check_observations(images, points, obs_at, track_at, images_path, points_path) -> None:
+    """Refuse a model whose two halves of an observation disagree, as COLMAP cannot read it: a
+    track element ``(IMAGE_ID, POINT2D_IDX)`` must name a 2D point the image has, whose
+    ``POINT3D_ID`` is the track's point, each once; an image's 2D point with a ``POINT3D_ID``
+    must name a point whose track names that 2D point."""
+    if points:
+        pids = np.concatenate([np.full(len(p.image_ids), pid, np.int64) for pid, p in points.items()])
+        iids = np.concatenate([p.image_ids for p in points.values()]).astype(np.int64)
+        idxs = np.concatenate([p.point2D_idxs for p in points.values()]).astype(np.int64)
+        ks = np.concatenate([np.arange(len(p.image_ids)) for p in points.values()])
+    else:
+        pids = iids = idxs = ks = np.zeros(0, np.int64)
+    known = np.array(sorted(points), np.int64)
+    named = np.unique(np.concatenate([im.point3D_ids[im.point3D_ids >= 0] for im in images.values()]
+                                     + [np.zeros(0, np.int64)]))
+    absent = np.setdiff1d(named, known)
+    if absent.size and absent.size >= known.size:  # most of them: not a slip, the file lacks its points
+        raise ScanError(f"{points_path}: defines {known.size} point(s), but the 2D points of {images_path} name "
+                        f"{named.size} (point {absent[0]}, say): the points are missing (an empty or truncated "
+                        "points3D, or one of another model)")
+    order = np.argsort(iids, kind="stable")
+    starts = np.searchsorted(iids[order], [im.image_id for im in images.values()])
+    ends = np.searchsorted(iids[order], [im.image_id for im in images.values()], side="right")
+    for im, a, b in zip(images.values(), starts, ends):
+        sel = order[a:b]
+        n = len(im.xys)
+        bad = np.flatnonzero(idxs[sel] >= n)
+        if bad.size:
+            e = sel[bad[0]]
+            raise ScanError(f"{track_at[int(pids[e])].at(int(ks[e]))}: point {pids[e]}'s track names 2D point "
+                            f"{idxs[e]} of image {im.image_id} ({im.name}), which has {n} 2D points (POINT2D_IDX 0 "
+                            f"to {n - 1}) in {images_path}")
+        claimed = im.point3D_ids[idxs[sel]] if sel.size else np.zeros(0, np.int64)
+        bad = np.flatnonzero(claimed != pids[sel])
+        if bad.size:
+            e = sel[bad[0]]
+            got = int(claimed[bad[0]])
+            raise ScanError(f"{track_at[int(pids[e])].at(int(ks[e]))}: point {pids[e]}'s track names 2D point "
+                            f"{idxs[e]} of image {im.image_id} ({im.name}), whose POINT3D_ID in {images_path} is "
+                            f"{got if got >= 0 else '-1 (none)'}: expected {pids[e]} (images and points3D must "
+                            "agree on every observation)")
+        counts = np.bincount(idxs[sel], minlength=n) if n else np.zeros(0, np.int64)
+        twice = np.flatnonzero(counts > 1)
+        if twice.size:
+            e = sel[np.flatnonzero(idxs[sel] == twice[0])[1]]
+            raise ScanError(f"{track_at[int(pids[e])].at(int(ks[e]))}: point {pids[e]}'s track names 2D point "
+                            f"{idxs[e]} of image {im.image_id} ({im.name}) twice: expected each observation once")
+        observed = np.flatnonzero((im.point3D_ids >= 0) & (counts == 0))
+        if observed.size:
+            j = int(observed[0])
+            pid = int(im.point3D_ids[j])
+            if known.size == 0 or not np.isin(pid, known):
+                raise ScanError(f"{obs_at[im.image_id].at(j)}: image {im.image_id} ({im.name})'s 2D point {j} names "
+                                f"point {pid}, which {points_path} does not define (expected -1 for a 2D point "
+                                "that observes no point)")
+            raise ScanError(f"{obs_at[im.image_id].at(j)}: image {im.image_id} ({im.name})'s 2D point {j} names point "
+                            f"{pid}, whose track in {points_path} does not name it (expected the track to hold "
+                            f"'{im.image_id} {j}', or this POINT3D_ID to be -1)")
 
 
 def write_model(folder, model: SparseModel, binary: bool = True) -> Path:
@@ -246,6 +400,33 @@ def _check_params(path_line: str, model: CameraModel, n: int) -> None:
 def _check_size(path_line: str, width: int, height: int) -> None:
     if width < 1 or height < 1:
         raise ScanError(f"{path_line}: camera size {width}x{height}: expected positive WIDTH and HEIGHT")
+
+
+def _check_id(at: str, what: str, value: int, limit: int = MAX_UINT32) -> int:
+    """``value``, an id or index read as a non-negative integer, within COLMAP's type for it."""
+    if value > limit:
+        kind = "uint32" if limit == MAX_UINT32 else "the range of COLMAP's point ids"
+        raise ScanError(f"{at}: {what} {value} is out of range: expected 0 to {limit} ({kind})")
+    return value
+
+
+def _parse_id(token, path, line, what: str, limit: int = MAX_UINT32) -> int:
+    return _check_id(where(path, line), what, parse_int(token, path, line, what), limit)
+
+
+def _check_pose(at: str, iid: int, q, t) -> None:
+    """A quaternion that is not zero (any other is normalised) and a translation within a scene."""
+    if not quaternion_norm(q) >= 1e-12:
+        raise ScanError(f"{at}: image {iid}: QW QX QY QZ is zero, not a rotation")
+    if not np.all(np.abs(np.asarray(t, np.float64)) < MAX_SCENE_COORDINATE):
+        raise ScanError(f"{at}: image {iid}: translation TX TY TZ {' '.join(f'{v:g}' for v in t)} is beyond any "
+                        f"scene's size (expected coordinates under {MAX_SCENE_COORDINATE:g})")
+
+
+def _check_xyz(at: str, pid: int, xyz) -> None:
+    if not np.all(np.abs(np.asarray(xyz, np.float64)) < MAX_SCENE_COORDINATE):
+        raise ScanError(f"{at}: point {pid}: X Y Z {' '.join(f'{v:g}' for v in xyz)}: expected finite coordinates "
+                        f"under {MAX_SCENE_COORDINATE:g}, as any scene's are")
 
 
 # --------------------------------------------------------------------------------------------
@@ -333,9 +514,10 @@ def read_cameras_binary(path) -> dict[int, ColmapCamera]:
 def read_images_binary(path):
     """``images.bin``: uint64 count; per image uint32 id, float64 qvec (w, x, y, z) and tvec,
     uint32 camera id, the NUL-terminated name, uint64 point count, then per 2D point float64
-    x, y and uint64 3D point id (2**64 - 1: none). Returns the images and where each is."""
+    x, y and uint64 3D point id (2**64 - 1: none). Returns the images, where each is, and where
+    each one's 2D points are."""
     f = _Bytes(path)
-    images, at = {}, {}
+    images, at, obs_at = {}, {}, {}
     for k in range(f.count("images", 4 + 56 + 4 + 1 + 8)):
         start = f.pos
         (iid,) = f.unpack("<I", f"image #{k + 1}'s id")
@@ -343,37 +525,52 @@ def read_images_binary(path):
         (cid,) = f.unpack("<I", f"image {iid}'s camera id")
         name = check_image_name(f.string(f"image {iid}'s name"), f.at(start))
         (n,) = f.unpack("<Q", f"image {iid}'s number of 2D points")
+        first = f.pos
         rec = f.array(np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<u8")]), n, f"image {iid}'s {n} 2D points")
         q = np.array(pose[:4])
-        if not np.all(np.isfinite(pose)) or np.linalg.norm(q) < 1e-12:
+        if not np.all(np.isfinite(pose)) or not quaternion_norm(q) >= 1e-12:
             raise ScanError(f"{f.at(start + 4)}: image {iid} ({name}): pose is not a finite rotation and "
                             f"translation: {pose}")
+        _check_pose(f.at(start + 4), iid, q, pose[4:])
         if iid in images:
             raise ScanError(f"{f.at(start)}: image {iid} is defined twice")
+        xys = np.stack([rec["x"], rec["y"]], 1)
+        bad = np.flatnonzero(~np.isfinite(xys).all(1))
+        if bad.size:
+            raise ScanError(f"{f.at(first + 24 * int(bad[0]))}: image {iid} ({name})'s 2D point {bad[0]}: X Y "
+                            f"{xys[bad[0], 0]} {xys[bad[0], 1]}: expected finite numbers")
+        bad = np.flatnonzero((rec["id"] != _NO_POINT_U64) & (rec["id"] > MAX_POINT_ID))
+        if bad.size:
+            _check_id(f.at(first + 24 * int(bad[0]) + 16), f"image {iid}'s 2D point {bad[0]}: POINT3D_ID",
+                      int(rec["id"][bad[0]]), MAX_POINT_ID)
         ids = rec["id"].astype(np.int64)  # 2**64 - 1 wraps to -1, the text format's "none"
-        images[iid] = ColmapImage(iid, q, np.array(pose[4:]), int(cid), name,
-                                  np.stack([rec["x"], rec["y"]], 1), ids)
+        images[iid] = ColmapImage(iid, q, np.array(pose[4:]), int(cid), name, xys, ids)
         at[iid] = f.at(start)
+        obs_at[iid] = _Entries(f.path, offset=first, size=24)
     f.finish(f"{len(images)} images")
-    return images, at
+    return images, at, obs_at
 
 
 def read_points_binary(path):
     """``points3D.bin``: uint64 count; per point uint64 id, float64 xyz, uint8 rgb, float64 error,
     uint64 track length, then per element uint32 image id and uint32 2D point index."""
     f = _Bytes(path)
-    points, at = {}, {}
+    points, at, track_at = {}, {}, {}
     for k in range(f.count("points", 8 + 24 + 3 + 8 + 8)):
         start = f.pos
         pid, x, y, z, r, g, b, err, n = f.unpack("<Q3d3BdQ", f"point #{k + 1}")
+        _check_id(f.at(start), "POINT3D_ID", pid, MAX_POINT_ID)
+        _check_xyz(f.at(start + 8), pid, (x, y, z))
+        first = f.pos
         track = f.array("<u4", 2 * n, f"point {pid}'s track of {n} elements").reshape(n, 2).astype(np.int64)
         if pid in points:
             raise ScanError(f"{f.at(start)}: point {pid} is defined twice")
         points[pid] = ColmapPoint(int(pid), np.array([x, y, z]), np.array([r, g, b], np.uint8), float(err),
                                   track[:, 0], track[:, 1])
         at[pid] = f.at(start)
+        track_at[pid] = _Entries(f.path, offset=first, size=8)
     f.finish(f"{len(points)} points")
-    return points, at
+    return points, at, track_at
 
 
 def _cameras_bytes(cameras) -> bytes:
@@ -428,7 +625,7 @@ def read_cameras_text(path) -> dict[int, ColmapCamera]:
         here = where(path, line)
         if len(tok) < 4:
             raise ScanError(f"{here}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS...', got {text.strip()!r}")
-        cid = parse_int(tok[0], path, line, "CAMERA_ID")
+        cid = _parse_id(tok[0], path, line, "CAMERA_ID")
         model = MODELS_BY_NAME.get(tok[1])
         if model is None:
             raise ScanError(f"{here}: unknown camera model {tok[1]!r}; expected one of "
@@ -448,7 +645,7 @@ def read_images_text(path):
     """``images.txt``: two lines per image, ``IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME`` and
     ``X Y POINT3D_ID ...`` (empty for an image without 2D points)."""
     lines = _data_lines(path, keep_blank=True)
-    images, at = {}, {}
+    images, at, obs_at = {}, {}, {}
     k = 0
     while k < len(lines):
         line, text = lines[k]
@@ -460,17 +657,16 @@ def read_images_text(path):
         if len(tok) < 10:
             raise ScanError(f"{here}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got "
                             f"{len(tok)} fields")
-        iid = parse_int(tok[0], path, line, "IMAGE_ID")
+        iid = _parse_id(tok[0], path, line, "IMAGE_ID")
         names = ("QW", "QX", "QY", "QZ", "TX", "TY", "TZ")
         pose = [parse_float(t, path, line, n) for t, n in zip(tok[1:8], names)]
-        cid = parse_int(tok[8], path, line, "CAMERA_ID")
+        cid = _parse_id(tok[8], path, line, "CAMERA_ID")
         # Names cannot hold spaces in this format; anything after the name is an error.
         if len(tok) > 10:
             raise ScanError(f"{here}: expected the NAME to be the last field, got {len(tok) - 10} more "
                             f"after {tok[9]!r}")
         q = np.array(pose[:4])
-        if np.linalg.norm(q) < 1e-12:
-            raise ScanError(f"{here}: image {iid}: QW QX QY QZ is zero, not a rotation")
+        _check_pose(here, iid, q, pose[4:])
         if k + 1 < len(lines):
             pline, ptext = lines[k + 1]
         else:  # an editor often drops the last image's empty POINTS2D line
@@ -486,50 +682,64 @@ def read_images_text(path):
             raise ScanError(f"{here}: image {iid} is defined twice")
         images[iid] = ColmapImage(iid, q, np.array(pose[4:]), cid, check_image_name(tok[9], here), xys, ids)
         at[iid] = here
+        obs_at[iid] = _Entries(Path(path), line=pline)
         k += 2
-    return images, at
+    return images, at, obs_at
 
 
 def check_image_name(name: str, here: str) -> str:
     """``name``, an image's name in a model (``here``: where it was read): a path relative to the
     images folder, as COLMAP writes it. Refused: an empty name, an absolute one (``/``, ``\\``, a
     drive letter), one with a ``..`` part or a NUL: images are read and written under that name,
-    and such a name would reach outside the folder."""
+    and such a name would reach outside the folder; a name ending in ``/`` (or ``/.``), which
+    names a folder, not a file; a backslash, which COLMAP reads as a folder separator on Windows
+    and as a character elsewhere, so that the name means two files (as photos with one are
+    refused: :func:`ucsnet_deploy.colmap.sfm.list_photos`)."""
     parts = name.replace("\\", "/").split("/")
     drive = len(parts[0]) == 2 and parts[0][1] == ":" and parts[0][0].isascii() and parts[0][0].isalpha()
     if not name or name.startswith(("/", "\\")) or drive or "\0" in name or ".." in parts:
         raise ScanError(f"{here}: image name {name!r}: expected a path inside the images folder (relative, "
                         "without '..')")
+    if parts[-1] in ("", "."):
+        raise ScanError(f"{here}: image name {name!r} ends in '/{parts[-1]}': expected a file's name (that is a "
+                        "folder's)")
+    if "\\" in name:
+        raise ScanError(f"{here}: image name {name!r} holds a backslash, which COLMAP reads as a folder separator "
+                        "on Windows and as a character elsewhere: expected '/' between folders (rename the image "
+                        "and its entry)")
     return name
 
 
 def _parse_point_id(token, path, line) -> int:
     if token == "-1":
         return NO_POINT
-    return parse_int(token, path, line, "POINT3D_ID")
+    return _parse_id(token, path, line, "POINT3D_ID", MAX_POINT_ID)
 
 
 def read_points_text(path):
     """``points3D.txt``: ``POINT3D_ID X Y Z R G B ERROR (IMAGE_ID POINT2D_IDX)...`` per line."""
-    points, at = {}, {}
+    points, at, track_at = {}, {}, {}
     for line, text in _data_lines(path):
         tok = text.split()
         here = where(path, line)
         if len(tok) < 8 or (len(tok) - 8) % 2:
             raise ScanError(f"{here}: expected 'POINT3D_ID X Y Z R G B ERROR' and (IMAGE_ID POINT2D_IDX) "
                             f"pairs, got {len(tok)} fields")
-        pid = parse_int(tok[0], path, line, "POINT3D_ID")
+        pid = _parse_id(tok[0], path, line, "POINT3D_ID", MAX_POINT_ID)
         xyz = np.array([parse_float(t, path, line, n) for t, n in zip(tok[1:4], "XYZ")])
+        _check_xyz(here, pid, xyz)
         rgb = [parse_int(t, path, line, n) for t, n in zip(tok[4:7], "RGB")]
         if max(rgb) > 255:
             raise ScanError(f"{here}: R G B must be 0-255, got {' '.join(tok[4:7])}")
         err = parse_float(tok[7], path, line, "ERROR")
-        track = np.array([parse_int(t, path, line, "track entry") for t in tok[8:]], np.int64).reshape(-1, 2)
+        track = np.array([_parse_id(t, path, line, ("track IMAGE_ID", "track POINT2D_IDX")[j % 2])
+                          for j, t in enumerate(tok[8:])], np.int64).reshape(-1, 2)
         if pid in points:
             raise ScanError(f"{here}: point {pid} is defined twice")
         points[pid] = ColmapPoint(pid, xyz, np.array(rgb, np.uint8), err, track[:, 0], track[:, 1])
         at[pid] = here
-    return points, at
+        track_at[pid] = _Entries(Path(path), line=line)
+    return points, at, track_at
 
 
 def _num(v) -> str:

@@ -18,14 +18,14 @@ from pathlib import Path
 from ucsnet_deploy.common.errors import ScanError
 
 from .base import Camera, Scan
-from .colmap_model import find_model_dir, read_model
+from .colmap_model import choose_model, find_models, read_model
 
 
 def detect(path: Path) -> bool:
     """Whether ``path`` holds ``images/`` and a sparse model (and is not an MVSNet scan)."""
     path = Path(path)
     return (not (path / "pair.txt").exists() and (path / "images").is_dir()
-            and find_model_dir(path) is not None)
+            and bool(find_models(path)))
 
 
 class ColmapWorkspaceScan(Scan):
@@ -73,8 +73,10 @@ def open_scan(path, strict: bool = True) -> ColmapWorkspaceScan:
     from ucsnet_deploy.colmap.convert import plan_scan
 
     root = Path(path)
-    model_dir = find_model_dir(root)
+    model_dir, notes = choose_model(root)
     if model_dir is None:
-        raise ScanError(f"{root}: no sparse model (expected sparse/0/ or sparse/ with cameras, images and "
-                        "points3D, .bin or .txt)")
-    return ColmapWorkspaceScan(root, plan_scan(read_model(model_dir), root / "images", strict))
+        raise ScanError(f"{root}: no sparse model (expected sparse/0/ (or another sparse/N) or sparse/ with "
+                        "cameras, images and points3D, .bin or .txt)")
+    plan = plan_scan(read_model(model_dir), root / "images", strict)
+    plan.notes[:0] = notes
+    return ColmapWorkspaceScan(root, plan)

@@ -41,8 +41,24 @@ def texture(seed, w=W, h=H):
     return np.clip(cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC), 0, 255).astype(np.uint8)
 
 
+def observed_at(qvec, tvec, camera_id, points):
+    """COLMAP pixels where the camera of ``camera_id`` (1 PINHOLE, 2 OPENCV) sees ``points``:
+    OpenCV's own projection, distortion included (its pixel = f x + c, whatever the convention
+    of c)."""
+    w, x, y, z = np.asarray(qvec, np.float64) / np.linalg.norm(qvec)
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    fx, fy, cx, cy, *dist = PINHOLE if camera_id == 1 else OPENCV
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), cv2.Rodrigues(R)[0],
+                              np.asarray(tvec, np.float64), K, np.array(dist or [0.0] * 4))
+    return uv.reshape(-1, 2)
+
+
 def write_workspace(root, images=IMAGES, points=POINTS, tracks=None, with_images=True):
-    """``root/images`` and ``root/sparse/0`` (text): two cameras, one with OPENCV distortion."""
+    """``root/images`` and ``root/sparse/0`` (text): two cameras, one with OPENCV distortion;
+    each 2D point where its camera sees its point."""
     model = root / "sparse" / "0"
     model.mkdir(parents=True)
     (model / "cameras.txt").write_text(
@@ -54,7 +70,8 @@ def write_workspace(root, images=IMAGES, points=POINTS, tracks=None, with_images
     for name, (iid, cid, q, t, _) in images.items():
         pts = list(tracks[name])
         lines.append(f"{iid} {' '.join(repr(float(v)) for v in q)} {' '.join(repr(float(v)) for v in t)} {cid} {name}")
-        lines.append(" ".join(f"{10 + k} {20 + k} {p + 1}" for k, p in enumerate(pts)))
+        uv = observed_at(q, t, cid, points[pts]) if pts else np.zeros((0, 2))
+        lines.append(" ".join(f"{u!r} {v!r} {p + 1}" for (u, v), p in zip(uv.tolist(), pts)))
     (model / "images.txt").write_text("\n".join(lines) + "\n")
     plines = []
     for p, X in enumerate(points):
