@@ -63,19 +63,24 @@ class IsolatedHandler(http.server.SimpleHTTPRequestHandler):
 
     def _hidden(self) -> bool:
         """Whether the request's path is one this server does not serve: a hidden name, a folder
-        without ``index.html``, or a link out of the site."""
-        path = urllib.parse.unquote(self.path.split("?", 1)[0].split("#", 1)[0], errors="surrogatepass")
+        without ``index.html``, a link out of the site, or a path that names no file of it (bytes
+        that are not UTF-8, such as ``%ff`` or the overlong ``%c0%ae``; a name too long for the
+        file system)."""
+        try:
+            path = urllib.parse.unquote(self.path.split("?", 1)[0].split("#", 1)[0], errors="strict")
+        except UnicodeDecodeError:  # the site's names are UTF-8 (ucs-web refuses others)
+            return True
         if any(part.startswith(".") for part in path.split("/")):  # also '.' and '..'
             return True
-        root = Path(self.directory).resolve()
         try:
+            root = Path(self.directory).resolve()
             real = Path(self.translate_path(self.path)).resolve()
             inside = real.relative_to(root)
-        except (OSError, ValueError, RuntimeError):  # a link loop, or a path out of the site
+            if any(part.startswith(".") for part in inside.parts):  # a link to a hidden file of the site
+                return True
+            return real.is_dir() and not (real / "index.html").is_file()
+        except (OSError, ValueError, RuntimeError):  # a link loop, a path out of the site, ENAMETOOLONG
             return True
-        if any(part.startswith(".") for part in inside.parts):  # a link to a hidden file of the site
-            return True
-        return real.is_dir() and not (real / "index.html").is_file()
 
     def send_head(self):
         if not self._host_allowed():

@@ -20,9 +20,10 @@ import shutil
 from importlib import resources
 from pathlib import Path
 
-from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.errors import ExportDirError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_directory
 from ucsnet_deploy.common.manifest import portable_graph
+from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.formats.mvsnet import cam_path, image_candidates, read_cam, read_pair
 from ucsnet_deploy.runtime.fusion import FusionSettings
 
@@ -38,6 +39,10 @@ PAGE_FILES = ("index.html", "app.js", "style.css")
 SITE_ENTRIES = (*PAGE_FILES, "vendor", "model", "site.json", "samples", MARKER)
 #: What :func:`build_site` writes in ``samples/`` beside the samples' folders: no sample is named so.
 SAMPLES_ENTRIES = ("index.json",)
+#: What the page feeds the portable graph (``templates/site/app.js``), and the maps the graph
+#: gives per stage (``export/portable.py``'s spec), which the page reads.
+GRAPH_INPUTS = ("images", "projections", "depth_range")
+GRAPH_OUTPUTS = tuple(f"{kind}{suffix}" for suffix in STAGE_SUFFIXES for kind in MAPS)
 #: WebAssembly (wasm32) gives a page at most 4 GiB of memory.
 WASM_MEMORY_MB = 4096
 #: Working memory of the portable graph per pixel and view: ``ucs-run --portable`` peaked at
@@ -53,11 +58,45 @@ def _package_file(name: str):
 def read_portable_export(export_dir) -> tuple[dict, Path]:
     """``(manifest, path of ucsnet.onnx)``, checked as the runtime checks an export
     (:func:`~ucsnet_deploy.backends.export_dir.read_export`: every key, every graph's sha256 and
-    shapes) and its portable graph as the others."""
+    shapes) and its portable graph as the others, then as a graph (:func:`check_portable_graph`):
+    a sha256 the manifest was edited to match says nothing about what the page will load."""
     from ucsnet_deploy.backends.export_dir import read_export
 
     export = read_export(export_dir)
-    return export.manifest, portable_graph(export.manifest, export.export_dir)
+    graph = portable_graph(export.manifest, export.export_dir)
+    check_portable_graph(graph, export.manifest)
+    return export.manifest, graph
+
+
+def check_portable_graph(graph: Path, manifest: dict) -> None:
+    """``graph`` is an ONNX model (it parses, and ``onnx.checker`` passes it) that takes exactly
+    the inputs the page feeds, in the order the manifest's ``portable.inputs`` lists them, and
+    gives every map the page reads; an :class:`ExportDirError` naming the file otherwise."""
+    import onnx
+
+    from ucsnet_deploy.backends.export_dir import _graph
+
+    model = _graph(graph)  # "not an ONNX graph": bytes that do not parse
+    try:
+        onnx.checker.check_model(model)
+    except Exception as exc:  # onnx.checker.ValidationError, and what a damaged model makes it raise
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ExportDirError(f"{graph}: not a valid ONNX graph ({first[:160]}); truncated, corrupt or not written by "
+                             "ucs-export") from None
+    constants = {i.name for i in model.graph.initializer}
+    inputs = [i.name for i in model.graph.input if i.name not in constants]
+    outputs = [o.name for o in model.graph.output]
+    if sorted(inputs) != sorted(GRAPH_INPUTS):
+        raise ExportDirError(f"{graph}: takes inputs {', '.join(inputs) or 'none'}, expected {', '.join(GRAPH_INPUTS)} "
+                             "(what the page feeds): not the portable graph of ucs-export --portable (ucsnet.onnx)")
+    missing = [name for name in GRAPH_OUTPUTS if name not in outputs]
+    if missing:
+        raise ExportDirError(f"{graph}: has no output {', '.join(missing)} (it has {', '.join(outputs) or 'none'}): "
+                             "not the portable graph of ucs-export --portable (ucsnet.onnx)")
+    declared = manifest["portable"].get("inputs", [])
+    names = [i.get("name") if isinstance(i, dict) else i for i in declared] if isinstance(declared, list) else declared
+    if names and names != inputs:
+        raise ExportDirError(f"{graph}: inputs {inputs} do not match the manifest's key 'portable.inputs' ({names!r:.120})")
 
 
 def colour_tables() -> dict:

@@ -6,10 +6,12 @@
 //
 // EXPORT_DIR is written by `ucs-export CHECKPOINT --out EXPORT_DIR --portable`; its manifest.json
 // names the graph (portable.file), its inputs and outputs, and the configuration (model.*) this
-// script reads instead of repeating. For every reference view: read its image and those of its
-// first views-1 sources in pair.txt, resize them by the published rule, compute the relative
-// projections on the host (lib/camera.js), run ucsnet.onnx once, and write the maps, the camera
-// and the image as processed. The output is laid out as ucs-run's, so that Python can fuse it:
+// script reads instead of repeating, each key checked as the Python runtime checks it, the graph a
+// file of the export folder whose inputs and outputs are the ones fed and read (lib/manifest.js).
+// For every reference view: read its image and those of its first views-1 sources in pair.txt,
+// resize them by the published rule, compute the relative projections on the host
+// (lib/camera.js), run ucsnet.onnx once, and write the maps, the camera and the image as
+// processed. The output is laid out as ucs-run's, so that Python can fuse it:
 //
 //   OUT_DIR/<scan>/{depth,confidence,interval}/<id 8 digits>{,_stage1,_stage2}.pfm
 //   OUT_DIR/<scan>/cams/<id>_cam.txt      intrinsics of the resized image, as formats/mvsnet.py writes
@@ -23,7 +25,6 @@
 // and one it would replace that is not a previous output of its own (another scan, ucs-run's
 // output, a file a user put there); and every camera it is to use is checked as ucs-run checks it.
 
-const crypto = require('crypto');
 const fs = require('fs');
 const path = require('path');
 
@@ -31,8 +32,8 @@ const { UcsError, ScanError } = require('./lib/errors');
 const { writeFileAtomic } = require('./lib/fsutil');
 const { parseArgs, usage } = require('./lib/cli');
 const { checkApart, checkReplaceable, cleanStale, Staging } = require('./lib/outdir');
+const { readExport, checkGraphNames } = require('./lib/manifest');
 
-const FORMAT = 'ucsnet-deploy/export';
 const BACKEND = 'onnxruntime-node';
 const PROVIDERS = ['cpu'];
 const MAPS = ['depth', 'confidence', 'interval'];
@@ -40,7 +41,6 @@ const STAGE_SUFFIXES = ['_stage1', '_stage2', ''];
 // The keys of ucs-run's latency_ms (runtime/report.py LATENCY_KEYS). The portable graph runs
 // features and stages as one: they have no time of their own (null), the total is the graph's.
 const LATENCY_KEYS = ['features', 'stage1', 'stage2', 'stage3', 'total'];
-const MODEL_KEYS = { feature_scales: 'array', depth_interval_factor: 'number', size_multiple: 'number' };
 
 // The packages, loaded only once the command line is known good: --help needs none of them.
 function requirePackages() {
@@ -60,36 +60,6 @@ function packageVersion(name) {
   } catch (_) {
     return null;
   }
-}
-
-function sha256(file) {
-  return crypto.createHash('sha256').update(fs.readFileSync(file)).digest('hex');
-}
-
-function readExport(exportDir) {
-  const mpath = path.join(exportDir, 'manifest.json');
-  let manifest;
-  try {
-    manifest = JSON.parse(fs.readFileSync(mpath, 'utf8'));
-  } catch (e) {
-    throw new UcsError(`${mpath}: ${e.code === 'ENOENT' ? 'missing; expected the manifest written by ucs-export' : e.message}`);
-  }
-  if (manifest.format !== FORMAT) throw new UcsError(`${mpath}: key 'format': expected '${FORMAT}', got ${JSON.stringify(manifest.format)}`);
-  const model = manifest.model || {};
-  for (const [key, type] of Object.entries(MODEL_KEYS)) {
-    const ok = type === 'array' ? Array.isArray(model[key]) : typeof model[key] === type;
-    if (!ok) throw new UcsError(`${mpath}: key 'model.${key}': expected a${type === 'array' ? 'n' : ''} ${type}`);
-  }
-  const portable = manifest.portable;
-  if (!portable || typeof portable.file !== 'string') {
-    throw new UcsError(`${mpath}: key 'portable': missing; export again with ucs-export --portable`);
-  }
-  const graph = path.join(exportDir, portable.file);
-  if (!fs.existsSync(graph)) throw new UcsError(`${graph}: missing; the manifest names the portable graph in this file`);
-  if (sha256(graph) !== portable.sha256) {
-    throw new UcsError(`${graph}: does not match the manifest's key 'portable.sha256': truncated, modified or from another export`);
-  }
-  return { manifest, graph, manifestSha256: sha256(mpath) };
 }
 
 // The scan's directory and its name for OUT_DIR/<name>: `.`, `..` and relative paths resolved
@@ -221,6 +191,7 @@ async function main(argv) {
   } catch (e) {
     throw new UcsError(`${graph}: onnxruntime-node cannot load this graph (${String(e.message).split('\n')[0].slice(0, 200)})`);
   }
+  checkGraphNames(session, graph, manifest);
 
   staging = new Staging(out, { scan: scan.root, export: path.resolve(opts.exportDir) });
   staging.create();

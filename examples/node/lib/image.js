@@ -8,12 +8,104 @@
 // grey levels; the depth by 1.7 % at the 99th percentile). Use PNG scans for parity with Python.
 
 const fs = require('fs');
+const zlib = require('zlib');
 const { PNG } = require('pngjs');
 const jpeg = require('jpeg-js');
 const { ScanError } = require('./errors');
 const { writeFileAtomic } = require('./fsutil');
 
 const f32 = Math.fround;
+// Images above this many pixels are refused from their header, before decoding: ucs-run's
+// --max-pixels default (formats/images.py DEFAULT_MAX_PIXELS). A few bytes of PNG can declare
+// 24000x24000, which the decoders would allocate gigabytes for.
+const MAX_PIXELS = 250000000;
+const PNG_SIGNATURE = Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a]);
+// Channels per PNG colour type (IHDR), and the Adam7 passes (x0, y0, dx, dy) of an interlaced PNG.
+const PNG_CHANNELS = { 0: 1, 2: 3, 3: 1, 4: 2, 6: 4 };
+const ADAM7 = [[0, 0, 8, 8], [4, 0, 8, 8], [0, 4, 4, 8], [2, 0, 4, 4], [0, 2, 2, 4], [1, 0, 2, 2], [0, 1, 1, 2]];
+
+// [width, height] from a PNG's IHDR or a JPEG's first start-of-frame marker, without decoding
+// (formats/images.py image_size); null where the header does not say.
+function headerSize(buf) {
+  if (buf.length >= 24 && buf.subarray(0, 8).equals(PNG_SIGNATURE) && buf.toString('latin1', 12, 16) === 'IHDR') {
+    return [buf.readUInt32BE(16), buf.readUInt32BE(20)];
+  }
+  if (buf.length < 4 || buf[0] !== 0xff || buf[1] !== 0xd8) return null;
+  let i = 2;
+  while (i < buf.length) {
+    while (i < buf.length && buf[i] !== 0xff) i++;
+    while (i < buf.length && buf[i] === 0xff) i++;
+    if (i >= buf.length) return null;
+    const marker = buf[i++];
+    if (marker === 0xd8 || marker === 0x01 || (marker >= 0xd0 && marker <= 0xd7)) continue;
+    if (i + 2 > buf.length) return null;
+    const length = buf.readUInt16BE(i);
+    // SOF0-SOF15 but DHT (c4), JPG (c8) and DAC (cc): precision, height, width.
+    if (marker >= 0xc0 && marker <= 0xcf && ![0xc4, 0xc8, 0xcc].includes(marker)) {
+      return i + 7 <= buf.length ? [buf.readUInt16BE(i + 5), buf.readUInt16BE(i + 3)] : null;
+    }
+    i += length;
+  }
+  return null;
+}
+
+function checkPixels(file, size) {
+  if (size && size[0] * size[1] > MAX_PIXELS) {
+    const n = size[0] * size[1];
+    throw new ScanError(`${file}: image is ${size[0]}x${size[1]} (${n} pixels, ${+(n / 1e6).toPrecision(3)} megapixels), ` +
+      `above the limit of ${MAX_PIXELS} pixels (ucs-run's --max-pixels default): refused before decoding`);
+  }
+}
+
+// A PNG whose compressed image data ends before the last row that its header declares: pngjs
+// would decode it with the missing rows black, OpenCV (and so ucs-run) refuses it ("Not enough
+// image data"). The data is inflated once here to count it; a file whose chunks or data do not
+// parse is left to pngjs to refuse.
+function checkPngData(buf, file) {
+  let width = 0, height = 0, depth = 0, channels = 0, interlace = 0;
+  const idat = [];
+  for (let i = 8; i + 8 <= buf.length;) {
+    const length = buf.readUInt32BE(i), type = buf.toString('latin1', i + 4, i + 8);
+    if (i + 12 + length > buf.length) break;
+    if (type === 'IHDR' && length >= 13) {
+      width = buf.readUInt32BE(i + 8);
+      height = buf.readUInt32BE(i + 12);
+      depth = buf[i + 16];
+      channels = PNG_CHANNELS[buf[i + 17]] || 0;
+      interlace = buf[i + 20];
+    } else if (type === 'IDAT') {
+      idat.push(buf.subarray(i + 8, i + 8 + length));
+    } else if (type === 'IEND') {
+      break;
+    }
+    i += 12 + length;
+  }
+  if (!width || !height || !depth || !channels || !idat.length) return;
+  const rowBytes = (w) => Math.ceil((w * channels * depth) / 8) + 1;  // a filter byte first
+  let expected = 0;
+  if (interlace) {
+    for (const [x0, y0, dx, dy] of ADAM7) {
+      const w = Math.ceil((width - x0) / dx), h = Math.ceil((height - y0) / dy);
+      if (w > 0 && h > 0) expected += h * rowBytes(w);
+    }
+  } else {
+    expected = height * rowBytes(width);
+  }
+  let got;
+  try {
+    // A stream cut short returns what it holds (no 'unexpected end of file'); more than the
+    // image needs is not counted.
+    got = zlib.inflateSync(Buffer.concat(idat), { finishFlush: zlib.constants.Z_SYNC_FLUSH, maxOutputLength: expected })
+      .length;
+  } catch (_) {
+    return;  // more data than the image needs (ERR_BUFFER_TOO_LARGE), or none that inflates: pngjs's to name
+  }
+  if (got < expected) {
+    const rows = interlace ? '' : `, rows for ${Math.floor(got / rowBytes(width))} of its ${height}`;
+    throw new ScanError(`${file}: not enough image data: the header declares ${width}x${height}, the compressed data ` +
+      `holds ${got} of the ${expected} bytes${rows} (a truncated or damaged PNG)`);
+  }
+}
 
 // {width, height, data: Float32Array (h, w, 3) channels last, in [0, 1]}
 function loadImage(file) {
@@ -23,6 +115,8 @@ function loadImage(file) {
   } catch (e) {
     throw new ScanError(`${file}: cannot read (${e.code})`);
   }
+  checkPixels(file, headerSize(buf));
+  if (/\.png$/i.test(file) && buf.subarray(0, 8).equals(PNG_SIGNATURE)) checkPngData(buf, file);
   let decoded;
   try {
     if (/\.png$/i.test(file)) decoded = PNG.sync.read(buf);

@@ -23,22 +23,57 @@ function readLines(file) {
   return text.replace(/^\uFEFF/, '').split(/\r?\n/);
 }
 
+// A token as Python's repr() shows a str: in single quotes, or double where it holds a single
+// quote and no double one; backslashes and non-printable characters escaped.
+function pyStr(token) {
+  const quote = token.includes("'") && !token.includes('"') ? '"' : "'";
+  const body = [...token].map((ch) => {
+    if (ch === '\\' || ch === quote) return `\\${ch}`;
+    const code = ch.codePointAt(0);
+    if (code >= 0x20 && code < 0x7f) return ch;
+    if (code === 0x0a) return '\\n';
+    if (code === 0x0d) return '\\r';
+    if (code === 0x09) return '\\t';
+    if (code < 0xa0) return `\\x${code.toString(16).padStart(2, '0')}`;
+    return /[\p{L}\p{M}\p{N}\p{P}\p{S}]/u.test(ch) ? ch : code > 0xffff ? `\\U${code.toString(16).padStart(8, '0')}`
+      : `\\u${code.toString(16).padStart(4, '0')}`;
+  }).join('');
+  return `${quote}${body}${quote}`;
+}
+
+// What Python's float() reads (formats/textfile.py parse_float): an optional sign, then decimal
+// digits with an optional point and an optional exponent, '_' allowed between two digits
+// ('1_000.5'), or inf, infinity, nan in any case (read, then refused as not finite, as
+// parse_float does). Not read: '0x1', '0b1', '1e', '.', '1__0', ''. (Python also reads digits of
+// other scripts, such as '\u0663'; this reads ASCII digits only.)
+const PY_DIGITS = '\\d(?:_?\\d)*';
+const PY_FLOAT = new RegExp(`^[+-]?(?:(?:${PY_DIGITS}(?:\\.(?:${PY_DIGITS})?)?|\\.${PY_DIGITS})(?:[eE][+-]?${PY_DIGITS})?` +
+  '|inf|infinity|nan)$', 'i');
+// What Python's int() reads (formats/textfile.py parse_int): an optional sign, digits, '_' between two.
+const PY_INT = new RegExp(`^[+-]?${PY_DIGITS}$`);
+
+// A finite number, read with Python's float() grammar (the same value: both round the decimal
+// correctly to float64); messages as parse_float's.
 function number(token, file, line, what) {
-  const v = Number(token);
-  if (token === undefined || token === '' || !Number.isFinite(v)) {
-    throw new ScanError(`${file}:${line}: ${what}: expected a number, got ${JSON.stringify(token)}`);
+  if (token === undefined || !PY_FLOAT.test(token)) {
+    throw new ScanError(`${file}:${line}: ${what}: expected a number, got ${token === undefined ? 'nothing' : pyStr(token)}`);
   }
+  const v = Number(token.replace(/_/g, ''));
+  if (!Number.isFinite(v)) throw new ScanError(`${file}:${line}: ${what}: expected a finite number, got ${pyStr(token)}`);
   return v;
 }
 
 function integer(token, file, line, what) {
-  // Digits only, as Python's int() reads pair.txt (no '1e2', no '3.0').
-  if (!/^[+-]?\d+$/.test(token)) throw new ScanError(`${file}:${line}: ${what}: expected an integer, got '${token}'`);
-  const v = number(token, file, line, what);
-  if (!Number.isInteger(v) || v < 0) {
-    throw new ScanError(`${file}:${line}: ${what}: expected a non-negative integer, got ${token}`);
+  // As Python's int() reads pair.txt: no '1e2', no '3.0', no '0x1'.
+  if (token === undefined || !PY_INT.test(token)) {
+    throw new ScanError(`${file}:${line}: ${what}: expected an integer, got ${token === undefined ? 'nothing' : pyStr(token)}`);
   }
-  return v;
+  const v = Number(token.replace(/_/g, ''));
+  if (v < 0) throw new ScanError(`${file}:${line}: ${what}: expected a non-negative integer, got ${token}`);
+  if (!Number.isSafeInteger(v)) {
+    throw new ScanError(`${file}:${line}: ${what}: expected an integer below 2**53 (a view id), got ${token}`);
+  }
+  return v === 0 ? 0 : v;
 }
 
 // [[refId, [sourceId, ...], sourcesLine], ...] in file order (scores dropped; sources in their
@@ -74,7 +109,7 @@ function readPair(file) {
     const sources = [];
     for (let j = 0; j < m; j++) {
       const sid = integer(srcTokens[1 + 2 * j], file, srcLine, `source view id #${j + 1}`);
-      number(srcTokens[2 + 2 * j], file, srcLine, `score of source view #${j + 1}`);
+      number(srcTokens[2 + 2 * j], file, srcLine, `score of source view ${sid}`);
       if (sid === ref) {
         throw new ScanError(`${file}:${srcLine}: view ${ref} is listed as its own source (#${j + 1}); a source must ` +
           'be another view');
@@ -213,4 +248,4 @@ function writePfm(file, data, width, height) {
   writeFileAtomic(file, Buffer.concat([header, body]));
 }
 
-module.exports = { ScanError, readPair, readCam, camPath, imagePath, pythonRepr, camText, writeCam, writePfm };
+module.exports = { ScanError, number, integer, readPair, readCam, camPath, imagePath, pythonRepr, camText, writeCam, writePfm };
