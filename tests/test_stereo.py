@@ -187,13 +187,17 @@ def test_the_real_motorcycle_pair_gives_the_pixels_and_ground_truth_validation_s
 # What a user can get wrong: one line naming the file (and line), exit 2, nothing written
 
 
-def _refused(capsys, tmp_path, pair, *extra, expect):
+def refused(capsys, tmp_path, pair, *extra, expect, absent=()):
+    """ucs-stereo PAIR refused in one line holding every piece of ``expect`` and none of
+    ``absent``, nothing written; returns the line."""
     out = tmp_path / "scan"
     rc, _, err = run_tool("ucs-stereo", [pair, "--out", out, *extra], capsys)
     lines = err.strip().splitlines()
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
     for piece in expect:
         assert piece in lines[0], lines[0]
+    for piece in absent:
+        assert piece not in lines[0], lines[0]
     assert not out.exists() and not leftovers(tmp_path)
     return lines[0]
 
@@ -213,44 +217,44 @@ def _edit(path, old, new):
 
 def test_a_missing_calibration_key_is_named(good_pair, tmp_path, capsys):
     _edit(good_pair / "calib.txt", "baseline=", "baselin=")
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt", "missing baseline"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt", "missing baseline"])
 
 
 def test_a_malformed_matrix_names_its_line(good_pair, tmp_path, capsys):
     text = (good_pair / "calib.txt").read_text().splitlines()
     text[1] = "cam1=[281.6 0 138.5; 0 283.5]"
     (good_pair / "calib.txt").write_text("\n".join(text) + "\n")
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt:2", "cam1", "3x3"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt:2", "cam1", "3x3"])
 
 
-def test_cameras_that_are_not_a_rectified_pair_are_refused(rendered, tmp_path, capsys):
+def test_cameras_that_are_not_a_rectified_pair_arerefused(rendered, tmp_path, capsys):
     s, baseline = rendered
     K1 = s.intrinsics[1].copy()
     K1[1, 2] += 3  # another principal row: epipolar lines are not the image rows
     pair = write_pair_folder(tmp_path / "pair", s.images[0], s.images[1], s.intrinsics[0], K1, baseline)
-    _refused(capsys, tmp_path, pair, "--disparity-range", "1,60", expect=["calib.txt:2", "rectified", "cy"])
+    refused(capsys, tmp_path, pair, "--disparity-range", "1,60", expect=["calib.txt:2", "rectified", "cy"])
 
 
-def test_a_doffs_that_contradicts_the_principal_points_is_refused(good_pair, tmp_path, capsys):
+def test_a_doffs_that_contradicts_the_principal_points_isrefused(good_pair, tmp_path, capsys):
     text = (good_pair / "calib.txt").read_text().splitlines()
     text[2] = "doffs=25"
     (good_pair / "calib.txt").write_text("\n".join(text) + "\n")
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt:3", "doffs", "cx"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt:3", "doffs", "cx"])
 
 
-def test_a_width_that_is_not_the_images_is_refused(good_pair, tmp_path, capsys):
+def test_a_width_that_is_not_the_images_isrefused(good_pair, tmp_path, capsys):
     _edit(good_pair / "calib.txt", f"width={W}", "width=300")
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt:5", "width=300", f"{W}"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt:5", "width=300", f"{W}"])
 
 
-def test_ground_truth_of_another_size_is_refused(good_pair, tmp_path, capsys):
+def test_ground_truth_of_another_size_isrefused(good_pair, tmp_path, capsys):
     write_pfm(good_pair / "disp0.pfm", np.ones((10, 10), np.float32))
-    _refused(capsys, tmp_path, good_pair, expect=["disp0.pfm", "10x10", f"{W}x{H}"])
+    refused(capsys, tmp_path, good_pair, expect=["disp0.pfm", "10x10", f"{W}x{H}"])
 
 
 def test_no_bounds_and_no_ground_truth_asks_for_the_disparity_range(good_pair, tmp_path, capsys):
     (good_pair / "disp0.pfm").unlink()
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt", "--disparity-range"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt", "--disparity-range"])
     rc, out, _ = run_tool("ucs-stereo", [good_pair, "--out", tmp_path / "scan", "--disparity-range", "2,50"], capsys)
     assert rc == 0 and "--disparity-range" in out and not (tmp_path / "scan" / "depth_gt").exists()
 
@@ -258,7 +262,7 @@ def test_no_bounds_and_no_ground_truth_asks_for_the_disparity_range(good_pair, t
 def test_a_folder_without_the_pairs_files_names_them(tmp_path, capsys):
     (tmp_path / "pair").mkdir()
     (tmp_path / "pair" / "im0.png").write_bytes(b"")
-    _refused(capsys, tmp_path, tmp_path / "pair", expect=["im1.png", "calib.txt", "Middlebury"])
+    refused(capsys, tmp_path, tmp_path / "pair", expect=["im1.png", "calib.txt", "Middlebury"])
 
 
 def test_the_scan_is_never_written_into_the_pair_or_over_someones_folder(good_pair, tmp_path, capsys):
@@ -345,9 +349,9 @@ def test_wide_disparity_bounds_give_a_range_ucs_run_takes(rendered, tmp_path, ca
 
 def test_bounds_no_scene_spans_are_refused_naming_them(rendered, tmp_path, capsys):
     pair = _eth3d_like(rendered, tmp_path, depth=False)
-    _refused(capsys, tmp_path, pair, "--disparity-range=0.2,400",
+    refused(capsys, tmp_path, pair, "--disparity-range=0.2,400",
              expect=["--disparity-range", "0.2-400", "1000 x"])
-    _refused(capsys, tmp_path, pair, "--disparity-range=0,60", expect=["--disparity-range", "infinitely far"])
+    refused(capsys, tmp_path, pair, "--disparity-range=0,60", expect=["--disparity-range", "infinitely far"])
 
 
 def test_bounds_from_the_ground_truth_ignore_a_few_wrong_pixels(rendered, tmp_path, capsys):
@@ -375,10 +379,10 @@ def test_a_range_that_leaves_ground_truth_out_is_warned_about(good_pair, tmp_pat
     assert summary["ground_truth_in_range"] < 0.99
 
 
-def test_reversed_vmin_vmax_are_refused(good_pair, tmp_path, capsys):
+def test_reversed_vmin_vmax_arerefused(good_pair, tmp_path, capsys):
     with open(good_pair / "calib.txt", "a") as f:
         f.write("vmin=60\nvmax=5\n")
-    _refused(capsys, tmp_path, good_pair, expect=["calib.txt:10", "vmax=5", "vmin=60", "calib.txt:9"])
+    refused(capsys, tmp_path, good_pair, expect=["calib.txt:10", "vmax=5", "vmin=60", "calib.txt:9"])
 
 
 def test_a_zero_disparity_is_unknown_ground_truth(good_pair, tmp_path, capsys):
@@ -408,7 +412,7 @@ def test_images_too_small_for_the_network_are_refused_without_blaming_an_option(
     s, baseline = rendered
     pair = write_pair_folder(tmp_path / "pair", s.images[0][:31], s.images[1][:31], s.intrinsics[0],
                              s.intrinsics[1], baseline, extra="vmin=2\nvmax=50\n")
-    msg = _refused(capsys, tmp_path, pair, expect=["im0.png", f"{W}x31", "32"])
+    msg = refused(capsys, tmp_path, pair, expect=["im0.png", f"{W}x31", "32"])
     assert "--downscale" not in msg
 
 
@@ -424,7 +428,7 @@ def test_nonoccluded_keeps_the_ground_truth_where_the_mask_says_the_right_view_s
     assert np.array_equal(kept, np.where(mask == 255, full, 0)) and (kept > 0).sum() < (full > 0).sum()
     assert json.loads((tmp_path / "nocc" / "stereo.json").read_text())["nonoccluded_only"] is True
     (good_pair / "mask0nocc.png").unlink()
-    _refused(capsys, tmp_path / "x", good_pair, "--nonoccluded", expect=["mask0nocc.png", "no such file"])
+    refused(capsys, tmp_path / "x", good_pair, "--nonoccluded", expect=["mask0nocc.png", "no such file"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 from hostile_support import run_tool
-from test_runtime import leftovers
+from test_stereo import refused
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
@@ -55,19 +55,6 @@ def make_pair(folder, w=128, h=64, f=F, baseline=BASELINE, disp=DISP, gt=True, c
     if gt:
         write_pfm(folder / "disp0.pfm", gt_disparity(h, w))
     return folder
-
-
-def _refused(capsys, tmp_path, pair, *extra, expect, absent=()):
-    out = tmp_path / "scan"
-    rc, _, err = run_tool("ucs-stereo", [pair, "--out", out, *extra], capsys)
-    lines = err.strip().splitlines()
-    assert rc == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    for piece in expect:
-        assert piece in lines[0], lines[0]
-    for piece in absent:
-        assert piece not in lines[0], lines[0]
-    assert not out.exists() and not leftovers(tmp_path)
-    return lines[0]
 
 
 def _converted(capsys, pair, out, *extra):
@@ -176,7 +163,7 @@ def test_sgbm_depth_takes_any_largest_disparity(tmp_path):
 
 def test_sgbm_with_bounds_no_depth_map_holds_names_the_option(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair")
-    _refused(capsys, tmp_path, pair, "--sgbm", "--disparity-range", "1e300,1e301",
+    refused(capsys, tmp_path, pair, "--sgbm", "--disparity-range", "1e300,1e301",
              expect=["--disparity-range", "1e+300", "float32"])
 
 
@@ -186,13 +173,13 @@ def test_sgbm_with_bounds_no_depth_map_holds_names_the_option(tmp_path, capsys):
 
 def test_bounds_ucs_run_would_refuse_name_the_option_and_the_baseline(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair")
-    _refused(capsys, tmp_path, pair, "--disparity-range", "1e10,1e11",
+    refused(capsys, tmp_path, pair, "--disparity-range", "1e10,1e11",
              expect=["calib.txt:4", "baseline", "--disparity-range", "cannot see the same points"])
 
 
 def test_a_baseline_the_scan_readers_refuse_is_refused_naming_its_line(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair", baseline=1e15)
-    _refused(capsys, tmp_path, pair, expect=["calib.txt:4", "baseline=1e+15", "beyond any scene's size"])
+    refused(capsys, tmp_path, pair, expect=["calib.txt:4", "baseline=1e+15", "beyond any scene's size"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -203,7 +190,7 @@ def test_a_baseline_the_scan_readers_refuse_is_refused_naming_its_line(tmp_path,
 @pytest.mark.parametrize("kw, line", [({"baseline": 1e-50}, "calib.txt:4"), ({"f": 1e-300}, "calib.txt:1")])
 def test_depths_float32_cannot_hold_are_refused_naming_baseline_and_focal(kw, line, bounds, tmp_path, capsys):
     pair = make_pair(tmp_path / "pair", calib_extra=bounds, **kw)
-    msg = _refused(capsys, tmp_path, pair, expect=[line, "baseline", "focal length", "float32"],
+    msg = refused(capsys, tmp_path, pair, expect=[line, "baseline", "focal length", "float32"],
                    absent=["no pixel has a known disparity"])
     assert "calib.txt:4" in msg and "calib.txt:1" in msg
 
@@ -225,7 +212,7 @@ def test_an_unusable_mask_is_refused_naming_it_and_what_it_must_hold(values, exp
     m = np.full((64, 128), values[1], np.uint8)
     m[:, :30] = values[0]
     cv2.imwrite(str(pair / "mask0nocc.png"), m)
-    _refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", *expect, "128", "occluded"],
+    refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", *expect, "128", "occluded"],
              absent=["disp0.pfm"])
 
 
@@ -247,14 +234,14 @@ def test_a_grey_colour_or_widened_16_bit_mask_keeps_what_its_one_channel_says(tm
     assert np.array_equal(_kept(capsys, pair, tmp_path / "wide"), grey)
 
 
-def test_a_colour_mask_whose_channels_differ_or_a_16_bit_one_of_8_bit_values_is_refused(tmp_path, capsys):
+def test_a_colour_mask_whose_channels_differ_or_a_16_bit_one_of_8_bit_values_isrefused(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair")
     m = _mask()
     colour = np.dstack([m, m, np.where(m == 128, 255, m).astype(np.uint8)])
     cv2.imwrite(str(pair / "mask0nocc.png"), colour)
-    _refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", "channels differ"])
+    refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", "channels differ"])
     cv2.imwrite(str(pair / "mask0nocc.png"), m.astype(np.uint16))  # 255 stored as 255 of 65535
-    _refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", "16-bit", "257"])
+    refused(capsys, tmp_path, pair, "--nonoccluded", expect=["mask0nocc.png", "16-bit", "257"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -288,7 +275,7 @@ def test_a_lone_vmax_is_used_with_vmin_from_the_ground_truth(tmp_path, capsys):
 
 def test_a_lone_vmin_without_ground_truth_says_what_is_missing(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair", gt=False, calib_extra="vmin=2\n")
-    _refused(capsys, tmp_path, pair, expect=["calib.txt:8", "vmin=2", "vmax", "--disparity-range"],
+    refused(capsys, tmp_path, pair, expect=["calib.txt:8", "vmin=2", "vmax", "--disparity-range"],
              absent=["states no vmin/vmax"])
 
 
@@ -296,10 +283,10 @@ def test_a_lone_vmin_without_ground_truth_says_what_is_missing(tmp_path, capsys)
 # 8, 9: the ground-truth file
 
 
-def test_a_ground_truth_name_that_is_a_folder_is_refused(tmp_path, capsys):
+def test_a_ground_truth_name_that_is_a_folder_isrefused(tmp_path, capsys):
     pair = make_pair(tmp_path / "pair", gt=False, calib_extra="vmin=2\nvmax=20\n")
     (pair / "disp0.pfm").mkdir()
-    _refused(capsys, tmp_path, pair, expect=["disp0.pfm", "folder"])
+    refused(capsys, tmp_path, pair, expect=["disp0.pfm", "folder"])
 
 
 def test_no_ground_truth_written_is_recorded_as_none_with_the_true_reason(tmp_path, capsys):
@@ -334,7 +321,7 @@ def test_a_pfm_header_with_crlf_line_ends_is_named_as_such(tmp_path, capsys):
     (pair / "disp0.pfm").write_bytes(b"Pf\r\n128 64\r\n-1\r\n" + data)
     with pytest.raises(ScanError, match="CR LF"):
         read_pfm(pair / "disp0.pfm")
-    _refused(capsys, tmp_path, pair, expect=["disp0.pfm", "CR LF"], absent=["trailing data"])
+    refused(capsys, tmp_path, pair, expect=["disp0.pfm", "CR LF"], absent=["trailing data"])
     # A payload that happens to start with the byte 0x0A after a plain LF header is still data.
     odd = np.frombuffer(b"\n\x00\x00\x00" + data[4:], "<f4")
     (pair / "disp0.pfm").write_bytes(b"Pf\n128 64\n-1\n" + odd.tobytes())

@@ -80,17 +80,23 @@ def site(export_dir, scan, tmp_path_factory):
                       [scan, missing_cam, corrupt, turned_png, turned_jpeg])
 
 
-@pytest.fixture(scope="module")
-def server(site):
+def running_server(site, lifetime: float = SERVER_LIFETIME_S):
+    """A fixture's body: ``site`` served on 127.0.0.1 in a thread, stopped after the test (or by
+    itself after ``lifetime`` seconds, should a test hang)."""
     srv = make_server(site, verbose=False)
     serve_in_thread(srv)
-    watchdog = threading.Timer(SERVER_LIFETIME_S, srv.shutdown)
+    watchdog = threading.Timer(lifetime, srv.shutdown)
     watchdog.daemon = True
     watchdog.start()
     yield srv
     watchdog.cancel()
     srv.shutdown()
     srv.server_close()
+
+
+@pytest.fixture(scope="module")
+def server(site):
+    yield from running_server(site)
 
 
 @pytest.fixture(scope="module")

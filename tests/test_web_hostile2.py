@@ -9,13 +9,12 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-import threading
 
 import pytest
 from portable_support import portable_export
+from test_web import running_server
 from test_web_site_safety import SERVER_LIFETIME_S, get, refused
 
-from ucsnet_deploy.web.serve import make_server, serve_in_thread
 from ucsnet_deploy.web.site import build_site
 
 
@@ -73,16 +72,7 @@ def test_ucs_web_builds_a_site_whose_graph_is_the_portable_one(export_dir, tmp_p
 
 @pytest.fixture
 def server(export_dir, tmp_path):
-    site = build_site(export_dir, tmp_path / "site")
-    srv = make_server(site, verbose=False)
-    serve_in_thread(srv)
-    watchdog = threading.Timer(SERVER_LIFETIME_S, srv.shutdown)
-    watchdog.daemon = True
-    watchdog.start()
-    yield srv
-    watchdog.cancel()
-    srv.shutdown()
-    srv.server_close()
+    yield from running_server(build_site(export_dir, tmp_path / "site"), SERVER_LIFETIME_S)
 
 
 @pytest.mark.parametrize("path", ["/%ff", "/%c0%ae%c0%ae/base", "/model/%ff%fe.onnx", "/%ed%a0%80",
