@@ -23,7 +23,8 @@ LOCK_NAME = ".ucs-run.lock"
 #: The name of the file a run makes to test that it can write (``tempfile``'s random part after it).
 WRITE_TEST_PREFIX = ".write-test-"
 WRITE_TEST = re.compile(rf"{re.escape(WRITE_TEST_PREFIX)}{TEMPFILE_RANDOM}")
-#: Files and folders that describe the scan's views as a whole: stale as soon as any view changes.
+#: Files and folders that describe the scan's views as a whole: stale as soon as any view changes,
+#: or the options they were made with (the fusion's, say: ``run.products_identity``).
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
 #: Where a run keeps its views' records; made before anything else is written, so a folder that
 #: has it is an output of ucs-run (one whose first run was killed included).
@@ -175,7 +176,7 @@ def remove_products(out_scan: Path) -> None:
     """Remove the scan's products (:data:`PRODUCTS`); a ``colmap/`` holding more than the
     workspace a run wrote is refused first (:func:`check_workspace`)."""
     if (Path(out_scan) / "colmap").exists():
-        check_workspace(out_scan, "this run changes the maps it was made from, so it would be removed")
+        check_workspace(out_scan, "this run changes the maps or the options it was made with, so it would be removed")
     for name in PRODUCTS:
         path = Path(out_scan) / name
         if path.is_dir():

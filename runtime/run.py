@@ -3,7 +3,9 @@
 Everything a configuration value decides is read from the export's manifest. Each view's
 features are computed once per scan; every file is written atomically, and a view counts as
 done only when its record (written last) matches this model and these options, so a rerun after
-an interruption redoes exactly the views that were not finished.
+an interruption redoes exactly the views that were not finished. Nothing of another run is left
+mixed in: a view to be redone loses its files before, a view the scan no longer has loses them,
+and the scan's products go wherever what they describe (the views, the fusion's options) changes.
 
 This module is the bookkeeping around :func:`~.pipeline.run_view` (the per-view step, which the
 bench and the API call too): which views to do, their inputs, their files, the scan's products.
@@ -15,6 +17,7 @@ import dataclasses
 import hashlib
 import datetime
 import json
+import re
 import sys
 import tempfile
 import time
@@ -40,7 +43,7 @@ from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, 
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import (WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output, claim_output, clean_leftovers,
                      remove_products)
-from .report import RssSampler, format_summary, peak_rss_mb, summarize, write_reports
+from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
 
 @dataclasses.dataclass
@@ -63,7 +66,8 @@ class RunOptions:
         return self.max_width, self.max_height
 
     def record_key(self) -> dict:
-        """The options a view's outputs depend on (a rerun with others redoes the view)."""
+        """The options a view's outputs depend on (a rerun with others redoes the view); ``--ops``
+        is among them too, in :func:`run_identity` (the portable graph runs none of ours)."""
         return {"views": self.views, "max_size": [self.max_width, self.max_height],
                 "use_depth_max": self.use_depth_max}
 
@@ -76,6 +80,35 @@ def view_files(out: Path, vid: int) -> list[Path]:
 
 def _record_path(out: Path, vid: int) -> Path:
     return out / "records" / f"{vid:08d}.json"
+
+
+def _view_name_patterns() -> list[tuple[str, re.Pattern]]:
+    """Per folder, the names the layout gives a view's files and its record, for any view id."""
+    return [(p.parent.name, re.compile(re.escape(p.name).replace("00000000", r"(\d{8,})")))
+            for p in [*view_files(Path(), 0), _record_path(Path(), 0)]]
+
+
+def output_view_ids(out: Path) -> set[int]:
+    """The view ids that files of the output layout in ``out`` are named after: a view's files
+    and records, as a run writes them (files of other names, a user's, are not looked at)."""
+    ids = set()
+    for folder, pattern in _view_name_patterns():
+        d = out / folder
+        if not d.is_dir() or d.is_symlink():
+            continue
+        for p in d.iterdir():
+            m = pattern.fullmatch(p.name)
+            if m and f"{int(m[1]):08d}" == m[1] and (p.is_file() or p.is_symlink()):
+                ids.add(int(m[1]))
+    return ids
+
+
+def remove_view(out: Path, vid: int) -> None:
+    """View ``vid``'s outputs removed: its record first (a view caught half-removed is never
+    "done"), then its files."""
+    _record_path(out, vid).unlink(missing_ok=True)
+    for p in view_files(out, vid):
+        p.unlink(missing_ok=True)
 
 
 def _completed_record(out: Path, vid: int, identity: dict, sources=None, inputs=None):
@@ -130,9 +163,22 @@ def _progress(total, desc, enabled):
 
 
 def run_identity(backend, options: RunOptions) -> dict:
-    """What a view's outputs depend on: the export, the backend as it runs, the options."""
+    """What a view's outputs depend on: the export, the backend as it runs, the operators it runs
+    (``--ops``; the portable graph computes warp, variance and hypotheses itself), the options."""
     return {"manifest_sha256": backend.manifest_sha256, "backend": backend.name,
-            "providers": list(backend.providers), "precision": backend.precision, **options.record_key()}
+            "providers": list(backend.providers), "precision": backend.precision,
+            "ops": "graph" if backend.end_to_end else options.ops, **options.record_key()}
+
+
+def products_identity(scan, options: RunOptions) -> dict:
+    """What the scan's products depend on beyond its views' outputs: the fusion's settings and the
+    ranked sources it checks a point against (``fused.ply``, and ``eval.json`` and ``report.html``
+    describing it), the COLMAP workspace's threshold; None for a product the run does not make.
+    A run whose products would differ removes the earlier ones first."""
+    pairs = {f"{entry[0]:08d}": [s for s, _ in entry[1]] for entry in scan.pairs}
+    return {"fusion": {**dataclasses.asdict(options.fusion), "pairs": pairs} if options.fuse else None,
+            "colmap_output": {"min_confidence": options.fusion.min_confidence, "pairs": pairs}
+            if options.colmap_output else None}
 
 
 class _ScanRun:
@@ -144,7 +190,10 @@ class _ScanRun:
         self.identity = run_identity(backend, options)
         self.notes, self.failed, self.bad_views = [], [], {}
         self.plan = [select_sources(entry, options.views) for entry in scan.pairs]
-        self._fingerprints = {}
+        # Fingerprints of the views' inputs: as found when planning (to compare with the records),
+        # and as they were read (what the records say, so that an input replaced meanwhile is not
+        # taken for what the outputs were made from).
+        self._fingerprints, self.read_fingerprints = {}, {}
         # Inputs are hashed only for views with a record to compare them with (not on a first run).
         self.todo = [(r, s) for r, s in self.plan
                      if options.overwrite or not _record_path(out, r).is_file()
@@ -163,6 +212,8 @@ class _ScanRun:
     def fail(self, vid, exc):
         if not self.options.keep_going:
             raise exc
+        # The run goes on and reports the view failed: nothing of an earlier run's is left of it.
+        remove_view(self.out, vid)
         self.bad_views[vid] = str(exc)
         self.failed.append({"id": vid, "error": str(exc)})
         print(f"warning: view {vid:08d} skipped: {exc}", file=sys.stderr)
@@ -176,8 +227,16 @@ class _ScanRun:
         first = None
         for vid in needed:
             try:
+                # Fingerprinted before and after it is read: the same, they are what was read;
+                # not, the view changed meanwhile, and what was read is unknown (None: never "done").
+                before = self._fingerprints.get(vid) or view_fingerprint(self.scan, vid)
                 view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config,
                                        self.options.max_pixels)
+                after = view_fingerprint(self.scan, vid)
+                self.read_fingerprints[vid] = before if before == after else None
+                if before != after:
+                    self.notes.append(f"view {vid:08d}: its image or camera changed while it was read; "
+                                      "the views made from it are redone by the next run")
                 size = view.original_size
                 if first is None:
                     first = (size, view.path)
@@ -244,8 +303,10 @@ class _ScanRun:
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
                  "warm_up": warm_up, **(extra or {})}
+        # The inputs as they were read (load_inputs), not as they are now.
+        inputs = {str(v): self.read_fingerprints.get(v) for v in (ref, *usable)}
         write_text_atomic(_record_path(self.out, ref), json.dumps({"identity": self.identity, "view": entry,
-                                                                   "inputs": self.inputs_of(ref, usable)}))
+                                                                   "inputs": inputs}))
         return entry
 
 
@@ -269,11 +330,13 @@ def write_view(out: Path, ref: int, stages, camera, image) -> None:
               preview_image(image, depth, confidence, preview_scale([depth], [confidence])))
 
 
-def _previous_identity(out: Path):
+def _previous_report(out: Path) -> dict:
+    """The report of the run before, ``{}`` where there is none to read."""
     try:
-        return json.loads((out / "report.json").read_text()).get("identity")
-    except (OSError, ValueError, AttributeError):
-        return None
+        report = json.loads((out / "report.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return report if isinstance(report, dict) else {}
 
 
 def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspace):
@@ -314,10 +377,23 @@ def start_scan(scan, backend, out: Path, options: RunOptions) -> _ScanRun:
     started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     run = _ScanRun(scan.materialize(out / "input"), backend, out, options)
     run.started, run.t_start = started, t_start
-    # The scan's products describe the views as they were: a run that changes any view, or runs
-    # another model or options, takes them away first (and rebuilds those it is asked for).
-    if run.todo or _previous_identity(out) != run.identity:
+    run.products = products_identity(run.scan, options)
+    # Views the scan no longer has: their files would be taken for the scan's (by ucs-eval, say).
+    gone = sorted(output_view_ids(out) - {r for r, _ in run.plan})
+    # The scan's products describe the views as they were and the options they were made with: a
+    # run that changes any view, or runs another model or options, takes them away first (and
+    # rebuilds those it is asked for). First of all: a colmap/ it may not remove refuses the run
+    # before anything is removed.
+    previous = _previous_report(out)
+    if run.todo or gone or previous.get("identity") != run.identity or previous.get("products") != run.products:
         remove_products(out)
+    for vid in gone:
+        remove_view(out, vid)
+    if gone:
+        note = f"view{'s' * (len(gone) > 1)} {', '.join(f'{v:08d}' for v in gone)}: no longer in the scan, " \
+               "outputs removed"
+        print(f"note: {out}: {note}", file=sys.stderr)
+        run.notes.append(note)
     return run
 
 
@@ -330,6 +406,9 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
         run.load_inputs(features, workspace)
         bar = _progress(len(run.todo), scan.name, options.progress)
         for ref, srcs in run.todo:
+            # Its earlier outputs go before it is redone (the record first): a view that then fails
+            # leaves nothing of them; one not reached (the run stopped) keeps them, never "done".
+            remove_view(out, ref)
             usable = run.usable_sources(ref, srcs)
             if usable is None:
                 bar.update(1)
@@ -356,6 +435,11 @@ def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dic
     views run, ``views_report``, and those of earlier runs), fusion; the reports written.
     ``extra``: more keys for the report."""
     scan, backend, out, options = run.scan, run.backend, run.out, run.options
+    # The products rewritten below go first, the page first of all (and it is written last): a run
+    # killed on the way never leaves a page or a report beside a cloud they do not describe, nor a
+    # cloud of an earlier run's settings beside a run that does not fuse.
+    for name in [*reversed(list(REPORT_WRITERS)), "fused.ply"]:
+        (out / name).unlink(missing_ok=True)
     # One depth scale for the whole scan's previews, so that a colour is one depth in all of them.
     done = [r for r, _ in run.plan if r not in run.bad_views and _record_path(out, r).is_file()]
     preview_range = render_scan_previews(out, done) if done else None
@@ -379,7 +463,7 @@ def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dic
         "command_line": command_line or sys.argv,
         "export": str(backend.export.export_dir), "manifest_sha256": backend.manifest_sha256,
         "model": {"planes": list(cfg.planes), "interval_scale": cfg.interval_scale, "sampling": cfg.sampling},
-        "options": options.record_key(),
+        "options": options.record_key(), "products": run.products,
         "preview_depth_range": None if preview_range is None else [float(v) for v in preview_range],
     }
     report["summary"]["peak_rss_mb_process"] = peak_rss_mb()

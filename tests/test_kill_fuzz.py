@@ -111,7 +111,8 @@ def test_rerun_after_a_kill_mid_view_of_another_export_redoes_the_view_and_match
     assert killed.signal == signal.SIGKILL, f"the run of B was not killed mid-view: {killed}"
     mixed = comparable_outputs(out / scan.name)
     want = comparable_outputs(fresh("A3"))
-    assert any(mixed[k] != want[k] for k in want if k.startswith(("depth/", "confidence/", "interval/"))), \
+    # Changed, or removed: a view being redone loses its earlier files before its first is written.
+    assert any(mixed.get(k) != want[k] for k in want if k.startswith(("depth/", "confidence/", "interval/"))), \
         "the killed run changed no map of view 0: the test would be vacuous"
 
     rc, printed, err = run_tool("ucs-run", config_argv("A3", scan, exports, out), capsys)
