@@ -31,8 +31,8 @@ from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.runtime.outdir import OutputLock, claim_output, clean_leftovers
 from ucsnet_deploy.runtime.pipeline import Timer
 from ucsnet_deploy.runtime.report import format_summary
-from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, scan_output,
-                                       skipped_scan_report, start_scan)
+from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, remove_view,
+                                       scan_output, skipped_scan_report, start_scan)
 
 from .cluster import DEFAULT_THREADS, WORKER_START_TIMEOUT_S, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
 from .worker import ViewJob, ViewWorker, WorkerSetup, pack_export, remove_marker, write_marker
@@ -138,7 +138,8 @@ class _ScanJob:
         for ref, srcs in run.todo:
             usable = run.usable_sources(ref, srcs)
             depth_range = None if usable is None else run.depth_range(ref, usable)
-            if depth_range is None:
+            if depth_range is None:  # not redone: nothing of an earlier run's is left of it
+                remove_view(run.out, ref)
                 bar.update(1)
                 continue
             self.views.append((ref, usable, depth_range))
@@ -278,6 +279,7 @@ class _Loop:
                 self.in_flight[info] = (kind, job, actor, (what, maps))
             else:
                 ref, usable, depth_range = what
+                remove_view(job.run.out, ref)  # its earlier files go before it is redone, as in a local run
                 ids = [ref, *usable]
                 view = ViewJob(job.name, ids, {v: job.run.cams[v] for v in ids}, depth_range,
                                [job.feature_refs[v] for v in ids], [self.ray.put(job.run.images[ref])],
