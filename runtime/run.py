@@ -106,9 +106,11 @@ def output_view_ids(out: Path) -> set[int]:
 def remove_view(out: Path, vid: int) -> None:
     """View ``vid``'s outputs removed: its record first (a view caught half-removed is never
     "done"), then its files."""
-    _record_path(out, vid).unlink(missing_ok=True)
-    for p in view_files(out, vid):
-        p.unlink(missing_ok=True)
+    for p in (_record_path(out, vid), *view_files(out, vid)):
+        try:
+            p.unlink()
+        except (FileNotFoundError, NotADirectoryError):  # nothing of it there (its folder may be a file)
+            pass
 
 
 def _completed_record(out: Path, vid: int, identity: dict, sources=None, inputs=None):

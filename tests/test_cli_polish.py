@@ -136,8 +136,9 @@ def test_ucs_demo_refuses_bad_options_before_writing_anything(args, needle, tmp_
 
 
 _PRINTER = """
-import os
+import select
 import sys
+import time
 from ucsnet_deploy.common.errors import cli_entry
 
 @cli_entry
@@ -146,9 +147,12 @@ def main(argv):
         raise BrokenPipeError(32, "Broken pipe")
     for i in range(int(sys.argv[1])):
         print("line", i, flush=i == 0)  # the first line out at once, the rest in the buffer
-    if sys.argv[2:] == ["wait"]:
-        while os.read(0, 1024):  # until the reader has gone (os.read: stdout's buffer stays unflushed)
-            pass
+    if sys.argv[2:] == ["wait"]:  # until the reader has gone (poll: an error on the pipe's write end)
+        poller = select.poll()
+        poller.register(1, select.POLLOUT)
+        deadline = time.monotonic() + 60
+        while not any(ev & select.POLLERR for _, ev in poller.poll(0)) and time.monotonic() < deadline:
+            time.sleep(0.01)
     return 0
 
 raise SystemExit(main())
@@ -156,17 +160,21 @@ raise SystemExit(main())
 
 
 @pytest.mark.parametrize("lines", [30, 200000])  # all in the buffer at exit; many blocks while running
-def test_a_reader_that_closes_the_pipe_early_stops_the_tool_quietly(lines):
+def test_a_reader_that_closes_the_pipe_early_stops_the_tool_quietly(lines, tmp_path):
+    import os
     import subprocess
     import sys
 
-    p = subprocess.Popen([sys.executable, "-c", _PRINTER, str(lines), "wait"], stdin=subprocess.PIPE,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    assert p.stdout.readline() == b"line 0\n"  # as `| head -1`: read one line, then close
-    p.stdout.close()
-    p.stdin.close()  # only now may the tool write the rest
-    err = p.stderr.read().decode()
-    assert p.wait(timeout=60) == 141 and err == "", err  # the shell's status for SIGPIPE, nothing said
+    # As a user runs it: `tool | head -n 1`, in a shell of its own (the pipe is the shell's: no
+    # process this test suite forks holds its read end open).
+    script = tmp_path / "tool.py"
+    script.write_text(_PRINTER)
+    shell = f'"{sys.executable}" "{script}" {lines} wait | head -n 1; echo "status ${{PIPESTATUS[0]}}" >&2'
+    # Block-buffered, as a tool's stdout into a pipe is (PYTHONUNBUFFERED would write each line at once).
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    done = subprocess.run(["bash", "-c", shell], capture_output=True, timeout=120, env=env)
+    assert done.stdout == b"line 0\n"
+    assert done.stderr == b"status 141\n", done.stderr  # the shell's status for SIGPIPE, nothing said
     done = subprocess.run([sys.executable, "-c", _PRINTER, str(lines)], capture_output=True, stdin=subprocess.DEVNULL)
     assert done.returncode == 0 and done.stdout.count(b"\n") == lines  # a reader that stays: all of it
 

@@ -347,11 +347,11 @@ def test_node_runner_refuses_a_hex_cam_entry_as_ucs_run_does(export_dir, small_s
 def test_node_readme_states_the_depth_bound_the_tests_check():
     from portable_support import DEPTH_P99_RTOL
 
-    fidelity = (NODE_DIR / "README.md").read_text().split("\n## Fidelity\n")[1].split("\n## ")[0]
+    fidelity = (NODE_DIR / "README.md").read_text(encoding="utf-8").split("\n## Fidelity\n")[1].split("\n## ")[0]
     text = " ".join(fidelity.split())
     stated = [float(x) for x in re.findall(r"\d+(?:\.\d+)?e-\d+", text)]
     assert DEPTH_P99_RTOL in stated and "tests/test_node.py" in text, stated
     # The two onnxruntime builds do not agree to the bit: the README may not say they do.
     assert "bit for bit in" not in text and "matches `ucs-run --portable` bit for bit" not in text
-    top = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
+    top = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8").split())
     assert "exact parity" not in top
