@@ -20,7 +20,8 @@ def build_parser():
     p = make_parser("ucs-run", "Depth, confidence and uncertainty maps (and a fused point cloud) for every view "
                                "of a scan, from an export of ucs-export. Never needs PyTorch.")
     p.add_argument("path", help="a scan directory (holding pair.txt, images/, cams/), a root of scans, or a COLMAP "
-                                "workspace (a sparse model in sparse/0/ or sparse/ with its images)")
+                                "workspace (a sparse model in sparse/N/ or sparse/ with its images; of several, the one with the most "
+                                "images)")
     p.add_argument("--model", required=True, help="export directory written by ucs-export")
     p.add_argument("--out", required=True, help="output root; results go to OUT/<scan name>/")
     p.add_argument("--views", type=int, default=5, help="views per reference view, itself included")
