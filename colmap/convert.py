@@ -155,14 +155,27 @@ def _in_view(view_camera: ColmapCamera, image: ColmapImage, xyz: np.ndarray) -> 
     return z[inside]
 
 
-def reprojection_errors(model: SparseModel, image: ColmapImage) -> np.ndarray:
+def points_in_id_order(model: SparseModel) -> tuple[np.ndarray, np.ndarray]:
+    """``(ids (P,) ascending, xyz (P, 3))`` of the model's points: once per model, for lookups by id."""
+    ids = np.array(sorted(model.points), np.int64)
+    return ids, np.array([model.points[int(pid)].xyz for pid in ids], np.float64).reshape(-1, 3)
+
+
+def reprojection_errors(model: SparseModel, image: ColmapImage, points=None) -> np.ndarray:
     """Pixel distances between each of ``image``'s 2D points that observes a 3D point and that
     point's projection through the image's pose and its camera model (distortion included:
-    :func:`.cameras.project`); inf where the point is behind the camera or projects nowhere."""
+    :func:`.cameras.project`); inf where the point is behind the camera or projects nowhere.
+    ``points``: :func:`points_in_id_order` of the model, where the caller has it already."""
     obs = np.flatnonzero(image.point3D_ids >= 0)
     if obs.size == 0:
         return np.zeros(0)
-    X = np.array([model.points[int(p)].xyz for p in image.point3D_ids[obs]]).reshape(-1, 3)
+    ids, xyz = points_in_id_order(model) if points is None else points
+    if ids.size == 0:
+        return np.full(obs.size, np.inf)
+    wanted = image.point3D_ids[obs]
+    rows = np.minimum(np.searchsorted(ids, wanted), ids.size - 1)
+    named = ids[rows] == wanted  # the readers refuse an id no point has; a model made otherwise may hold one
+    X = xyz[rows]
     xc = X @ image.rotation.T + image.tvec
     z = xc[:, 2]
     front = z > 0
@@ -170,11 +183,11 @@ def reprojection_errors(model: SparseModel, image: ColmapImage) -> np.ndarray:
         zs = np.where(front, z, 1.0)
         u, v = project(model.cameras[image.camera_id], xc[:, 0] / zs, xc[:, 1] / zs)
         err = np.hypot(u - image.xys[obs, 0], v - image.xys[obs, 1])
-    return np.where(front & np.isfinite(err), err, np.inf)
+    return np.where(front & named & np.isfinite(err), err, np.inf)
 
 
-def _check_reprojection(model: SparseModel, vid: int, image: ColmapImage, images_file: str) -> None:
-    err = reprojection_errors(model, image)
+def _check_reprojection(model: SparseModel, vid: int, image: ColmapImage, images_file: str, points) -> None:
+    err = reprojection_errors(model, image, points)
     if err.size < MIN_DEPTH_POINTS:
         return  # too few for a median to say anything
     median = float(np.median(err))
@@ -272,11 +285,12 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
                             f"{cam.camera_id}), but {first[1].name} is {first[0].width}x{first[0].height}; "
                             "all views of a scan must be the same size")
     cameras_file = _model_file(model, "cameras")
+    points = points_in_id_order(model)
     for vid, im in enumerate(ordered):
         cam = model.cameras[im.camera_id]
         check_geometry(im.extrinsic, intrinsic_matrix(cam), f"{images_file}: image {im.name} (view {vid})'s pose",
                        f"{cameras_file}: camera {cam.camera_id} (image {im.name})")
-        _check_reprojection(model, vid, im, images_file)
+        _check_reprojection(model, vid, im, images_file, points)
     missing = {}
     for vid, im in enumerate(ordered):
         src = images_dir / im.name
@@ -287,7 +301,7 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
                 raise err
             missing[vid] = err
 
-    xyz = np.array([model.points[pid].xyz for pid in sorted(model.points)]).reshape(-1, 3)
+    xyz = points[1]
     if len(xyz) < MIN_DEPTH_POINTS:
         raise ScanError(f"{_model_file(model, 'points3D')}: the model has {len(xyz)} sparse point(s); depth ranges "
                         f"come from them and need at least {MIN_DEPTH_POINTS} in each view: the points are missing "
