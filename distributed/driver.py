@@ -138,8 +138,7 @@ class _ScanJob:
         for ref, srcs in run.todo:
             usable = run.usable_sources(ref, srcs)
             depth_range = None if usable is None else run.depth_range(ref, usable)
-            if depth_range is None:  # not redone: nothing of an earlier run's is left of it
-                remove_view(run.out, ref)
+            if depth_range is None:  # failed (run.fail removed what an earlier run left of it)
                 bar.update(1)
                 continue
             self.views.append((ref, usable, depth_range))

@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import datetime
 import json
+import os
 import re
 import sys
 import tempfile
@@ -149,6 +150,20 @@ def view_fingerprint(scan, vid: int) -> str | None:
     return h.hexdigest()
 
 
+def _read_marker(scan, vid: int):
+    """What changes when view ``vid``'s image or camera is replaced or rewritten, cheaply (the
+    image's inode, size and times; the camera as read); None where either cannot be read."""
+    try:
+        st = os.stat(scan.image_path(vid))
+        cam = scan.camera(vid)
+    except (ScanError, OSError):
+        return None
+    return ((st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns),
+            np.ascontiguousarray(cam.extrinsic, np.float64).tobytes(),
+            np.ascontiguousarray(cam.intrinsic, np.float64).tobytes(),
+            (cam.depth_min, cam.depth_interval, cam.depth_num, cam.depth_max))
+
+
 def _check_writable(out: Path):
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -229,14 +244,16 @@ class _ScanRun:
         first = None
         for vid in needed:
             try:
-                # Fingerprinted before and after it is read: the same, they are what was read;
-                # not, the view changed meanwhile, and what was read is unknown (None: never "done").
-                before = self._fingerprints.get(vid) or view_fingerprint(self.scan, vid)
+                # Its image's stat and its camera before and after it is read: the same, the
+                # fingerprint (hashed once) is what was read; not, the view changed meanwhile, and
+                # what was read is unknown (None: never "done").
+                before = _read_marker(self.scan, vid)
+                fingerprint = self._fingerprints.get(vid) or view_fingerprint(self.scan, vid)
                 view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config,
                                        self.options.max_pixels)
-                after = view_fingerprint(self.scan, vid)
-                self.read_fingerprints[vid] = before if before == after else None
-                if before != after:
+                changed = before is None or _read_marker(self.scan, vid) != before
+                self.read_fingerprints[vid] = None if changed else fingerprint
+                if changed and before is not None:
                     self.notes.append(f"view {vid:08d}: its image or camera changed while it was read; "
                                       "the views made from it are redone by the next run")
                 size = view.original_size
