@@ -435,13 +435,9 @@ def read_8bit(path, flags=None) -> np.ndarray:
     flags = cv2.IMREAD_COLOR if flags is None else flags
     if flags != cv2.IMREAD_UNCHANGED:  # which ignores the orientation already
         flags |= cv2.IMREAD_IGNORE_ORIENTATION
-    try:
-        img = cv2.imdecode(raw, flags) if raw.size else None
-    except cv2.error as exc:  # a header announcing more pixels than OpenCV decodes, say
-        raise ScanError(f"{path}: cannot be decoded ({str(exc).strip().splitlines()[-1][:160]})") from None
-    if img is None:
-        raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
-    return img
+    from ucsnet_deploy.formats.images import decode_image
+
+    return decode_image(raw, flags, path)
 
 
 def _write_view_image(view: View, out_images: Path) -> str:

@@ -6,7 +6,9 @@ belong to the image they come with, pixel (0, 0) the centre of the top-left pixe
 
 from __future__ import annotations
 
+import contextlib
 import struct
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,45 @@ import numpy as np
 from ucsnet_deploy.common.errors import ScanError
 
 from .textfile import read_bytes
+
+_quiet_lock = threading.Lock()
+_quiet_depth = [0, None]  # decoders inside quiet_opencv, and the log level before the first
+
+
+@contextlib.contextmanager
+def quiet_opencv():
+    """OpenCV's own log lines (``[ WARN:0@...] ... grfmt_png.cpp`` on a corrupt PNG) silenced while
+    a file is decoded: the error that names the file is ours, one line. Nested and threaded uses
+    restore the level the first one found when the last one ends."""
+    import cv2
+
+    with _quiet_lock:
+        if _quiet_depth[0] == 0:
+            _quiet_depth[1] = cv2.utils.logging.getLogLevel()
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        _quiet_depth[0] += 1
+    try:
+        yield
+    finally:
+        with _quiet_lock:
+            _quiet_depth[0] -= 1
+            if _quiet_depth[0] == 0:
+                cv2.utils.logging.setLogLevel(_quiet_depth[1])
+
+
+def decode_image(raw: np.ndarray, flags: int, path) -> np.ndarray:
+    """``cv2.imdecode`` of the file ``path``'s bytes ``raw`` with OpenCV's log quiet; a
+    :class:`ScanError` names a file that is empty, does not decode or is refused by OpenCV."""
+    import cv2
+
+    try:
+        with quiet_opencv():
+            img = cv2.imdecode(raw, flags) if raw.size else None
+    except cv2.error as exc:  # a header announcing more pixels than OpenCV decodes, say
+        raise ScanError(f"{path}: cannot be decoded ({str(exc).strip().splitlines()[-1][:160]})") from None
+    if img is None:
+        raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
+    return img
 
 #: ``ucs-run --max-size``'s default (WIDTH, HEIGHT): larger views are resized to fit.
 DEFAULT_MAX_SIZE = (1600, 1184)
@@ -89,13 +130,7 @@ def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 
     raw = np.frombuffer(read_bytes(path), np.uint8)
     flag = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
             8: cv2.IMREAD_REDUCED_COLOR_8}[reduce] | cv2.IMREAD_IGNORE_ORIENTATION
-    try:
-        bgr = cv2.imdecode(raw, flag) if raw.size else None
-    except cv2.error as exc:
-        raise ScanError(f"{path}: cannot be decoded ({str(exc).strip().splitlines()[-1][:160]})") from None
-    if bgr is None:
-        raise ScanError(f"{path}: not a readable image (corrupt, empty or an unsupported format)")
-    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    rgb = cv2.cvtColor(decode_image(raw, flag, path), cv2.COLOR_BGR2RGB)
     out = np.empty(rgb.shape, np.float32)
     np.divide(rgb, np.float32(255.0), out=out, dtype=np.float32)
     return out

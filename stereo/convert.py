@@ -78,38 +78,13 @@ def scaled_intrinsics(K: np.ndarray, n: int) -> np.ndarray:
     return K
 
 
-class _QuietOpenCV:
-    """OpenCV's own log lines (``[ WARN:0@...] ... grfmt_png.cpp`` on a corrupt PNG) silenced while
-    a pair's files are decoded: the error that names the file is ours, one line."""
-
-    def __enter__(self):
-        import cv2
-
-        self._level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-        return self
-
-    def __exit__(self, *exc):
-        import cv2
-
-        cv2.utils.logging.setLogLevel(self._level)
-        return False
-
-
-def _decode(path: Path, flags=None) -> np.ndarray:
-    """The image file as OpenCV decodes it (:func:`ucsnet_deploy.colmap.convert.read_8bit`),
-    OpenCV's log silenced."""
-    from ucsnet_deploy.colmap.convert import read_8bit
-
-    with _QuietOpenCV():
-        return read_8bit(path, flags)
-
-
 def _read_image(path: Path) -> np.ndarray:
     """RGB uint8 (H, W, 3)."""
     import cv2
 
-    return cv2.cvtColor(_decode(path), cv2.COLOR_BGR2RGB)
+    from ucsnet_deploy.colmap.convert import read_8bit
+
+    return cv2.cvtColor(read_8bit(path), cv2.COLOR_BGR2RGB)
 
 
 def _ground_truth(folder: Path, calib: mb.Calib, shape) -> tuple[np.ndarray | None, Path | None]:
@@ -287,11 +262,13 @@ def read_nonocc_mask(path: Path) -> np.ndarray:
     255, 128 and 0, or no pixel of 255."""
     import cv2
 
+    from ucsnet_deploy.colmap.convert import read_8bit
+
     holds = "255 where the right view also sees the pixel, 128 where it is occluded, 0 where unknown"
     if not path.is_file():
         what = "not a file" if path.exists() else "no such file"
         raise ScanError(f"{path}: {what} (--nonoccluded keeps the ground truth where this mask is 255)")
-    mask = _decode(path, cv2.IMREAD_UNCHANGED)
+    mask = read_8bit(path, cv2.IMREAD_UNCHANGED)
     if mask.dtype not in (np.uint8, np.uint16):
         raise ScanError(f"{path}: {mask.dtype} pixels; expected an 8-bit mask ({holds})")
     if mask.ndim == 3:
