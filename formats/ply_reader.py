@@ -189,21 +189,26 @@ def open_regular(path, expected: str):
     return os.fdopen(fd, "rb")
 
 
+def _element_dtype(el: _Element, endian: str) -> np.dtype:
+    """One row of a binary element (scalar properties only) as a structured dtype."""
+    return np.dtype([(n, endian + c) for n, c in el.properties])
+
+
 def _read_binary(f, path, before, vertex, endian, after=()):
     offset = f.tell()
     for el in before:
         if el.has_lists:
             raise UcsError(f"{where(path, el.line)}: element {el.name!r} (with list properties) comes "
                            f"before 'vertex' in a binary PLY; expected 'vertex' first")
-        offset += el.count * np.dtype([(n, endian + c) for n, c in el.properties]).itemsize
-    dtype = np.dtype([(n, endian + c) for n, c in vertex.properties])
+        offset += el.count * _element_dtype(el, endian).itemsize
+    dtype = _element_dtype(vertex, endian)
     needed = offset + vertex.count * dtype.itemsize
     size = os.fstat(f.fileno()).st_size
     if size < needed:
         raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices "
                        f"({needed} bytes up to their end), the file has {size} bytes")
     if all(el.count == 0 or not el.has_lists for el in after):  # the file's whole size is known
-        whole = needed + sum(el.count * np.dtype([(n, endian + c) for n, c in el.properties]).itemsize
+        whole = needed + sum(el.count * _element_dtype(el, endian).itemsize
                              for el in after if el.count)
         extra = size - whole
         # Whole vertices more than announced: a count lower than the data (other trailing bytes, a
