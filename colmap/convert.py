@@ -52,7 +52,7 @@ from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, Camera, check_baseline, 
 from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, check_image_name,
                                                 write_model)
 from ucsnet_deploy.formats.exif import upright
-from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.formats.mvsnet import as_read_back, write_cam, write_pair
 from ucsnet_deploy.synth.scene import angle_weight, depth_range
 
 from .cameras import focal_and_centre, intrinsic_matrix, needs_undistortion, project, undistort_image
@@ -346,13 +346,8 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
 
 
 def _as_read_back(view: View, images_file: str) -> Camera:
-    """The view's camera as ``ucs-run`` reads it back from its cam file (where its depth line is,
-    how many values it has)."""
-    import dataclasses
-
-    cam = view.scan_camera()
-    return dataclasses.replace(cam, depth_source=f"{images_file}: image {view.image.name} (view {view.view_id})",
-                               depth_values=2 if cam.depth_num is None else 4)
+    """The view's camera as ``ucs-run`` reads it back from its cam file."""
+    return as_read_back(view.scan_camera(), f"{images_file}: image {view.image.name} (view {view.view_id})")
 
 
 def _check_range(view: View, depths: np.ndarray, images_file: str) -> None:

@@ -95,6 +95,9 @@ MAX_DEPTH_RATIO = 1e3
 MAX_BASELINE_OVER_DEPTH = 1e3
 #: Coordinates (a camera's translation, a model's points) beyond this are beyond any scene's size.
 MAX_SCENE_COORDINATE = 1e15
+#: The depths float32 (the depth maps', the network's) holds as normal numbers: from its smallest
+#: normal number to a little under its largest (3.4e38), so that a step beyond the bound stays finite.
+FLOAT32_DEPTHS = (float(np.finfo(np.float32).tiny), 3e38)
 
 
 def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) -> None:
@@ -140,7 +143,7 @@ def check_depth_range(camera: Camera, depth_range, rule: str) -> None:
             f"DEPTH_INTERVAL (the MVSNet convention, the reading taken) it gives d_max {d_max:.6g}, "
             f"{d_max / d_min:.0f} x d_min, which no scene spans; if the second value is DEPTH_MAX, write the "
             f"four-value form 'DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM DEPTH_MAX' and run with --use-depth-max")
-    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max < 3e38):
+    if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max < FLOAT32_DEPTHS[1]):
         raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is not finite and positive in float32")
     if not d_max > d_min * (1 + 1e-6):
         raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is empty or reversed: the planes "
@@ -167,6 +170,18 @@ def check_baseline(reference: Camera, source: Camera, depth_max: float, ref_id: 
         raise ScanError(f"{where}: source view {source_id} is {b:.3g} from reference view {ref_id}, "
                         f"{b / depth_max:.3g} x the largest depth {depth_max:.6g}: the cameras cannot see the same "
                         "points (a translation in the wrong unit?)")
+
+
+def check_view(reference: Camera, ref_id: int, sources, depth_range, rule: str, where) -> None:
+    """What ``ucs-run`` refuses of a reference view before it runs it: its depth range
+    (:func:`check_depth_range`, ``rule`` saying how the range was made) and each source's baseline
+    (:func:`check_baseline`). ``sources``: ``(source_id, Camera)`` pairs; ``where`` names where the
+    poses were read, a string or a function of the source's id. Converters apply it before they
+    write, so that a scan they write is one ``ucs-run`` takes."""
+    check_depth_range(reference, depth_range, rule)
+    for source_id, source in sources:
+        at = where(source_id) if callable(where) else where
+        check_baseline(reference, source, float(depth_range[1]), ref_id, source_id, at)
 
 
 def select_sources(pairs_entry, n_views: int) -> tuple[int, list[int]]:

@@ -158,8 +158,7 @@ def qvec_to_rotation(q) -> np.ndarray:
     """The rotation of the unit quaternion ``(w, x, y, z)`` (normalised first, safely: see
     :func:`quaternion_norm`)."""
     q = np.asarray(q, np.float64)
-    q = q / np.abs(q).max()
-    w, x, y, z = q / np.linalg.norm(q)
+    w, x, y, z = q / quaternion_norm(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

@@ -213,6 +213,17 @@ def write_cam(path, camera: Camera) -> None:
     write_text_atomic(path, text + "\n")
 
 
+def as_read_back(camera: Camera, depth_source: str) -> Camera:
+    """``camera`` as :func:`read_cam` reads it back from the file :func:`write_cam` writes: how
+    many values its depth line has (what :func:`~.base.check_depth_range` reads a two-value line
+    by), and ``depth_source`` for where the range came from, so that a converter can check the
+    camera as ``ucs-run`` will before writing it."""
+    import dataclasses
+
+    values = 2 + (camera.depth_num is not None) + (camera.depth_max is not None)
+    return dataclasses.replace(camera, depth_source=depth_source, depth_values=values)
+
+
 # --------------------------------------------------------------------------------------------
 # Images and scans
 

@@ -32,7 +32,7 @@ from ucsnet_deploy.common.fsutil import sha256_file, write_text_atomic
 from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
-from ucsnet_deploy.formats.base import check_baseline, check_depth_range
+from ucsnet_deploy.formats.base import check_view
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, load_image
 from ucsnet_deploy.formats.mvsnet import find_image, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
@@ -294,9 +294,8 @@ class _ScanRun:
                 else f"d_min + {cfg.depth_interval_factor:g} x DEPTH_INTERVAL")
         depth_range = cfg.depth_range(cam, self.options.use_depth_max)
         try:
-            check_depth_range(cam, depth_range, rule)
-            for s in usable:
-                check_baseline(cam, self.cams[s], depth_range[1], ref, s, self.scan.pairs_source or self.scan.root)
+            check_view(cam, ref, [(s, self.cams[s]) for s in usable], depth_range, rule,
+                       self.scan.pairs_source or self.scan.root)
         except ScanError as exc:
             self.fail(ref, exc)
             return None

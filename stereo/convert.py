@@ -35,6 +35,7 @@ import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError, UcsError
+from ucsnet_deploy.formats.base import FLOAT32_DEPTHS, MAX_DEPTH_RATIO, check_geometry, check_view
 
 from . import middlebury as mb
 
@@ -160,9 +161,9 @@ def _one_bound_stated(calib: mb.Calib, gt_depth) -> tuple[float, float, str]:
 def _float32_depths(calib: mb.Calib, near: float, far: float, lo: float, hi: float, source: str) -> None:
     """Refuse depths float32 cannot hold (the depth maps', the network's): below its smallest
     normal number or beyond the range :func:`~ucsnet_deploy.formats.base.check_depth_range` takes."""
-    tiny = float(np.finfo(np.float32).tiny)
+    tiny, top = FLOAT32_DEPTHS
     d_max = UCSNetConfig().depth_max(*_published(near, far))
-    if near >= tiny and d_max < 3e38:
+    if near >= tiny and d_max < top:
         return
     side = f"below float32's smallest normal number {tiny:.3g}" if near < tiny else "beyond float32's range"
     raise UcsError(f"{calib.at('baseline')}: baseline={calib.baseline:g} with the focal length "
@@ -182,8 +183,6 @@ def depth_bounds(calib: mb.Calib, lo: float, hi: float, source: str) -> tuple[fl
     """Nearest and farthest depth of the disparity bounds, each widened by RANGE_MARGIN of
     itself (so the margin is the same at any distance); a range ucs-run would refuse as wider
     than any scene (:data:`~ucsnet_deploy.formats.base.MAX_DEPTH_RATIO`) is refused here."""
-    from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO
-
     if not hi > lo:
         raise UcsError(f"{source}: disparity bounds {lo:g}, {hi:g}: expected the smaller first and a non-empty span")
     if not hi + calib.doffs > 0:
@@ -204,25 +203,18 @@ def depth_bounds(calib: mb.Calib, lo: float, hi: float, source: str) -> tuple[fl
 
 def _check_cameras(calib: mb.Calib, cams, source: str) -> None:
     """The checks the scan readers (:func:`~ucsnet_deploy.formats.base.check_geometry`) and
-    ``ucs-run`` (:func:`~ucsnet_deploy.formats.base.check_depth_range`,
-    :func:`~ucsnet_deploy.formats.base.check_baseline`) apply to the scan's cameras, applied
-    before it is written, so that a scan written is one they take; the message names calib.txt's
-    lines and where the disparity bounds came from."""
-    import dataclasses
+    ``ucs-run`` (:func:`~ucsnet_deploy.formats.base.check_view`) apply to the scan's cameras,
+    applied before it is written, so that a scan written is one they take; the message names
+    calib.txt's lines and where the disparity bounds came from."""
+    from ucsnet_deploy.formats.mvsnet import as_read_back
 
-    from ucsnet_deploy.formats.base import check_baseline, check_depth_range, check_geometry
-
-    # As read_cam reads them back: where the depth line was read, and how many values it has.
-    cams = [dataclasses.replace(cam, depth_source=f"{source} (view {i}'s depth range)",
-                                depth_values=2 if cam.depth_num is None else 4) for i, cam in enumerate(cams)]
+    cams = [as_read_back(cam, f"{source} (view {i}'s depth range)") for i, cam in enumerate(cams)]
     for i, (cam, key) in enumerate(zip(cams, ("cam0", "cam1"))):
         check_geometry(cam.extrinsic, cam.intrinsic,
                        f"{calib.at('baseline')}: baseline={calib.baseline:g} (view {i}'s extrinsic)",
                        f"{calib.at(key)}: {key} (view {i}'s intrinsic as scaled and cropped)")
-    depth_range = UCSNetConfig().depth_range(cams[0])
-    check_depth_range(cams[0], depth_range, "the published rule")
-    check_baseline(cams[0], cams[1], depth_range[1], 0, 1,
-                   f"{calib.at('baseline')}: baseline={calib.baseline:g} with the depths of {source}")
+    check_view(cams[0], 0, [(1, cams[1])], UCSNetConfig().depth_range(cams[0]), "the published rule",
+               f"{calib.at('baseline')}: baseline={calib.baseline:g} with the depths of {source}")
 
 
 def _previous_scan(path: Path) -> bool:
@@ -372,8 +364,7 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
     if gt is not None:
         # float32 from here (the depth maps'); depths it cannot hold, far outside the range
         # depth_bounds took, are unknown.
-        tiny = float(np.finfo(np.float32).tiny)
-        gt = np.where((gt >= tiny) & (gt < 3e38), gt, 0.0).astype(np.float32)
+        gt = np.where((gt >= FLOAT32_DEPTHS[0]) & (gt < FLOAT32_DEPTHS[1]), gt, 0.0).astype(np.float32)
         if lost is None and not (gt > 0).any():
             lost = f"{gt_path}: none of its known disparities gives a depth float32 holds"
     depth = downscale_depth(gt, n) if gt is not None else None

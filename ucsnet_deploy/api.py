@@ -25,7 +25,7 @@ import numpy as np
 from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.common.errors import ArrayError, ScanError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
-from ucsnet_deploy.formats.base import check_baseline, check_depth_range, check_geometry
+from ucsnet_deploy.formats.base import check_geometry, check_view
 from ucsnet_deploy.formats.images import resize_for_network
 from ucsnet_deploy.runtime.pipeline import (ScanFeatures, Timer, Workspace, get_ops, load_view_input,
                                             prepare_for_size, run_view)
@@ -102,9 +102,8 @@ class Model:
                     for K, E in zip(intrinsics, extrinsics)]
             for i, cam in enumerate(cams):
                 check_geometry(cam.extrinsic, cam.intrinsic, f"extrinsics[{i}]", f"intrinsics[{i}]")
-            check_depth_range(cams[0], (d_min, d_max), "as given")
-            for i in range(1, n):
-                check_baseline(cams[0], cams[i], d_max, 0, i, f"extrinsics[{i}]")
+            check_view(cams[0], 0, list(enumerate(cams))[1:], (d_min, d_max), "as given",
+                       lambda i: f"extrinsics[{i}]")
         except ScanError as e:
             raise ArrayError(str(e)) from None
         resized = {}
