@@ -228,7 +228,7 @@ def choose_model(path) -> tuple[Path | None, list[str]]:
     notes = []
     chosen = models[0]
     if len(models) > 1:
-        counts = [len(_read_images(m)[0]) for m in models]
+        counts = [_image_count(m) for m in models]
         best = int(np.argmax(counts))
         chosen = models[best]
         others = ", ".join(f"{m} ({n} images)" for m, n in zip(models, counts) if m != chosen)
@@ -260,6 +260,18 @@ class _Entries:
         if self.line is not None:
             return where(self.path, self.line)
         return f"{self.path} (byte {self.offset + self.size * k})"
+
+
+def _image_count(folder) -> int:
+    """How many images the model in ``folder`` registers: a binary model's images.bin says it in
+    its first 8 bytes (a file too short for them counts 0, and is refused where it is read); a
+    text model's is counted by reading it."""
+    folder = Path(folder)
+    if model_encoding(folder) == "bin":
+        with open(folder / "images.bin", "rb") as f:
+            head = f.read(8)
+        return int.from_bytes(head, "little") if len(head) == 8 else 0
+    return len(_read_images(folder)[0])
 
 
 def _read_images(folder):

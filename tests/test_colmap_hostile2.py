@@ -397,6 +397,26 @@ def test_of_two_models_the_one_with_more_images_is_read_and_both_are_named(tmp_p
     assert note[len("note: "):] in json.loads((out / "views.json").read_text())["notes"]
 
 
+def test_of_two_binary_models_the_larger_is_read_without_parsing_the_other(tmp_path, capsys, base):
+    """The choice reads each binary model's image count from its header: the other model is
+    not parsed, so its points being damaged does not stop the conversion (they are never read)."""
+    from ucsnet_deploy.formats.colmap_model import read_model, write_model
+
+    ws = workspace(tmp_path, base, small_model(base[1], 2), sparse="sparse/0")
+    base[1].write(ws / "sparse" / "1")
+    for n in ("0", "1"):
+        folder = ws / "sparse" / n
+        write_model(folder, read_model(folder), binary=True)
+        for stem in ("cameras", "images", "points3D"):
+            (folder / f"{stem}.txt").unlink()
+    small = ws / "sparse" / "0" / "images.bin"
+    small.write_bytes(small.read_bytes()[:-5])  # the small model's image records end early
+    out, err = converted(capsys, tmp_path, ws)
+    assert len(json.loads((out / "views.json").read_text())["views"]) == VIEWS
+    note = next(s for s in err.splitlines() if s.startswith("note:") and "models" in s)
+    assert f"{ws / 'sparse' / '0'} (2 images)" in note, note
+
+
 def test_a_model_only_in_sparse_1_is_found(tmp_path, capsys, base):
     out, _ = converted(capsys, tmp_path, workspace(tmp_path, base, sparse="sparse/1"))
     assert len(json.loads((out / "views.json").read_text())["views"]) == VIEWS
