@@ -87,16 +87,17 @@ def _locked(args, clouds: bool):
     """:func:`_main` holding ucs-run's lock on RUN where the metrics go into it (RUN/eval.json and
     its report.html): a run rewriting the folder meanwhile would mix its maps into the figures."""
     run = Path(args.run)
-    own = args.json is None or Path(args.json).resolve() == (run / "eval.json").resolve()
+    out = Path(args.json) if args.json else run / "eval.json"
+    own = out.resolve() == (run / "eval.json").resolve()  # the run's own metrics file
     if not (own and run.is_dir()):
-        return _main(args, clouds)
+        return _main(args, clouds, out, own)
     from .outdir import OutputLock
 
     with OutputLock(run, by="ucs-eval"):
-        return _main(args, clouds)
+        return _main(args, clouds, out, own)
 
 
-def _main(args, clouds: bool):
+def _main(args, clouds: bool, out: Path, own: bool):
     if args.gt is None and not clouds:
         raise UcsError("nothing to evaluate: give --gt DIR (depth maps), --points GT.ply and/or --dtu DIR "
                        "(the fused point cloud)")
@@ -107,8 +108,6 @@ def _main(args, clouds: bool):
     if args.scan_id is not None and args.dtu is None:
         raise UcsError("--scan-id: applies to --dtu")
     run = Path(args.run)
-    out = Path(args.json) if args.json else run / "eval.json"
-    own = out.resolve() == (run / "eval.json").resolve()  # the run's own metrics file
     # Before anything is computed: the run's own output is no ground truth, and the metrics
     # file must be writable as a whole and apart from every input.
     if args.gt is not None:
