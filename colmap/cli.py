@@ -70,7 +70,8 @@ def _check_options_apply(options: SfmOptions, images, source: Path, model_dir) -
         given = [flag for flag, on in (("--camera-params", options.camera_params is not None),
                                        ("--camera-model", options.camera_model is not None),
                                        ("--matcher", options.matcher != "auto"),
-                                       ("--max-image-size", options.max_image_size != -1)) if on]
+                                       ("--max-image-size", options.max_image_size != -1),
+                                       ("--threads", options.threads != -1)) if on]
         if given:
             raise UcsError(f"{given[0]}: applies to photos (structure from motion); {source} holds a COLMAP model "
                            f"({model_dir}) with its own cameras and poses: leave the option out")
@@ -122,7 +123,8 @@ def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phase
 
                 camera = _two_view_camera(options, size)
                 unused = [flag for flag, on in (("--matcher", options.matcher != "auto"),
-                                                ("--max-image-size", options.max_image_size != -1)) if on]
+                                                ("--max-image-size", options.max_image_size != -1),
+                                                ("--threads", options.threads != -1)) if on]
                 if unused:
                     print(f"warning: {', '.join(unused)}: not used for two photos (their own two-view path matches "
                           "OpenCV SIFT features at full size)", file=sys.stderr)
@@ -183,7 +185,9 @@ def build_parser():
     p.add_argument("--matcher", choices=MATCHERS, default="auto",
                    help="photos: feature matching (auto: exhaustive up to 100 photos, then spatial with GPS "
                         "priors, else sequential)")
-    p.add_argument("--threads", type=int, default=-1, help="threads for pycolmap (default: all cores)")
+    p.add_argument("--threads", type=int, default=-1,
+                   help="photos: threads for pycolmap's feature extraction, matching and mapping (default: -1, "
+                        "all cores)")
     p.add_argument("--max-image-size", type=int, default=-1,
                    help="photos: longest side SIFT works at; larger photos are scaled down for it (default: -1, "
                         "pycolmap's own limit: 3200 in pycolmap 4.2)")

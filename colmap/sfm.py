@@ -51,11 +51,13 @@ class SfmOptions:
     verbose: bool = False
 
     def validated(self) -> "SfmOptions":
-        """Every option checked, before any work: the matcher; the camera model (one this
+        """Every option checked, before any work: the matcher; the thread count; the camera model (one this
         toolkit can undistort to a pinhole); its parameters (as many as the model has, finite,
         every focal length positive)."""
         if self.matcher not in MATCHERS:
             raise UcsError(f"--matcher: expected one of {', '.join(MATCHERS)}, got {self.matcher!r}")
+        if not (self.threads == -1 or self.threads >= 1):
+            raise UcsError(f"--threads: expected a positive number of threads, or -1 for all cores; got {self.threads}")
         if self.camera_params is not None and self.camera_model is None:
             raise UcsError(f"--camera-params needs --camera-model (one of {', '.join(SFM_MODELS)}); got None")
         if self.camera_model is not None:

@@ -447,6 +447,8 @@ def photos(tmp_path, base, n=3) -> Path:
     (["--camera-model", "PINHOLE", "--camera-params", "200,-200,80,64"], ["--camera-params", "fy", "-200"]),
     (["--camera-model", "SIMPLE_RADIAL", "--camera-params", "0,80,64,0"], ["--camera-params", "positive focal length"]),
     (["--camera-model", "EQUIRECTANGULAR"], ["--camera-model EQUIRECTANGULAR", "pinhole"]),
+    (["--threads", "0"], ["--threads", "got 0", "-1 for all cores"]),
+    (["--threads", "-4"], ["--threads", "got -4"]),
 ])
 def test_camera_options_are_checked_whole_before_any_work(args, expect, tmp_path, capsys, base, monkeypatch):
     import sys
@@ -457,7 +459,7 @@ def test_camera_options_are_checked_whole_before_any_work(args, expect, tmp_path
     assert "pycolmap" not in lines[-1]
 
 
-@pytest.mark.parametrize("args", [["--matcher", "sequential"], ["--max-image-size", "100"]])
+@pytest.mark.parametrize("args", [["--matcher", "sequential"], ["--max-image-size", "100"], ["--threads", "2"]])
 def test_a_photo_option_given_with_a_model_is_refused_naming_it(args, tmp_path, capsys, base):
     refused(capsys, tmp_path, workspace(tmp_path, base), *args, expect=[args[0], "photos"])
 

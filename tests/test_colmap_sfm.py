@@ -177,8 +177,11 @@ def test_rectified_pair_takes_the_two_view_path_to_the_true_pose_and_depth(tmp_p
     cv2.imwrite(str(tmp_path / "pair" / "right.png"), cv2.cvtColor(right[:, crop:], cv2.COLOR_RGB2BGR))
     params = f"{f},{f},{cx + 0.5},{cy + 0.5}"  # COLMAP's pixel convention
     assert colmap_main([str(tmp_path / "pair"), "--out", str(tmp_path / "scan"), "--camera-model", "PINHOLE",
-                        "--camera-params", params]) == 0
-    assert "two views" in capsys.readouterr().err
+                        "--camera-params", params, "--threads", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "two views" in err
+    # The two-view path runs no pycolmap: a thread count for it is said to be unused.
+    assert any(s.startswith("warning: --threads") and "not used for two photos" in s for s in err.splitlines()), err
     E = extrinsics(tmp_path / "scan", 2)
     np.testing.assert_allclose(E[0], np.eye(4), atol=1e-12)
     rot = np.degrees(np.arccos(np.clip((np.trace(E[1][:3, :3]) - 1) / 2, -1, 1)))
