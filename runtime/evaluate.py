@@ -193,7 +193,7 @@ class _Parallax:
 
     def __init__(self, run_dir: Path, gt):
         self.rel, self.par, self.reason, self.unchecked = [], [], None, set()
-        self._views, self._gts = {}, {}
+        self._views, self._gts, self._cams = {}, {}, {}
         self.scan = Path(gt)
         self.sources = {}
         if not (self.scan / "cams").is_dir():
@@ -221,13 +221,22 @@ class _Parallax:
         from ucsnet_deploy.formats.mvsnet import cam_path, find_image, read_cam
 
         if vid not in self._views:
-            cam = read_cam(cam_path(self.scan, vid))
+            cam = self.gt_camera(vid) or read_cam(cam_path(self.scan, vid))  # the latter names what is missing
             image = find_image(self.scan, vid)
             size = image_size(image)
             if size is None:
                 raise UcsError(f"{image}: its size cannot be read from its header (PNG, JPEG or BMP)")
             self._views[vid] = cam, size
         return self._views[vid]
+
+    def gt_camera(self, vid: int):
+        """View ``vid``'s camera in the ``--gt`` scan, read once (None where it has no cam file)."""
+        from ucsnet_deploy.formats.mvsnet import cam_path, read_cam
+
+        if vid not in self._cams:
+            path = cam_path(self.scan, vid)
+            self._cams[vid] = read_cam(path) if path.is_file() else None
+        return self._cams[vid]
 
     def _ground_truth(self, gt_dir: Path, vid: int):
         """View ``vid``'s ground truth (0 where none), read once per scan; None without a file."""
@@ -287,22 +296,22 @@ class _Parallax:
         return by_parallax(np.concatenate(self.rel), np.concatenate(self.par))
 
 
-def _cameras_differ(run_dir: Path, scan: Path, ids: list[int]) -> list[int]:
+def _cameras_differ(run_dir: Path, ids: list[int], gt_camera) -> list[int]:
     """Views whose pose relative to the first evaluated view differs between the run's cams and
-    those of ``scan`` (the --gt scan): ground truth of another scan, or of the same views at
-    another scale. Relative poses do not depend on the world frame, which may differ freely.
-    Empty where either side has no cams to compare."""
+    those of the --gt scan (``gt_camera(vid)``: its camera, None without one): ground truth of
+    another scan, or of the same views at another scale. Relative poses do not depend on the
+    world frame, which may differ freely. Empty where either side has no cams to compare."""
     from ucsnet_deploy.common.errors import ScanError
     from ucsnet_deploy.formats.mvsnet import cam_path, read_cam
 
     poses = []
     for vid in ids:
-        a, b = cam_path(run_dir, vid), cam_path(scan, vid)
-        if not (a.is_file() and b.is_file()):
-            continue
+        a = cam_path(run_dir, vid)
         try:
-            poses.append((vid, np.asarray(read_cam(a).extrinsic, np.float64),
-                          np.asarray(read_cam(b).extrinsic, np.float64)))
+            gt_cam = gt_camera(vid) if a.is_file() else None
+            if gt_cam is not None:
+                poses.append((vid, np.asarray(read_cam(a).extrinsic, np.float64),
+                              np.asarray(gt_cam.extrinsic, np.float64)))
         except (ScanError, UcsError):
             return []  # a cam file that cannot be read: the breakdown's note says so
     if len(poses) < 2:
@@ -375,7 +384,7 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
         m["pixels_without_depth"] = no_depth[s]
     out = {"run": str(run_dir), "ground_truth": str(gt_dir), "units": units, "views": per_view,
            "views_without_ground_truth": without, "stages": stages}
-    differ = _cameras_differ(run_dir, Path(gt), [e["id"] for e in per_view])
+    differ = _cameras_differ(run_dir, [e["id"] for e in per_view], parallax.gt_camera)
     if differ:
         out["ground_truth_cameras_differ"] = differ
     table = parallax.table()
