@@ -568,6 +568,12 @@ def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "o
     in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""
     scans, unopened = open_scans(path, options, out_root, export_dir)
     opened = open_backend(backend, export_dir, backend_options)
+    return run_opened(scans, unopened, opened, out_root, options, command_line, log)
+
+
+def run_opened(scans, unopened, opened, out_root, options: RunOptions, command_line=None, log=print) -> list[dict]:
+    """:func:`run_scans` for scans :func:`open_scans` opened, in a backend already open
+    (``opened``; the Python API's model)."""
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 

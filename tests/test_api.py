@@ -82,6 +82,30 @@ def test_api_infer_refuses_a_depth_range_that_is_not_increasing_and_positive(api
         model.infer(images, [K, K], [np.eye(4), moved], bad)
 
 
+@pytest.mark.parametrize("case", ["fusion without the sources for it", "output inside the scan"])
+def test_api_run_refuses_before_any_work_what_ucs_run_refuses(api_workdir, tmp_path, case):
+    """``Model.run`` goes through ucs-run's checks: a fusion whose --fuse-min-views no view has
+    the sources for (it wrote an empty fused.ply), an output inside the scan it reads."""
+    import shutil
+
+    from ucsnet_deploy import api
+    from ucsnet_deploy.common.errors import UcsError
+    from ucsnet_deploy.formats.mvsnet import read_pair, write_pair
+
+    scan = tmp_path / "scan"
+    shutil.copytree(api_workdir / "scan", scan)
+    out = tmp_path / "out"
+    if case.startswith("fusion"):
+        write_pair(scan / "pair.txt", [(ref, sources[:1]) for ref, sources in read_pair(scan / "pair.txt")])
+        options, expect = {"fuse": True}, "--fuse-min-views 2"
+    else:
+        out, options, expect = scan / "runs", {}, str(scan)
+    model = api.open_export(api_workdir / "export", threads=1)
+    with pytest.raises(UcsError, match=re.escape(expect)):
+        model.run(scan, out=out, **options)
+    assert not (out / "scan").exists()
+
+
 def test_api_refuses_a_view_that_is_not_a_reference_view(api_workdir):
     from ucsnet_deploy import api
 

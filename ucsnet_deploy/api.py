@@ -132,13 +132,16 @@ class Model:
 
     def run(self, path, out, **options) -> list[dict]:
         """``ucs-run PATH --out OUT`` with this model: ``options`` are :class:`RunOptions` fields
-        (views, max_width, max_height, fuse, overwrite, keep_going, ...). Returns the reports."""
-        from ucsnet_deploy.runtime.run import RunOptions, run_scan
-        from ucsnet_deploy.formats import find_scans
+        (views, max_width, max_height, fuse, overwrite, keep_going, ...). Returns the reports.
+        What ``ucs-run`` refuses before it starts (an output overlapping a scan or the export, a
+        folder that is not a run's, a fusion no view has the sources for) raises its
+        :class:`~ucsnet_deploy.common.errors.UcsError` here too."""
+        from ucsnet_deploy.runtime.run import RunOptions, open_scans, run_opened
 
         opts = RunOptions(progress=False, **options)
-        return [run_scan(scan, self.backend, Path(out), opts, command_line=["ucsnet_deploy.api"], log=lambda m: None)
-                for scan in find_scans(path)]
+        scans, unopened = open_scans(path, opts, out, self.backend.export.export_dir)
+        return run_opened(scans, unopened, self.backend, out, opts, command_line=["ucsnet_deploy.api"],
+                          log=lambda m: None)
 
 
 #: Float images may leave [0, 1] by this much (a cubic or Lanczos resize overshoots at edges);
