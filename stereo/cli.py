@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, number_type
 from ucsnet_deploy.common.errors import cli_entry
@@ -73,5 +74,8 @@ def main(argv=None):
     size_hint = (f" --max-size {w}x{h} (or ucs-stereo --downscale 2: ucs-run resizes above "
                  f"{limit[0]}x{limit[1]} by default, and ucs-eval then needs the ground truth at that size)"
                  if bigger else "")
-    print(f"next: ucs-run {args.out} --model EXPORT_DIR --out OUT{size_hint}, then ucs-eval OUT/<scan> --gt {args.out}")
+    points = (f" (with --points {Path(args.out) / 'gt_points.ply'}: run with --fuse --fuse-min-views 1, each view "
+              "having one source)" if s.get("ground_truth_pixels") else "")
+    print(f"next: ucs-run {args.out} --model EXPORT_DIR --out OUT{size_hint}, then ucs-eval OUT/<scan> --gt {args.out}"
+          + points)
     return 0

@@ -312,6 +312,29 @@ def test_the_scan_runs_and_evaluates_against_its_ground_truth_pixel_for_pixel(co
     assert sum(b["share"] * b.get("within_2pct", 0) for b in bins.values()) == pytest.approx(stage3["within_2pct"])
 
 
+def test_the_next_step_it_prints_for_the_point_cloud_runs(good_pair, exported, tmp_path, capsys):
+    """The closing hint names the fusion options a two-view scan needs for ``--points`` (the
+    default --fuse-min-views 2 is refused: each view has one source), and they work."""
+    import shlex
+
+    scan = tmp_path / "scan"
+    rc, out, err = run_tool("ucs-stereo", [good_pair, "--out", scan], capsys)
+    assert rc == 0, err
+    hint = next(s for s in out.splitlines() if s.startswith("next:"))
+    assert "--points" in hint and "gt_points.ply" in hint, hint
+    fusion = shlex.split(hint.split("--points", 1)[1].split(":", 1)[1].split("each view")[0].strip(" ,("))
+    assert fusion and fusion[0] == "run" and "--fuse" in fusion, hint
+    options = fusion[fusion.index("--fuse"):]
+    runs = tmp_path / "runs"
+    common = [scan, "--model", exported, "--out", runs, "--no-progress", "--threads", "1", "--fuse"]
+    rc, _, err = run_tool("ucs-run", common, capsys)  # the default is refused, as the hint says
+    assert rc == 2 and "--fuse-min-views" in err, err
+    rc, _, err = run_tool("ucs-run", [*common[:-1], *options], capsys)
+    assert rc == 0, err
+    rc, out, err = run_tool("ucs-eval", [runs / scan.name, "--points", scan / "gt_points.ply"], capsys)
+    assert rc == 0 and "accuracy" in out.lower(), (out, err)
+
+
 # --------------------------------------------------------------------------------------------
 # Depth ranges: what ucs-run takes, whatever the bounds
 
