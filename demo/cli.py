@@ -61,8 +61,10 @@ def main(argv=None):
     export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m))
     run_dir = out / "run"
     print(f"[3/4] ucs-run with fusion -> {run_dir}")
+    # ucs-run's default backend (auto: the fastest installed that meets fp32 parity; the report says which).
     run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True),
-              backend_options=BackendOptions(threads=args.threads), command_line=["ucs-demo", *(argv or [])])
+              backend="auto", backend_options=BackendOptions(threads=args.threads),
+              command_line=["ucs-demo", *(argv or [])])
     scan_out = run_dir / scene_dir.name
     print("[4/4] evaluating against the generated ground truth")
     result = evaluate_run(scan_out, scene_dir, units="mm")  # the generated scenes are in millimetres

@@ -562,7 +562,7 @@ def skipped_scan_report(root, exc) -> dict:
             "failed": [{"scan": str(root), "error": str(exc)}]}
 
 
-def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "onnxruntime",
+def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "auto",
               backend_options: BackendOptions = BackendOptions(), command_line=None, log=print) -> list[dict]:
     """Every scan under ``path`` (one scan, or a root of scans) through the export ``export_dir``
     in backend ``backend`` (a name of the registry in :mod:`ucsnet_deploy.backends`)."""

@@ -2,7 +2,7 @@
 
     from ucsnet_deploy import api
 
-    model = api.open_export("export", backend="onnxruntime", threads=2)
+    model = api.open_export("export", threads=2)              # backend "auto", as ucs-run
     result = model.infer_view("scan", ref=0, views=5)        # in memory, nothing written
     result.depth, result.confidence, result.interval          # (H, W) float32, stage 3
     result.stages[0]["depth"]                                 # stage 1, (H/4, W/4)
@@ -219,10 +219,11 @@ def _checked_range(depth_range) -> tuple[float, float]:
     return float(r[0]), float(r[1])
 
 
-def open_export(export_dir, backend: str = "onnxruntime", threads: int | None = None, precision: str = "fp32",
+def open_export(export_dir, backend: str = "auto", threads: int | None = None, precision: str = "fp32",
                 providers=None, keep_buffers: bool | None = None, ops: str = "fast") -> Model:
     """The export at ``export_dir`` (written by ``ucs-export``) opened in ``backend`` (a name of
-    :data:`ucsnet_deploy.backends.BACKENDS`)."""
+    :data:`ucsnet_deploy.backends.BACKENDS`; ``auto``, as in ``ucs-run``: the fastest installed
+    backend that meets fp32 parity)."""
     options = BackendOptions(providers=tuple(providers) if providers else None, threads=threads,
                              precision=precision, keep_buffers=keep_buffers)
     return Model(open_backend(backend, export_dir, options), ops)
