@@ -22,6 +22,9 @@ def load_manifest(export_dir) -> dict:
     an :class:`ExportDirError` naming the file otherwise. :func:`read_manifest` checks the rest."""
     export_dir = Path(export_dir)
     path = export_dir / MANIFEST_NAME
+    if export_dir.is_file():
+        raise ExportDirError(f"{export_dir}: a file, not an export directory; a checkpoint is exported first: "
+                             f"ucs-export {export_dir} --out EXPORT_DIR, then give EXPORT_DIR")
     if not export_dir.is_dir():
         raise ExportDirError(f"{export_dir}: no such export directory")
     if not path.is_file():

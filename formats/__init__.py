@@ -53,10 +53,22 @@ def open_scan(path, strict: bool = True) -> Scan:
     return importlib.import_module(SCAN_FORMATS[name]).open_scan(root, strict)
 
 
-def find_scans(path, strict: bool = True, failed: list | None = None) -> list[Scan]:
+def _photos_hint(folder: Path) -> str:
+    """Where ``folder`` holds photos: how they become a scan (ucs-colmap), for a refusal."""
+    from .images import PHOTO_SUFFIXES
+
+    photos = sum(1 for p in folder.iterdir() if p.suffix.lower() in PHOTO_SUFFIXES and p.is_file())
+    if not photos:
+        return ""
+    return (f"; it holds {photos} photo(s): make them a scan first with ucs-colmap {folder} --out SCAN "
+            "(structure from motion), then give SCAN")
+
+
+def find_scans(path, strict: bool = True, failed: list | None = None, skipped: list | None = None) -> list[Scan]:
     """``[scan]`` where ``path`` is a scan, else the scans among its immediate subdirectories,
     sorted by name. ``failed``: where given, a scan of a root that cannot be opened is appended
-    to it as ``(path, ScanError)`` instead of stopping the others."""
+    to it as ``(path, ScanError)`` instead of stopping the others. ``skipped``: where given, the
+    root's subdirectories that are no scan are appended to it (hidden ones left out)."""
     root = Path(path)
     if not root.is_dir():
         raise ScanError(f"{root}: no such directory")
@@ -68,7 +80,10 @@ def find_scans(path, strict: bool = True, failed: list | None = None) -> list[Sc
                      key=lambda p: p.name)
     if not subdirs:
         raise ScanError(f"{root}: neither a scan ({', '.join(SCAN_FORMATS)} layout; an MVSNet scan has "
-                        "pair.txt) nor a folder of scans (no subdirectory is one)")
+                        "pair.txt) nor a folder of scans (no subdirectory is one)" + _photos_hint(root))
+    if skipped is not None:
+        skipped.extend(p for p in sorted(root.iterdir(), key=lambda p: p.name)
+                       if p.is_dir() and not p.name.startswith(".") and p not in subdirs)
     scans = []
     for p in subdirs:
         try:

@@ -58,6 +58,8 @@ def decode_image(raw: np.ndarray, flags: int, path) -> np.ndarray:
 
 #: ``ucs-run --max-size``'s default (WIDTH, HEIGHT): larger views are resized to fit.
 DEFAULT_MAX_SIZE = (1600, 1184)
+#: The suffixes (any case) of the photos the tools take: what ucs-colmap reads from a folder.
+PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
 #: Images above this many pixels are refused before decoding (``--max-pixels``): a crafted header
 #: would otherwise make the decoder allocate gigabytes.
 DEFAULT_MAX_PIXELS = 250_000_000

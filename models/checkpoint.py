@@ -7,7 +7,6 @@ that needs more than tensors and plain containers is refused unless the caller t
 from __future__ import annotations
 
 import pickle
-import zipfile
 from pathlib import Path
 
 import torch
@@ -45,6 +44,10 @@ def _torch_reason(exc) -> str:
 def read_checkpoint(path, trust: bool = False):
     """Return the raw object stored in ``path``."""
     path = Path(path)
+    if path.is_dir():
+        what = ("an export directory (ucs-run takes it with --model)" if (path / "manifest.json").is_file()
+                else "a directory")
+        raise CheckpointError(f"{path}: {what}; expected a checkpoint file (.ckpt, .pth)")
     if not path.is_file():
         raise CheckpointError(f"{path}: no such checkpoint file")
     try:

@@ -527,8 +527,11 @@ def open_scans(path, options: RunOptions, out_root=None, export_dir=None):
     opened, as ``(path, ScanError)`` (otherwise the first of them raises). With ``out_root``, an
     output that would overlap a scan or the export ``export_dir``, or that is not a run's to write
     (:func:`~.outdir.check_output`), is refused here, before anything is created."""
-    unopened = []
-    scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None)
+    unopened, skipped = [], []
+    scans = find_scans(path, strict=not options.keep_going, failed=unopened if options.keep_going else None,
+                       skipped=skipped)
+    for folder in skipped:  # said, so that a scan in the wrong layout is not missed in silence
+        print(f"note: {folder}: not a scan (no pair.txt, nor a COLMAP workspace), skipped", file=sys.stderr)
     if out_root is not None:
         for scan in scans:
             check_no_overlap(scan.root, Path(out_root).resolve() / scan.name, export_dir)

@@ -1,0 +1,70 @@
+"""The mistakes a new user makes, each answered by naming what was given for what it is and what
+to do instead: one error line, exit code 2, no traceback; a folder of scans says what it skipped."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+from hostile_support import run_tool
+from ucsnet_deploy.synth.scene import synthesize
+
+
+@pytest.fixture(scope="module")
+def scan(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mistakes")
+    synthesize(root / "scan", seed=7, views=3, width=160, height=128)
+    return root / "scan"
+
+
+def refused(tool, argv, capsys) -> str:
+    rc, out, err = run_tool(tool, argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and lines and lines[-1].startswith("error: "), (rc, out, err)
+    assert "Traceback" not in err and "internal error" not in err, err
+    return lines[-1]
+
+
+def test_a_folder_of_photos_given_to_ucs_run_points_to_ucs_colmap(scan, exported, tmp_path, capsys):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for i in range(3):
+        shutil.copy(next((scan / "images").glob(f"{i:08d}.*")), photos / f"IMG_{i}.JPG")
+    line = refused("ucs-run", [photos, "--model", exported, "--out", tmp_path / "out"], capsys)
+    assert f"ucs-colmap {photos}" in line and "3 photo(s)" in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_empty_folder_given_to_ucs_run_says_no_photos(exported, tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    line = refused("ucs-run", [tmp_path / "empty", "--model", exported, "--out", tmp_path / "out"], capsys)
+    assert "nor a folder of scans" in line and "ucs-colmap" not in line, line
+
+
+def test_a_checkpoint_given_as_the_export_says_to_export_it_first(scan, peaked_checkpoint, tmp_path, capsys):
+    line = refused("ucs-run", [scan, "--model", peaked_checkpoint, "--out", tmp_path / "out"], capsys)
+    assert f"ucs-export {peaked_checkpoint}" in line and "not an export directory" in line, line
+
+
+@pytest.mark.parametrize("kind", ["export", "folder"])
+def test_a_directory_given_to_ucs_export_is_named_for_what_it_is(kind, exported, tmp_path, capsys):
+    given = exported if kind == "export" else tmp_path / "some_folder"
+    given.mkdir(exist_ok=True)
+    line = refused("ucs-export", [given, "--out", tmp_path / "out"], capsys)
+    assert str(given) in line and "expected a checkpoint file" in line, line
+    assert ("an export directory" in line) == (kind == "export"), line
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_folder_of_scans_says_which_folders_it_skipped(scan, exported, tmp_path, capsys):
+    root = tmp_path / "root"
+    shutil.copytree(scan, root / "scan")
+    (root / "photos").mkdir()
+    (root / ".hidden").mkdir()
+    rc, _, err = run_tool("ucs-run", [root, "--model", exported, "--out", tmp_path / "out", "--no-progress",
+                                      "--threads", "1"], capsys)
+    assert rc == 0, err
+    notes = [s for s in err.splitlines() if s.startswith("note:") and "skipped" in s]
+    assert len(notes) == 1 and str(root / "photos") in notes[0], err  # hidden folders are not said
+    assert (tmp_path / "out" / "scan" / "depth").is_dir()
