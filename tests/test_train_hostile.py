@@ -104,6 +104,35 @@ def test_out_that_is_a_regular_file_is_refused_up_front(tmp_path, capsys, no_sce
     keep.check("a refused ucs-train")
 
 
+def test_out_holding_someone_elses_files_is_refused_up_front(tmp_path, capsys, no_scenes):
+    out = tmp_path / "photos"
+    out.mkdir()
+    for name in ("a.jpg", "b.jpg"):
+        (out / name).write_bytes(b"not a checkpoint")
+    keep = Untouched(tmp_path)
+    rc, _, err = run_tool("ucs-train", [out, *T], capsys)
+    assert_one_line_error(rc, err, str(out), "a.jpg", "b.jpg", "ucs-train does not write")
+    keep.check("a refused ucs-train")
+
+
+def test_out_of_ucs_trains_own_files_is_not_refused_for_them(tmp_path):
+    from ucsnet_deploy.training.train import check_training_out
+
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("validation.json", "average.ckpt", ".ucs-train.lock", ".last.ckpt.1234.tmp"):
+        (out / name).write_text("")
+    check_training_out(out)  # what its own modes write there
+
+
+def test_resume_of_a_missing_file_names_it_before_out(tmp_path, capsys, no_scenes):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "last.ckpt").write_bytes(b"")  # a run's folder: the message must be about --resume
+    rc, _, err = run_tool("ucs-train", [out, *T, "--resume", tmp_path / "nosuch.ckpt"], capsys)
+    assert_one_line_error(rc, err, "--resume", str(tmp_path / "nosuch.ckpt"), "no such checkpoint file")
+
+
 # --------------------------------------------------------------------------------------------
 # --resume of a checkpoint that cannot be continued
 

@@ -135,15 +135,31 @@ def _finite_update(loss, model) -> bool:
     return bool(torch.stack(checks).all())
 
 
+#: The files ucs-train's modes write into OUT, besides ``step{N}.ckpt`` and hidden lock files and
+#: temporaries: training's last checkpoint, --average's mean, --validate's figures.
+TRAINING_OUT_FILES = ("last.ckpt", "average.ckpt", "validation.json")
+
+
 def check_training_out(out_dir, resume=None) -> None:
     """Refuse an ``OUT`` that holds another run's checkpoints: training would write its own
     ``last.ckpt`` over them and mix its ``step{N}.ckpt`` among theirs. Continuing the run in it
     (``resume`` a checkpoint inside ``OUT``) is what may write there."""
     out_dir = Path(out_dir)
+    if resume is not None and not Path(resume).is_file():
+        raise UcsError(f"--resume {resume}: no such checkpoint file" + (" (a directory)" if Path(resume).is_dir() else ""))
     if out_dir.exists() and not out_dir.is_dir():
         raise UcsError(f"{out_dir}: exists and is not a directory; OUT is the folder the checkpoints are written to")
     if not out_dir.is_dir():
         return
+    # What ucs-train writes there (hidden names: its lock files and temporaries); anything else
+    # is someone's, and a run would add its checkpoints among them.
+    foreign = sorted(p.name for p in out_dir.iterdir()
+                     if not (p.name.startswith(".") or p.name in TRAINING_OUT_FILES
+                             or (p.name.startswith("step") and p.name.endswith(".ckpt"))))
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise UcsError(f"{out_dir}: holds {len(foreign)} entr{'y' if len(foreign) == 1 else 'ies'} ucs-train does "
+                       f"not write ({shown}); train into an empty folder, or a folder of ucs-train's")
     held = sorted(p.name for p in out_dir.glob("*.ckpt") if p.name == "last.ckpt" or p.name.startswith("step"))
     if held and not (resume is not None and Path(resume).resolve().parent == out_dir.resolve()):
         shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
