@@ -299,10 +299,22 @@ def parse_contender(name: str):
                        f"{', '.join(BACKENDS)}")
     keep = {"": None, "keep": True, "release": False}[flag]
     options = BackendOptions(precision=precision or "fp32", keep_buffers=keep)
-    try:  # the backend's own refusals (precision, :keep where it means nothing), before anything is built
-        backend_class(backend).check_options(options)
+    cls = backend_class(backend)
+    # Said in this option's own terms (the backend's refusals below name ucs-run's flags).
+    if options.precision not in cls.precisions:
+        others = [n for n, c in ((n, backend_class(n)) for n in BACKENDS)
+                  if n != backend and options.precision in c.precisions and not n.startswith("onnxruntime-")]
+        raise UcsError(f"--backends {name}: the {backend} backend runs {', '.join(cls.precisions)} only"
+                       + (f"; {options.precision} runs in {', '.join(f'{n}:{options.precision}' for n in others)}"
+                          if others else ""))
+    try:  # the backend's own refusals (:keep where it means nothing), before anything is built
+        cls.check_options(options)
     except UcsError as e:
-        raise UcsError(f"--backends {name}: {e}") from None
+        why = str(e)
+        for option in ("--keep-buffers", "--release-buffers"):  # ucs-run's flags; here the suffix
+            if why.startswith(option):
+                why = f":{flag}" + why[len(option):]
+        raise UcsError(f"--backends {name}: {why}") from None
     return backend, options
 
 

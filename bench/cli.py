@@ -18,7 +18,7 @@ def build_parser():
     p.add_argument("--size", type=size_type(32), default=(640, 480), help="scan size WIDTHxHEIGHT, multiples of 32")
     p.add_argument("--views", type=number_type(int, minimum=2), default=5, help="views per reference view, itself included")
     p.add_argument("--backends", default=None,
-                   help="comma-separated BACKEND:PRECISION[:keep|:release], e.g. "
+                   help="comma-separated BACKEND[:PRECISION[:keep|:release]] (PRECISION fp32 where not given), e.g. "
                         "auto:fp32,openvino:bf16,onnxruntime:fp32 (:keep and :release: OpenVINO keeps its buffers "
                         "between calls or gives them back, as ucs-run --keep-buffers and --release-buffers; "
                         "neither: as ucs-run without them, kept for bf16 and fp16; "

@@ -416,6 +416,25 @@ def test_misspelt_contender_is_refused_before_any_work(capsys, monkeypatch):
     assert "openvino:bf16:fast" in err and "BACKEND:PRECISION" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("spec, expect, absent", [
+    ("onnxruntime:bf16", ["runs fp32 only", "openvino:bf16"], "--backend "),
+    ("onnxruntime:fp32:keep", [":keep: does not apply", "only openvino"], "--keep-buffers"),
+])
+def test_a_contender_a_backend_cannot_run_is_refused_in_the_options_own_terms(spec, expect, absent, capsys,
+                                                                                monkeypatch):
+    """The refusal names what to write in --backends (not ucs-run's flags, which the bench lacks)."""
+    monkeypatch.setattr(bench_module, "run_bench", lambda *a, **k: pytest.fail("ran the bench"))
+    assert bench_main(["--backends", spec]) == 2
+    err = capsys.readouterr().err
+    assert spec in err and all(e in err for e in expect) and absent not in err and "Traceback" not in err, err
+
+
+def test_a_contender_without_precision_runs_fp32():
+    from ucsnet_deploy.backends import BackendOptions
+
+    assert bench_module.parse_contender("onnxruntime") == ("onnxruntime", BackendOptions(precision="fp32"))
+
+
 def test_gpu_contenders_name_their_providers_and_join_the_default_where_available():
     from ucsnet_deploy.backends import BackendOptions, backend_class
 
@@ -434,7 +453,7 @@ def test_gpu_contenders_name_their_providers_and_join_the_default_where_availabl
 
 
 @pytest.mark.parametrize("name, expected", [("auto:fp64", "fp64"), ("onnxruntime:bf16", "bf16"),
-                                            ("onnxruntime:fp32:keep", "--keep-buffers")])
+                                            ("onnxruntime:fp32:keep", ":keep: does not apply")])
 def test_contender_its_backend_cannot_run_is_refused_before_anything_is_built(name, expected, tmp_path, capsys):
     from ucsnet_deploy.bench.cli import main
 
