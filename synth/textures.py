@@ -36,7 +36,8 @@ def photo(name: str) -> np.ndarray:
         import skimage.data
     except ImportError:
         raise UcsError("the photographic textures of the world families (ucs-synth --family other than planes, "
-                       "ucs-train --generator world) need scikit-image: pip install 'ucsnet-deploy[train]'") from None
+                       "ucs-train --generator world) need scikit-image: pip install 'ucsnet-deploy[synth]' (no torch; the "
+                       "train extra has it too)") from None
     img = np.asarray(getattr(skimage.data, name)())
     if img.dtype == bool:
         img = img.astype(np.uint8) * 255

@@ -311,8 +311,18 @@ def test_world_family_without_scikit_image_names_the_extra(tmp_path, monkeypatch
         textures.photo.cache_clear()
     err = capsys.readouterr().err
     assert code == 2, err
-    assert "scikit-image" in err and "[train]" in err and "Traceback" not in err
+    assert "scikit-image" in err and "Traceback" not in err
     assert not (tmp_path / "scan").exists()
+    # The extra it names exists and brings scikit-image without torch (a runtime install would
+    # otherwise pull a torch build to render scenes).
+    import re
+    import tomllib
+    from pathlib import Path
+
+    extra = re.search(r"ucsnet-deploy\[(\w+)\]", err).group(1)
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8"))
+    needs = project["project"]["optional-dependencies"][extra]
+    assert any(d.startswith("scikit-image") for d in needs) and not any(d.startswith("torch") for d in needs), needs
 
 
 def test_a_render_worker_that_dies_leaves_training_rendering_in_its_own_process(capsys):
