@@ -156,20 +156,16 @@ def test_the_real_motorcycle_pair_gives_the_pixels_and_ground_truth_validation_s
     scikit-image's calibration), and SGBM as good on it as validation finds it."""
     skimage_data = pytest.importorskip("skimage.data", reason="scikit-image (the test extra) ships the pair")
     from ucsnet_deploy.stereo.convert import convert_pair
-    from ucsnet_deploy.training.validate import MOTORCYCLE, motorcycle_pair
+    from ucsnet_deploy.stereo.motorcycle import main as write_main
+    from ucsnet_deploy.training.validate import motorcycle_pair
 
     left, right, disp = skimage_data.stereo_motorcycle()
-    c = MOTORCYCLE
-    K0 = np.array([[c["f"], 0, c["cx"]], [0, c["f"], c["cy"]], [0, 0, 1]])
-    K1 = K0.copy()
-    K1[0, 2] += c["doffs"]
     folder = tmp_path / "motorcycle"
-    folder.mkdir()
-    for name, img in (("im0.png", left), ("im1.png", right)):
-        cv2.imwrite(str(folder / name), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-    write_pfm(folder / "disp0.pfm", disp.astype(np.float32))
-    (folder / "calib.txt").write_text(f"cam0={_matrix(K0)}\ncam1={_matrix(K1)}\ndoffs={c['doffs']}\n"
-                                      f"baseline={c['baseline']}\nwidth={left.shape[1]}\nheight={left.shape[0]}\n")
+    assert write_main([str(folder)]) == 0  # the folder the README's real-pair figures are of
+    assert np.array_equal(cv2.cvtColor(cv2.imread(str(folder / "im1.png")), cv2.COLOR_BGR2RGB), right)
+    known = np.isfinite(disp)
+    assert np.array_equal(np.isfinite(read_pfm(folder / "disp0.pfm")), known)
+    assert np.array_equal(read_pfm(folder / "disp0.pfm")[known], disp[known])
     summary = convert_pair(folder, tmp_path / "scan", sgbm=True)
     sample, extra = motorcycle_pair()
     gt = read_pfm(tmp_path / "scan" / "depth_gt" / "00000000.pfm")

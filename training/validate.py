@@ -33,13 +33,12 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.runtime.depth_scores import by_parallax, format_parallax_line, scores
+from ucsnet_deploy.stereo.motorcycle import MOTORCYCLE  # scikit-image's calibration of the real pair
 from ucsnet_deploy.stereo.sgbm import sgbm_depth
 from ucsnet_deploy.synth.seeds import VAL_SEED_BASE
 
 from .data import make_sample
 
-#: scikit-image's documented calibration of its quarter-size Motorcycle pair.
-MOTORCYCLE = {"f": 994.978, "cx": 311.193, "cy": 254.877, "doffs": 31.086, "baseline": 193.001}
 #: A pixel is textureless where the grey level's standard deviation over 7x7 pixels is below
 #: this (of 255); "unflagged" errors are those above 5 % where the confidence (of all stages
 #: together, as the previews draw it: runtime/confidence.py) is at least 0.5.
