@@ -33,6 +33,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     from ucsnet_deploy.export.exporter import export_checkpoint
     from ucsnet_deploy.runtime.evaluate import evaluate_run, format_table, write_json
+    from ucsnet_deploy.runtime.fusion import FusionSettings
     from ucsnet_deploy.runtime.run import RunOptions, run_scans
     from ucsnet_deploy.backends import BackendOptions
     from ucsnet_deploy.models.bundled import bundled_checkpoint
@@ -52,6 +53,7 @@ def main(argv=None):
     out = Path(args.out)
     for part in ("scene", "export", "run"):  # each replaced as a whole below
         check_apart(out / part, {"--checkpoint": ckpt}, "--out")
+    _check_before_work(out, ckpt)
     t0 = time.perf_counter()
     scene_dir = out / "scene"
     print(f"[1/4] generating held-out scene (seed {args.seed}, {w}x{h}, {args.views} views) -> {scene_dir}")
@@ -62,7 +64,9 @@ def main(argv=None):
     run_dir = out / "run"
     print(f"[3/4] ucs-run with fusion -> {run_dir}")
     # ucs-run's default backend (auto: the fastest installed that meets fp32 parity; the report says which).
-    run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True),
+    # A point is kept where 2 sources agree (ucs-run's default), or the one there is with 2 views.
+    fusion = FusionSettings(min_consistent=min(FusionSettings().min_consistent, args.views - 1))
+    run_scans(scene_dir, export_dir, run_dir, RunOptions(views=args.views, fuse=True, overwrite=True, fusion=fusion),
               backend="auto", backend_options=BackendOptions(threads=args.threads),
               command_line=["ucs-demo", *(argv or [])])
     scan_out = run_dir / scene_dir.name
@@ -83,3 +87,19 @@ def main(argv=None):
     print(f"  report:      {scan_out / 'report.html'} (open it in a browser), {scan_out / 'report.json'}, "
           f"metrics: {scan_out / 'eval.json'}")
     return 0
+
+
+def _check_before_work(out: Path, ckpt: Path) -> None:
+    """What the later steps would refuse, refused before the scene is generated: a part of OUT
+    that is not a previous output of its step (someone's files would be deleted), and a
+    checkpoint that cannot be read or does not fit the network."""
+    from ucsnet_deploy.common.fsutil import check_replaceable
+    from ucsnet_deploy.export.exporter import REPLACE_RULE as EXPORT_RULE
+    from ucsnet_deploy.models.checkpoint import load_model
+    from ucsnet_deploy.runtime.outdir import check_output
+    from ucsnet_deploy.synth.scene import REPLACE_RULE as SCENE_RULE
+
+    check_replaceable(out / "scene", **SCENE_RULE)
+    check_replaceable(out / "export", **EXPORT_RULE)
+    check_output(out / "run" / "scene")
+    load_model(ckpt)

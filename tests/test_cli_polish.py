@@ -135,6 +135,48 @@ def test_ucs_demo_refuses_bad_options_before_writing_anything(args, needle, tmp_
     assert not out.exists()  # no scene and no export before the refusal
 
 
+@pytest.mark.parametrize("case", ["someone's file in OUT/export", "a checkpoint that is text"])
+def test_ucs_demo_refuses_what_a_later_step_would_before_the_scene(case, tmp_path, capsys):
+    from ucsnet_deploy.demo import cli as demo_cli
+
+    out = tmp_path / "demo"
+    args = ["--out", str(out), "--size", "64x64", "--views", "3"]
+    if case.startswith("someone"):
+        (out / "export").mkdir(parents=True)
+        (out / "export" / "notes.txt").write_text("mine\n")
+        needle = str(out / "export")
+    else:
+        (tmp_path / "text.ckpt").write_text("not a checkpoint\n")
+        args += ["--checkpoint", str(tmp_path / "text.ckpt")]
+        needle = "text.ckpt"
+    assert demo_cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and "internal error" not in err, err
+    assert not (out / "scene").exists()  # refused before the scene was generated
+
+
+def test_ucs_demo_with_two_views_fuses_with_the_one_source_each_view_has(tmp_path, monkeypatch):
+    """--views 2 is accepted by its parser: the run it starts must be one ucs-run's fusion check
+    takes (the default --fuse-min-views 2 needs two sources)."""
+    import ucsnet_deploy.export.exporter as exporter
+    import ucsnet_deploy.runtime.run as run
+    from ucsnet_deploy.demo import cli as demo_cli
+
+    from ucsnet_deploy.common.errors import UcsError
+
+    seen = []
+
+    def run_scans(path, export_dir, out_root, options, **kw):
+        run.open_scans(path, options, out_root)  # ucs-run's checks, fusion's included
+        seen.append(options.fusion.min_consistent)
+        raise UcsError("stopped here by the test")
+
+    monkeypatch.setattr(exporter, "export_checkpoint", lambda *a, **k: None)
+    monkeypatch.setattr(run, "run_scans", run_scans)
+    assert demo_cli.main(["--out", str(tmp_path / "demo"), "--size", "64x64", "--views", "2"]) == 2
+    assert seen == [1]
+
+
 _PRINTER = """
 import select
 import sys
