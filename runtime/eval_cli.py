@@ -13,14 +13,21 @@ from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import check_apart, check_file_writable
 from ucsnet_deploy.formats import dtu_eval
 
-from .evaluate import check_ground_truth_dir, check_not_in_run, evaluate_run, format_table, write_json
+from . import points_eval
+from .evaluate import (check_ground_truth_dir, check_not_in_run, check_run_folder, evaluate_run, format_table,
+                       write_json)
 
+OVERLAP = points_eval.OVERLAP_FRACTION
 EPILOG = f"""\
 point clouds: --points compares RUN/fused.ply (ucs-run --fuse) with a ground-truth cloud:
 accuracy (fused -> ground truth), completeness (ground truth -> fused) and overall (their
 mean), each the mean distance over the distances below --max-dist, as the DTU benchmark
 defines them; needs scipy (pip install 'ucsnet-deploy[eval]'). A ucs-synth scan has its
-ground-truth cloud in SCAN/gt_points.ply.
+ground-truth cloud in SCAN/gt_points.ply. A warning (also eval.json's points.warning) says
+where the clouds barely overlap, as clouds of two scenes, frames or units do: their bounding
+boxes apart, or the median accuracy distance over {OVERLAP:.0%} of the ground-truth cloud's
+bounding-box diagonal and over {points_eval.OVERLAP_SPACINGS:g} times its point spacing. Clouds of two scenes
+that share a frame and extent (two ucs-synth scenes of one family) may overlap that much.
 
 DTU: --dtu DIR applies the benchmark's evaluation files for scan N (--scan-id N, default the
 number in a run folder named scanN); DIR is the benchmark's Points and SampleSet/MVS Data
@@ -87,6 +94,8 @@ def _locked(args, clouds: bool):
     """:func:`_main` holding ucs-run's lock on RUN where the metrics go into it (RUN/eval.json and
     its report.html): a run rewriting the folder meanwhile would mix its maps into the figures."""
     run = Path(args.run)
+    # Before the lock (a file in RUN): a scan or ucs-run's --out folder given as RUN is not written into.
+    check_run_folder(run)
     out = Path(args.json) if args.json else run / "eval.json"
     own = out.resolve() == (run / "eval.json").resolve()  # the run's own metrics file
     if not (own and run.is_dir()):
@@ -135,6 +144,8 @@ def _main(args, clouds: bool, out: Path, own: bool):
         print(format_table(result))
     if clouds:
         print(format_points_table(result))
+        if result["points"].get("warning"):
+            print(f"warning: {result['points']['warning']}", file=sys.stderr)
     write_json(out, result)
     print(f"wrote {out}")
     if own and (run / "report.json").is_file():

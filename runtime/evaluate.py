@@ -31,7 +31,7 @@ from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.formats.ply_reader import check_regular
 
 from .depth_scores import THRESHOLDS
-from .outdir import RUN_ENTRIES
+from .outdir import RECORDS, RUN_ENTRIES
 
 STAGE_SUFFIX = {"stage1": "_stage1", "stage2": "_stage2", "stage3": ""}
 #: Each stage's maps are stage 3's size divided by this (the network size is a multiple of 32).
@@ -89,6 +89,46 @@ def check_not_in_run(run_dir, path, flag: str) -> None:
             rel = "is" if target == run / first else "lies in"
             raise UcsError(f"{flag} {path}: {rel} {Path(run_dir) / first}, which ucs-run writes; expected "
                            "ground truth from elsewhere, not the run's own output")
+
+
+def _is_run_output(folder: Path) -> bool:
+    """Whether ``folder`` holds what ucs-run writes into one output scan (its maps, its records,
+    its report or fused cloud)."""
+    return any((folder / name).is_dir() for name in ("depth", RECORDS)) or \
+        any(os.path.lexists(folder / name) for name in ("fused.ply", "report.json"))
+
+
+def _is_input_scan(folder: Path) -> bool:
+    """Whether ``folder`` is laid out as a scan ucs-run reads (pair.txt, or cams/ and images/)."""
+    return (folder / "pair.txt").is_file() or ((folder / "cams").is_dir() and (folder / "images").is_dir())
+
+
+#: Scan folders named in the refusal of ucs-run's output folder given as RUN.
+SHOWN_SCANS = 5
+
+
+def check_run_folder(run_dir) -> None:
+    """Refuse a ``RUN`` that is not one scan's output of ucs-run but a folder taken for one: a
+    scan ucs-run reads (its input), or ucs-run's ``--out`` folder (one folder per scan), naming
+    what to give instead. Anything else is left to the readers, which name the missing file."""
+    run = Path(run_dir)
+    if not run.is_dir() or _is_run_output(run):
+        return
+    if _is_input_scan(run):
+        has = ", ".join(name for name in ("pair.txt", "cams/", "images/", "depth_gt/")
+                        if (run / name.rstrip("/")).exists())
+        raise UcsError(f"RUN {run_dir}: is a scan that ucs-run reads ({has}; no depth/ or records/), not its "
+                       f"output; expected the folder ucs-run writes for it, OUT/{run.resolve().name} after "
+                       f"ucs-run {run_dir} --out OUT")
+    try:
+        scans = sorted(p for p in run.iterdir() if p.is_dir() and _is_run_output(p))
+    except OSError:
+        return
+    if scans:
+        shown = ", ".join(str(Path(run_dir) / p.name) for p in scans[:SHOWN_SCANS])
+        more = f" and {len(scans) - SHOWN_SCANS} more" if len(scans) > SHOWN_SCANS else ""
+        raise UcsError(f"RUN {run_dir}: is ucs-run's output folder (its --out, one folder per scan), not one "
+                       f"scan's output; expected one scan's folder in it (OUT/<scan>): {shown}{more}")
 
 
 def check_ground_truth_dir(run_dir, gt) -> None:
@@ -336,6 +376,7 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
     run_dir, gt_dir = Path(run_dir), _gt_dir(gt)
     depth_dir = run_dir / "depth"
     if not depth_dir.is_dir():
+        check_run_folder(run_dir)  # a scan or ucs-run's --out folder: named for what it is
         raise UcsError(f"{depth_dir}: missing; expected the output of ucs-run for one scan")
     if not gt_dir.is_dir():
         raise UcsError(f"{gt_dir}: no such directory; expected a folder of <id>.pfm or a scan holding depth_gt/")

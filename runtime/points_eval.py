@@ -18,6 +18,10 @@ distance 60, beyond ``max_dist``, and are left out of both (counted in ``dtu``).
 is used whole (accuracy is measured to the entire reference cloud, completeness to all fused
 points).
 
+Clouds of two scenes, or of one in two frames or units, give figures that mean nothing:
+:func:`cloud_overlap` flags clouds whose bounding boxes do not meet or whose median accuracy
+distance is large for the ground truth's extent (``warning``, which ucs-eval prints).
+
 Convention: both clouds in one world frame and unit (the cameras'); distances are Euclidean in
 that unit. Non-finite points are dropped. Voxel ``(i, j, k)`` of size ``v`` holds the points
 with ``floor(p / v) == (i, j, k)``; a reduced cloud keeps the first point of each voxel in
@@ -35,7 +39,7 @@ from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import dtu_eval
 from ucsnet_deploy.formats.ply_reader import read_ply_points
 
-from .evaluate import finite_or_none, has_ground_truth, read_depth_gt, units_label
+from .evaluate import check_run_folder, finite_or_none, has_ground_truth, read_depth_gt, units_label
 
 EXTRA = "eval"
 REDUCE_SEED = dtu_eval.REDUCE_SEED
@@ -234,6 +238,86 @@ def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
             "median": finite_or_none(np.median(below)) if below.size else None}
 
 
+#: Clouds of one scene overlap: the median distance from a fused point to the ground truth stays
+#: within this fraction of the ground-truth cloud's bounding-box diagonal (measured on ucs-synth
+#: scenes of every family: at most 1 % with the bundled model; 2 to 7 % with the tests' random-
+#: weights model on planes and stereo scenes), or within :data:`OVERLAP_SPACINGS` times the
+#: ground truth's own point spacing, whichever is larger (a sparse ground truth: tens of points).
+OVERLAP_FRACTION = 0.10
+OVERLAP_SPACINGS = 3.0
+#: Ground-truth points whose nearest neighbours give its point spacing.
+SPACING_SAMPLE = 10_000
+
+
+def _box(points: np.ndarray):
+    return points.min(axis=0), points.max(axis=0)
+
+
+def point_spacing(points: np.ndarray, workers: int = 1, sample: int = SPACING_SAMPLE, seed: int = 0) -> float:
+    """The median distance from a point of ``points`` (N, 3) to its nearest other point, over at
+    most ``sample`` of them chosen at random (fixed seed); 0 for a cloud of fewer than 2 points."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < 2:
+        return 0.0
+    idx = np.random.default_rng(seed).choice(len(points), sample, replace=False) if len(points) > sample else \
+        np.arange(len(points))
+    d, _ = cKDTree(points, balanced_tree=False, compact_nodes=False).query(points[idx], k=2, workers=workers)
+    return float(np.median(d[:, 1]))
+
+
+def cloud_overlap(fused: np.ndarray, gt: np.ndarray, acc_from: np.ndarray, d_acc: np.ndarray,
+                  max_dist: float | None, workers: int = 1) -> dict:
+    """Whether the two (finite, non-empty) clouds overlap as two clouds of one scene do: their
+    axis-aligned bounding boxes intersect, and the median accuracy distance (``d_acc``: those of
+    the points ``acc_from`` to ``gt``, ``inf`` at or beyond ``max_dist``) is at most the
+    ``limit``: :data:`OVERLAP_FRACTION` of the ground truth's bounding-box diagonal or, where
+    the median exceeds that, :data:`OVERLAP_SPACINGS` times its point spacing if that is larger.
+
+    ``median_accuracy_distance`` is None where it is undefined (no point measured) or lies beyond
+    both ``max_dist`` and the limit (``median_beyond_limit`` says so); ``ground_truth_spacing``
+    is None where it was not needed. ``warning`` is the sentence ucs-eval prints (after
+    ``warning: ``), None where the clouds overlap."""
+    (flo, fhi), (glo, ghi) = _box(fused), _box(gt)
+    boxes = bool(np.all(flo <= ghi) and np.all(glo <= fhi))
+    diagonal = float(np.linalg.norm(ghi - glo))
+    limit, spacing = OVERLAP_FRACTION * diagonal, None
+    median, beyond = None, False
+    if d_acc.size:
+        d = d_acc
+        if float(np.median(d)) > limit:  # a suspect: the spacing too (a second tree, only here)
+            spacing = point_spacing(gt, workers)
+            limit = max(limit, OVERLAP_SPACINGS * spacing)
+            if max_dist is not None and max_dist < limit and not np.isfinite(np.median(d)):
+                # Over half the points at or beyond max_dist, where the tree stopped: measure
+                # those up to the limit (cheap for outliers beyond it).
+                d = d.copy()
+                far = ~np.isfinite(d)
+                d[far] = nearest_distances(acc_from[far], gt, limit, workers)
+        m = float(np.median(d))
+        median, beyond = finite_or_none(m), bool(m > limit)
+    out = {"boxes_intersect": boxes, "ground_truth_diagonal": finite_or_none(diagonal),
+           "ground_truth_spacing": None if spacing is None else finite_or_none(spacing),
+           "limit": finite_or_none(limit), "median_accuracy_distance": median, "median_beyond_limit": beyond,
+           "warning": None}
+    if not boxes:
+        out["warning"] = (f"the fused cloud and the ground-truth cloud do not overlap: their bounding boxes "
+                          f"({_box_text(flo, fhi)} and {_box_text(glo, ghi)}) do not intersect")
+    elif beyond:
+        typical = f"{median:.4g}" if median is not None else f"beyond {limit:.4g}"
+        spaced = f", and {OVERLAP_SPACINGS:g} times its point spacing ({spacing:.4g})" if spacing else ""
+        out["warning"] = (f"the fused cloud barely overlaps the ground-truth cloud: the median distance from a "
+                          f"fused point to the ground truth, {typical}, is over {OVERLAP_FRACTION:.0%} of the "
+                          f"ground-truth cloud's bounding-box diagonal ({diagonal:.4g}){spaced}")
+    if out["warning"]:
+        out["warning"] += "; are both clouds of the same scene, in the same frame and unit?"
+    return out
+
+
+def _box_text(lo, hi) -> str:
+    return "[" + ", ".join(f"{a:.4g}..{b:.4g}" for a, b in zip(lo, hi)) + "]"
+
+
 def _finite(points) -> np.ndarray:
     p = np.asarray(points, np.float64).reshape(-1, 3)
     return p[np.isfinite(p).all(axis=1)]
@@ -250,6 +334,8 @@ def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsampl
     ``fused_filter`` / ``ground_truth_filter``: functions of the (reduced) points returning a
     bool per point; only the points they keep are measured for accuracy / completeness (DTU's
     observation mask and ground plane).
+    ``result['overlap']``: what :func:`cloud_overlap` measured (where neither cloud is empty),
+    ``result['warning']`` its warning, None where the clouds overlap as those of one scene.
     """
     require_scipy()
     if downsample and reduce_dst:
@@ -277,10 +363,15 @@ def compare_clouds(fused, ground_truth, max_dist: float | None = None, downsampl
         out["reduction"] = {"method": "none"}
     acc_from = fused[fused_filter(fused)] if fused_filter is not None else fused
     comp_from = gt[ground_truth_filter(gt)] if ground_truth_filter is not None else gt
-    out["accuracy"] = distance_summary(nearest_distances(acc_from, gt, max_dist, workers), max_dist)
+    d_acc = nearest_distances(acc_from, gt, max_dist, workers)
+    out["accuracy"] = distance_summary(d_acc, max_dist)
     out["completeness"] = distance_summary(nearest_distances(comp_from, fused, max_dist, workers), max_dist)
     means = (out["accuracy"]["mean"], out["completeness"]["mean"])
     out["overall"] = None if None in means else finite_or_none(means[0] / 2 + means[1] / 2)
+    out["warning"] = None  # the two clouds barely overlap: ucs-eval prints it
+    if len(fused) and len(gt):
+        out["overlap"] = cloud_overlap(fused, gt, acc_from, d_acc, max_dist, workers)
+        out["warning"] = out["overlap"].pop("warning")
     return out
 
 
@@ -288,6 +379,7 @@ def _read_fused(path: Path) -> np.ndarray:
     """The fused cloud's points; refused unless it is a regular file (or a link to one) holding
     at least one finite point."""
     if not path.exists() and not path.is_symlink():
+        check_run_folder(path.parent)  # a scan or ucs-run's --out folder: named for what it is
         raise UcsError(f"{path}: no such file; expected the fused cloud that ucs-run --fuse writes")
     try:
         points = read_ply_points(path)  # float64: coordinates far from the origin keep their digits
@@ -318,6 +410,7 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
         raise ValueError("evaluate_points: give points, dtu_dir or both")
     fused_filter = gt_filter = None
     dtu = None
+    max_dist_default = False  # True: DTU's official threshold, not given
     if dtu_dir is not None:
         if scan_id is None:
             scan_id = dtu_eval.scan_id_from_name(run_dir.name)
@@ -345,6 +438,7 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
             return above & grid
 
         points = files.reference_cloud if points is None else points
+        max_dist_default = max_dist is None
         max_dist = dtu_eval.MAX_DIST if max_dist is None else max_dist
         if reduce_dst is None and not downsample:
             reduce_dst = dtu_eval.REDUCE_DST
@@ -356,6 +450,7 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
         raise UcsError(f"{gt_path}: no finite points; expected the ground-truth cloud")
     out = {"fused": str(fused_path), "ground_truth": str(gt_path), **compare_clouds(
         fused, gt, max_dist, downsample, fused_filter, gt_filter, workers, reduce_dst=reduce_dst)}
+    out["max_dist_default"] = max_dist_default
     if dtu is not None:
         out["dtu"] = dtu
     return out
@@ -364,7 +459,11 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
 def format_points_table(result: dict) -> str:
     """The printed accuracy / completeness / overall table of ``result['points']``."""
     p, unit = result["points"], units_label(result.get("units"))
-    cut = "none" if p["max_dist"] is None else f"{p['max_dist']:g} {unit}"
+    within = p["max_dist"] is not None  # without one, no distance is left out: no column of it
+    if not within:
+        cut = "none (every distance averaged)"
+    else:
+        cut = f"{p['max_dist']:g} {unit}" + (" (DTU's default)" if p.get("max_dist_default") else "")
     r = p.get("reduction") or {"method": "none"}
     if r["method"] == "voxel":
         reduced = (f"voxel {r['voxel']:g} {unit}: fused {r['fused_points_after']}, ground truth "
@@ -386,11 +485,13 @@ def format_points_table(result: dict) -> str:
     rows = []
     for name in ("accuracy", "completeness"):
         s = p[name]
-        rows.append((name, [show(s["mean"], "{:.4f}"), show(s["median"], "{:.4f}"),
-                            show(s["fraction_within_max_dist"], "{:.1f}", 100), f"{s['points']}"]))
-    rows.append(("overall", [show(p["overall"], "{:.4f}"), "", "", ""]))
-    lines.append(format_table(["mean", "median", "< max dist", "points"], rows, label_width=12,
-                              units=[unit, unit, "[%]", ""]))
+        fraction = [show(s["fraction_within_max_dist"], "{:.1f}", 100)] if within else []
+        rows.append((name, [show(s["mean"], "{:.4f}"), show(s["median"], "{:.4f}"), *fraction, f"{s['points']}"]))
+    rows.append(("overall", [show(p["overall"], "{:.4f}"), "", *([""] if within else []), ""]))
+    columns, units = ["mean", "median", "< max dist", "points"], [unit, unit, "[%]", ""]
+    if not within:
+        del columns[2], units[2]
+    lines.append(format_table(columns, rows, label_width=12, units=units))
     return "\n".join(lines)
 
 

@@ -131,8 +131,9 @@ def test_dtu_mask_and_plane_select_the_points_as_the_official_evaluation(tmp_pat
     assert eval_cli.main([str(run), "--dtu", str(dtu)]) == 0  # scan 7 from the folder name
     out = capsys.readouterr().out
     assert "[mm]" in out and "accuracy" in out and "completeness" in out
+    assert "max dist 20 [mm] (DTU's default)" in out and "< max dist" in out  # no --max-dist given
     p = json.loads((run / "eval.json").read_text())["points"]
-    assert p["max_dist"] == 20.0 and p["dtu"]["scan_id"] == 7
+    assert p["max_dist"] == 20.0 and p["max_dist_default"] is True and p["dtu"]["scan_id"] == 7
     assert p["dtu"]["fused_in_mask_outside_grid"] == 1
     # The fused points are 2 mm apart or more: the 0.2 mm reduction keeps them all.
     assert p["reduction"]["method"] == "dtu" and p["reduction"]["fused_points_after"] == len(fused)

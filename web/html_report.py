@@ -10,7 +10,8 @@ of ``fused.ply`` (subsampled to :data:`MAX_VIEWER_POINTS`) with the cameras' fru
 
 Convention: maps are colour-mapped on one scale per scan (all views and stages together), so a
 colour means the same depth everywhere on the page; depth and interval are in the cameras' unit
-("scene units"), near depths warm, as ``preview/`` draws them. Non-finite pixels are black.
+("scene units", or the unit ``eval.json`` records where ``ucs-eval --units`` named one), near
+depths warm, as ``preview/`` draws them. Non-finite pixels are black.
 Point and frustum coordinates are world coordinates minus the cloud's centre (float32 in WebGL
 loses millimetres at DTU's distances otherwise); the viewer's camera starts at the first view's
 camera (OpenCV axes: x right, y down, z forward; extrinsics map world to camera).
@@ -57,8 +58,10 @@ STAGES = (("stage1", "_stage1"), ("stage2", "_stage2"), ("stage3", ""))
 LATENCY_PARTS = ("features", "stage1", "stage2", "stage3")
 #: The map kinds drawn, in the order of their colour bars (colours: ``runtime.preview.LUTS``).
 KINDS = ("depth", "confidence", "interval", "error")
-LABELS = {"depth": "depth [scene units]", "confidence": "confidence", "interval": "interval half-width [scene units]",
+LABELS = {"depth": "depth [{unit}]", "confidence": "confidence", "interval": "interval half-width [{unit}]",
           "error": "relative error vs ground truth"}
+#: The depth unit where nothing names it (ucs-run records none; ``ucs-eval --units`` does).
+SCENE_UNITS = "scene units"
 #: eval.json's per-stage metrics: key, column head, formatter.
 EVAL_COLUMNS = (("median_rel", "median rel", lambda v: f"{v:.3%}"), ("mean_rel", "mean rel", lambda v: f"{v:.3%}"),
                 ("median_abs", "median abs", lambda v: f"{v:.4g}"), ("mean_abs", "mean abs", lambda v: f"{v:.4g}"),
@@ -135,13 +138,21 @@ def _num(v: float) -> str:
     return f"{v:.4g}"
 
 
-def colour_bar_html(kind: str, lo: float, hi: float, percent: bool = False) -> str:
-    """A labelled colour bar: the gradient drawn by the maps' own :func:`colourise`, ticks in the map's unit."""
+def depth_unit(evaluation: dict | None) -> str:
+    """The depth unit ``eval.json`` records (``units``: ``mm`` for ``ucs-eval --units mm`` or
+    ``--dtu``), else :data:`SCENE_UNITS`."""
+    units = (evaluation or {}).get("units")
+    return units if isinstance(units, str) and units.strip() else SCENE_UNITS
+
+
+def colour_bar_html(kind: str, lo: float, hi: float, percent: bool = False, unit: str = SCENE_UNITS) -> str:
+    """A labelled colour bar: the gradient drawn by the maps' own :func:`colourise`, ticks in the
+    map's unit (``unit``: the depth unit, for depth and interval)."""
     gradient = colourise(np.linspace(lo, hi, 256, dtype=np.float64)[None].repeat(8, 0), lo, hi, kind)
     ticks = "".join(f'<span data-value="{t!r}">{html.escape(f"{t:.1%}" if percent else _num(t))}</span>'
                     for t in _ticks(lo, hi))
     return (f'<figure class="bar" data-kind="{kind}" data-lo="{lo!r}" data-hi="{hi!r}">'
-            f'<figcaption>{html.escape(LABELS[kind])}</figcaption>'
+            f'<figcaption>{html.escape(LABELS[kind].format(unit=unit))}</figcaption>'
             f'<img alt="{kind} colour scale" src="{_png_uri(gradient)}"><div class="ticks">{ticks}</div></figure>')
 
 
@@ -382,8 +393,9 @@ def _eval_section(evaluation: dict | None) -> str:
         cells = "".join(_value_cell(m.get(k), fmt(m[k]) if m.get(k) is not None else "-") for k, _, fmt in EVAL_COLUMNS)
         rows.append(f'<tr data-stage="{_esc(stage)}"><th>{_esc(stage)}</th>{cells}</tr>')
     return (f'<section id="evaluation"><h2>Evaluation against ground truth</h2>'
-            f'<p class="muted">{_esc(evaluation.get("ground_truth", ""))}; absolute errors and lengths in scene units'
-            f'</p><div class="scroll"><table class="grid" id="eval-table"><thead><tr><th>stage</th>{head}</tr></thead>'
+            f'<p class="muted">{_esc(evaluation.get("ground_truth", ""))}; absolute errors and lengths in '
+            f'<span id="eval-units">{_esc(depth_unit(evaluation))}</span></p>'
+            f'<div class="scroll"><table class="grid" id="eval-table"><thead><tr><th>stage</th>{head}</tr></thead>'
             f'<tbody>{"".join(rows)}</tbody></table></div></section>')
 
 
@@ -466,7 +478,9 @@ def _views_section(out: Path, report: dict, evaluation: dict | None):
     """The per-view HTML and each view's median stage-3 depth (for the frusta)."""
     views = report.get("views", [])
     scales = _scan_scales(out, report, evaluation)
-    bars = [colour_bar_html(kind, *scales[kind], percent=kind == "error") for kind in KINDS if kind in scales]
+    unit = depth_unit(evaluation)
+    bars = [colour_bar_html(kind, *scales[kind], percent=kind == "error", unit=unit)
+            for kind in KINDS if kind in scales]
     medians, blocks = {}, []
     for v in views:
         block, medians[v["id"]] = _view_block(out, v, scales, evaluation)
@@ -558,6 +572,9 @@ def render_html(out_scan_dir) -> str:
                                        and isinstance(evaluation.get("ground_truth", ""), (str, type(None)))):
         raise UcsError(f"{out / 'eval.json'}: not the metrics file ucs-eval writes (an object whose 'stages' "
                        "holds one object per stage)")
+    if evaluation is not None and not isinstance(evaluation.get("units"), (str, type(None))):
+        raise UcsError(f"{out / 'eval.json'}: key 'units': expected the depth unit as a string (such as \"mm\") "
+                       f"or null, got {json.dumps(evaluation['units'])[:80]}")
     views_html, medians = _views_section(out, report, evaluation)
     viewer = _viewer_data(out, report.get("views", []), medians)
     three = _data_uri("text/javascript", _asset_bytes("vendor/three/three.module.min.js"))
