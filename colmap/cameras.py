@@ -42,6 +42,15 @@ def focal_and_centre(camera: ColmapCamera) -> tuple[float, float, float, float]:
                     "(an equirectangular panorama cannot be undistorted to one); use perspective photos")
 
 
+def field_of_view(camera: ColmapCamera) -> tuple[float, float]:
+    """``(horizontal, vertical)`` field of view in degrees of the camera's undistorted image (the
+    pinhole of :func:`intrinsic_matrix`, of the camera's size): ``2 atan(W / 2 fx)`` and
+    ``2 atan(H / 2 fy)``, whatever the principal point."""
+    fx, fy = focal_and_centre(camera)[:2]
+    return (float(np.degrees(2 * np.arctan2(camera.width / 2, fx))),
+            float(np.degrees(2 * np.arctan2(camera.height / 2, fy))))
+
+
 def distortion(camera: ColmapCamera) -> np.ndarray:
     """The model's parameters after its focal lengths and principal point."""
     names = MODELS_BY_NAME[camera.model].params

@@ -6,6 +6,7 @@ A thin layer over :func:`convert_source`, which a user can also import.
 from __future__ import annotations
 
 import os
+import shlex
 import sys
 import tempfile
 from pathlib import Path
@@ -16,7 +17,7 @@ from ucsnet_deploy.common.fsutil import check_apart, check_replaceable, clean_de
 from ucsnet_deploy.formats.colmap_model import ColmapCamera, choose_model, read_model
 
 from .sfm import (COLMAP_EXTRA, MATCHERS, Phases, SfmOptions, camera_params_list, list_photos, photo_size,
-                  run_sfm)
+                  registration_warning, run_sfm)
 
 
 def _two_view_camera(options: SfmOptions, size) -> ColmapCamera:
@@ -45,6 +46,7 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
     source, out = Path(source), Path(out)
     if not source.is_dir():
         raise ScanError(f"{source}: no such folder (expected a folder of photos or a COLMAP workspace)")
+    _refuse_a_scan(source)  # before the model check: a scan of ucs-colmap holds its model too
     check_apart(out, {"SOURCE": source, "--images": images}, "--out")  # OUT is replaced as a whole
     check_replaceable(out, **REPLACE_RULE)  # before the work, not after it
     model_dir, model_notes = choose_model(source)
@@ -61,6 +63,33 @@ def convert_source(source, out, images=None, options: SfmOptions | None = None, 
             except OSError:
                 break
         raise
+
+
+def _refuse_a_scan(source: Path) -> None:
+    """Refuse, before any work, a SOURCE that is already a scan in the layout ``ucs-run`` reads
+    (:func:`ucsnet_deploy.formats.scan_format`: an MVSNet scan, ``pair.txt`` beside ``cams/`` and
+    ``images/``), such as one of ``ucs-synth`` or of ``ucs-colmap`` itself (which keeps its sparse
+    model in ``sparse/`` and so also looks like a COLMAP workspace)."""
+    from ucsnet_deploy.formats import scan_format
+
+    from .convert import read_views
+
+    if scan_format(source) != "mvsnet":
+        return
+    parts = [name for name in ("pair.txt", "cams/", "images/") if (source / name.rstrip("/")).exists()]
+    held = ", ".join(parts[:-1]) + " and " + parts[-1] if len(parts) > 1 else parts[0]
+    try:
+        meta = read_views(source)
+    except ScanError:
+        meta = None
+    origin = again = ""
+    if meta is not None:
+        origin = "; written by ucs-colmap" + (f" from {meta['source']}" if meta.get("source") else "")
+        if meta.get("source"):
+            again = f"; to convert its source again, give {meta['source']} as SOURCE"
+    raise UcsError(f"{source}: already a scan in the layout ucs-run reads (it has {held}{origin}), not photos or a "
+                   f"COLMAP workspace: ucs-run takes it directly (ucs-run {shlex.quote(str(source))} --model EXPORT "
+                   f"--out OUT){again}")
 
 
 def _check_options_apply(options: SfmOptions, images, source: Path, model_dir) -> None:
@@ -94,7 +123,7 @@ def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phase
     from .convert import plan_scan, write_scan
 
     say = phases.log
-    extra = {}
+    extra, warnings = {}, []
     parent = _existing_parent(out)
     clean_dead_workdirs(parent, WORK_PREFIX)  # what a killed conversion left beside its output
     with tempfile.TemporaryDirectory(prefix=f"{WORK_PREFIX}{os.getpid()}-", dir=parent) as work:
@@ -141,11 +170,17 @@ def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phase
             say(f"registered {len(registered)} of {len(names)} photos")
             if unregistered:
                 print(f"warning: not registered, left out: {', '.join(unregistered)}", file=sys.stderr)
+            few = registration_warning(len(registered), len(names), size, options)
+            if few:
+                warnings.append(few)
         with phases.phase("plan", "views, depth ranges, source views"):
             plan = plan_scan(model, images_dir)
         plan.notes[:0] = model_notes
+        plan.warnings[:0] = warnings
         for note in plan.notes:
             print(f"note: {note}", file=sys.stderr)
+        for warning in plan.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
         undistorted = sum(v.undistort for v in plan.views)
         with phases.phase("scan", f"writing {len(plan.views)} views to {out}"
                           + (f" ({undistorted} undistorted)" if undistorted else "")):
@@ -153,7 +188,7 @@ def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phase
                        "unregistered": unregistered}
             write_scan(plan, out, source=source, extra={**summary, "seconds": dict(phases.seconds)})
     return {**summary, "views": len(plan.views), "undistorted": undistorted, "seconds": dict(phases.seconds),
-            "notes": plan.notes}
+            "notes": plan.notes, "warnings": plan.warnings}
 
 
 def _existing_parent(out: Path) -> Path:
@@ -174,7 +209,8 @@ def build_parser():
         epilog=f"Photos need pycolmap: {COLMAP_EXTRA}.")
     p.add_argument("source", help="a folder of photos, or a COLMAP workspace (images/ and sparse/N/ or sparse/; "
                                   "of several models the one with the most images, said in a note), or a sparse "
-                                  "model folder with --images")
+                                  "model folder with --images (not a scan in the layout ucs-run reads: give "
+                                  "that to ucs-run directly)")
     p.add_argument("--out", required=True, help="scan directory to write (replaced as a whole; only an empty "
                                                 "directory or an earlier ucs-colmap scan with nothing added is replaced)")
     p.add_argument("--images", help="a COLMAP model: where its images are (default: SOURCE/images)")

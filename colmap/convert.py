@@ -30,6 +30,10 @@ is left out of ``pair.txt`` with a note.
 Before any of that, each view's camera is held to its own observations: the median distance
 between a 2D point and the projection of its 3D point (through the camera model, distortion
 included) above ``MAX_MEDIAN_REPROJECTION_PX`` is refused, naming the view and the likely causes.
+A camera whose undistorted image has a field of view outside ``FIELD_OF_VIEW_DEG`` (a focal
+length far too short or too long for its image size: a calibration that failed) is warned
+about, not refused (a fisheye lens can be that wide): :attr:`ScanPlan.warnings`, recorded with
+the notes in ``views.json``.
 
 Convention: as :mod:`ucsnet_deploy.formats.base` states it. Extrinsics are COLMAP's
 world-to-camera poses, unchanged, so the scan's world frame (and unit) is the model's;
@@ -55,7 +59,7 @@ from ucsnet_deploy.formats.exif import upright
 from ucsnet_deploy.formats.mvsnet import as_read_back, write_cam, write_pair
 from ucsnet_deploy.synth.scene import angle_weight, depth_range
 
-from .cameras import focal_and_centre, intrinsic_matrix, needs_undistortion, project, undistort_image
+from .cameras import field_of_view, focal_and_centre, intrinsic_matrix, needs_undistortion, project, undistort_image
 
 PUBLISHED = UCSNetConfig()
 MAX_SOURCES = 10
@@ -69,6 +73,11 @@ MIN_DEPTH_POINTS = 3
 #: image size: poses written camera-to-world 7 px at 160x128 and 15 px at 320x256, cx and cy
 #: swapped 45 px at 320x256.
 MAX_MEDIAN_REPROJECTION_PX = 4.0
+#: The fields of view (degrees, horizontal and vertical, of the undistorted image) a camera is
+#: expected in: outside, a warning says the reconstruction is probably wrong. Ordinary lenses give
+#: 30 to 100 degrees; a failed self-calibration was seen giving 49 px for 640x480 photos (163
+#: degrees; their true focal length is about 820 px, 43 degrees).
+FIELD_OF_VIEW_DEG = (1.0, 120.0)
 #: What ``views.json`` says it is; a scan directory holding it may be replaced by a new conversion.
 SCAN_FORMAT = "ucsnet-deploy/colmap-scan"
 #: Image files copied as they are (by their lower-case suffix) and the scan's name for them.
@@ -106,6 +115,9 @@ class ScanPlan:
     notes: list[str] = field(default_factory=list)
     #: view id -> ScanError, for views whose image is missing (only when planned leniently).
     missing: dict = field(default_factory=dict)
+    #: What probably makes the scan wrong without stopping it (said as ``warning:`` lines;
+    #: ``views.json`` records them after the notes).
+    warnings: list[str] = field(default_factory=list)
 
     def view(self, view_id: int) -> View:
         return self.views[view_id]
@@ -204,6 +216,40 @@ def _check_reprojection(model: SparseModel, vid: int, image: ColmapImage, images
                     f"camera {cam.camera_id} ({cam.model} {cam.width}x{cam.height}) does not fit the model; likely "
                     "causes: poses written camera-to-world instead of COLMAP's world-to-camera, cx and cy swapped, "
                     "or a camera of another image size")
+
+
+def _views_listed(views: list[View], limit: int = 5) -> str:
+    shown = ", ".join(f"{v.view_id} ({v.image.name})" for v in views[:limit])
+    return f"view{'s' if len(views) > 1 else ''} {shown}" + (f" and {len(views) - limit} more"
+                                                            if len(views) > limit else "")
+
+
+def field_of_view_warnings(model: SparseModel, views: list[View]) -> list[str]:
+    """One warning per camera of ``views`` whose undistorted image's horizontal or vertical field
+    of view (:func:`.cameras.field_of_view`) is outside :data:`FIELD_OF_VIEW_DEG`, naming the
+    camera, its views, its focal length and the field of view."""
+    lo, hi = FIELD_OF_VIEW_DEG
+    by_camera: dict[int, list[View]] = {}
+    for v in views:
+        by_camera.setdefault(v.camera.camera_id, []).append(v)
+    where = f"{_model_file(model, 'cameras')}: " if model.path is not None else ""
+    warnings = []
+    for cid, cam_views in by_camera.items():
+        cam = cam_views[0].camera
+        across, down = field_of_view(cam)
+        if lo <= across <= hi and lo <= down <= hi:
+            continue
+        fx, fy = focal_and_centre(cam)[:2]
+        focal = f"focal length {fx:.6g} px" if fx == fy else f"focal lengths fx {fx:.6g} px, fy {fy:.6g} px"
+        kind = "wide" if max(across, down) > hi else "narrow"
+        warnings.append(
+            f"{where}camera {cid} ({cam.model} {cam.width}x{cam.height}; {_views_listed(cam_views)}): {focal}, a "
+            f"field of view of {across:.3g} x {down:.3g} degrees (horizontal x vertical) after undistortion, outside "
+            f"{lo:g} to {hi:g} degrees: the reconstruction is probably wrong (a calibration that failed) unless the "
+            f"lens really is that {kind}; where the intrinsics are known, give them: ucs-colmap PHOTOS "
+            "--camera-model PINHOLE --camera-params fx,fy,cx,cy (COLMAP's pixel convention), or in COLMAP "
+            "--ImageReader.camera_model and --ImageReader.camera_params with --Mapper.ba_refine_focal_length 0")
+    return warnings
 
 
 def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:
@@ -342,7 +388,7 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
             why = next(w for (r, _), w in dropped.items() if r == ref)
             raise ScanError(f"{images_file}: image {ordered[ref].name} (view {ref}) has no usable source view "
                             f"(ucs-run would refuse each): {why}")
-    return ScanPlan(model, images_dir, views, pairs, notes, missing)
+    return ScanPlan(model, images_dir, views, pairs, notes, missing, warnings=field_of_view_warnings(model, views))
 
 
 def _as_read_back(view: View, images_file: str) -> Camera:
@@ -493,7 +539,7 @@ def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, 
                 "images": str(plan.images_dir), "fingerprint": source_fingerprint(plan),
                 "depth_rule": {"percentiles": list(DEPTH_PERCENTILES), "margin": DEPTH_MARGIN,
                                "depth_interval_factor": PUBLISHED.depth_interval_factor},
-                "views": records, "notes": plan.notes, **(extra or {})}
+                "views": records, "notes": plan.notes + plan.warnings, **(extra or {})}
         write_text_atomic(tmp / "views.json", json.dumps(meta, indent=2) + "\n")
     return out_dir
 

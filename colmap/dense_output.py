@@ -15,6 +15,12 @@ writes::
     stereo/normal_maps/<name>.geometric.bin    normals of that depth map, camera frame, facing
                                                the camera
     stereo/fusion.cfg, stereo/patch-match.cfg  the views, and each one's sources (pair.txt's)
+    stereo/FUSION.txt                          how to fuse the workspace with COLMAP as ucs-run
+                                               fuses (:func:`fusion_instructions`): the
+                                               ``colmap stereo_fusion`` command line and the
+                                               ``pycolmap.stereo_fusion`` call, with
+                                               :func:`fusion_options`' settings (COLMAP's
+                                               defaults keep a small fraction of the points)
 
 A view's name is its original image name where the scan came from ``ucs-colmap`` (its
 ``views.json``), else ``<id>.jpg``. The world frame is the run's cameras', which for a scan of
@@ -26,6 +32,8 @@ at its corner: ``cx, cy`` gain half a pixel here. Depth is camera z in the scan'
 
 from __future__ import annotations
 
+import shlex
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -43,12 +51,78 @@ from ucsnet_deploy.runtime.fusion import FusionSettings, backproject, project
 from .convert import read_8bit, read_views
 
 
+#: COLMAP's ``max_normal_error`` that passes any two normals: the angle between them is at most 180 degrees.
+NO_NORMAL_CHECK_DEG = 180.0
+
+
 def fusion_options(settings: FusionSettings = FusionSettings()) -> dict:
     """pycolmap ``StereoFusionOptions`` keyword arguments that ask COLMAP's fusion for what
     :mod:`ucsnet_deploy.runtime.fusion` checks: a pixel fused with at least ``min_consistent``
-    others within ``max_reprojection_px`` and ``max_relative_depth``."""
+    others within ``max_reprojection_px`` and ``max_relative_depth``, and no check of normals,
+    which that fusion does not make (COLMAP's default, pixels whose normals differ by at most
+    10 degrees, kept a third of the points of a generated 6-view 320x256 scene: 16k, against 46k
+    without it)."""
     return {"min_num_pixels": settings.min_consistent + 1, "max_reproj_error": settings.max_reprojection_px,
-            "max_depth_error": settings.max_relative_depth, "check_num_images": settings.sources}
+            "max_depth_error": settings.max_relative_depth, "max_normal_error": NO_NORMAL_CHECK_DEG,
+            "check_num_images": settings.sources}
+
+
+#: The file beside ``stereo/fusion.cfg`` that says how to fuse the workspace (:func:`fusion_instructions`).
+INSTRUCTIONS_NAME = "FUSION.txt"
+
+
+def _option_value(value) -> str:
+    """A number as both COLMAP's command line and Python read it back exactly."""
+    return str(value) if isinstance(value, (bool, int)) else repr(float(value))
+
+
+def fusion_instructions(workspace, settings: FusionSettings | None = None) -> str:
+    """The text of ``stereo/FUSION.txt`` for the workspace at ``workspace`` (its path as written
+    into the commands): COLMAP's fusion of it with :func:`fusion_options` of ``settings`` (default:
+    ucs-run's default fusion), as a ``colmap stereo_fusion`` command line (each option
+    ``--StereoFusion.<name>``, as COLMAP's option manager names pycolmap's ``StereoFusionOptions``
+    attributes) and as a ``pycolmap.stereo_fusion`` call. The output goes beside the workspace:
+    ucs-run refuses to replace a workspace that holds files it did not write."""
+    ws = Path(workspace).absolute()
+    output = ws.parent / f"{ws.name}_fused.ply"
+    options = fusion_options(settings or FusionSettings())
+    flags = " ".join(f"--StereoFusion.{k} {_option_value(v)}" for k, v in options.items())
+    kwargs = ", ".join(f"{k}={_option_value(v)}" for k, v in options.items())
+    listed = ", ".join(f"{k} {_option_value(v)}" for k, v in options.items())
+    whose = (f"this run's fusion settings: {listed}." if settings is not None else
+             f"ucs-run's default fusion settings: {listed}. For a run given other --fuse-* options, change them "
+             "to match: min_num_pixels is --fuse-min-views + 1, max_reproj_error --fuse-reprojection, "
+             "max_depth_error --fuse-relative-depth.")
+    about = textwrap.fill(
+        "This is a COLMAP dense workspace written by ucs-run --colmap-output: depth and normal maps in stereo/, "
+        "the views in stereo/fusion.cfg, cameras and poses in sparse/. COLMAP's fusion with its default options "
+        "keeps a small fraction of the points ucs-run's own fusion keeps: by default it wants at least 5 fused "
+        "pixels a point (min_num_pixels 5) and normals within 10 degrees of each other (max_normal_error 10), "
+        f"which ucs-run's fusion does not check. The options below ask COLMAP for {whose} Even so COLMAP's cloud "
+        "has several times fewer points than ucs-run's fused.ply: COLMAP makes one point of each group of "
+        "agreeing pixels, ucs-run one of each agreeing pixel of every reference view.", width=96,
+        break_on_hyphens=False, break_long_words=False)
+    return f"""\
+Fusing this workspace with COLMAP as ucs-run fuses its depth maps
+=================================================================
+
+{about}
+
+COLMAP's command line:
+
+    colmap stereo_fusion --workspace_path {shlex.quote(str(ws))} --workspace_format COLMAP --input_type geometric --output_path {shlex.quote(str(output))} {flags}
+
+pycolmap:
+
+    import pycolmap
+
+    options = pycolmap.StereoFusionOptions({kwargs})
+    pycolmap.stereo_fusion({str(output)!r}, {str(ws)!r}, workspace_format="COLMAP", input_type="geometric", output_type="PLY", options=options)
+
+The fused cloud is written beside the workspace, not into it: ucs-run replaces this folder as a
+whole, and refuses to while it holds files it did not write (such as a fused.ply). The paths are
+the workspace's as it was written; where it has moved since, give its new path.
+"""
 
 
 def normals_from_depth(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -208,13 +282,16 @@ REPLACE_RULE = {"is_replaceable": lambda p: (p / "stereo" / "fusion.cfg").is_fil
 
 
 def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
-                           min_confidence: float = FusionSettings().min_confidence) -> Path:
+                           min_confidence: float = FusionSettings().min_confidence,
+                           settings: FusionSettings | None = None) -> Path:
     """Write the COLMAP dense workspace of the views ``view_ids`` of an ``ucs-run`` output.
 
     ``run_scan_dir``: ``OUT/<scan>``; ``scan``: the scan the run read (its pairs, names and
     sparse points); ``out_dir``: where (default ``OUT/<scan>/colmap``), replaced as a whole only
     if empty or an earlier one with nothing added (:data:`REPLACE_RULE`). Depth below
-    ``min_confidence`` (the fusion's threshold) is left out. Returns ``out_dir``.
+    ``min_confidence`` (the fusion's threshold) is left out. ``settings``: the run's fusion
+    settings, which ``stereo/FUSION.txt`` gives COLMAP (default: ucs-run's defaults). Returns
+    ``out_dir``.
     """
     run = Path(run_scan_dir)
     out = Path(out_dir) if out_dir is not None else run / "colmap"
@@ -259,4 +336,5 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
         write_patch_match_cfg(tmp / "stereo" / "patch-match.cfg",
                               [(names[v], [names[s] for s in sources.get(v, [])] or "__auto__") for v in view_ids])
         write_fusion_cfg(tmp / "stereo" / "fusion.cfg", [names[v] for v in view_ids])
+        (tmp / "stereo" / INSTRUCTIONS_NAME).write_text(fusion_instructions(out, settings), encoding="utf-8")
     return out

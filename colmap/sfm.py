@@ -27,8 +27,8 @@ from pathlib import Path
 
 from ucsnet_deploy.common.errors import ScanError, UcsError
 from ucsnet_deploy.formats.colmap_model import MODELS_BY_NAME
+from ucsnet_deploy.formats.images import PHOTO_SUFFIXES
 
-PHOTO_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp")
 #: Photos up to this many are matched exhaustively (every pair); more, by a pairing rule.
 EXHAUSTIVE_LIMIT = 100
 MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
@@ -59,7 +59,8 @@ class SfmOptions:
         if not (self.threads == -1 or self.threads >= 1):
             raise UcsError(f"--threads: expected a positive number of threads, or -1 for all cores; got {self.threads}")
         if self.camera_params is not None and self.camera_model is None:
-            raise UcsError(f"--camera-params needs --camera-model (one of {', '.join(SFM_MODELS)}); got None")
+            raise UcsError(f"--camera-params needs --camera-model: the camera model the parameters are of, one of "
+                           f"{', '.join(SFM_MODELS)} (e.g. --camera-model PINHOLE --camera-params fx,fy,cx,cy)")
         if self.camera_model is not None:
             model = MODELS_BY_NAME.get(self.camera_model)
             if model is None:
@@ -191,6 +192,42 @@ def _feature_counts(database) -> dict[str, int]:
 def _larger_size_hint(options: SfmOptions) -> str:
     return (f"SIFT ran at --max-image-size {options.max_image_size}: give a larger one (-1: pycolmap's own "
             "limit, 3200 px in pycolmap 4.2), or photos with more texture")
+
+
+def sift_size_limit(options: SfmOptions) -> int:
+    """The longest side SIFT works at: ``--max-image-size``, or pycolmap's own limit."""
+    if options.max_image_size > 0:
+        return options.max_image_size
+    try:
+        import pycolmap
+
+        limit = int(pycolmap.FeatureExtractionOptions().eff_max_image_size())  # -1 stands for this
+    except (ImportError, AttributeError):
+        limit = 0
+    return limit if limit > 0 else 3200  # pycolmap 4.2's
+
+
+def registration_warning(registered: int, photos: int, size, options: SfmOptions) -> str | None:
+    """A warning where fewer than half of the photos registered (the model is partial, and its
+    calibration, made from the few that did, is often wrong too), saying what helps; None
+    otherwise."""
+    if 2 * registered >= photos:
+        return None
+    limit = sift_size_limit(options)
+    if max(size) > limit:
+        size_hint = (f"a larger --max-image-size (SIFT ran on the {size[0]}x{size[1]} photos scaled down to "
+                     f"{limit} px" + (", pycolmap's own limit" if options.max_image_size <= 0 else "") + ")")
+    else:
+        size_hint = (f"a larger --max-image-size where photos are scaled down for SIFT (these {size[0]}x{size[1]} "
+                     f"photos were not: its limit is {limit} px)")
+    if options.camera_params is None:
+        why = "the reconstruction is partial, and its calibration, made from the few that registered, may be wrong"
+        intrinsics = ("known intrinsics with --camera-model and --camera-params (e.g. --camera-model PINHOLE "
+                      "--camera-params fx,fy,cx,cy), ")
+    else:
+        why, intrinsics = "the reconstruction is partial", ""
+    return (f"only {registered} of {photos} photos registered (fewer than half): {why}; what helps: more overlap "
+            f"between photos (neighbouring photos sharing most of what they show), {intrinsics}{size_hint}")
 
 
 def check_features(pycolmap, db: Path, folder: Path, names, options: SfmOptions) -> None:

@@ -13,6 +13,7 @@ Convention: as :mod:`.base` states it; the world frame and unit are the sparse m
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import ScanError
@@ -57,6 +58,8 @@ class ColmapWorkspaceScan(Scan):
         from .mvsnet import open_scan as open_mvsnet
 
         out_dir = Path(out_dir)
+        for line in self.plan.warnings:  # as ucs-colmap says them (a camera no lens has, ...)
+            print(f"warning: {line}", file=sys.stderr)
         fingerprint = source_fingerprint(self.plan)
         try:
             done = read_views(out_dir) if (out_dir / "pair.txt").is_file() else None

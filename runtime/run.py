@@ -491,7 +491,8 @@ def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dic
         from ucsnet_deploy.colmap.dense_output import write_colmap_workspace
 
         report["colmap_output"] = str(write_colmap_workspace(out, scan, done,
-                                                             min_confidence=options.fusion.min_confidence))
+                                                             min_confidence=options.fusion.min_confidence,
+                                                             settings=options.fusion))
     report.update(extra or {})
     report["wall_seconds"] = time.perf_counter() - run.t_start
     write_reports(out, report)
