@@ -6,6 +6,7 @@ import json
 import tempfile
 from pathlib import Path
 
+from ucsnet_deploy.backends.base import MAX_THREADS
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import check_apart, check_file_writable, write_text_atomic
@@ -28,7 +29,8 @@ def build_parser():
                         "has them")
     p.add_argument("--reps", type=number_type(int, minimum=1), default=5, help="measured repetitions, after --warmup")
     p.add_argument("--warmup", type=number_type(int, minimum=0), default=1, help="repetitions run first and not counted (a --sweep's other configurations: 1 each)")
-    p.add_argument("--threads", type=number_type(int, minimum=1), default=2, help="threads of every contender (PyTorch, backends, kernels)")
+    p.add_argument("--threads", type=number_type(int, minimum=1, maximum=MAX_THREADS), default=2,
+                   help="threads of every contender (PyTorch, backends, kernels)")
     p.add_argument("--checkpoint", default=None, help="default: the bundled checkpoint")
     p.add_argument("--no-memory", action="store_true", help="skip the per-contender peak-memory processes")
     p.add_argument("--sweep", action="store_true",
@@ -57,6 +59,12 @@ def main(argv=None):
         backends = default_contenders(available_providers(), openvino=openvino_import_error() is None)
     else:
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+        if not backends:
+            raise UcsError(f"--backends {args.backends!r}: names no contender; expected BACKEND[:PRECISION], "
+                           "comma-separated, e.g. auto:fp32,onnxruntime:fp32")
+        twice = sorted({b for b in backends if backends.count(b) > 1})
+        if twice:
+            raise UcsError(f"--backends: {', '.join(twice)} given twice; each contender runs once")
     for b in backends:
         parse_contender(b)  # a misspelt contender fails before the scan and export are made
     from ucsnet_deploy.models.bundled import bundled_checkpoint

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 
 from ucsnet_deploy.common.config import SAMPLING_CONVENTIONS, UCSNetConfig
-from ucsnet_deploy.common.cliargs import make_parser
+from ucsnet_deploy.backends.base import MAX_THREADS
+from ucsnet_deploy.common.cliargs import make_parser, number_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 from .graphs import DEFAULT_OPSET
@@ -39,7 +40,7 @@ def build_parser():
     p.add_argument("--no-verify", action="store_true", help="skip verification against PyTorch")
     p.add_argument("--trust-checkpoint", action="store_true",
                    help="allow a checkpoint that needs code execution to load (only for files you trust)")
-    p.add_argument("--threads", type=int, default=None, help="threads for verification, onnxruntime's and the PyTorch reference's (default: "
+    p.add_argument("--threads", type=number_type(int, minimum=1, maximum=MAX_THREADS), default=None, help="threads for verification, onnxruntime's and the PyTorch reference's (default: "
                         "their own choice)")
     p.add_argument("--portable", action="store_true",
                    help="also write ucsnet.onnx: the whole network, warp, variance and hypotheses "

@@ -429,6 +429,17 @@ def test_a_contender_a_backend_cannot_run_is_refused_in_the_options_own_terms(sp
     assert spec in err and all(e in err for e in expect) and absent not in err and "Traceback" not in err, err
 
 
+@pytest.mark.parametrize("argv, needle", [(["--backends", ",,"], "names no contender"),
+                                          (["--backends", "auto:fp32, auto:fp32"], "given twice"),
+                                          (["--threads", "99999"], "at most 1024")])
+def test_bench_options_no_run_can_honour_are_refused_before_any_work(argv, needle, capsys, monkeypatch):
+    """An empty --backends ran only PyTorch; 99999 threads exhausted the machine's processes."""
+    monkeypatch.setattr(bench_module, "run_bench", lambda *a, **k: pytest.fail("ran the bench"))
+    assert bench_main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err, err
+
+
 def test_a_contender_without_precision_runs_fp32():
     from ucsnet_deploy.backends import BackendOptions
 

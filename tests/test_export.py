@@ -467,6 +467,8 @@ def test_export_directory_and_files_follow_the_umask(tmp_path, peaked_checkpoint
     (["--lambda", "1e300"], "lambda"),
     (["--planes", "8,8,80000000000000000000000"], "at most 512"),
     (["--opset", "16"], "opset"),
+    (["--threads", "0"], "--threads"),  # it was refused only after every graph was exported
+    (["--threads", "-1", "--no-verify"], "--threads"),  # and taken without verification
 ])
 def test_invalid_option_is_refused_before_any_export_work(tmp_path, peaked_checkpoint, monkeypatch, capsys,
                                                           args, option):
