@@ -10,7 +10,7 @@ from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import check_apart
-from ucsnet_deploy.synth.cli import MAX_SIDE
+from ucsnet_deploy.synth.cli import check_size
 from ucsnet_deploy.synth.seeds import HELD_OUT_SEED
 
 
@@ -47,9 +47,7 @@ def main(argv=None):
     w, h = args.size
     # What the network takes (sides a multiple of 32 after the published resize), checked before
     # any work, and what ucs-synth renders.
-    low = UCSNetConfig().size_multiple
-    if not low <= min(w, h) <= max(w, h) <= MAX_SIDE:
-        raise UcsError(f"--size: each side must be {low} to {MAX_SIDE} pixels, got {w}x{h}")
+    check_size(w, h, UCSNetConfig().size_multiple)
     out = Path(args.out)
     for part in ("scene", "export", "run"):  # each replaced as a whole below
         check_apart(out / part, {"--checkpoint": ckpt}, "--out")

@@ -12,6 +12,19 @@ from ucsnet_deploy.common.errors import UcsError, cli_entry
 #: Sides of a rendered image: the smallest a scan's stage 1 can be built from, and the largest that
 #: renders in bounded memory (a 8192x8192 scene of 5 views holds about 5 GB of float32 buffers).
 MIN_SIDE, MAX_SIDE = 16, 8192
+#: The longer side at most this many times the shorter: the generated cameras' field of view is
+#: set across the width, so a taller image sees ever more down (16x2048 would see 178 degrees).
+MAX_ASPECT = 8
+
+
+def check_size(width: int, height: int, low: int = MIN_SIDE) -> None:
+    """Refuse a scene size the generator cannot render as a camera could see it."""
+    if not low <= min(width, height) <= max(width, height) <= MAX_SIDE:
+        raise UcsError(f"--size: each side must be {low} to {MAX_SIDE} pixels, got {width}x{height}")
+    if max(width, height) > MAX_ASPECT * min(width, height):
+        raise UcsError(f"--size {width}x{height}: one side over {MAX_ASPECT} times the other; the generated cameras' "
+                       "field of view is set across the width, so such an image would see nearly 180 degrees the "
+                       f"other way: expected sides within {MAX_ASPECT}:1")
 
 
 def build_parser():
@@ -38,8 +51,7 @@ def build_parser():
 def main(argv=None):
     args = build_parser().parse_args(argv)
     width, height = args.size
-    if not MIN_SIDE <= min(width, height) <= max(width, height) <= MAX_SIDE:
-        raise UcsError(f"--size: each side must be {MIN_SIDE} to {MAX_SIDE} pixels, got {width}x{height}")
+    check_size(width, height)
     if args.views < 2:
         raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
     from .scene import synthesize

@@ -211,6 +211,10 @@ def texture_atlas(surface: Surface, finest_texel: float = OCTAVE_CELLS[0] / 2.4)
     return np.clip(colour, 0, 1).astype(np.float32), texel
 
 
+#: Rows of one cv2.remap call in :func:`_sample` (OpenCV takes fewer than 32767).
+REMAP_ROWS = 16384
+
+
 def _sample(atlas, texel, surface, s, t):
     """Bilinear samples (n, 3) of ``atlas`` at surface coordinates ``s, t`` (n,)."""
     import cv2
@@ -222,8 +226,10 @@ def _sample(atlas, texel, surface, s, t):
     v = np.zeros(rows * cols, np.float32)
     u[:n] = (s + surface.half[0]) / texel
     v[:n] = (t + surface.half[1]) / texel
-    out = cv2.remap(atlas, u.reshape(rows, cols), v.reshape(rows, cols), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
+    u, v = u.reshape(rows, cols), v.reshape(rows, cols)
+    # OpenCV remaps at most SHRT_MAX - 1 rows at once: larger renders go in blocks of rows.
+    out = np.concatenate([cv2.remap(atlas, u[r:r + REMAP_ROWS], v[r:r + REMAP_ROWS], cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_REPLICATE) for r in range(0, rows, REMAP_ROWS)])
     return out.reshape(-1, 3)[:n]
 
 
@@ -334,7 +340,7 @@ def depth_range(depth, margin=0.03):
         raise ValueError("the view sees nothing: no depth range")
     lo, hi = float(valid.min()), float(valid.max())
     pad = max(margin * (hi - lo), 0.01 * lo)
-    d_min = lo - pad
+    d_min = lo - min(pad, 0.5 * lo)  # positive however wide the span (a wide one pads by its span)
     return d_min, PUBLISHED.depth_interval(d_min, hi + pad)
 
 

@@ -190,3 +190,37 @@ def test_an_interrupted_rebuild_keeps_the_previous_scan_with_its_cloud(tmp_path,
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in tmp_path.iterdir()] == ["scan"]
+
+
+def test_texture_sampling_in_blocks_of_rows_is_the_one_remap(monkeypatch):
+    """Large renders sample their textures in blocks of rows (OpenCV remaps fewer than 32767 rows
+    at once: 16x8192 failed): the blocks give exactly what one remap gives."""
+    from types import SimpleNamespace
+
+    from ucsnet_deploy.synth import scene
+
+    rng = np.random.default_rng(3)
+    atlas = rng.uniform(0, 1, (64, 48, 3)).astype(np.float32)
+    surface = SimpleNamespace(half=(2.0, 3.0))
+    s, t = rng.uniform(-2, 2, 5000), rng.uniform(-3, 3, 5000)
+    whole = scene._sample(atlas, 0.1, surface, s, t)
+    monkeypatch.setattr(scene, "REMAP_ROWS", 2)  # 5000 samples: 5 rows of 1024, in 3 blocks
+    assert np.array_equal(scene._sample(atlas, 0.1, surface, s, t), whole)
+
+
+def test_the_depth_range_of_a_wide_span_stays_positive():
+    """A view from near to over 34 times as far padded its nearest depth below 0 (ucs-synth then
+    refused its own cam file)."""
+    from ucsnet_deploy.synth.scene import depth_range
+
+    for lo, hi in ((1.0, 40.0), (1.0, 100.0), (2.0, 1e4)):
+        d_min, interval = depth_range(np.array([lo, hi]))
+        assert 0 < d_min < lo and interval > 0
+
+
+@pytest.mark.parametrize("size", ["16x2048", "2048x16", "100x900"])
+def test_a_size_too_far_from_square_for_a_camera_is_refused_naming_it(size, tmp_path, capsys):
+    assert cli.main([str(tmp_path / "s"), "--size", size, "--views", "2"]) == 2
+    err = capsys.readouterr().err
+    assert f"--size {size}" in err and "8:1" in err and "Traceback" not in err, err
+    assert not (tmp_path / "s").exists()
