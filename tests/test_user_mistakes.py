@@ -68,3 +68,15 @@ def test_a_folder_of_scans_says_which_folders_it_skipped(scan, exported, tmp_pat
     notes = [s for s in err.splitlines() if s.startswith("note:") and "skipped" in s]
     assert len(notes) == 1 and str(root / "photos") in notes[0], err  # hidden folders are not said
     assert (tmp_path / "out" / "scan" / "depth").is_dir()
+
+
+@pytest.mark.parametrize("below", [False, True])
+def test_an_output_in_or_at_a_file_names_the_file_for_what_it_is(below, tmp_path, capsys):
+    """mkdir says only "File exists" where a folder above the output is a file."""
+    afile = tmp_path / "notes.txt"
+    afile.write_text("mine\n")
+    out = afile / "scan" if below else afile
+    line = refused("ucs-synth", [out, "--views", "2", "--size", "64x64"], capsys)
+    assert line.startswith(f"error: {afile}: ") and "File exists" not in line, line
+    assert "a file, not a folder" in line or "is not a directory" in line, line
+    assert afile.read_text() == "mine\n"
