@@ -84,8 +84,9 @@ def test_api_infer_refuses_a_depth_range_that_is_not_increasing_and_positive(api
 
 @pytest.mark.parametrize("case", ["fusion without the sources for it", "output inside the scan"])
 def test_api_run_refuses_before_any_work_what_ucs_run_refuses(api_workdir, tmp_path, case):
-    """``Model.run`` goes through ucs-run's checks: a fusion whose --fuse-min-views no view has
-    the sources for (it wrote an empty fused.ply), an output inside the scan it reads."""
+    """``Model.run`` goes through ucs-run's checks: a fusion whose min_consistent (ucs-run's
+    --fuse-min-views) no view has the sources for (it wrote an empty fused.ply), an output inside
+    the scan it reads; the message names the API's keyword, not the flag."""
     import shutil
 
     from ucsnet_deploy import api
@@ -97,12 +98,13 @@ def test_api_run_refuses_before_any_work_what_ucs_run_refuses(api_workdir, tmp_p
     out = tmp_path / "out"
     if case.startswith("fusion"):
         write_pair(scan / "pair.txt", [(ref, sources[:1]) for ref, sources in read_pair(scan / "pair.txt")])
-        options, expect = {"fuse": True}, "--fuse-min-views 2"
+        options, expect = {"fuse": True}, "fusion.min_consistent=2"
     else:
         out, options, expect = scan / "runs", {}, str(scan)
     model = api.open_export(api_workdir / "export", threads=1)
-    with pytest.raises(UcsError, match=re.escape(expect)):
+    with pytest.raises(UcsError, match=re.escape(expect)) as info:
         model.run(scan, out=out, **options)
+    assert "--" not in str(info.value), str(info.value)
     assert not (out / "scan").exists()
 
 

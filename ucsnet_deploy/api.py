@@ -13,24 +13,62 @@ of the image given; extrinsics (4, 4) or (3, 4) world to camera; depth in the ca
 Images are resized by the published rule (to at most ``max_size`` and to multiples of the
 export's size multiple) and the results are at the processed size, whose camera
 :attr:`ViewResult.camera` gives.
+
+Errors: every argument is checked where it comes in, before any work (a call refused for an
+argument opens, reads, runs and writes nothing), and every refusal is a
+:class:`~ucsnet_deploy.common.errors.UcsError` (``api.UcsError``), so ``except UcsError`` catches
+whatever a caller can get wrong. An argument's error starts with its keyword (``views: ...``,
+``extrinsics[2]: ...``, ``fusion.min_consistent: ...``) and says what was given and what is
+expected; no message names a ``ucs-run`` flag (``--threads``) where the API's keyword is meant.
+
+- :class:`ArrayError` (also a ``ValueError``): an array-ish argument -- ``images``,
+  ``intrinsics``, ``extrinsics``, ``depth_range``, ``max_size`` -- that breaks the convention.
+- :class:`ArgumentError` (also a ``ValueError``): any other argument with a value out of its range
+  (``views=1``, ``threads=0``, ``ops="bogus"``, a ``ref`` that is not a reference view).
+- :class:`ArgumentTypeError` (an :class:`ArgumentError`, also a ``TypeError``): an argument of
+  the wrong type (``views="3"``, ``threads=1.5``, ``keep_buffers="no"``, a bool for an int), and
+  a keyword :meth:`Model.run` does not take.
+- What ``ucs-run`` refuses of the files (a scan, an export, an output folder) raises its own
+  ``UcsError`` as there (:class:`~ucsnet_deploy.common.errors.ScanError`,
+  :class:`~ucsnet_deploy.common.errors.ExportDirError`), worded with the API's keywords.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
+import functools
+import math
+import numbers
+import os
+import re
 
 import numpy as np
 
-from ucsnet_deploy.backends import BackendOptions, open_backend
-from ucsnet_deploy.common.errors import ArrayError, ScanError
+from ucsnet_deploy.backends import BACKENDS, BackendOptions, backend_class, open_backend
+from ucsnet_deploy.backends.args import PRECISIONS
+from ucsnet_deploy.backends.base import MAX_THREADS
+from ucsnet_deploy.common.errors import ArrayError, ScanError, UcsError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
 from ucsnet_deploy.formats.base import check_geometry, check_view
-from ucsnet_deploy.formats.images import resize_for_network
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, resize_for_network
 from ucsnet_deploy.runtime.pipeline import (ScanFeatures, Timer, Workspace, get_ops, load_view_input,
                                             prepare_for_size, run_view)
 
-__all__ = ["ArrayError", "Model", "ViewResult", "open_export", "open_scan"]
+__all__ = ["ArgumentError", "ArgumentTypeError", "ArrayError", "Model", "UcsError", "ViewResult", "open_export",
+           "open_scan"]
+
+#: The custom-operator implementations ``ops`` names (``ucs-run --ops``).
+OPS = ("fast", "reference")
+
+
+class ArgumentError(UcsError, ValueError):
+    """An argument of the Python API (other than an array: :class:`ArrayError`) with a value it
+    does not take; the message starts with the argument's keyword and says what it expects."""
+
+
+class ArgumentTypeError(ArgumentError, TypeError):
+    """An argument of the Python API of the wrong type (a str or a float for an int, a bool for a
+    count), or a keyword :meth:`Model.run` does not take."""
 
 
 @dataclasses.dataclass
@@ -56,11 +94,239 @@ class ViewResult:
         return self.stages[-1]["interval"]
 
 
+# --- Arguments: each checked where it comes in, refused naming its keyword (see the module). ---
+
+
+def _shown(value) -> str:
+    """``value`` as a message shows what was given: its repr (shortened) and its type."""
+    text = repr(value)
+    if len(text) > 80:
+        text = text[:77] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+def _is_int(value) -> bool:
+    """An integer (Python's or numpy's), not a bool (True is no count of views)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _checked_int(value, name: str, what: str, minimum: int | None = None, maximum: int | None = None,
+                 none: str | None = None) -> int | None:
+    """``value`` as an int within [minimum, maximum]; None allowed where ``none`` says what it means."""
+    bounds = (f" from {minimum} to {maximum}" if minimum is not None and maximum is not None
+              else f" of at least {minimum}" if minimum is not None else "")
+    expected = f"an int{bounds} ({what})" + (f", or None ({none})" if none else "")
+    if value is None and none:
+        return None
+    if not _is_int(value):
+        raise ArgumentTypeError(f"{name}: expected {expected}, got {_shown(value)}")
+    value = int(value)
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        raise ArgumentError(f"{name}: expected {expected}, got {value}")
+    return value
+
+
+def _checked_bool(value, name: str, none: str | None = None) -> bool | None:
+    """``value`` as a bool (True or False, not a truthy string); None allowed where ``none`` says
+    what it means."""
+    if value is None and none:
+        return None
+    if not isinstance(value, (bool, np.bool_)):
+        also = f", or None ({none})" if none else ""
+        raise ArgumentTypeError(f"{name}: expected True or False{also}, got {_shown(value)}")
+    return bool(value)
+
+
+def _checked_choice(value, name: str, choices, what: str) -> str:
+    listed = ", ".join(repr(c) for c in choices)
+    if not isinstance(value, str):
+        raise ArgumentTypeError(f"{name}: expected one of {listed} ({what}), got {_shown(value)}")
+    if value not in choices:
+        raise ArgumentError(f"{name}: expected one of {listed} ({what}), got {value!r}")
+    return value
+
+
+def _checked_path(value, name: str, what: str):
+    if not isinstance(value, (str, os.PathLike)):
+        raise ArgumentTypeError(f"{name}: expected a path, a str or os.PathLike ({what}), got {_shown(value)}")
+    return value
+
+
+def _checked_views(views) -> int:
+    return _checked_int(views, "views", "views per reference view: the reference and at least one source",
+                        minimum=2)
+
+
+def _checked_max_pixels(max_pixels) -> int | None:
+    return _checked_int(max_pixels, "max_pixels", "images with more pixels are refused before decoding",
+                        minimum=1, none="no limit")
+
+
+def _checked_max_size(max_size, multiple: int) -> tuple[int, int]:
+    """``max_size`` as ``(width, height)``: two ints, each at least the export's size ``multiple``
+    (``ucs-run --max-size`` takes any positive sides; one below the multiple leaves no image any
+    pixel after resizing, so it is refused here, before any image is read)."""
+    expected = f"(width, height), two ints of at least {multiple} (the export's size multiple)"
+    try:
+        pair = tuple(max_size) if not isinstance(max_size, (str, bytes, dict)) else None
+    except TypeError:
+        pair = None
+    if pair is None or len(pair) != 2:
+        raise ArrayError(f"max_size: expected {expected}, got {_shown(max_size)}")
+    for side, value in zip(("width", "height"), pair):
+        if not _is_int(value):
+            raise ArrayError(f"max_size: expected {expected}, got {_shown(max_size)}: the {side} is {_shown(value)}")
+        if value < multiple:
+            raise ArrayError(f"max_size: expected {expected}, got {tuple(int(v) for v in pair)}: a {side} of "
+                             f"{int(value)} leaves no image a side of {multiple} pixels after resizing")
+    return int(pair[0]), int(pair[1])
+
+
+def _checked_providers(providers) -> tuple[str, ...] | None:
+    """``providers`` as the backend takes them: one name (a str) or a list or tuple of names, in
+    order; None (or an empty list) for the backend's own."""
+    expected = ("onnxruntime execution providers: a name such as 'CPUExecutionProvider', or a list or tuple of "
+                "names in order, or None (the backend's own)")
+    if providers is None:
+        return None
+    if isinstance(providers, str):
+        providers = (providers,)
+    if not isinstance(providers, (list, tuple)):
+        raise ArgumentTypeError(f"providers: expected {expected}, got {_shown(providers)}")
+    for i, name in enumerate(providers):
+        if not isinstance(name, str) or not name:
+            raise ArgumentTypeError(f"providers[{i}]: expected {expected}, got {_shown(name)}")
+    return tuple(providers) or None
+
+
+def _checked_fusion(fusion, settings_type):
+    """``fusion`` a :class:`~ucsnet_deploy.runtime.fusion.FusionSettings` with the values
+    ``ucs-run``'s ``--fuse-*`` options take (named by field: ``fusion.min_consistent``)."""
+    if not isinstance(fusion, settings_type):
+        raise ArgumentTypeError(f"fusion: expected a ucsnet_deploy.runtime.fusion.FusionSettings "
+                                f"(FusionSettings(min_consistent=3), say), got {_shown(fusion)}")
+    for field, positive in (("max_reprojection_px", True), ("max_relative_depth", True),
+                            ("min_confidence", False), ("normal_max_departure", True)):
+        value = getattr(fusion, field)
+        what = "more than 0" if positive else "from 0 to 1"
+        if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
+            raise ArgumentTypeError(f"fusion.{field}: expected a number {what}, got {_shown(value)}")
+        if not (math.isfinite(value) and (value > 0 if positive else 0 <= value <= 1)):
+            raise ArgumentError(f"fusion.{field}: expected a finite number {what}, got {value!r}")
+    _checked_int(fusion.min_consistent, "fusion.min_consistent", "source views that must agree on a point",
+                 minimum=0)
+    _checked_int(fusion.sources, "fusion.sources", "sources a point is checked against, at most", minimum=0)
+
+
+def _checked_run_options(options: dict, run_options, ops: str, multiple: int) -> dict:
+    """:meth:`Model.run`'s keyword options as ``RunOptions`` fields, each checked as ``ucs-run``
+    checks its flag (and the types a flag cannot get wrong); ``max_size`` becomes max_width and
+    max_height; ``ops`` and ``progress`` default to the model's ops and False."""
+    from ucsnet_deploy.runtime.fusion import FusionSettings
+
+    fields = [f.name for f in dataclasses.fields(run_options)]
+    unknown = [k for k in options if k not in fields and k != "max_size"]
+    if unknown:
+        raise ArgumentTypeError(f"run: no option {', '.join(unknown)}; expected keywords among {', '.join(fields)} "
+                                "and max_size (the fields of ucsnet_deploy.runtime.run.RunOptions)")
+    options = dict(options)
+    if "max_size" in options:
+        both = [k for k in ("max_width", "max_height") if k in options]
+        if both:
+            raise ArgumentTypeError(f"run: max_size and {' and '.join(both)} both given; give max_size=(width, "
+                                    "height), or max_width and max_height")
+        options["max_width"], options["max_height"] = _checked_max_size(options.pop("max_size"), multiple)
+    options.setdefault("ops", ops)
+    options.setdefault("progress", False)
+    if "views" in options:
+        options["views"] = _checked_views(options["views"])
+    for side in ("max_width", "max_height"):
+        if side in options:
+            options[side] = _checked_int(options[side], side, f"the largest processed image's {side[4:]}; less "
+                                         "than the export's size multiple leaves no image a pixel", minimum=multiple)
+    for flag in ("use_depth_max", "overwrite", "keep_going", "fuse", "progress", "colmap_output"):
+        if flag in options:
+            options[flag] = _checked_bool(options[flag], flag)
+    options["ops"] = _checked_choice(options["ops"], "ops", OPS, "custom-operator implementations")
+    if "max_pixels" in options:
+        options["max_pixels"] = _checked_max_pixels(options["max_pixels"])
+    if "fusion" in options:
+        _checked_fusion(options["fusion"], FusionSettings)
+    return options
+
+
+#: ``ucs-run``'s flags as the API's keywords say them: (keyword, how the flag's value shows: "str"
+#: quoted, "num" as it is, None: the flag takes none).
+_FLAG_KEYWORDS = {
+    "--backend": ("backend", "str"), "--precision": ("precision", "str"), "--threads": ("threads", "num"),
+    "--providers": ("providers", None), "--keep-buffers": ("keep_buffers=True", None),
+    "--release-buffers": ("keep_buffers=False", None), "--portable": ("backend='portable'", None),
+    "--ops": ("ops", "str"), "--views": ("views", "num"), "--max-size": ("max_size", None),
+    "--max-pixels": ("max_pixels", "num"), "--use-depth-max": ("use_depth_max=True", None),
+    "--fuse": ("fuse=True", None), "--fuse-min-views": ("fusion.min_consistent", "num"),
+    "--fuse-reprojection": ("fusion.max_reprojection_px", "num"),
+    "--fuse-relative-depth": ("fusion.max_relative_depth", "num"),
+    "--fuse-confidence": ("fusion.min_confidence", "num"), "--colmap-output": ("colmap_output=True", None),
+    "--keep-going": ("keep_going=True", None), "--overwrite": ("overwrite=True", None),
+    "--out": ("out", None), "--model": ("export_dir", None),
+}
+_FLAG = re.compile(r"(?<![\w-])(--[a-z][a-z-]*)(?: ([\w.+-]+))?")
+#: A command of another tool suggested in a message (``ucs-export CKPT --out EXPORT_DIR``): its
+#: flags are that tool's, and stay.
+_OTHER_COMMAND = re.compile(r"(\bucs-(?!run\b)[a-z]+\b[^;)]*)")
+
+
+def _keywords(message: str) -> str:
+    """``message`` with ``ucs-run``'s flags said as the API's keywords (``--threads 0`` as
+    ``threads=0``, ``--release-buffers`` as ``keep_buffers=False``)."""
+
+    def keyword(m: re.Match) -> str:
+        if m.group(1) not in _FLAG_KEYWORDS:
+            return m.group(0)
+        name, kind = _FLAG_KEYWORDS[m.group(1)]
+        value = m.group(2)
+        if value is None:
+            return name
+        if kind == "str" and re.fullmatch(r"[\w.+-]+", value) and not value.isdigit():
+            return f"{name}={value!r}"
+        if kind == "num" and re.fullmatch(r"[-+]?\d[\d.e+-]*", value):
+            return f"{name}={value}"
+        return f"{name} {value}"
+
+    parts = _OTHER_COMMAND.split(message)
+    return "".join(part if i % 2 else _FLAG.sub(keyword, part) for i, part in enumerate(parts))
+
+
+def _in_keywords(function):
+    """``function`` with the :class:`UcsError` it raises worded with the API's keywords (the code
+    underneath is ``ucs-run``'s and names its flags)."""
+
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except UcsError as exc:
+            message = _keywords(str(exc))
+            if message == str(exc):
+                raise
+            try:
+                reworded = type(exc)(message)
+            except Exception:  # an error type that takes other arguments: left as it is
+                raise exc from None
+            raise reworded from None
+
+    return wrapper
+
+
 class Model:
     """An export opened in one backend (see :func:`open_export`)."""
 
     def __init__(self, backend, ops: str = "fast"):
+        ops = _checked_choice(ops, "ops", OPS, "custom-operator implementations")
         self.backend = backend
+        #: The name of the custom-operator implementation (``ops`` of :func:`open_export`); what
+        #: :meth:`run` runs too unless given another.
+        self.ops_name = ops
         self.ops = get_ops(ops)
         self._workspace = Workspace()
         if ops == "fast":
@@ -83,12 +349,14 @@ class Model:
                               workspace=self._workspace)
         return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms))
 
-    def infer(self, images, intrinsics, extrinsics, depth_range, max_size=(1600, 1184)) -> ViewResult:
+    def infer(self, images, intrinsics, extrinsics, depth_range, max_size=DEFAULT_MAX_SIZE) -> ViewResult:
         """Arrays in, maps out: ``images`` (N, H, W, 3) RGB, float32 in [0, 1] or uint8, reference
         first; ``intrinsics`` (N, 3, 3) of those images; ``extrinsics`` (N, 4, 4) or (N, 3, 4),
-        world to camera; ``depth_range`` (d_min, d_max). Arrays that break this convention, or
+        world to camera; ``depth_range`` (d_min, d_max); ``max_size`` (width, height), positive
+        ints, each at least the export's size multiple. Arrays that break this convention, or
         cameras that ``ucs-run`` would refuse in a file, raise :class:`ArrayError` naming the
         argument and the view."""
+        max_width, max_height = _checked_max_size(max_size, self.config.size_multiple)
         images = _checked_images(images)
         n = len(images)
         intrinsics = _checked_matrices(intrinsics, "intrinsics", n, ((3, 3),))
@@ -105,40 +373,60 @@ class Model:
             check_view(cams[0], 0, list(enumerate(cams))[1:], (d_min, d_max), "as given",
                        lambda i: f"extrinsics[{i}]")
         except ScanError as e:
-            raise ArrayError(str(e)) from None
+            raise ArrayError(_keywords(str(e))) from None
         resized = {}
         for i, (img, cam) in enumerate(zip(images, cams)):
             try:
-                resized[i], cam.intrinsic = resize_for_network(img, cam.intrinsic, max_size[0], max_size[1],
+                resized[i], cam.intrinsic = resize_for_network(img, cam.intrinsic, max_width, max_height,
                                                                self.config.size_multiple)
             except ScanError as e:
                 raise ArrayError(f"images[{i}]: {e}") from None
         return self._infer(resized, dict(enumerate(cams)), list(range(n)), (d_min, d_max))
 
-    def infer_view(self, scan, ref: int, views: int = 5, max_size=(1600, 1184),
-                   use_depth_max: bool = False) -> ViewResult:
+    @_in_keywords
+    def infer_view(self, scan, ref: int, views: int = 5, max_size=DEFAULT_MAX_SIZE,
+                   use_depth_max: bool = False, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> ViewResult:
         """Reference view ``ref`` of ``scan`` (a path or an opened :class:`Scan`) with its best
-        ``views - 1`` sources, in memory."""
+        ``views - 1`` sources (``views``: an int, at least 2), in memory; ``max_size``, the
+        depth rule (``use_depth_max``) and ``max_pixels`` as :meth:`run`'s options."""
+        if not isinstance(scan, (Scan, str, os.PathLike)):
+            raise ArgumentTypeError(f"scan: expected a scan folder (a str or os.PathLike) or a Scan of "
+                                    f"ucsnet_deploy.formats.open_scan, got {_shown(scan)}")
+        ref = _checked_int(ref, "ref", "a view id")
+        views = _checked_views(views)
+        max_size = _checked_max_size(max_size, self.config.size_multiple)
+        use_depth_max = _checked_bool(use_depth_max, "use_depth_max")
+        max_pixels = _checked_max_pixels(max_pixels)
         scan = scan if isinstance(scan, Scan) else open_scan(scan)
         entry = next((e for e in scan.pairs if e[0] == ref), None)
         if entry is None:
-            raise ValueError(f"view {ref} is not a reference view of {scan.root}")
+            refs = [e[0] for e in scan.pairs]
+            listed = ", ".join(map(str, refs[:10])) + (f" and {len(refs) - 10} more" if len(refs) > 10 else "")
+            raise ArgumentError(f"ref: view {ref} is not a reference view of {scan.root} (expected one of "
+                                f"{listed or 'none: it lists no reference view'})")
         ref, sources = select_sources(entry, views)
         ids = [ref, *sources]
-        inputs = {vid: load_view_input(scan, vid, max_size, self.config) for vid in ids}
+        inputs = {vid: load_view_input(scan, vid, max_size, self.config, max_pixels) for vid in ids}
         cams = {vid: v.camera for vid, v in inputs.items()}
         return self._infer({vid: v.image for vid, v in inputs.items()}, cams, ids,
                            self.config.depth_range(cams[ref], use_depth_max))
 
+    @_in_keywords
     def run(self, path, out, **options) -> list[dict]:
-        """``ucs-run PATH --out OUT`` with this model: ``options`` are :class:`RunOptions` fields
-        (views, max_width, max_height, fuse, overwrite, keep_going, ...). Returns the reports.
-        What ``ucs-run`` refuses before it starts (an output overlapping a scan or the export, a
-        folder that is not a run's, a fusion no view has the sources for) raises its
-        :class:`~ucsnet_deploy.common.errors.UcsError` here too."""
+        """``ucs-run PATH --out OUT`` with this model: ``path`` and ``out`` a str or os.PathLike;
+        ``options`` are :class:`~ucsnet_deploy.runtime.run.RunOptions` fields (views, max_width,
+        max_height, use_depth_max, overwrite, keep_going, fuse, fusion, ops, progress, max_pixels,
+        colmap_output), or ``max_size=(width, height)`` for max_width and max_height. ``ops``
+        defaults to this model's, ``progress`` (a bar on stderr) to False. Returns the reports.
+        An option of the wrong type or value, or one ``RunOptions`` has not, is refused before
+        anything is read or written; what ``ucs-run`` refuses before it starts (an output
+        overlapping a scan or the export, a folder that is not a run's, a fusion no view has the
+        sources for) raises its :class:`~ucsnet_deploy.common.errors.UcsError` here too."""
         from ucsnet_deploy.runtime.run import RunOptions, open_scans, run_opened
 
-        opts = RunOptions(progress=False, **options)
+        _checked_path(path, "path", "a scan, a root of scans or a COLMAP workspace")
+        _checked_path(out, "out", "the output root: results go to out/<scan name>/")
+        opts = RunOptions(**_checked_run_options(options, RunOptions, self.ops_name, self.config.size_multiple))
         scans, unopened = open_scans(path, opts, out, self.backend.export.export_dir)
         return run_opened(scans, unopened, self.backend, out, opts, command_line=["ucsnet_deploy.api"],
                           log=lambda m: None)
@@ -215,15 +503,33 @@ def _checked_range(depth_range) -> tuple[float, float]:
     """``depth_range`` as two floats; their values are :func:`check_depth_range`'s to check."""
     r = _as_array(depth_range, "depth_range", "(d_min, d_max)").astype(np.float64)
     if r.shape != (2,):
-        raise ArrayError(f"depth_range: expected (d_min, d_max), got shape {r.shape}")
+        got = _shown(depth_range) if r.ndim == 0 else f"shape {r.shape}"
+        raise ArrayError(f"depth_range: expected (d_min, d_max), got {got}")
     return float(r[0]), float(r[1])
 
 
+@_in_keywords
 def open_export(export_dir, backend: str = "auto", threads: int | None = None, precision: str = "fp32",
                 providers=None, keep_buffers: bool | None = None, ops: str = "fast") -> Model:
-    """The export at ``export_dir`` (written by ``ucs-export``) opened in ``backend`` (a name of
-    :data:`ucsnet_deploy.backends.BACKENDS`; ``auto``, as in ``ucs-run``: the fastest installed
-    backend that meets fp32 parity)."""
-    options = BackendOptions(providers=tuple(providers) if providers else None, threads=threads,
-                             precision=precision, keep_buffers=keep_buffers)
+    """The export at ``export_dir`` (written by ``ucs-export``; a str or os.PathLike) opened in
+    ``backend`` (a name of :data:`ucsnet_deploy.backends.BACKENDS`; ``auto``, as in ``ucs-run``:
+    the fastest installed backend that meets fp32 parity). ``threads``: an int from 1 to
+    :data:`~ucsnet_deploy.backends.base.MAX_THREADS`, or None (all cores); ``precision``: fp32,
+    bf16 or fp16 (reduced precision runs on openvino); ``providers``: onnxruntime execution
+    providers, one name or a list of names in order; ``keep_buffers``: True, False or None
+    (openvino's default); ``ops``: ``fast`` or ``reference``. Each is checked before the export is
+    opened (see the module for the errors)."""
+    _checked_path(export_dir, "export_dir", "a folder written by ucs-export")
+    _checked_choice(backend, "backend", tuple(BACKENDS), "the backends of ucsnet_deploy.backends.BACKENDS")
+    threads = _checked_int(threads, "threads", f"threads for the backend and the kernels; this machine has "
+                           f"{os.cpu_count()} cores", minimum=1, maximum=MAX_THREADS, none="all cores")
+    _checked_choice(precision, "precision", PRECISIONS, "precisions of the convolution networks")
+    providers = _checked_providers(providers)
+    keep_buffers = _checked_bool(keep_buffers, "keep_buffers", none="the backend's default")
+    _checked_choice(ops, "ops", OPS, "custom-operator implementations")
+    options = BackendOptions(providers=providers, threads=threads, precision=precision, keep_buffers=keep_buffers)
+    try:  # what the backend cannot honour (bf16 on onnxruntime, keep_buffers off openvino), before opening it
+        backend_class(backend).check_options(options)
+    except UcsError as exc:
+        raise ArgumentError(_keywords(str(exc))) from None
     return Model(open_backend(backend, export_dir, options), ops)
