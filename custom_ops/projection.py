@@ -80,6 +80,30 @@ def inverse32(P: np.ndarray) -> np.ndarray:
     return x
 
 
+#: Where the reference camera lies farther from the world's origin than this many times the far
+#: end of its depth range (a georeferenced model: coordinates of 1e6 and more), :func:`recentred`
+#: moves the world's origin to it first: float32 world coordinates that far out cost the warp
+#: sub-pixel precision (0.07 px at 2000 depths away, 6.6 px at 5e5, measured), while the relative
+#: projections do not depend on where the origin is. Nearer (every benchmark's frame), the
+#: cameras are left as they are and the projections stay the published code's bit for bit.
+RECENTRE_BEYOND = 100.0
+
+
+def recentred(E: np.ndarray, depth_max: float) -> np.ndarray:
+    """The extrinsics ``E`` (N, 4, 4) of one reference view (first) and its sources, in float64,
+    with the world's origin moved to the reference camera's centre ``c`` where it lies beyond
+    :data:`RECENTRE_BEYOND` x ``depth_max`` from it (``E_i @ [[I, c], [0, 1]]``: a world point
+    ``X`` is ``X' + c``); else ``E`` as given."""
+    E = np.asarray(E, np.float64)
+    R, t = E[0, :3, :3], E[0, :3, 3]
+    c = -R.T @ t
+    if not np.linalg.norm(c) > RECENTRE_BEYOND * float(depth_max):
+        return E
+    shift = np.eye(4)
+    shift[:3, 3] = c
+    return E @ shift
+
+
 def relative_projections(K: np.ndarray, E: np.ndarray, scale: float) -> np.ndarray:
     """``M_i = P_i @ inverse(P_0)`` for views ``1..N-1``; ``K`` (N, 3, 3), ``E`` (N, 4, 4).
 

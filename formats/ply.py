@@ -46,10 +46,30 @@ class PointCloud:
         return len(self.points)
 
 
+#: Coordinates are written as double where float32 would move a point by more than this share of
+#: the cloud's extent (clouds far from their frame's origin: a georeferenced model in metres).
+DOUBLE_BEYOND = 1e-6
+
+
+def needs_double(points) -> bool:
+    """Whether float32 cannot hold ``points`` (P, 3): rounding moves one by more than
+    :data:`DOUBLE_BEYOND` of the cloud's largest extent (float64 input only)."""
+    p = np.asarray(points)
+    if p.dtype != np.float64 or p.size == 0:
+        return False
+    finite = p[np.isfinite(p).all(axis=1)]
+    if not finite.size:
+        return False
+    extent = float(np.ptp(finite, axis=0).max())
+    moved = float(np.abs(finite - finite.astype(np.float32).astype(np.float64)).max())
+    return moved > DOUBLE_BEYOND * extent
+
+
 def write_ply(path, points: np.ndarray, colours: np.ndarray, normals: np.ndarray | None = None,
               confidence: np.ndarray | None = None) -> None:
     """Binary little-endian PLY of ``points`` (P, 3) with ``colours`` (P, 3) uint8 RGB and,
-    optionally, ``normals`` (P, 3) and ``confidence`` (P,) (atomic).
+    optionally, ``normals`` (P, 3) and ``confidence`` (P,) (atomic). Coordinates are ``float``,
+    or ``double`` where float32 cannot hold float64 ``points`` (:func:`needs_double`).
 
     Example: ``write_ply(out / "fused.ply", cloud.points, cloud.colours, cloud.normals,
     cloud.confidence)`` for a :class:`PointCloud` ``cloud``.
@@ -64,12 +84,12 @@ def write_ply(path, points: np.ndarray, colours: np.ndarray, normals: np.ndarray
         shape = (n,) if len(names) == 1 else (n, len(names))
         if np.shape(data) != shape:
             raise ValueError(f"write_ply: {group} has shape {np.shape(data)}, expected {shape}")
-        code = "u1" if group == "colours" else "f4"
+        code = "u1" if group == "colours" else "f8" if group == "points" and needs_double(data) else "f4"
         fields += [(name, code, data if len(names) == 1 else data[:, k]) for k, name in enumerate(names)]
     rec = np.empty(n, dtype=[(name, "<" + code) for name, code, _ in fields])
     for name, _, values in fields:
         rec[name] = values
-    ply_type = {"f4": "float", "u1": "uchar"}
+    ply_type = {"f4": "float", "f8": "double", "u1": "uchar"}
     header = ("ply\nformat binary_little_endian 1.0\ncomment written by ucsnet-deploy\n"
               f"element vertex {n}\n"
               + "".join(f"property {ply_type[code]} {name}\n" for name, code, _ in fields)
@@ -99,5 +119,6 @@ def read_ply(path) -> PointCloud:
         stacked = np.stack([np.asarray(rec[c]) for c in cols], 1).astype(code)
         return stacked[:, 0] if len(cols) == 1 else stacked
 
-    return PointCloud(group("points", np.float32), group("colours", np.uint8),
+    double = any(np.asarray(rec[c]).dtype == np.float64 for c in _GROUPS["points"])  # kept as written
+    return PointCloud(group("points", np.float64 if double else np.float32), group("colours", np.uint8),
                       group("normals", np.float32), group("confidence", np.float32))

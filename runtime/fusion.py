@@ -185,7 +185,7 @@ def consistency_mask(ref: ViewMaps, srcs: list[ViewMaps], settings: FusionSettin
 def fuse_views(views: dict, sources: dict, settings: FusionSettings = FusionSettings()) -> Fusion:
     """``views``: id to :class:`ViewMaps`; ``sources``: id to its source ids (pair.txt order).
 
-    Returns a :class:`Fusion`: its ``cloud`` has points (P, 3) float32, colours (P, 3) uint8,
+    Returns a :class:`Fusion`: its ``cloud`` has points (P, 3) float64, colours (P, 3) uint8,
     normals (P, 3) float32 and confidence (P,) float32; ``kept`` the points per reference view.
     It still unpacks as ``points, colours, kept``.
     """
@@ -201,12 +201,12 @@ def fuse_views(views: dict, sources: dict, settings: FusionSettings = FusionSett
         keep, fused, fused_normals = consistency_mask(ref, [views[s] for s in src_ids], settings,
                                                       normal_maps[vid], [normal_maps[s] for s in src_ids])
         kept[vid] = int(keep.sum())
-        points.append(fused[:, keep].T.astype(np.float32))
+        points.append(fused[:, keep].T)  # float64: write_ply keeps it where float32 cannot hold it
         normals.append(fused_normals[:, keep].T.astype(np.float32))
         colours.append(ref.image.reshape(-1, 3)[keep])
         confidence.append(ref.confidence.reshape(-1)[keep].astype(np.float32))
     if not points:
-        cloud = PointCloud(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8),
+        cloud = PointCloud(np.zeros((0, 3), np.float64), np.zeros((0, 3), np.uint8),
                            np.zeros((0, 3), np.float32), np.zeros(0, np.float32))
     else:
         cloud = PointCloud(np.concatenate(points), np.concatenate(colours),

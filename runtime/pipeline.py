@@ -22,7 +22,7 @@ from ucsnet_deploy.formats.images import (DEFAULT_MAX_PIXELS, check_pixels, imag
 
 from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_variance
 from ucsnet_deploy.custom_ops.depth_regression import depth_regression
-from ucsnet_deploy.custom_ops.projection import relative_projections
+from ucsnet_deploy.custom_ops.projection import recentred, relative_projections
 
 #: The NumPy reference operators: the specification, slow.
 REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
@@ -238,7 +238,8 @@ def run_view(backend, ops, features: ScanFeatures, view_ids, cameras, depth_rang
     backend gives them).
     """
     K = np.stack([cameras[v].intrinsic for v in view_ids])
-    E = np.stack([cameras[v].extrinsic for v in view_ids])
+    # Far from the world's origin, the origin moved to the reference camera (float64) first.
+    E = recentred(np.stack([cameras[v].extrinsic for v in view_ids]), depth_range[1])
     stages = backend.infer_view(features.stages(view_ids), K, E, depth_range[0], depth_range[1], ops, timer=timer,
                                 workspace=workspace, with_probability=with_probability)
     backend.views_run += 1

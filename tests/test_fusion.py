@@ -192,8 +192,23 @@ def test_fused_ply_has_colmap_properties_then_confidence_as_plyfile_reads_it(sph
     assert np.array_equal(np.stack([data["red"], data["green"], data["blue"]], 1), cloud.colours)
     assert np.array_equal(data["confidence"], cloud.confidence)
     back = read_ply(tmp_path / "fused.ply")
-    for name in ("points", "colours", "normals", "confidence"):
+    for name in ("colours", "normals", "confidence"):
         assert np.array_equal(getattr(back, name), getattr(cloud, name)), name
+    # The fusion's float64 points, written as float where float32 holds them (near the origin).
+    assert np.array_equal(back.points, cloud.points.astype(np.float32))
+
+
+def test_a_cloud_far_from_its_frames_origin_is_written_in_double(sphere_views, tmp_path):
+    """Georeferenced coordinates (1e8 here, as UTM in millimetres) keep their digits: float32 would
+    put the points on a grid of 8 units, a scene of a few hundred across."""
+    cloud = fuse_views(sphere_views, _sources(5), FusionSettings(min_consistent=1)).cloud
+    far = cloud.points + np.array([1e8, -3e8, 2e7])
+    write_ply(tmp_path / "far.ply", far, cloud.colours, cloud.normals, cloud.confidence)
+    vertex = plyfile.PlyData.read(str(tmp_path / "far.ply"))["vertex"]
+    assert [p.val_dtype for p in vertex.properties][:3] == ["f8"] * 3
+    back = read_ply(tmp_path / "far.ply")
+    assert back.points.dtype == np.float64 and np.array_equal(back.points, far)
+    assert np.array_equal(back.normals, cloud.normals)
 
 
 def test_ply_round_trip_and_header(tmp_path):
