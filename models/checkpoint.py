@@ -31,25 +31,159 @@ _TORCH_ADVICE = ("weights only load failed", "weights_only", "two options", "pyt
 
 def _torch_reason(exc) -> str:
     """What torch's message says about the file, without its advice to load it with code
-    execution, terminal colour codes, or more than one short line."""
+    execution, terminal colour codes, or more than one short line (cut where a sentence ends,
+    else at a word, never mid-word)."""
     import re
 
     text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+    text = re.sub(r"\[enforce fail at [^\]]*\]\s*\.?\s*", "", text)  # where in torch's C++ it failed
     for line in (s.strip() for s in text.splitlines()):
         if line and not any(a in line.lower() for a in _TORCH_ADVICE):
-            return line[:160]
+            return _shortened(line)
     return type(exc).__name__
 
 
+#: The most characters of a message of torch's passed on.
+_REASON_AT_MOST = 160
+
+
+def _shortened(line: str, limit: int = _REASON_AT_MOST) -> str:
+    """``line`` up to its first sentences that fit in ``limit`` characters, leaving out what
+    torch appends about its own internals; else cut at the last word that fits, with "...".
+    """
+    import re
+
+    sentences = re.split(r"(?<=[.!?])\s+", line)
+    kept = ""
+    for sentence in sentences:
+        if "internal" in sentence.lower() and kept:  # "This is an internal miniz error. ..."
+            break
+        candidate = f"{kept} {sentence}".strip()
+        if len(candidate) > limit:
+            break
+        kept = candidate
+    if kept:
+        return kept.rstrip(".")
+    cut = line[:limit]
+    if " " in cut:
+        cut = cut[:cut.rindex(" ")]
+    return cut.rstrip(" ,;:") + " ..."
+
+
+#: What a checkpoint file's first bytes say it is, where torch cannot read it.
+_MAGIC = ((b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"\x1f\x8b", "a gzip archive"),
+          (b"\x89HDF", "an HDF5 file (Keras, h5py)"), (b"\x93NUMPY", "a NumPy .npy array"),
+          (b"%PDF", "a PDF document"),
+          (b"\x7fELF", "a program (ELF)"))
+#: ``torch.save(..., _use_new_zipfile_serialization=False)``'s files start with this (protocol 2).
+_LEGACY_START = b"\x80\x02"
+
+
+def _what_it_starts_with(head: bytes) -> str:
+    """A user's description of a file torch cannot read, from its first bytes."""
+    for magic, what in _MAGIC:
+        if head.startswith(magic):
+            return f"it is {what}"
+    if len(head) >= 9 and head[8:9] == b"{" and int.from_bytes(head[:8], "little") < 100_000_000:
+        return "it is a safetensors file (not a torch.save file)"
+    if head.startswith(b"\x80") and not head.startswith(_LEGACY_START):
+        return "it is a Python pickle that torch.save did not write"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        text = None
+    if text is not None and text and all(c.isprintable() or c in "\t\r\n" for c in text):
+        shown = " ".join(text.split())[:40]
+        return f"it starts with text ({shown!r})"
+    return "it starts with the bytes " + " ".join(f"{b:02x}" for b in head[:8])
+
+
+def non_file_kind(mode: int) -> str:
+    """What a path whose ``st_mode`` is ``mode`` is, where it is not a regular file."""
+    import stat
+
+    for test, what in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return what
+    return "not a regular file"
+
+
+def _check_zip_crcs(path: Path, head: bytes) -> None:
+    """Refuse a zip-format checkpoint one of whose members' bytes do not match the CRC-32 stored
+    for them: torch's reader does not check them, so flipped bytes in a stored tensor would load
+    as other weights. (A file Python's zip reader cannot open at all is left to torch, whose
+    message says what is wrong with it.)"""
+    import zipfile
+    import zlib
+
+    if not head.startswith(b"PK\x03\x04"):
+        return  # the legacy (pickle) format has no checksums
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+        return
+    with archive:
+        try:
+            bad = archive.testzip()
+        except (zipfile.BadZipFile, OSError, ValueError, EOFError, zlib.error, NotImplementedError) as exc:
+            raise CheckpointError(f"{path}: truncated or corrupt checkpoint (its zip archive cannot be read: "
+                                  f"{_shortened(str(exc))})") from None
+    if bad is not None:
+        raise CheckpointError(f"{path}: damaged: the stored CRC of {bad} does not match its bytes (the file "
+                              "changed after it was written: copy or download it again)")
+
+
+def _has_data_pkl(path) -> bool:
+    """Whether the zip archive ``path`` holds a ``<folder>/data.pkl`` as torch.save writes (True
+    where the archive cannot be listed: then it is torch's message that says what is wrong)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return any(n.count("/") == 1 and n.endswith("/data.pkl") for n in archive.namelist())
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+        return True
+
+
+def _missing_member(msg: str):
+    """The member torch's reader says a zip checkpoint lacks, if that is its message."""
+    import re
+
+    found = re.search(r"failed locating file (\S+): file not found", msg)
+    return found.group(1) if found else None
+
+
 def read_checkpoint(path, trust: bool = False):
-    """Return the raw object stored in ``path``."""
+    """Return the raw object stored in ``path``: a regular file (a FIFO, a device or a socket is
+    refused without being opened), whose zip members' CRC-32s match their bytes."""
+    import os
+    import stat
+
     path = Path(path)
     if path.is_dir():
         what = ("an export directory (ucs-run takes it with --model)" if (path / "manifest.json").is_file()
                 else "a directory")
         raise CheckpointError(f"{path}: {what}; expected a checkpoint file (.ckpt, .pth)")
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        mode = os.stat(path).st_mode  # never open(): opening a FIFO blocks until someone writes to it
+    except FileNotFoundError:
+        broken = " (a link to a missing file)" if path.is_symlink() else ""
+        raise CheckpointError(f"{path}: no such checkpoint file{broken}") from None
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(mode):
+        link = f" (a link to {os.path.realpath(path)})" if path.is_symlink() else ""
+        raise CheckpointError(f"{path}: is {non_file_kind(mode)}{link}, not a regular file; expected a "
+                              "checkpoint file (.ckpt, .pth)")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not head:
+        raise CheckpointError(f"{path}: is empty (0 bytes); expected a checkpoint file (.ckpt, .pth)")
+    _check_zip_crcs(path, head)
     try:
         return torch.load(path, map_location="cpu", weights_only=not trust)
     except pickle.UnpicklingError as exc:
@@ -61,12 +195,27 @@ def read_checkpoint(path, trust: bool = False):
                 f"(it holds objects other than tensors and plain containers: {first}). "
                 f"Pass --trust-checkpoint only if you trust where it came from."
             ) from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({first})") from None
+        raise _unreadable(path, head, first, exc) from None
     except Exception as exc:  # torch's loader raises whatever arbitrary bytes lead its unpickler to
-        msg = _torch_reason(exc)
-        if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
-            raise CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg})") from None
-        raise CheckpointError(f"{path}: not a PyTorch checkpoint ({msg})") from None
+        raise _unreadable(path, head, _torch_reason(exc), exc) from None
+
+
+def _unreadable(path, head: bytes, msg: str, exc) -> CheckpointError:
+    """The error for a file torch's loader failed on with ``exc`` (``msg``: its reason, shortened)."""
+    member = _missing_member(str(exc))
+    if member is not None and member.rsplit("/", 1)[-1] == "data.pkl":
+        return CheckpointError(f"{path}: not a PyTorch checkpoint: it is a zip archive without PyTorch's data.pkl")
+    if member is not None:
+        return CheckpointError(f"{path}: truncated or corrupt checkpoint (its zip archive lacks {member}, "
+                               "which its index refers to)")
+    if "central directory" in msg or "truncated" in msg.lower() or isinstance(exc, EOFError):
+        return CheckpointError(f"{path}: truncated or corrupt checkpoint ({msg})")
+    if head.startswith(b"PK\x03\x04") and not _has_data_pkl(path):
+        return CheckpointError(f"{path}: not a PyTorch checkpoint: it is a zip archive without PyTorch's data.pkl")
+    if head.startswith(b"PK\x03\x04") or head.startswith(_LEGACY_START):
+        # A file in one of torch's own formats whose contents torch cannot make sense of.
+        return CheckpointError(f"{path}: corrupt checkpoint ({msg})")
+    return CheckpointError(f"{path}: not a PyTorch checkpoint: {_what_it_starts_with(head)}")
 
 
 def extract_state_dict(obj, path="checkpoint") -> dict:
@@ -89,7 +238,10 @@ def extract_state_dict(obj, path="checkpoint") -> dict:
 
 
 def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> None:
-    """Load ``state`` into ``model`` with strict key and shape matching, or say what differs."""
+    """Load ``state`` into ``model`` with strict key, shape and dtype matching (a floating tensor of
+    the network takes a float16/bfloat16/float32/float64 one, an integer buffer an integer one:
+    nothing is cast from another kind), or say what differs."""
+    _refuse_odd_kinds(state, path)
     expected = model.state_dict()
     if not any(k in expected for k in state):
         raise CheckpointError(
@@ -100,7 +252,9 @@ def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> 
     missing = [k for k in expected if k not in state]
     unexpected = [k for k in state if k not in expected]
     wrong = [k for k in expected if k in state and state[k].shape != expected[k].shape]
-    if missing or unexpected or wrong:
+    other_dtype = [k for k in expected if k in state and k not in wrong
+                   and state[k].dtype not in (FLOAT_DTYPES if expected[k].is_floating_point() else INTEGER_DTYPES)]
+    if missing or unexpected or wrong or other_dtype:
         parts = []
         if missing:
             parts.append(f"{len(missing)} missing: " + ", ".join(
@@ -111,8 +265,57 @@ def match_state_dict(model: torch.nn.Module, state: dict, path="checkpoint") -> 
         if wrong:
             parts.append(f"{len(wrong)} wrongly shaped: " + ", ".join(
                 f"{k} (file {_shape(state[k])}, model {_shape(expected[k])})" for k in wrong[:_LIST_AT_MOST]))
+        if other_dtype:
+            parts.append(f"{len(other_dtype)} of another kind of dtype (a floating tensor takes {_FLOAT_NAMES}, "
+                         "an integer buffer an integer dtype): " + ", ".join(
+                             f"{k} (file {_dtype(state[k].dtype)}, model {_dtype(expected[k].dtype)})"
+                             for k in other_dtype[:_LIST_AT_MOST]))
         raise CheckpointError(f"{path}: does not match UCS-Net: " + "; ".join(parts))
     model.load_state_dict(state, strict=True)
+
+
+#: The dtypes a floating tensor of the network may have in a checkpoint (cast to the network's
+#: float32 on loading), and those its integer buffers (BatchNorm's ``num_batches_tracked``) may have.
+FLOAT_DTYPES = (torch.float16, torch.bfloat16, torch.float32, torch.float64)
+INTEGER_DTYPES = (torch.uint8, torch.int8, torch.int16, torch.int32, torch.int64)
+_FLOAT_NAMES = "float16, bfloat16, float32 or float64"
+
+
+def _dtype(dtype) -> str:
+    return str(dtype).replace("torch.", "")
+
+
+def tensor_kind_problem(t) -> str | None:
+    """What makes ``t`` no tensor a checkpoint of ours holds, in a few words (None where it is
+    one): a layout other than dense (sparse, nested), no values (meta), another device, or a
+    dtype other than :data:`FLOAT_DTYPES` and :data:`INTEGER_DTYPES` (bool, complex, float8,
+    quantized ...)."""
+    if t.layout != torch.strided or t.is_nested:
+        return "nested" if t.is_nested else str(t.layout).replace("torch.", "").replace("_", " ")
+    if t.device.type == "meta":
+        return "meta: a shape without values"
+    if t.device.type != "cpu":
+        return f"on {t.device}"
+    if t.dtype not in FLOAT_DTYPES + INTEGER_DTYPES:
+        return _dtype(t.dtype)
+    return None
+
+
+#: What every tensor of a checkpoint is, as messages say it.
+_EXPECTED_KIND = f"expected dense CPU tensors of {_FLOAT_NAMES}, or integer counters"
+
+
+def _listed(items, at_most: int = 5) -> str:
+    return ", ".join(items[:at_most]) + (f" and {len(items) - at_most} more" if len(items) > at_most else "")
+
+
+def _refuse_odd_kinds(state_dict: dict, path) -> None:
+    """Refuse, naming them, tensors no checkpoint of ours holds (:func:`tensor_kind_problem`):
+    checking their values would fail inside torch, and loading them would cast them."""
+    odd = [f"{k} ({why})" for k, t in state_dict.items() if (why := tensor_kind_problem(t))]
+    if odd:
+        raise CheckpointError(f"{path}: {len(odd)} tensor(s) of a kind UCS-Net's weights never are "
+                              f"({_EXPECTED_KIND}): {_listed(odd)}")
 
 
 #: A weight this large in magnitude is no trained network's (BatchNorm variances included).
@@ -120,8 +323,10 @@ ABSURD_WEIGHT = 1e8
 
 
 def check_weights(state_dict: dict, path) -> None:
-    """Refuse non-finite or absurd floating-point tensors, naming them: such a network gives
-    all-NaN depth (or an index error in the regression) instead of an error."""
+    """Refuse, naming them, tensors that are not dense CPU tensors of a floating or integer dtype,
+    non-finite or absurd floating-point tensors, and negative BatchNorm variances: such a network
+    gives all-NaN depth (or an index error in the regression) instead of an error."""
+    _refuse_odd_kinds(state_dict, path)
     bad = []
     for key, t in state_dict.items():
         if not t.is_floating_point() or t.numel() == 0:
@@ -130,11 +335,13 @@ def check_weights(state_dict: dict, path) -> None:
         if not bool(finite.all()):
             bad.append(f"{key} ({int((~finite).sum())} non-finite)")
         elif float(t.abs().max()) > ABSURD_WEIGHT:
-            bad.append(f"{key} (|w| up to {float(t.abs().max()):.3g})")
+            bad.append(f"{key} (|w| up to {float(t.abs().max()):.3g}, above {ABSURD_WEIGHT:g})")
+        elif key.rsplit(".", 1)[-1] == "running_var" and float(t.min()) < 0:
+            bad.append(f"{key} (a variance, negative: down to {float(t.min()):.3g})")
     if bad:
-        shown = ", ".join(bad[:5]) + (f" and {len(bad) - 5} more" if len(bad) > 5 else "")
-        raise CheckpointError(f"{path}: {len(bad)} tensor(s) with non-finite or absurd values (above "
-                              f"{ABSURD_WEIGHT:g}): {shown}; the training that wrote it diverged or the file is damaged")
+        raise CheckpointError(f"{path}: {len(bad)} tensor(s) with values no trained network has (non-finite, absurd "
+                              f"or a negative variance): {_listed(bad)}; the training that wrote it diverged or the file "
+                              "is damaged")
 
 
 #: A checkpoint's own inference settings: ``{"inference": {"interval_scale": 2.0}}`` beside

@@ -188,3 +188,85 @@ def test_publish_never_writes_over_its_input_checkpoint_or_its_own_copy(tmp_path
     err = capsys.readouterr().err
     assert "overlaps the input" in err and "Traceback" not in err, err
     assert _sha(ckpt) == before and not dest.exists() and not json_path.exists()
+
+
+def _recording(path, seed, inference):
+    """A checkpoint of :func:`_checkpoint` that records ``inference`` (None: records none)."""
+    _checkpoint(path, seed, seed, 1)
+    if inference is not None:
+        obj = torch.load(path, weights_only=True)
+        obj["inference"] = inference
+        torch.save(obj, path)
+    return path
+
+
+def test_average_keeps_the_inference_settings_its_inputs_record(tmp_path, capsys):
+    """Checkpoints calibrated for lambda 1.75: their mean is exported with 1.75, not the
+    published 1.5."""
+    paths = [_recording(tmp_path / f"s{i}.ckpt", i, {"interval_scale": 1.75, "planes": [64, 32, 16]})
+             for i in (1, 2)]
+    assert train_cli.main([str(tmp_path / "avg"), "--average", *map(str, paths)]) == 0
+    avg = tmp_path / "avg" / "average.ckpt"
+    obj = torch.load(avg, weights_only=True)
+    assert obj["inference"] == {"interval_scale": 1.75, "planes": [64, 32, 16]}
+    config = load_model(avg).config
+    assert config.interval_scale == 1.75 and tuple(config.planes) == (64, 32, 16)
+
+
+@pytest.mark.parametrize("second", [{"interval_scale": 2.0}, None], ids=["another", "none"])
+def test_average_of_inputs_recording_different_settings_is_refused_naming_them(tmp_path, capsys, second):
+    a = _recording(tmp_path / "a.ckpt", 1, {"interval_scale": 1.75})
+    b = _recording(tmp_path / "b.ckpt", 2, second)
+    out = tmp_path / "avg"
+    assert train_cli.main([str(out), "--average", str(a), str(b)]) == 2
+    err = capsys.readouterr().err
+    assert str(a) in err and str(b) in err and "inference" in err and "1.75" in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not (out / "average.ckpt").exists()
+
+
+def test_average_of_an_input_whose_record_ucs_export_refuses_is_refused(tmp_path, capsys):
+    a = _recording(tmp_path / "a.ckpt", 1, {"interval_scale": -1.0})
+    b = _recording(tmp_path / "b.ckpt", 2, {"interval_scale": -1.0})
+    out = tmp_path / "avg"
+    assert train_cli.main([str(out), "--average", str(a), str(b)]) == 2
+    err = capsys.readouterr().err
+    assert str(a) in err and "'inference'" in err and "interval_scale" in err and "Traceback" not in err, err
+    assert not (out / "average.ckpt").exists()
+
+
+FIRST_CONV = "feature_extraction.conv0.0.conv.weight"
+
+
+@pytest.mark.parametrize("kind", ["int32", "bool", "float8", "sparse", "meta"])
+def test_average_refuses_an_input_of_another_dtype_or_layout_naming_the_tensor(tmp_path, capsys, kind):
+    """The inputs go through the checks every loader makes: no int32 weights averaged into 0/1,
+    no internal error on a float8 or sparse tensor."""
+    a, b = tmp_path / "a.ckpt", tmp_path / "b.ckpt"
+    _checkpoint(a, 1, 1, 1)
+    _checkpoint(b, 2, 2, 2)
+    obj = torch.load(b, weights_only=True)
+    t = obj["model"][FIRST_CONV]
+    obj["model"][FIRST_CONV] = {"int32": lambda: t.to(torch.int32), "bool": lambda: t.to(torch.bool),
+                                "float8": lambda: t.to(torch.float8_e4m3fn), "sparse": t.to_sparse,
+                                "meta": lambda: torch.empty(t.shape, device="meta")}[kind]()
+    torch.save(obj, b)
+    out = tmp_path / "avg"
+    assert train_cli.main([str(out), "--average", str(a), str(b)]) == 2
+    err = capsys.readouterr().err
+    assert str(b) in err and FIRST_CONV in err and "Traceback" not in err and "internal error" not in err, err
+    assert not (out / "average.ckpt").exists()
+
+
+def test_published_weights_of_an_average_keep_the_settings_it_records(tmp_path):
+    """``provenance --weights-only`` of an average whose inputs record lambda 1.75 keeps 1.75
+    (the file and its JSON), rather than falling back to the published 1.5."""
+    import json
+
+    from ucsnet_deploy.training.provenance import publish
+
+    paths = [_recording(tmp_path / f"s{i}.ckpt", i, {"interval_scale": 1.75}) for i in (1, 2)]
+    assert train_cli.main([str(tmp_path / "avg"), "--average", *map(str, paths)]) == 0
+    publish(tmp_path / "avg" / "average.ckpt", tmp_path / "w.ckpt", {}, weights_only=True)
+    assert load_model(tmp_path / "w.ckpt").config.interval_scale == 1.75
+    assert json.loads((tmp_path / "w.json").read_text())["inference"] == {"interval_scale": 1.75}

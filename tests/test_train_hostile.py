@@ -87,7 +87,9 @@ def _wrong_moment_shape(obj):
 @pytest.mark.parametrize("flag, value", [("--steps-per-epoch", "0"), ("--batch", "0"), ("--scenes", "0"),
                                          ("--threads", "-1"), ("--threads", "0"), ("--steps", "0"),
                                          ("--steps", "-3"), ("--views", "1"), ("--views", "0"),
-                                         ("--val-scenes", "-1"), ("--pool", "0"), ("--warmup", "-5")])
+                                         ("--val-scenes", "-1"), ("--pool", "0"), ("--warmup", "-5"),
+                                         ("--seed", "-1"), ("--seed", str(2**64)),
+                                         ("--views", "999999999")])
 def test_option_out_of_range_is_a_usage_error_before_any_scene(tmp_path, capsys, no_scenes, flag, value):
     out = tmp_path / "run"
     rc, _, err = run_tool("ucs-train", [out, *_with(T, flag, value)], capsys)
@@ -150,6 +152,22 @@ def test_resume_at_or_past_steps_is_refused_before_any_scene(tmp_path, capsys, n
     keep.check("a refused resume")
 
 
+def _moments(**values):
+    """Set every parameter's Adam moments: ``exp_avg=1e30`` (a number) or a function of the tensor."""
+    def edit(obj):
+        for st in obj["optimizer"]["state"].values():
+            for key, v in values.items():
+                st[key] = v(st[key]) if callable(v) else torch.full_like(st[key], v)
+    return edit
+
+
+def _group_flag(key, value):
+    def edit(obj):
+        for g in obj["optimizer"]["param_groups"]:
+            g[key] = value
+    return edit
+
+
 BAD_CHECKPOINTS = {
     "step 3.7": (_set("step", 3.7), ["'step'", "3.7"]),
     "step abc": (_set("step", "abc"), ["'step'", "abc"]),
@@ -161,6 +179,28 @@ BAD_CHECKPOINTS = {
     "optimizer without groups": (_set("optimizer", {"state": {}, "param_groups": []}), ["'optimizer'"]),
     "optimizer moments of the wrong shape": (_wrong_moment_shape, ["'optimizer'", "exp_avg"]),
     "NaN weight": (_nan_weight, ["non-finite"]),
+    # Adam moments no real run has: each would write NaN or 1e33 weights into OUT/last.ckpt.
+    "exp_avg_sq negative": (_moments(exp_avg_sq=-1.0), ["'optimizer'", "exp_avg_sq", "negative"]),
+    "exp_avg 1e30": (_moments(exp_avg=1e30, exp_avg_sq=1e30), ["'optimizer'", "exp_avg", "1e+30"]),
+    "exp_avg_sq 1e30": (_moments(exp_avg_sq=1e30), ["'optimizer'", "exp_avg_sq", "1e+30"]),
+    "exp_avg beyond its exp_avg_sq": (_moments(exp_avg=1.0, exp_avg_sq=1e-8), ["'optimizer'", "exp_avg",
+                                                                               "exp_avg_sq"]),
+    "exp_avg int32": (_moments(exp_avg=lambda t: t.to(torch.int32)), ["'optimizer'", "exp_avg", "int32"]),
+    "exp_avg sparse": (_moments(exp_avg=lambda t: t.to_sparse()), ["'optimizer'", "exp_avg", "sparse"]),
+    "exp_avg_sq complex": (_moments(exp_avg_sq=lambda t: t.to(torch.complex64)), ["'optimizer'", "exp_avg_sq",
+                                                                                  "complex64"]),
+    # Adam variants ucs-train's Adam is not: a crash on the first step, or gradient ascent.
+    "amsgrad": (_group_flag("amsgrad", True), ["'optimizer'", "amsgrad"]),
+    "capturable": (_group_flag("capturable", True), ["'optimizer'", "capturable"]),
+    "maximize": (_group_flag("maximize", True), ["'optimizer'", "maximize"]),
+    "differentiable": (_group_flag("differentiable", True), ["'optimizer'", "differentiable"]),
+    "fused": (_group_flag("fused", True), ["'optimizer'", "fused"]),
+    "foreach a string": (_group_flag("foreach", "yes"), ["'optimizer'", "foreach"]),
+    "inference record ucs-export refuses": (_set("inference", {"interval_scale": -3}), ["'inference'"]),
+    "weights of dtype int32": (lambda obj: obj.__setitem__("model", {k: v.to(torch.int32) for k, v in
+                                                                     obj["model"].items()}), ["int32"]),
+    "a float8 weight": (lambda obj: obj["model"].__setitem__(
+        _first_weight_key(obj), obj["model"][_first_weight_key(obj)].to(torch.float8_e4m3fn)), ["float8_e4m3fn"]),
 }
 
 
@@ -169,8 +209,8 @@ def test_resume_of_a_malformed_checkpoint_names_the_key_before_any_scene(tmp_pat
                                                                          base_checkpoint, case):
     edit, needles = BAD_CHECKPOINTS[case]
     ckpt = _variant(base_checkpoint, tmp_path / "in" / "bad.ckpt", edit)
-    if case == "NaN weight":
-        needles = [*needles, _first_weight_key(torch.load(ckpt, weights_only=True))]
+    if case in ("NaN weight", "weights of dtype int32", "a float8 weight"):
+        needles = [*needles, _first_weight_key(torch.load(base_checkpoint, weights_only=True))]
     out = tmp_path / "run"
     keep = Untouched(tmp_path, out)
     rc, _, err = run_tool("ucs-train", [out, *_with(T, "--steps", "5"), "--resume", ckpt], capsys)
@@ -209,3 +249,146 @@ def test_a_second_run_into_a_busy_out_is_refused_naming_the_holder(tmp_path, cap
     assert rc == 0, err
     assert torch.load(out / "last.ckpt", weights_only=True)["step"] == 2
     assert not [p.name for p in out.iterdir() if "lock" in p.name], "the lock file stayed after the run"
+
+
+def test_adam_states_of_real_runs_are_within_the_bounds(tmp_path):
+    """The bounds on Adam's moments refuse no state ucs-train writes: the repository's resume
+    checkpoints (thousands of steps of real runs) and one after a step on real gradients."""
+    from pathlib import Path
+
+    from ucsnet_deploy.training.train import TrainSettings, _model_and_optimizer, check_resume
+
+    for ckpt in sorted((Path(__file__).resolve().parents[1] / "checkpoints").glob("*_resume.ckpt")):
+        check_resume(ckpt, TrainSettings(steps=10**7))
+    # A state after updates on large gradients (a loss in mm, far from the truth).
+    torch.manual_seed(0)
+    model, opt = _model_and_optimizer(TrainSettings())
+    for _ in range(2):
+        loss = sum((p * 1e3).square().sum() for p in model.parameters())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    from ucsnet_deploy.models import save_checkpoint
+
+    path = tmp_path / "big.ckpt"
+    save_checkpoint(model, path, epoch=1, optimizer=opt, step=2)
+    check_resume(path, TrainSettings(steps=10))
+
+
+# --------------------------------------------------------------------------------------------
+# Training that diverges: never a checkpoint of non-finite or absurd weights
+
+
+TINY = ["--scenes", "2", "--size", "64x64", "--views", "3", "--threads", "1", "--val-scenes", "0",
+        "--steps", "2", "--steps-per-epoch", "1", "--no-bf16"]
+
+
+@pytest.mark.parametrize("poison", [float("nan"), 1e33], ids=["nan", "1e33"])
+def test_weights_that_diverge_are_never_saved(tmp_path, capsys, monkeypatch, poison):
+    """Whatever makes an update write NaN or 1e33 into a weight (the gradients are finite, so the
+    skip of non-finite updates does not see it), the checkpoint is not written: one line saying
+    training diverged and naming the tensor."""
+    step = torch.optim.Adam.step
+    target = {}
+
+    def poisoned(self, *a, **k):
+        out = step(self, *a, **k)
+        with torch.no_grad():
+            p = self.param_groups[0]["params"][3]
+            p.view(-1)[0] = poison
+            target["p"] = p
+        return out
+
+    monkeypatch.setattr(torch.optim.Adam, "step", poisoned)
+    out = tmp_path / "run"
+    rc, _, err = run_tool("ucs-train", [out, *TINY], capsys)
+    from ucsnet_deploy.models import UCSNet
+
+    name = [n for n, _ in UCSNet().named_parameters()][3]
+    assert_one_line_error(rc, err, "training diverged", name, "step 1")
+    assert not (out / "last.ckpt").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# --views, --val-scenes, --validate: refused before any scene is rendered
+
+
+@pytest.mark.parametrize("generator", ["planes", "world"])
+def test_more_views_than_a_generated_scene_has_is_refused_before_any_scene(tmp_path, capsys, no_scenes, generator):
+    out = tmp_path / "run"
+    rc, _, err = run_tool("ucs-train", [out, *_with(T, "--views", "6"), "--generator", generator], capsys)
+    assert_one_line_error(rc, err, "--views", "2 to 5", "got 6")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("extra", [[], ["--generator", "world"], ["--dtu", "nosuch"],
+                                   ["--validate", "nosuch.ckpt"]], ids=["planes", "world", "dtu", "validate"])
+def test_an_absurd_view_count_is_a_usage_error_saying_the_bound(tmp_path, capsys, no_scenes, extra):
+    out = tmp_path / "run"
+    rc, _, err = run_tool("ucs-train", [out, *_with(T, "--views", "999999999"), *extra], capsys)
+    assert_usage_error(rc, err, "--views")
+    assert "at most 49" in err, err
+    assert not out.exists()
+
+
+def test_more_views_than_a_dtu_pair_file_gives_is_refused_before_training(tmp_path, capsys):
+    from test_train import _dtu_tree
+
+    _dtu_tree(tmp_path / "dtu")  # 3 views, each with 2 sources
+    out = tmp_path / "run"
+    rc, _, err = run_tool("ucs-train", [out, "--dtu", tmp_path / "dtu", "--views", "4", "--steps", "1",
+                                        "--threads", "1"], capsys)
+    assert_one_line_error(rc, err, "--views", "pair.txt", "2 to 3", "got 4")
+    assert not (out / "last.ckpt").exists()
+
+
+@pytest.fixture
+def no_rendering(monkeypatch):
+    """Fail the test if --validate renders or loads its samples."""
+    from ucsnet_deploy.training import validate
+
+    def refuse(*a, **k):
+        raise AssertionError("validation samples were made before the refusal")
+
+    monkeypatch.setattr(train_data, "world_validation_samples", refuse)
+    monkeypatch.setattr(validate, "motorcycle_pair", refuse)
+    monkeypatch.setattr(validate, "demo_sample", refuse)
+
+
+def test_validate_with_no_scenes_is_refused_naming_the_option(tmp_path, capsys, base_checkpoint, no_rendering):
+    rc, _, err = run_tool("ucs-train", ["--validate", base_checkpoint, "--val-scenes", "0"], capsys)
+    assert_one_line_error(rc, err, "--val-scenes", "at least 1")
+
+
+def test_validate_reads_every_checkpoint_before_rendering(tmp_path, capsys, base_checkpoint, no_rendering):
+    """A checkpoint that cannot be loaded, given last, is refused before the minutes of rendering."""
+    def negative_variance(obj):
+        key = next(k for k in obj["model"] if k.endswith("running_var"))
+        obj["model"][key] = -torch.ones_like(obj["model"][key])
+
+    bad = _variant(base_checkpoint, tmp_path / "bad.ckpt", negative_variance)
+    rc, _, err = run_tool("ucs-train", ["--validate", base_checkpoint, bad, "--val-scenes", "1"], capsys)
+    assert_one_line_error(rc, err, str(bad), "running_var", "negative")
+
+
+def test_resume_of_a_fifo_says_it_is_not_a_regular_file(tmp_path, capsys, no_scenes):
+    import os
+
+    fifo = tmp_path / "pipe.ckpt"
+    os.mkfifo(fifo)
+    rc, _, err = run_tool("ucs-train", [tmp_path / "run", *T, "--resume", fifo], capsys)
+    assert_one_line_error(rc, err, "--resume", str(fifo), "FIFO", "not a regular file")
+    assert "no such" not in err
+
+
+def test_running_out_of_memory_gives_ucs_trains_own_advice(tmp_path, capsys, monkeypatch):
+    """The advice names ucs-train's options (--size, --batch ...), not ucs-run's --max-size."""
+    from ucsnet_deploy.training import train
+
+    def no_memory(*a, **k):
+        raise MemoryError
+
+    monkeypatch.setattr(train, "check_training_out", no_memory)
+    rc, _, err = run_tool("ucs-train", [tmp_path / "run", *T], capsys)
+    line = assert_one_line_error(rc, err, "out of memory", "--size", "--batch", code=1)
+    assert "--max-size" not in line

@@ -36,11 +36,19 @@ POSITIVE = number_type(int, minimum=1)
 COUNT = number_type(int, minimum=0)
 
 
+#: The most views a sample can have with any source of scenes: DTU's 49 cameras (a generated
+#: scene has 5: :func:`ucsnet_deploy.training.data.check_scene_views` holds them to that).
+MAX_VIEWS = 49
+#: ``--seed``: what torch's and NumPy's generators take, and more than runs ever need.
+MAX_SEED = 2**32 - 1
+
+
 def _views(text: str) -> int:
     try:
-        return number_type(int, minimum=2)(text)
+        return number_type(int, minimum=2, maximum=MAX_VIEWS)(text)
     except argparse.ArgumentTypeError as exc:
-        raise argparse.ArgumentTypeError(f"{exc} (a reference view and at least one source)") from None
+        raise argparse.ArgumentTypeError(f"{exc} (a reference view and at least one source; DTU has {MAX_VIEWS} "
+                                         "cameras, a generated scene 5)") from None
 
 
 def build_parser():
@@ -70,7 +78,8 @@ def build_parser():
     p.add_argument("--views", type=_views, default=3,
                    help="views per sample, reference included (MVS needs a reference and at least one source)")
     p.add_argument("--resume", default=None, help="checkpoint to resume from (model, optimizer, step)")
-    p.add_argument("--seed", type=int, default=0, help="run seed: initialisation, sampling, training scenes")
+    p.add_argument("--seed", type=number_type(int, minimum=0, maximum=MAX_SEED), default=0,
+                   help=f"run seed: initialisation, sampling, training scenes (0 to {MAX_SEED})")
     p.add_argument("--no-bf16", action="store_true", help="train in fp32 (default: bf16 autocast in the networks)")
     p.add_argument("--threads", type=POSITIVE, default=None, help="torch threads (default: all cores)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
@@ -102,8 +111,31 @@ def build_parser():
     return p
 
 
+#: ucs-train's advice where memory runs out (its options, not ucs-run's).
+MEMORY_ADVICE = ("error: out of memory; use a smaller --size or --batch, fewer --views, a smaller --pool "
+                 "(--generator world), or fewer --val-scenes")
+
+
+def _out_of_memory(exc) -> bool:
+    """Whether ``exc`` says memory ran out: the host's (MemoryError) or a GPU's (torch's
+    OutOfMemoryError)."""
+    return isinstance(exc, MemoryError) or type(exc).__name__ == "OutOfMemoryError"
+
+
 @cli_entry
 def main(argv=None):
+    try:
+        return _main(argv)
+    except Exception as exc:
+        if not _out_of_memory(exc):
+            raise
+        import sys
+
+        print(MEMORY_ADVICE, file=sys.stderr)
+        return 1
+
+
+def _main(argv=None):
     args = build_parser().parse_args(argv)
     w, h = args.size
     if args.validate and args.average:
@@ -126,7 +158,13 @@ def main(argv=None):
     if args.validate:
         from pathlib import Path
 
+        from .data import check_scene_views
         from .validate import main_validate
+
+        check_scene_views(args.views, "a held-out scene")  # before OUT is made or anything is loaded
+        if args.val_scenes < 1:
+            raise UcsError(f"--val-scenes {args.val_scenes}: --validate scores at least 1 held-out scene (of each "
+                           "held-out family); give --val-scenes 1 or more")
 
         if args.threads:
             import torch
@@ -139,6 +177,10 @@ def main(argv=None):
         return 0
     if not args.out:
         raise UcsError("OUT: the output directory is required unless --validate is given")
+    if not args.dtu:  # a DTU tree's pair.txt says how many views it has (checked when it is opened)
+        from .data import check_scene_views
+
+        check_scene_views(args.views)  # before any scene is rendered
     from .train import TrainSettings, check_resume, check_training_out
 
     check_training_out(args.out, args.resume)  # before the scenes are rendered

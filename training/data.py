@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.common.errors import ScanError, UcsError
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.formats.images import load_image
 from ucsnet_deploy.formats.mvsnet import read_cam, read_pair
@@ -21,8 +21,17 @@ from ucsnet_deploy.formats.pfm import read_pfm
 
 from ucsnet_deploy.synth.seeds import WORLD_SEEDS
 
-#: Views every generated world scene is rendered with (training pool and validation alike).
+#: Views every generated world scene is rendered with (training pool and validation alike), and
+#: every synth.scene training scene.
 SCENE_VIEWS = 5
+
+
+def check_scene_views(views: int, what: str = "a generated scene", scene_views: int = SCENE_VIEWS) -> None:
+    """Refuse, before any scene is rendered, ``--views`` more than ``what`` has (or fewer than a
+    reference and one source): sampling would fail once the scenes are rendered."""
+    if not 2 <= views <= scene_views:
+        raise UcsError(f"--views: {what} has {scene_views} views, so a sample has 2 to {scene_views} "
+                       f"(reference included), got {views}")
 
 
 def make_sample(images, K, E, depth_gt, depth_min, depth_interval):
@@ -45,6 +54,7 @@ class SyntheticSource:
     def __init__(self, seeds, views_per_scene=5, width=160, height=128, views=3, log=None):
         from ucsnet_deploy.synth.scene import render_scene
 
+        check_scene_views(views, scene_views=views_per_scene)  # before the first scene is rendered
         self.views = views
         self.scenes = []
         for i, seed in enumerate(seeds):
@@ -116,6 +126,7 @@ class WorldSource:
 
     def __init__(self, families, width=160, height=128, views=3, pool=48, reuse=4, seed=0,
                  legacy_fraction=0.1, scene_views=SCENE_VIEWS, log=None, workers=0):
+        check_scene_views(views, scene_views=scene_views)  # before the first scene is rendered
         self.families, self.width, self.height, self.views = tuple(families), width, height, views
         self.reuse, self.legacy_fraction, self.scene_views = reuse, legacy_fraction, scene_views
         self.rendered = 0
@@ -268,6 +279,11 @@ class DtuSource:
             if not (root / sub).is_dir():
                 raise ScanError(f"{root / sub}: missing; a DTU training tree has Cameras/, Rectified/ and Depths/")
         self.pairs = read_pair(root / "Cameras" / "pair.txt")
+        if self.pairs:
+            ref, fewest = min(((r, len(srcs)) for r, srcs in self.pairs), key=lambda x: x[1])
+            if not 2 <= views <= fewest + 1:
+                raise UcsError(f"--views: {root / 'Cameras' / 'pair.txt'} gives view {ref} {fewest} source(s), so a "
+                               f"sample has 2 to {fewest + 1} views (reference included), got {views}")
         if scans is None:
             scans = sorted(int(m.group(1)) for p in (root / "Rectified").iterdir()
                            if (m := re.fullmatch(r"scan(\d+)_train", p.name)))

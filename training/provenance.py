@@ -46,6 +46,9 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
     if not isinstance(obj, dict) or "model" not in obj:
         raise UcsError(f"{ckpt}: expected a checkpoint written by ucs-train (a dict with 'model')")
     out = {"epoch": obj.get("epoch", 0), "model": obj["model"], "optimizer": None} if weights_only else dict(obj)
+    if recorded_settings(obj, ckpt):  # the settings the weights are run with travel with them (checked)
+        out[INFERENCE_KEY] = obj[INFERENCE_KEY]
+        inference = inference or dict(obj[INFERENCE_KEY])
     if inference:
         recorded_settings({INFERENCE_KEY: inference}, "inference")  # checked before anything is written
         out[INFERENCE_KEY] = dict(inference)

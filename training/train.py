@@ -31,7 +31,8 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import CheckpointError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_path
 from ucsnet_deploy.models import UCSNet, save_checkpoint
-from ucsnet_deploy.models.checkpoint import check_weights, extract_state_dict, match_state_dict, read_checkpoint
+from ucsnet_deploy.models.checkpoint import (ABSURD_WEIGHT, check_weights, extract_state_dict, match_state_dict,
+                                             read_checkpoint, recorded_settings, tensor_kind_problem)
 
 STAGE_WEIGHTS = (0.5, 1.0, 2.0)
 
@@ -146,6 +147,13 @@ def check_training_out(out_dir, resume=None) -> None:
     (``resume`` a checkpoint inside ``OUT``) is what may write there."""
     out_dir = Path(out_dir)
     if resume is not None and not Path(resume).is_file():
+        import os
+
+        from ucsnet_deploy.models.checkpoint import non_file_kind
+
+        if Path(resume).exists() and not Path(resume).is_dir():  # a FIFO, a device: never opened
+            raise UcsError(f"--resume {resume}: is {non_file_kind(os.stat(resume).st_mode)}, not a regular file; "
+                           "expected a checkpoint file")
         raise UcsError(f"--resume {resume}: no such checkpoint file" + (" (a directory)" if Path(resume).is_dir() else ""))
     if out_dir.exists() and not out_dir.is_dir():
         raise UcsError(f"{out_dir}: exists and is not a directory; OUT is the folder the checkpoints are written to")
@@ -172,30 +180,84 @@ def _shown(value) -> str:
     return text if len(text) <= 60 else f"a {type(value).__name__}"
 
 
-def _load_optimizer(opt, state, path) -> None:
+#: Bounds on Adam's moments that no real state of ucs-train's comes near, so that a resumed state
+#: cannot move the weights by more than a normal step. ``exp_avg`` is a moving average of the
+#: gradients and ``exp_avg_sq`` one of their squares: in ucs-train's runs (the resume checkpoints
+#: in checkpoints/, 4200 to 6000 steps, first epochs included) |exp_avg| stays below 5 and
+#: exp_avg_sq below 90. 1e6 and 1e12 (gradients of a million) leave a margin of 10^5 or more, and
+#: are far below float32's range (3e38), where the squares of the next gradients would overflow.
+MAX_EXP_AVG = 1e6
+MAX_EXP_AVG_SQ = 1e12
+#: For any gradients, Adam's moments obey |exp_avg| <= k * sqrt(exp_avg_sq), with
+#: k = (1 - b1) / sqrt((1 - b2) (1 - b1^2 / b2)) (Cauchy-Schwarz over the two moving averages;
+#: 7.3 for ucs-train's betas (0.9, 0.999); its runs reach 2.5): an exp_avg beyond that, which
+#: only an edited file has, makes the update lr * exp_avg / sqrt(exp_avg_sq) as large as it
+#: likes. Allowed: twice k, plus 1e-20 for gradients whose squares underflow to 0 in float32.
+MOMENT_RATIO_MARGIN = 2.0
+MOMENT_RATIO_SLACK = 1e-20
+#: Keys of an Adam param_group that are hyperparameters a checkpoint may carry (the learning rate
+#: is set anew every step); every other key (amsgrad, maximize, capturable, differentiable,
+#: foreach, fused, decoupled_weight_decay ...) must be what ucs-train's own Adam has.
+_ADAM_NUMBERS = ("params", "lr", "initial_lr", "betas", "eps", "weight_decay")
+
+
+def _moment_ratio_bound(betas):
+    """The largest |exp_avg| / sqrt(exp_avg_sq) Adam with ``betas`` can reach (None: no bound)."""
+    b1, b2 = (float(b) for b in betas)
+    if b2 <= 0 or b1 * b1 >= b2:
+        return None
+    return (1 - b1) / math.sqrt((1 - b2) * (1 - b1 * b1 / b2))
+
+
+def _load_optimizer(opt, state, path, names=None) -> None:
     """Load the checkpoint's ``optimizer`` into ``opt`` (Adam over UCS-Net's parameters), refusing,
     naming the key, a state that does not fit: one the first update would fail on (or write NaN
-    into the weights from)."""
+    or absurd values into the weights from), flags other than ucs-train's Adam's (amsgrad,
+    maximize ...), and moments no Adam has (tensors of another kind, a negative exp_avg_sq,
+    magnitudes beyond :data:`MAX_EXP_AVG`, :data:`MAX_EXP_AVG_SQ` or the moments' own bound).
+    ``names``: the parameters' names, in order, for the messages."""
     def refuse(why):
         raise CheckpointError(f"{path}: key 'optimizer' {why}; resume from a checkpoint ucs-train wrote "
                               "(its Adam state over UCS-Net's parameters)")
 
+    def param(i):
+        return f"parameter {i}" + (f" ({names[i]})" if names and isinstance(i, int) and 0 <= i < len(names) else "")
+
     if not isinstance(state, dict):
         refuse(f"is {_shown(state)}, not a state_dict")
+    # Before loading: torch casts the moments to the parameters' dtype on loading (an integer, a
+    # complex moment would pass as another), and fails inside on a sparse or a meta one.
+    raw = state.get("state")
+    for pid, st in (raw.items() if isinstance(raw, dict) else ()):
+        for key, t in (st.items() if isinstance(st, dict) else ()):
+            if not isinstance(t, torch.Tensor):
+                continue
+            why = tensor_kind_problem(t)
+            if why is None and key != "step" and not t.is_floating_point():
+                why = str(t.dtype).replace("torch.", "")
+            if why is not None:
+                refuse(f"has {key} of {param(pid)} as a tensor of another kind ({why}), expected a dense "
+                       "CPU tensor of floats")
+    ours = {k: v for k, v in opt.param_groups[0].items() if k not in _ADAM_NUMBERS}
     try:
         opt.load_state_dict(state)
     except (ValueError, KeyError, TypeError, IndexError, AttributeError, RuntimeError) as exc:
         refuse(f"does not fit this network ({type(exc).__name__}: {' '.join(str(exc).split())[:160]})")
-    for g in opt.param_groups:
+    for n, g in enumerate(opt.param_groups):
+        for key, own in ours.items():
+            v = g.get(key, own)
+            if not (type(v) is type(own) and v == own):
+                refuse(f"has {key} {_shown(v)} in param_groups[{n}], expected {own!r} (what ucs-train's Adam "
+                       "uses; another Adam variant would not continue the run, or fail on its first step)")
         betas = g.get("betas")
         if not (isinstance(betas, (tuple, list)) and len(betas) == 2
-                and all(isinstance(b, (int, float)) and 0 <= b < 1 for b in betas)):
+                and all(isinstance(b, (int, float)) and not isinstance(b, bool) and 0 <= b < 1 for b in betas)):
             refuse(f"has betas {_shown(betas)}, expected two numbers in [0, 1)")
         for key in ("eps", "weight_decay"):
             v = g.get(key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 refuse(f"has {key} {_shown(v)}, expected a finite number >= 0")
-    for i, p in enumerate(q for g in opt.param_groups for q in g["params"]):
+    for i, (p, g) in enumerate((q, g) for g in opt.param_groups for q in g["params"]):
         st = opt.state.get(p)
         if not st:
             continue
@@ -203,14 +265,31 @@ def _load_optimizer(opt, state, path) -> None:
         if not (isinstance(step, torch.Tensor) and step.numel() == 1 and bool(torch.isfinite(step).all())
                 and float(step) >= 0) and not (isinstance(step, (int, float)) and not isinstance(step, bool)
                                                and math.isfinite(step) and step >= 0):
-            refuse(f"has step {_shown(step)} for parameter {i}, expected a count >= 0")
+            refuse(f"has step {_shown(step)} for {param(i)}, expected a count >= 0")
         for key in ("exp_avg", "exp_avg_sq"):
             t = st.get(key)
             if not isinstance(t, torch.Tensor) or tuple(t.shape) != tuple(p.shape):
                 got = f"shape {tuple(t.shape)}" if isinstance(t, torch.Tensor) else _shown(t)
-                refuse(f"has {key} of parameter {i} as {got}, expected shape {tuple(p.shape)}")
+                refuse(f"has {key} of {param(i)} as {got}, expected shape {tuple(p.shape)}")
             if not bool(torch.isfinite(t).all()):
-                refuse(f"has non-finite values in {key} of parameter {i}")
+                refuse(f"has non-finite values in {key} of {param(i)}")
+        m, v = st["exp_avg"], st["exp_avg_sq"]
+        if m.numel() == 0:
+            continue
+        if float(v.min()) < 0:
+            refuse(f"has exp_avg_sq of {param(i)} negative (down to {float(v.min()):.3g}); an average of "
+                   "squares is never negative")
+        for key, t, bound in (("exp_avg", m, MAX_EXP_AVG), ("exp_avg_sq", v, MAX_EXP_AVG_SQ)):
+            if float(t.abs().max()) > bound:
+                refuse(f"has {key} of {param(i)} up to {float(t.abs().max()):.3g} in magnitude, expected at most "
+                       f"{bound:g} (no Adam state of a real run comes near)")
+        k = _moment_ratio_bound(g["betas"])
+        if k is not None:
+            excess = m.double().abs() - (MOMENT_RATIO_MARGIN * k * v.double().sqrt() + MOMENT_RATIO_SLACK)
+            if float(excess.max()) > 0:
+                refuse(f"has exp_avg of {param(i)} too large for its exp_avg_sq (|exp_avg| must stay below "
+                       f"{MOMENT_RATIO_MARGIN * k:.3g} sqrt(exp_avg_sq) for betas {tuple(g['betas'])}; Adam's "
+                       "moments cannot be otherwise)")
 
 
 def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
@@ -222,6 +301,7 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
     state = extract_state_dict(obj, resume)
     check_weights(state, resume)
     match_state_dict(model, state, resume)
+    recorded_settings(obj, resume)  # an inference record ucs-export would refuse, refused here too
     step, history = 0, []
     if isinstance(obj, dict):
         step = obj.get("step", 0)
@@ -234,7 +314,7 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
             raise CheckpointError(f"{resume}: key 'history' is {_shown(history)}, expected a list of epoch "
                                   "records (dicts)")
         if obj.get("optimizer") is not None:
-            _load_optimizer(opt, obj["optimizer"], resume)
+            _load_optimizer(opt, obj["optimizer"], resume, [n for n, _ in model.named_parameters()])
     if step >= steps:
         raise UcsError(f"{resume} is at step {step}, --steps {steps} leaves nothing to train: give a larger --steps")
     return step, list(history)
@@ -371,8 +451,25 @@ def _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, s
             saved = step
 
 
+def check_trained_weights(model, step: int, last: Path) -> None:
+    """Refuse to go on (and to save) once a weight is non-finite or absurd (above
+    :data:`ABSURD_WEIGHT`, which every loader refuses): training diverged. One host
+    synchronisation for all the tensors."""
+    floats = [(k, t) for k, t in model.state_dict().items() if t.is_floating_point() and t.numel()]
+    peaks = torch.stack([t.detach().abs().amax().float() for _, t in floats]).cpu()  # NaN where any is NaN
+    bad = [f"{k} ({'non-finite' if not math.isfinite(float(m)) else f'|w| up to {float(m):.3g}'})"
+           for (k, _), m in zip(floats, peaks) if not (math.isfinite(float(m)) and float(m) <= ABSURD_WEIGHT)]
+    if bad:
+        kept = f"{last} holds the last completed epoch" if last.exists() else "no checkpoint was written"
+        shown = ", ".join(bad[:3]) + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise UcsError(f"step {step}: training diverged: {len(bad)} weight tensor(s) are non-finite or absurd (above "
+                       f"{ABSURD_WEIGHT:g}): {shown}; not saved, {kept} (resume from it with a smaller learning "
+                       "rate, or check the optimizer state it was resumed from)")
+
+
 def _save(model, opt, out_dir: Path, settings: TrainSettings, step: int, history) -> None:
     last = out_dir / "last.ckpt"
+    check_trained_weights(model, step, last)  # never a checkpoint that no loader would take
     save_checkpoint(model, last, epoch=math.ceil(step / settings.steps_per_epoch), optimizer=opt, step=step,
                     history=history, settings=asdict(settings))
     if settings.keep_checkpoints:

@@ -151,11 +151,11 @@ def held_out_samples(size, scenes: int, views: int = 3):
     from ucsnet_deploy.common.errors import UcsError
     from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
 
-    from .data import SCENE_VIEWS, world_validation_samples
+    from .data import check_scene_views, world_validation_samples
 
-    if not 2 <= views <= SCENE_VIEWS:
-        raise UcsError(f"--views: a held-out scene has {SCENE_VIEWS} views, so a sample has 2 to "
-                       f"{SCENE_VIEWS} (reference included), got {views}")
+    check_scene_views(views, "a held-out scene")
+    if scenes < 1:
+        raise UcsError(f"--val-scenes {scenes}: validation scores at least 1 held-out scene")
     return world_validation_samples(HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes), *size, views,
                                     parallax=True)
 
@@ -170,13 +170,14 @@ def demo_sample():
 
 
 def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 480), held=None, pair=None,
-                        demo=None, views: int = 3, extra_pairs=()) -> dict:
+                        demo=None, views: int = 3, extra_pairs=(), model=None) -> dict:
     """The held-out family's, the real pair's and (where ``demo`` samples are given) the demo
     scene's tables for checkpoint ``path``, run with the settings it records (as ``ucs-export``
-    exports it)."""
+    exports it); ``model``: the network already loaded from ``path``."""
     from ucsnet_deploy.models import load_model
 
-    model = load_model(path)
+    if model is None:
+        model = load_model(path)
     t0 = time.perf_counter()
     held = held if held is not None else held_out_samples(size, scenes, views)
     views_n, _, h, w = np.shape(held[0]["images"])  # what the samples are, whoever made them
@@ -262,14 +263,29 @@ def pair_samples(folders, downscale: int = 1) -> list:
 
 def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=print, demo=True, views=3,
                   pairs=(), pair_downscale: int = 1) -> list:
+    """Validate every checkpoint of ``checkpoints`` (:func:`validate_checkpoint`) on the same
+    samples. What a user can get wrong is refused before anything is rendered: ``views`` and
+    ``scenes`` out of range, a checkpoint that cannot be loaded (each is read and checked first),
+    a ``pairs`` folder."""
+    from ucsnet_deploy.common.errors import UcsError
+    from ucsnet_deploy.models import load_model
+
+    from .data import check_scene_views
+
+    check_scene_views(views, "a held-out scene")
+    if scenes < 1:
+        raise UcsError(f"--val-scenes {scenes}: --validate scores at least 1 held-out scene (of each held-out "
+                       "family); give --val-scenes 1 or more")
+    models = [load_model(ckpt) for ckpt in checkpoints]  # a bad last one found now, not after the rendering
     extra_pairs = pair_samples(pairs, pair_downscale)  # a folder a user got wrong, before any rendering
     held = held_out_samples(size, scenes, views)
     pair = motorcycle_pair()
     sgbm = sgbm_table(pair)
     demo = demo_sample() if demo else None
     results = []
-    for ckpt in checkpoints:
-        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo, extra_pairs=extra_pairs)
+    for ckpt, model in zip(checkpoints, models):
+        r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo, extra_pairs=extra_pairs,
+                                model=model)
         r["sgbm"] = sgbm
         results.append(r)
         log(format_tables(r, sgbm))
