@@ -93,6 +93,21 @@ def _reader_went_away() -> int:
     return 141
 
 
+#: What to make smaller where memory runs out, per tool whose options say it (tools with advice
+#: of their own, ucs-eval's and ucs-train's, catch MemoryError first).
+MEMORY_ADVICE = {"ucs-run": "use a smaller --max-size or fewer --views",
+                 "ucs-bench": "use a smaller --size or fewer --views",
+                 "ucs-demo": "use a smaller --size or fewer --views",
+                 "ucs-synth": "use a smaller --size or fewer --views"}
+
+
+def _memory_advice() -> str:
+    import os
+
+    tool = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
+    return MEMORY_ADVICE.get(tool, "give smaller images or fewer views (see --help for this tool's options)")
+
+
 def cli_entry(main):
     """Wrap a command-line ``main`` so that no traceback reaches the user: user errors print one
     line and exit 2; a file-system error names its path (exit 1); anything unexpected prints one
@@ -117,7 +132,7 @@ def cli_entry(main):
             print(f"error: {name}: {exc.strerror or exc}{hint}", file=sys.stderr)
             return 1
         except MemoryError:
-            print("error: out of memory; use a smaller --max-size or fewer --views", file=sys.stderr)
+            print(f"error: out of memory; {_memory_advice()}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)

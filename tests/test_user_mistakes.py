@@ -80,3 +80,23 @@ def test_an_output_in_or_at_a_file_names_the_file_for_what_it_is(below, tmp_path
     assert line.startswith(f"error: {afile}: ") and "File exists" not in line, line
     assert "a file, not a folder" in line or "is not a directory" in line, line
     assert afile.read_text() == "mine\n"
+
+
+@pytest.mark.parametrize("tool, advice", [("ucs-run", "--max-size"), ("ucs-synth", "--size"),
+                                          ("ucs-colmap", "see --help")])
+def test_out_of_memory_advice_names_options_the_tool_has(tool, advice, monkeypatch, capsys):
+    """cli_entry's advice named ucs-run's --max-size for every tool (ucs-synth has none)."""
+    import sys
+
+    from ucsnet_deploy.common.errors import cli_entry
+
+    @cli_entry
+    def main(argv=None):
+        raise MemoryError
+
+    monkeypatch.setattr(sys, "argv", [f"/usr/bin/{tool}"])
+    assert main() == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: out of memory") and advice in err, err
+    if tool != "ucs-run":
+        assert "--max-size" not in err, err
