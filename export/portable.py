@@ -6,8 +6,9 @@ runtime can run UCS-Net on its own: the consumer feeds the images, the per-stage
 projections and the depth range, and reads depth, confidence and interval of every stage.
 
 What stays on the host is the camera math: ONNX has no matrix inverse, so the consumer computes
-``M = P_src @ inverse(P_ref)`` per stage and source view (``custom_ops.projection``), in float64
-and then rounds to float32, exactly as the runtime does for the split graphs.
+``M = P_src @ inverse(P_ref)`` per stage and source view, in float64 and then rounded to float32
+(the runtime computes it in float32 as the published code does, ``custom_ops.projection``: the
+depths differ by about 4e-6 at p99).
 
 Inside the graph (opset 18 operators only):
 - warp: the source views are the batch of one ``GridSample`` (bilinear, zero padding,
@@ -145,7 +146,10 @@ def portable_spec(config: UCSNetConfig) -> dict:
             "stage_intrinsics": "K_s = K with rows 0 and 1 divided by feature_scales[s] (4, 2, 1), "
                                 "K that of the resized network input",
             "projection": "P = [[K_s, 0], [0, 1]] @ E, E the 4x4 world-to-camera extrinsic",
-            "relative_projection": "M = P_src @ inverse(P_ref), computed in float64, then rounded to float32",
+            "relative_projection": "M = P_src @ inverse(P_ref), in float64 then rounded to float32 (the Python "
+                                   "runtime computes it in float32 with PyTorch's LU inverse, as the published "
+                                   "code does: depths within about 4e-6 at p99); a reference camera farther "
+                                   "than 100 depth ranges from the world's origin is made the origin first",
             "python": "ucsnet_deploy.backends.portable.portable_inputs (uses "
                       "ucsnet_deploy.custom_ops.projection.relative_projections)",
             "warp": "reference pixel (x, y) at depth d maps to q = M[:3, :3] @ (x, y, 1) * d + M[:3, 3], "

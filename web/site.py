@@ -4,11 +4,11 @@ The site holds the page (``index.html``, ``app.js``, ``style.css``), onnxruntime
 (``vendor/``, from this package's vendored copy), the export's ``ucsnet.onnx`` and manifest
 (``model/``), the colour maps and settings the page shares with the Python runtime
 (``site.json``), and optional sample scans (``samples/<name>/`` and ``samples/index.json``).
-The page does on the host what ``runtime/portable.py`` does in Python: the published resize rule
+The page does on the host what ``backends/portable.py`` does in Python: the published resize rule
 with the intrinsics scaled, and per stage the relative projections ``P_src @ inv(P_ref)`` in
 float64, rounded to float32; everything else runs in the graph.
 
-Convention: as :mod:`ucsnet_deploy.runtime.portable`'s (images RGB / 255, reference first;
+Convention: as :mod:`ucsnet_deploy.backends.portable`'s (images RGB / 255, reference first;
 extrinsics world to camera; pixel (0, 0) the centre of the top-left pixel).
 """
 

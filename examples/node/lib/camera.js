@@ -1,11 +1,12 @@
 'use strict';
 // Host-side camera math for ucsnet.onnx: the part of UCS-Net that ONNX cannot express (a
-// matrix inverse). JavaScript twin of ucsnet_deploy.runtime.portable.portable_inputs.
+// matrix inverse). JavaScript twin of ucsnet_deploy.backends.portable.portable_inputs.
 //
 // Convention: extrinsics E (4x4, row-major arrays of rows) map world to camera; intrinsics K
 // (3x3) belong to the network input image, pixel (0, 0) the centre of the top-left pixel. A
 // stage whose maps are 1/scale of the image uses K with rows 0 and 1 divided by scale. All of
-// it in float64 (JS numbers); only the final M is rounded to float32, as the Python runtime does.
+// it in float64 (JS numbers); only the final M is rounded to float32 (the Python runtime computes it
+// in float32 as the published code does: depths within about 4e-6 at p99).
 //
 // The checks a camera passes before it is used are ucsnet_deploy.formats.base's (check_geometry,
 // check_depth_range, check_baseline), with the same rules and tolerances: a camera that passes

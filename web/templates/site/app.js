@@ -1,5 +1,5 @@
 // UCS-Net in the browser: a scan (dropped or bundled) through the portable graph ucsnet.onnx with
-// onnxruntime-web. The host side is ucsnet_deploy.runtime.portable's, in JavaScript:
+// onnxruntime-web. The host side is ucsnet_deploy.backends.portable's, in JavaScript:
 //   - images: 8-bit RGB / 255, resized by the published rule (scale down to the maximum size,
 //     floor each side to a multiple of model.size_multiple), bilinear as cv2.resize on float32,
 //     intrinsics rows 0 and 1 scaled with it;
