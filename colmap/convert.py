@@ -229,13 +229,17 @@ def field_of_view_warnings(model: SparseModel, views: list[View]) -> list[str]:
     of view (:func:`.cameras.field_of_view`) is outside :data:`FIELD_OF_VIEW_DEG`, naming the
     camera, its views, its focal length and the field of view."""
     lo, hi = FIELD_OF_VIEW_DEG
-    by_camera: dict[int, list[View]] = {}
+    # Cameras alike (COLMAP makes one per image by default) are said once, their ids listed.
+    by_camera: dict[tuple, list[View]] = {}
     for v in views:
-        by_camera.setdefault(v.camera.camera_id, []).append(v)
+        c = v.camera
+        by_camera.setdefault((c.model, c.width, c.height, tuple(np.round(c.params, 9))), []).append(v)
     where = f"{_model_file(model, 'cameras')}: " if model.path is not None else ""
     warnings = []
-    for cid, cam_views in by_camera.items():
+    for cam_views in by_camera.values():
         cam = cam_views[0].camera
+        ids = sorted({v.camera.camera_id for v in cam_views})
+        label = f"camera {ids[0]}" if len(ids) == 1 else f"cameras {', '.join(map(str, ids))} (alike)"
         across, down = field_of_view(cam)
         if lo <= across <= hi and lo <= down <= hi:
             continue
@@ -243,7 +247,7 @@ def field_of_view_warnings(model: SparseModel, views: list[View]) -> list[str]:
         focal = f"focal length {fx:.6g} px" if fx == fy else f"focal lengths fx {fx:.6g} px, fy {fy:.6g} px"
         kind = "wide" if max(across, down) > hi else "narrow"
         warnings.append(
-            f"{where}camera {cid} ({cam.model} {cam.width}x{cam.height}; {_views_listed(cam_views)}): {focal}, a "
+            f"{where}{label} ({cam.model} {cam.width}x{cam.height}; {_views_listed(cam_views)}): {focal}, a "
             f"field of view of {across:.3g} x {down:.3g} degrees (horizontal x vertical) after undistortion, outside "
             f"{lo:g} to {hi:g} degrees: the reconstruction is probably wrong (a calibration that failed) unless the "
             f"lens really is that {kind}; where the intrinsics are known, give them: ucs-colmap PHOTOS "
@@ -329,7 +333,9 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
         elif (cam.width, cam.height) != (first[0].width, first[0].height):
             raise ScanError(f"{images_file}: image {im.name} is {cam.width}x{cam.height} (camera "
                             f"{cam.camera_id}), but {first[1].name} is {first[0].width}x{first[0].height}; "
-                            "all views of a scan must be the same size")
+                            "all views of a scan must be the same size (the network runs them as one batch): "
+                            "reconstruct the images of each size apart (a model each), or crop or resize them "
+                            "to one size before the reconstruction")
     cameras_file = _model_file(model, "cameras")
     points = points_in_id_order(model)
     for vid, im in enumerate(ordered):

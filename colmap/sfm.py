@@ -159,7 +159,9 @@ def photo_size(folder, names) -> tuple[int, int]:
             first = (size, path)
         elif size != first[0]:
             raise ScanError(f"{path}: photo is {size[0]}x{size[1]}, but {first[1]} is {first[0][0]}x{first[0][1]}; "
-                            "all photos must be the same size (one camera)")
+                            "all photos must be the same size (one camera): put the photos of each size (portrait "
+                            "and landscape ones, say) in a folder of their own and make a scan of each, or crop or "
+                            "resize them to one size first")
     return first[0]
 
 

@@ -261,7 +261,8 @@ class _ScanRun:
                     first = (size, view.path)
                 elif size != first[0]:
                     raise ScanError(f"{view.path}: image is {size[0]}x{size[1]}, but {first[1]} is "
-                                    f"{first[0][0]}x{first[0][1]}; all views of a scan must be the same size")
+                                    f"{first[0][0]}x{first[0][1]}; all views of a scan must be the same size (one batch of "
+                                    "the network): crop or resize them to one size, with their intrinsics")
             except ScanError as exc:
                 self.fail(vid, exc)
                 continue

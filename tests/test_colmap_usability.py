@@ -69,6 +69,19 @@ def test_a_field_of_view_outside_the_range_is_one_warning_naming_camera_views_fo
         assert piece in warning, warning
 
 
+def test_cameras_alike_are_one_warning_listing_their_ids():
+    """COLMAP makes a camera per image by default: 100 identical paragraphs for 100 photos."""
+    import dataclasses
+
+    cams = [dataclasses.replace(camera(49.0), camera_id=i + 1) for i in range(4)]
+    other = dataclasses.replace(camera(30000.0), camera_id=9)
+    views = [SimpleNamespace(view_id=i, camera=c, image=SimpleNamespace(name=f"v{i}.jpg"))
+             for i, c in enumerate(cams + [other])]
+    warnings = field_of_view_warnings(SparseModel({}, {}, {}), views)
+    assert len(warnings) == 2, warnings
+    assert "cameras 1, 2, 3, 4 (alike)" in warnings[0] and "camera 9 " in warnings[1], warnings
+
+
 @pytest.mark.parametrize("f", [820.0, 320.0, 640 / 2 / np.tan(np.radians(119.9 / 2))])
 def test_an_ordinary_field_of_view_is_not_warned_about(f):
     assert field_of_view(camera(f))[0] < FIELD_OF_VIEW_DEG[1]
@@ -225,3 +238,14 @@ def test_camera_params_alone_names_the_missing_option_and_the_models(tmp_path, c
     msg, _ = refused(capsys, tmp_path, folder, "--camera-params", "594,594,320,240",
                      expect=["--camera-params needs --camera-model", "PINHOLE", "SIMPLE_RADIAL", "OPENCV"])
     assert "None" not in msg and all(m in msg for m in SFM_MODELS), msg
+
+
+def test_photos_of_two_sizes_are_refused_with_a_way_forward(tmp_path, capsys, base):
+    """Portrait and landscape photos of one phone: the refusal says what to do with them."""
+    import cv2
+
+    folder = eight_photos(tmp_path, base)
+    img = cv2.imread(str(folder / "p3.jpg"))
+    cv2.imwrite(str(folder / "p3.jpg"), cv2.rotate(img, cv2.ROTATE_90_CLOCKWISE))  # one portrait photo
+    msg, _ = refused(capsys, tmp_path, folder, expect=[str(folder / "p3.jpg"), "same size", "folder of their own",
+                                                       "crop or resize"])
