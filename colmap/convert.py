@@ -349,8 +349,9 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
         if not src.is_file():
             err = ScanError(f"{src}: no such file (image {im.image_id} of {images_file}); the workspace's "
                             f"images are missing")
-            if strict:
-                raise err
+            if strict:  # the way on: restore it, or run what is there
+                raise ScanError(f"{err}: restore it, or give the workspace to ucs-run with --keep-going, which "
+                                "runs the views whose images are there")
             missing[vid] = err
 
     xyz = points[1]

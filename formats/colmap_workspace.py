@@ -69,6 +69,8 @@ class ColmapWorkspaceScan(Scan):
             write_scan(self.plan, out_dir, source=self.root, skip_missing=bool(self.missing))
         scan = open_mvsnet(out_dir, strict=not self.missing)
         scan.name = self.name  # outputs are named after the workspace, not the folder it went to
+        # A view left out for its missing image is said by the workspace's file, not the copy's.
+        scan.missing.update({vid: exc for vid, exc in self.missing.items() if vid in scan.missing})
         return scan
 
 

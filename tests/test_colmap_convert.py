@@ -281,7 +281,19 @@ def test_workspace_without_its_images_is_refused(tmp_path, capsys):
 def test_workspace_missing_one_image_names_it(tmp_path, capsys):
     ws = write_workspace(tmp_path / "ws")
     (ws / "images" / "c_view.png").unlink()
-    refused(capsys, tmp_path, ws, expect=[str(ws / "images" / "c_view.png"), "no such file"])
+    refused(capsys, tmp_path, ws, expect=[str(ws / "images" / "c_view.png"), "no such file", "--keep-going"])
+
+
+def test_a_missing_image_run_leniently_is_named_by_the_workspaces_file(tmp_path):
+    """Under ucs-run --keep-going the view left out is said with the user's file, not the scan's
+    internal copy (OUT/<scan>/input/images/...)."""
+    from ucsnet_deploy.formats import open_scan
+
+    ws = write_workspace(tmp_path / "ws")
+    (ws / "images" / "c_view.png").unlink()
+    scan = open_scan(ws, strict=False).materialize(tmp_path / "input")
+    (exc,) = scan.missing.values()
+    assert str(ws / "images" / "c_view.png") in str(exc) and str(tmp_path / "input") not in str(exc), exc
 
 
 def test_corrupt_model_file_is_refused_with_its_byte_offset(tmp_path, capsys):
