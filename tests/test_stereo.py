@@ -483,13 +483,15 @@ def test_validate_scores_a_given_pair_beside_sgbm(converted, peaked_checkpoint, 
     assert "pair pair" in format_tables(result, result["sgbm"])
 
 
-def test_validate_refuses_a_pair_without_ground_truth_before_any_work(good_pair, tmp_path, capsys):
+def test_validate_refuses_a_pair_without_ground_truth_before_any_work(good_pair, peaked_checkpoint, tmp_path,
+                                                                     capsys):
     from ucsnet_deploy.training import cli as train_cli
 
     (good_pair / "disp0.pfm").unlink()
     with open(good_pair / "calib.txt", "a") as f:
         f.write("vmin=2\nvmax=50\n")
-    rc = train_cli.main(["--validate", str(tmp_path / "none.ckpt"), "--pair", str(good_pair)])
+    # A checkpoint --validate reads (it checks every one before any work): the pair is what is refused.
+    rc = train_cli.main(["--validate", str(peaked_checkpoint), "--pair", str(good_pair)])
     err = capsys.readouterr().err
     assert rc == 2 and "--pair" in err and "no ground truth" in err and "Traceback" not in err
     assert train_cli.main([str(tmp_path / "run"), "--pair", str(good_pair)]) == 2
