@@ -4,7 +4,6 @@ given and what is expected; nothing is opened, read or written for a refused cal
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 
@@ -12,22 +11,16 @@ import numpy as np
 import pytest
 
 from ucsnet_deploy.common.errors import UcsError
-from ucsnet_deploy.synth.scene import synthesize
+from test_api import api_workdir  # noqa: F401  (the fixture: the README example's scan and export)
+
+
 
 
 @pytest.fixture(scope="module")
-def workdir(exported, tmp_path_factory):
-    work = tmp_path_factory.mktemp("api_arguments")
-    synthesize(work / "scan", seed=31, views=4, width=160, height=128)
-    os.symlink(exported, work / "export")
-    return work
-
-
-@pytest.fixture(scope="module")
-def model(workdir):
+def model(api_workdir):
     from ucsnet_deploy import api
 
-    return api.open_export(workdir / "export", backend="onnxruntime", threads=1)
+    return api.open_export(api_workdir / "export", backend="onnxruntime", threads=1)
 
 
 def _refused(error, call, keyword, *, kind=None):
@@ -65,31 +58,31 @@ BAD_VIEWS = [(1, ValueError), (0, ValueError), (-5, ValueError), ("3", TypeError
 
 
 @pytest.mark.parametrize("views, kind", BAD_VIEWS, ids=[repr(v) for v, _ in BAD_VIEWS])
-def test_infer_view_refuses_views_that_are_not_an_int_of_at_least_2(workdir, model, no_reading, views, kind):
+def test_infer_view_refuses_views_that_are_not_an_int_of_at_least_2(api_workdir, model, no_reading, views, kind):
     """views=1 used to return a depth made from no source at all, 0 or -5 raised select_sources'
     bare 'n_views must be >= 1', "3" a TypeError from a comparison."""
-    message = _refused(kind, lambda: model.infer_view(workdir / "scan", ref=0, views=views), "views: ")
+    message = _refused(kind, lambda: model.infer_view(api_workdir / "scan", ref=0, views=views), "views: ")
     assert "at least 2" in message and repr(views) in message, message
 
 
 @pytest.mark.parametrize("views, kind", [(1, ValueError), ("2", TypeError)])
-def test_run_refuses_views_before_anything_is_written(workdir, model, tmp_path, views, kind):
+def test_run_refuses_views_before_anything_is_written(api_workdir, model, tmp_path, views, kind):
     """run(views=1) used to fail in the scan's first view, blaming pair.txt, with OUT/scan/records/
     left behind."""
     out = tmp_path / "out"
-    _refused(kind, lambda: model.run(workdir / "scan", out=out, views=views), "views: ")
+    _refused(kind, lambda: model.run(api_workdir / "scan", out=out, views=views), "views: ")
     assert not out.exists()
 
 
-def test_infer_view_refuses_a_ref_that_is_not_an_int_naming_its_type(workdir, model, no_reading):
+def test_infer_view_refuses_a_ref_that_is_not_an_int_naming_its_type(api_workdir, model, no_reading):
     """ref="0" used to say 'view 0 is not a reference view', which it is."""
-    message = _refused(TypeError, lambda: model.infer_view(workdir / "scan", ref="0"), "ref: ")
+    message = _refused(TypeError, lambda: model.infer_view(api_workdir / "scan", ref="0"), "ref: ")
     assert "'0' (str)" in message, message
-    _refused(TypeError, lambda: model.infer_view(workdir / "scan", ref=True), "ref: ")
+    _refused(TypeError, lambda: model.infer_view(api_workdir / "scan", ref=True), "ref: ")
 
 
-def test_infer_view_names_ref_and_the_reference_views_for_an_unknown_view(workdir, model):
-    message = _refused(ValueError, lambda: model.infer_view(workdir / "scan", ref=99), "ref: ")
+def test_infer_view_names_ref_and_the_reference_views_for_an_unknown_view(api_workdir, model):
+    message = _refused(ValueError, lambda: model.infer_view(api_workdir / "scan", ref=99), "ref: ")
     assert "view 99 is not a reference view" in message and "0, 1, 2, 3" in message, message
 
 
@@ -105,22 +98,22 @@ BAD_MAX_SIZES = {64: r"got 64 \(int\)", ("64", "64"): r"width is '64' \(str\)", 
 
 @pytest.mark.parametrize("max_size", list(BAD_MAX_SIZES), ids=repr)
 def test_infer_view_and_infer_refuse_a_max_size_that_is_not_a_pair_of_ints_fitting_the_export(
-        workdir, model, no_reading, max_size):
+        api_workdir, model, no_reading, max_size):
     """max_size=64 used to raise "'int' object is not subscriptable", ("64", "64") a TypeError in
     formats/images.py; a side below the export's size multiple leaves no image a pixel (ucs-run
     refuses every image for it), so it is refused here at once."""
     from ucsnet_deploy import api
 
-    for call in (lambda: model.infer_view(workdir / "scan", ref=0, max_size=max_size),
+    for call in (lambda: model.infer_view(api_workdir / "scan", ref=0, max_size=max_size),
                  lambda: model.infer(np.zeros((2, 64, 64, 3), np.float32), [np.eye(3)] * 2, [np.eye(4)] * 2,
                                      (1.0, 2.0), max_size=max_size)):
         message = _refused(ValueError, call, "max_size: ", kind=api.ArrayError)
         assert "two ints of at least 32" in message and re.search(BAD_MAX_SIZES[max_size], message), message
 
 
-def test_infer_view_refuses_use_depth_max_and_max_pixels_of_the_wrong_type(workdir, model, no_reading):
-    _refused(TypeError, lambda: model.infer_view(workdir / "scan", ref=0, use_depth_max="yes"), "use_depth_max: ")
-    _refused(ValueError, lambda: model.infer_view(workdir / "scan", ref=0, max_pixels=0), "max_pixels: ")
+def test_infer_view_refuses_use_depth_max_and_max_pixels_of_the_wrong_type(api_workdir, model, no_reading):
+    _refused(TypeError, lambda: model.infer_view(api_workdir / "scan", ref=0, use_depth_max="yes"), "use_depth_max: ")
+    _refused(ValueError, lambda: model.infer_view(api_workdir / "scan", ref=0, max_pixels=0), "max_pixels: ")
 
 
 def test_infer_refuses_a_depth_range_that_is_not_a_pair_naming_it(model):
@@ -152,7 +145,7 @@ BAD_OPEN_ARGUMENTS = {
 
 
 @pytest.mark.parametrize("case", list(BAD_OPEN_ARGUMENTS))
-def test_open_export_refuses_each_argument_of_the_wrong_type_or_value_before_opening(workdir, monkeypatch, case):
+def test_open_export_refuses_each_argument_of_the_wrong_type_or_value_before_opening(api_workdir, monkeypatch, case):
     """threads="2" or 1.5 and keep_buffers="no" used to be taken silently; ops="bogus" raised
     runtime/pipeline.py's bare ValueError after the export was opened."""
     from ucsnet_deploy import api
@@ -162,7 +155,7 @@ def test_open_export_refuses_each_argument_of_the_wrong_type_or_value_before_ope
 
     monkeypatch.setattr(api, "open_backend", refuse)
     keyword, value, kind, says = BAD_OPEN_ARGUMENTS[case]
-    arguments = {"export_dir": workdir / "export", "backend": "onnxruntime", keyword: value}
+    arguments = {"export_dir": api_workdir / "export", "backend": "onnxruntime", keyword: value}
     message = _refused(kind, lambda: api.open_export(**arguments), f"{keyword}")
     assert re.search(says, message), message
 
@@ -172,21 +165,21 @@ def test_open_export_refuses_each_argument_of_the_wrong_type_or_value_before_ope
     ({"backend": "onnxruntime", "keep_buffers": False}, "keep_buffers=False"),
     ({"backend": "openvino", "providers": "CPUExecutionProvider"}, "providers"),
 ])
-def test_open_export_names_the_keyword_of_an_option_the_backend_cannot_honour(workdir, arguments, keyword):
+def test_open_export_names_the_keyword_of_an_option_the_backend_cannot_honour(api_workdir, arguments, keyword):
     """The backends' own refusals said --precision, --release-buffers, --providers."""
     from ucsnet_deploy import api
 
-    message = _refused(ValueError, lambda: api.open_export(workdir / "export", threads=1, **arguments), keyword)
+    message = _refused(ValueError, lambda: api.open_export(api_workdir / "export", threads=1, **arguments), keyword)
     assert "backend" in message, message
 
 
-def test_open_export_takes_one_provider_as_a_string(workdir):
+def test_open_export_takes_one_provider_as_a_string(api_workdir):
     """providers="CPUExecutionProvider" used to be split into its characters ('C', 'P', 'U', ...)."""
     from ucsnet_deploy import api
 
-    model = api.open_export(workdir / "export", backend="onnxruntime", threads=1, providers="CPUExecutionProvider")
+    model = api.open_export(api_workdir / "export", backend="onnxruntime", threads=1, providers="CPUExecutionProvider")
     assert model.backend.requested_providers == ["CPUExecutionProvider"]
-    message = _refused(None, lambda: api.open_export(workdir / "export", backend="onnxruntime", threads=1,
+    message = _refused(None, lambda: api.open_export(api_workdir / "export", backend="onnxruntime", threads=1,
                                                      providers="NoSuchExecutionProvider"), "providers: ",
                        kind=UcsError)
     assert "NoSuchExecutionProvider not available" in message, message
@@ -203,18 +196,18 @@ def run_options(monkeypatch):
     return seen
 
 
-def test_run_honours_progress_max_size_and_the_models_ops(workdir, model, tmp_path, run_options):
+def test_run_honours_progress_max_size_and_the_models_ops(api_workdir, model, tmp_path, run_options):
     """progress=True used to raise "got multiple values for keyword argument 'progress'"; ops
     followed RunOptions' default, not the model's."""
     from ucsnet_deploy import api
 
-    model.run(workdir / "scan", out=tmp_path / "out", progress=True, max_size=(96, 64))
-    model.run(workdir / "scan", out=tmp_path / "out")
+    model.run(api_workdir / "scan", out=tmp_path / "out", progress=True, max_size=(96, 64))
+    model.run(api_workdir / "scan", out=tmp_path / "out")
     (first, second) = run_options
     assert first.progress is True and (first.max_width, first.max_height) == (96, 64) and first.ops == "fast"
     assert second.progress is False and second.max_size == (1600, 1184)
     reference = api.Model(model.backend, "reference")
-    reference.run(workdir / "scan", out=tmp_path / "out")
+    reference.run(api_workdir / "scan", out=tmp_path / "out")
     assert run_options[-1].ops == "reference"
 
 
@@ -234,12 +227,12 @@ BAD_RUN_OPTIONS = {
 
 
 @pytest.mark.parametrize("case", list(BAD_RUN_OPTIONS))
-def test_run_refuses_options_by_name_before_anything_is_read_or_written(workdir, model, tmp_path, run_options,
+def test_run_refuses_options_by_name_before_anything_is_read_or_written(api_workdir, model, tmp_path, run_options,
                                                                           case):
     from ucsnet_deploy import api
 
     options, keyword, kind, says = BAD_RUN_OPTIONS[case]
-    message = _refused(kind, lambda: model.run(workdir / "scan", out=tmp_path / "out", **options), keyword,
+    message = _refused(kind, lambda: model.run(api_workdir / "scan", out=tmp_path / "out", **options), keyword,
                        kind=api.ArrayError if keyword == "max_size: " else None)
     assert re.search(says, message), message
     assert not run_options and not (tmp_path / "out").exists()
@@ -248,30 +241,30 @@ def test_run_refuses_options_by_name_before_anything_is_read_or_written(workdir,
 @pytest.mark.parametrize("field, value, kind", [("min_consistent", -1, ValueError), ("min_confidence", 2.0, ValueError),
                                                 ("max_reprojection_px", 0.0, ValueError),
                                                 ("max_relative_depth", "0.01", TypeError)])
-def test_run_refuses_fusion_settings_ucs_run_would_refuse_naming_the_field(workdir, model, tmp_path, run_options,
+def test_run_refuses_fusion_settings_ucs_run_would_refuse_naming_the_field(api_workdir, model, tmp_path, run_options,
                                                                             field, value, kind):
     from ucsnet_deploy.runtime.fusion import FusionSettings
 
     fusion = FusionSettings(**{field: value})
-    _refused(kind, lambda: model.run(workdir / "scan", out=tmp_path / "out", fuse=True, fusion=fusion),
+    _refused(kind, lambda: model.run(api_workdir / "scan", out=tmp_path / "out", fuse=True, fusion=fusion),
              f"fusion.{field}: ")
     assert not run_options
 
 
 @pytest.mark.parametrize("where", ["path", "out"])
-def test_run_refuses_a_path_or_out_that_is_no_path(workdir, model, tmp_path, run_options, where):
-    paths = {"path": workdir / "scan", "out": tmp_path / "out", where: 5}
+def test_run_refuses_a_path_or_out_that_is_no_path(api_workdir, model, tmp_path, run_options, where):
+    paths = {"path": api_workdir / "scan", "out": tmp_path / "out", where: 5}
     message = _refused(TypeError, lambda: model.run(paths["path"], out=paths["out"]), f"{where}: ")
     assert "5 (int)" in message and "os.PathLike" in message, message
 
 
-def test_run_says_the_keyword_where_ucs_run_names_its_flag(workdir, model, tmp_path):
+def test_run_says_the_keyword_where_ucs_run_names_its_flag(api_workdir, model, tmp_path):
     """What ucs-run refuses before it starts says --out and --fuse-min-views there; here out and
     fusion.min_consistent."""
     from ucsnet_deploy.formats.mvsnet import read_pair, write_pair
 
     scan = tmp_path / "scan"
-    shutil.copytree(workdir / "scan", scan)
+    shutil.copytree(api_workdir / "scan", scan)
     message = _refused(None, lambda: model.run(scan, out=scan / "runs"), "out: ", kind=UcsError)
     assert "would overlap the input scan" in message, message
     write_pair(scan / "pair.txt", [(ref, sources[:1]) for ref, sources in read_pair(scan / "pair.txt")])
@@ -291,15 +284,15 @@ def test_keywords_leave_other_commands_flags_as_they_are():
     assert _keywords("--release-buffers: does not apply") == "keep_buffers=False: does not apply"
 
 
-def test_every_refusal_of_the_api_is_a_ucs_error_that_one_except_catches(workdir, model):
+def test_every_refusal_of_the_api_is_a_ucs_error_that_one_except_catches(api_workdir, model):
     """The documented promise: ``except UcsError`` catches every user error of the API."""
     from ucsnet_deploy import api
 
-    calls = [lambda: model.infer_view(workdir / "scan", ref=0, views=1),
-             lambda: model.infer_view(workdir / "scan", ref="0"),
-             lambda: model.infer_view(workdir / "nowhere", ref=0),
-             lambda: api.open_export(workdir / "export", threads="2"),
-             lambda: api.open_export(workdir / "nowhere"),
+    calls = [lambda: model.infer_view(api_workdir / "scan", ref=0, views=1),
+             lambda: model.infer_view(api_workdir / "scan", ref="0"),
+             lambda: model.infer_view(api_workdir / "nowhere", ref=0),
+             lambda: api.open_export(api_workdir / "export", threads="2"),
+             lambda: api.open_export(api_workdir / "nowhere"),
              lambda: model.infer(np.zeros((1, 8, 8, 3)), [], [], (1, 2))]
     for call in calls:
         with pytest.raises(UcsError):
