@@ -42,7 +42,7 @@ def _chmod_as_created(path: Path, mode: int) -> None:
     os.chmod(path, mode & ~current_umask())
 
 
-def _cannot_write_in(folder: Path, exc: OSError) -> UcsError:
+def cannot_write_in(folder: Path, exc: OSError) -> UcsError:
     """The error for a ``folder`` that cannot be made or written in; where a folder above it is a
     file (``mkdir`` says only "File exists"), that file named for what it is."""
     for p in (folder, *folder.parents):
@@ -87,7 +87,7 @@ def atomic_path(path):
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
-        raise _cannot_write_in(path.parent, exc) from None
+        raise cannot_write_in(path.parent, exc) from None
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -277,7 +277,7 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
         # The writer's pid in the name tells a later run which leftovers belong to a dead process.
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".partial", dir=path.parent))
     except OSError as exc:
-        raise _cannot_write_in(path.parent, exc) from None
+        raise cannot_write_in(path.parent, exc) from None
     try:
         yield tmp
         try:

@@ -100,3 +100,12 @@ def test_out_of_memory_advice_names_options_the_tool_has(tool, advice, monkeypat
     assert err.startswith("error: out of memory") and advice in err, err
     if tool != "ucs-run":
         assert "--max-size" not in err, err
+
+
+@pytest.mark.parametrize("mode", ["--average", "--validate"])
+def test_ucs_train_into_a_file_names_it(mode, peaked_checkpoint, tmp_path, capsys):
+    afile = tmp_path / "notes.txt"
+    afile.write_text("mine\n")
+    line = refused("ucs-train", [afile / "run", mode, peaked_checkpoint, peaked_checkpoint], capsys)
+    assert f"{afile}: a file, not a folder" in line and "File exists" not in line, line
+    assert afile.read_text() == "mine\n"

@@ -207,12 +207,19 @@ def _folder_lock(out, mode: str):
     from ucsnet_deploy.runtime.outdir import OutputLock
 
     out = Path(out)
+    _make_out(out)
+    with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
+        yield
+
+
+def _make_out(out) -> None:
+    """OUT made where missing; refused naming a file in the way (mkdir says only "File exists")."""
+    from ucsnet_deploy.common.fsutil import cannot_write_in
+
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UcsError(f"{out}: cannot be created ({exc.strerror or exc})") from None
-    with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
-        yield
+        raise cannot_write_in(out, exc) from None
 
 
 def _train_locked(args, settings) -> int:
@@ -228,10 +235,7 @@ def _train_locked(args, settings) -> int:
 
     out = Path(args.out)
     made = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UcsError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+    _make_out(out)
     try:
         with OutputLock(out, tool="ucs-train", what="training output folder"):
             check_training_out(out, args.resume)  # again, holding the lock: a run may have finished meanwhile
