@@ -340,7 +340,9 @@ def depth_range(depth, margin=0.03):
         raise ValueError("the view sees nothing: no depth range")
     lo, hi = float(valid.min()), float(valid.max())
     pad = max(margin * (hi - lo), 0.01 * lo)
-    d_min = lo - min(pad, 0.5 * lo)  # positive however wide the span (a wide one pads by its span)
+    # Positive however wide the span (over about 34 x the pad would pass the camera): at least a
+    # tenth of the nearest depth, which leaves every narrower span's range as it was.
+    d_min = max(lo - pad, 0.1 * lo)
     return d_min, PUBLISHED.depth_interval(d_min, hi + pad)
 
 

@@ -216,6 +216,10 @@ def test_the_depth_range_of_a_wide_span_stays_positive():
     for lo, hi in ((1.0, 40.0), (1.0, 100.0), (2.0, 1e4)):
         d_min, interval = depth_range(np.array([lo, hi]))
         assert 0 < d_min < lo and interval > 0
+    # Where the padded range was positive (a span up to about 30 x), it is as it always was.
+    for lo, hi in ((1717.0, 37016.9), (10.0, 40.0), (5.0, 6.0)):
+        pad = max(0.03 * (hi - lo), 0.01 * lo)
+        assert depth_range(np.array([lo, hi]))[0] == lo - pad
 
 
 @pytest.mark.parametrize("size", ["16x2048", "2048x16", "100x900"])
