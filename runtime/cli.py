@@ -13,6 +13,7 @@ from ucsnet_deploy.distributed.args import add_ray_arguments, ray_options
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE
 
 from .fusion import FusionSettings
+from .pipeline import OPS
 
 
 def build_parser():
@@ -50,7 +51,7 @@ def build_parser():
     p.add_argument("--portable", action="store_true", help="the same as --backend portable")
     p.add_argument("--overwrite", action="store_true", help="redo views whose outputs are complete")
     p.add_argument("--keep-going", action="store_true", help="report and skip bad views instead of stopping")
-    p.add_argument("--ops", choices=["fast", "reference"], default="fast",
+    p.add_argument("--ops", choices=OPS, default="fast",
                    help="custom-operator implementation (reference: the slow NumPy specification; "
                         "does not apply to --backend portable)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -30,6 +30,10 @@ REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adapt
                                 prepare_features=lambda f: f)
 
 
+#: The custom-operator implementations :func:`get_ops` knows (``ucs-run --ops``, the API's ``ops``).
+OPS = ("fast", "reference")
+
+
 def get_ops(name: str):
     if name == "reference":
         return REFERENCE_OPS

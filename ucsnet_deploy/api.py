@@ -51,14 +51,12 @@ from ucsnet_deploy.common.errors import ArrayError, ScanError, UcsError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
 from ucsnet_deploy.formats.base import check_geometry, check_view
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, resize_for_network
-from ucsnet_deploy.runtime.pipeline import (ScanFeatures, Timer, Workspace, get_ops, load_view_input,
+from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, Workspace, get_ops, load_view_input,
                                             prepare_for_size, run_view)
 
 __all__ = ["ArgumentError", "ArgumentTypeError", "ArrayError", "Model", "UcsError", "ViewResult", "open_export",
            "open_scan"]
 
-#: The custom-operator implementations ``ops`` names (``ucs-run --ops``).
-OPS = ("fast", "reference")
 
 
 class ArgumentError(UcsError, ValueError):
