@@ -30,6 +30,17 @@ DISPARITY_BOUNDS = (8, 64)
 FILES = ("im0.png", "im1.png", "calib.txt", "disp0.pfm")
 
 
+def motorcycle_cameras(x0: float = 0.0, y0: float = 0.0):
+    """``(K0, K1)``: the left and right intrinsics of the pair's images, or of a crop of them
+    whose top-left pixel is ``(x0, y0)`` (only the principal points move); the right camera's
+    principal point is ``doffs`` further right, both cameras a baseline apart along x."""
+    c = MOTORCYCLE
+    K0 = np.array([[c["f"], 0, c["cx"] - x0], [0, c["f"], c["cy"] - y0], [0, 0, 1]])
+    K1 = K0.copy()
+    K1[0, 2] += c["doffs"]
+    return K0, K1
+
+
 def _matrix(K) -> str:
     return "[" + "; ".join(" ".join(repr(float(v)) for v in row) for row in K) + "]"
 
@@ -47,9 +58,7 @@ def write_motorcycle(out) -> Path:
         raise UcsError("the Motorcycle pair comes with scikit-image: pip install 'ucsnet-deploy[synth]'") from None
     left, right, disp = skimage.data.stereo_motorcycle()
     c = MOTORCYCLE
-    K0 = np.array([[c["f"], 0, c["cx"]], [0, c["f"], c["cy"]], [0, 0, 1]])
-    K1 = K0.copy()
-    K1[0, 2] += c["doffs"]
+    K0, K1 = motorcycle_cameras()
     calib = (f"cam0={_matrix(K0)}\ncam1={_matrix(K1)}\ndoffs={c['doffs']!r}\nbaseline={c['baseline']!r}\n"
              f"width={left.shape[1]}\nheight={left.shape[0]}\nndisp={DISPARITY_BOUNDS[1]}\nisint=0\n"
              f"vmin={DISPARITY_BOUNDS[0]}\nvmax={DISPARITY_BOUNDS[1]}\n")

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from ucsnet_deploy.runtime.depth_scores import by_parallax, format_parallax_line, scores
-from ucsnet_deploy.stereo.motorcycle import MOTORCYCLE  # scikit-image's calibration of the real pair
+from ucsnet_deploy.stereo.motorcycle import MOTORCYCLE, motorcycle_cameras  # scikit-image's calibration
 from ucsnet_deploy.stereo.sgbm import sgbm_depth
 from ucsnet_deploy.synth.seeds import VAL_SEED_BASE
 
@@ -63,9 +63,7 @@ def motorcycle_pair(size=(736, 480)):
     c = MOTORCYCLE
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = np.where(np.isfinite(disp), c["f"] * c["baseline"] / (disp + c["doffs"]), 0.0).astype(np.float32)
-    K0 = np.array([[c["f"], 0, c["cx"] - x0], [0, c["f"], c["cy"] - y0], [0, 0, 1]])
-    K1 = K0.copy()
-    K1[0, 2] += c["doffs"]
+    K0, K1 = motorcycle_cameras(x0, y0)
     E0, E1 = np.eye(4), np.eye(4)
     E1[0, 3] = -c["baseline"]
     d_min, interval = depth_range(depth)
