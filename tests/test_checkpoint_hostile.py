@@ -23,6 +23,7 @@ import pytest
 import torch
 
 from hostile_support import assert_one_line_error, run_tool
+from test_hostile_exports import no_graph_export  # noqa: F401  (the guard: a graph export fails the test)
 
 from ucsnet_deploy.common.errors import CheckpointError
 from ucsnet_deploy.models import load_model
@@ -58,17 +59,6 @@ def _refusal(path) -> str:
     return msg
 
 
-class ExportStarted(Exception):
-    pass
-
-
-@pytest.fixture
-def no_graph_export(monkeypatch):
-    """Fail where ucs-export gets as far as exporting a graph (the refusal must come first)."""
-    def refuse(*args, **kwargs):
-        raise ExportStarted("graph export started before the checkpoint was refused")
-
-    monkeypatch.setattr(torch.onnx, "export", refuse)
 
 
 # --------------------------------------------------------------------------------------------
