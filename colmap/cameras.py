@@ -14,9 +14,16 @@ input are black. With barrel distortion and fisheye lenses this keeps the centre
 crops the periphery, with pincushion distortion the corners go black -- a stated choice that
 makes the undistorted camera exactly predictable from the model.
 
+An image resized after the reconstruction (COLMAP's ``images_2``: every side halved) has the
+camera of :func:`rescaled`; the 2D points of a model move to its undistorted image through
+:func:`normalised_points` (the inverse of :func:`project`).
+
 Convention: COLMAP pixels put ``(0.5, 0.5)`` at the centre of the top-left pixel; this toolkit
 (:mod:`ucsnet_deploy.formats.base`) puts ``(0, 0)`` there. :func:`intrinsic_matrix` makes that
 half-pixel shift, once, for every camera that becomes a :class:`~ucsnet_deploy.formats.base.Camera`.
+Everything else here is in COLMAP pixels, whose origin (the top-left *corner*) a resize keeps in
+place: resized by ``s``, a pixel coordinate ``u`` becomes ``s * u`` (``(c + 0.5) * s - 0.5`` in
+the toolkit's convention).
 """
 
 from __future__ import annotations
@@ -71,6 +78,76 @@ def intrinsic_matrix(camera: ColmapCamera) -> np.ndarray:
     """(3, 3) K of the undistorted image, in this toolkit's convention (pixel centres at integers)."""
     fx, fy, cx, cy = focal_and_centre(camera)
     return np.array([[fx, 0.0, cx - 0.5], [0.0, fy, cy - 0.5], [0.0, 0.0, 1.0]])
+
+
+def pinhole(camera: ColmapCamera) -> ColmapCamera:
+    """The ``PINHOLE`` camera of ``camera``'s undistorted image (same id and size, its focal
+    lengths and principal point): what :func:`undistort_image` gives an image of."""
+    return ColmapCamera(camera.camera_id, "PINHOLE", camera.width, camera.height,
+                        np.array(focal_and_centre(camera), np.float64))
+
+
+def is_uniform_resize(camera_size, image_size) -> bool:
+    """Whether ``image_size`` ``(w, h)`` is ``camera_size`` times one factor ``s`` (``s != 1``)
+    within rounding: some ``s`` with ``|W s - w| <= 0.5`` and ``|H s - h| <= 0.5``."""
+    (W, H), (w, h) = camera_size, image_size
+    if (W, H) == (w, h) or min(W, H, w, h) < 1:
+        return False
+    return max((w - 0.5) / W, (h - 0.5) / H) <= min((w + 0.5) / W, (h + 0.5) / H)
+
+
+def rescaled(camera: ColmapCamera, width: int, height: int) -> ColmapCamera:
+    """``camera`` for its image resized to ``width`` x ``height``, as COLMAP's ``Camera::Rescale``
+    makes it (pycolmap's ``Camera.rescale``; the tests hold the two together): with
+    ``sx = width / W`` and ``sy = height / H``, ``fx`` and ``cx`` times ``sx``, ``fy`` and ``cy``
+    times ``sy`` (COLMAP pixels: the corner stays at 0), a model's single ``f`` times
+    ``(sx + sy) / 2``; the distortion, a function of the normalised plane, unchanged."""
+    names = MODELS_BY_NAME[camera.model].params
+    focal_and_centre(camera)  # names the models without a focal length and a principal point
+    sx, sy = width / camera.width, height / camera.height
+    p = np.array(camera.params, np.float64)
+    if names[0] == "f":
+        p[:3] *= [(sx + sy) / 2, sx, sy]
+    else:
+        p[:4] *= [sx, sy, sx, sy]
+    return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
+
+
+def normalised_points(camera: ColmapCamera, u, v, iterations: int = 20):
+    """``(x, y, ok)``: the normalised camera-plane points that :func:`project` takes to the COLMAP
+    pixels ``(u, v)`` (arrays), and where that inverse was found (to 1e-6 px).
+
+    Newton's method on ``project(x, y) = (u, v)`` from the undistorted guess, with a central
+    difference Jacobian (the models' own derivatives are not written out here); a pinhole is
+    inverted directly.
+    """
+    fx, fy, cx, cy = focal_and_centre(camera)
+    xd = (np.asarray(u, np.float64) - cx) / fx
+    yd = (np.asarray(v, np.float64) - cy) / fy
+    fn = _DISTORT.get(camera.model)
+    if fn is None:
+        project(camera, xd, yd)  # names a model without a projection
+    if not needs_undistortion(camera):
+        return xd, yd, np.isfinite(xd) & np.isfinite(yd)
+    k = distortion(camera)
+    x, y = xd.copy(), yd.copy()
+    h = 1e-7
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            px, py = fn(x, y, *k)
+            rx, ry = px - xd, py - yd
+            ax, ay = fn(x + h, y, *k)
+            bx, by = fn(x - h, y, *k)
+            cx_, cy_ = fn(x, y + h, *k)
+            dx, dy = fn(x, y - h, *k)
+            j11, j21 = (ax - bx) / (2 * h), (ay - by) / (2 * h)
+            j12, j22 = (cx_ - dx) / (2 * h), (cy_ - dy) / (2 * h)
+            det = j11 * j22 - j12 * j21
+            x = x - (j22 * rx - j12 * ry) / det
+            y = y - (j11 * ry - j21 * rx) / det
+        px, py = fn(x, y, *k)
+        ok = np.isfinite(x) & np.isfinite(y) & (np.hypot((px - xd) * fx, (py - yd) * fy) < 1e-6)
+    return x, y, ok
 
 
 def _radial_tangential(x, y, k1, k2, p1, p2, k3=0.0, k4=0.0, k5=0.0, k6=0.0):

@@ -164,7 +164,7 @@ def _convert(source: Path, out: Path, images, options: SfmOptions, phases: Phase
                 model_path, _ = run_sfm(source, names, Path(work), options, phases)
                 model = read_model(model_path)
                 extra["method"] = "pycolmap incremental mapping"
-            model.path = None  # a temporary folder; the scan keeps the model in sparse/
+            model.path = None  # a temporary folder; the scan keeps the model, as its images show it, in sparse/
             registered = sorted(im.name for im in model.images.values())
             unregistered = [n for n in names if n not in set(registered)]
             say(f"registered {len(registered)} of {len(names)} photos")

@@ -1,9 +1,18 @@
 """A COLMAP sparse model and its images as a scan in the published (MVSNet) layout.
 
-:func:`plan_scan` decides everything from the model alone (views, pinhole cameras, depth
-ranges, source views); :func:`write_scan` writes the scan: ``images/`` (undistorted where the
-camera model distorts), ``cams/``, ``pair.txt``, the model itself in ``sparse/`` and
+:func:`plan_scan` decides everything from the model and its images' sizes (views, pinhole
+cameras, depth ranges, source views); :func:`write_scan` writes the scan: ``images/``
+(undistorted where the camera model distorts), ``cams/``, ``pair.txt``, ``sparse/`` and
 ``views.json`` (each view's COLMAP image id and name, its depth range's origin, notes).
+``sparse/`` is the model as the scan's own images show it (:func:`scan_model`: PINHOLE cameras,
+the scan's file names, the 2D points moved into the undistorted images), so that the scan is
+also a COLMAP workspace whose cameras fit its images; :func:`read_scan_model` reads it, and the
+source model that scans written before it kept there (:data:`SCAN_SPARSE_VERSION`).
+
+An image resized after the reconstruction by one factor (COLMAP's ``images_2``, nerfstudio's
+downscaled copies) takes its camera rescaled as COLMAP rescales one
+(:func:`.cameras.rescaled`), with a warning; an image of any other size than its camera's is
+refused.
 
 View ``i`` is the ``i``-th registered image in name order.
 
@@ -53,13 +62,15 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import atomic_directory, write_text_atomic
 from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, Camera, check_baseline, check_depth_range, check_geometry
-from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, ColmapImage, SparseModel, check_image_name,
+from ucsnet_deploy.formats.colmap_model import (MODEL_FILES, ColmapCamera, ColmapImage, ColmapPoint,
+                                                SparseModel, check_image_name, find_model_dir, read_model,
                                                 write_model)
 from ucsnet_deploy.formats.exif import upright
 from ucsnet_deploy.formats.mvsnet import as_read_back, write_cam, write_pair
 from ucsnet_deploy.synth.scene import angle_weight, depth_range
 
-from .cameras import field_of_view, focal_and_centre, intrinsic_matrix, needs_undistortion, project, undistort_image
+from .cameras import (field_of_view, focal_and_centre, intrinsic_matrix, is_uniform_resize, needs_undistortion,
+                      normalised_points, pinhole, project, rescaled, undistort_image)
 
 PUBLISHED = UCSNetConfig()
 MAX_SOURCES = 10
@@ -94,6 +105,9 @@ class View:
     depth_max: float
     sparse_points: int
     note: str | None = None
+    #: The camera's size in the model where the image file is of another (resized after the
+    #: reconstruction: ``camera`` is then the model's camera :func:`.cameras.rescaled` to the image).
+    resized_from: tuple[int, int] | None = None
 
     @property
     def undistort(self) -> bool:
@@ -353,6 +367,7 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
                 raise ScanError(f"{err}: restore it, or give the workspace to ucs-run with --keep-going, which "
                                 "runs the views whose images are there")
             missing[vid] = err
+    image_cameras, resized_from, resize_warnings = _image_cameras(model, ordered, images_dir, missing)
 
     xyz = points[1]
     if len(xyz) < MIN_DEPTH_POINTS:
@@ -364,7 +379,7 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
     centres = np.array([im.centre for im in ordered])
     notes, views = [], []
     for vid, im in enumerate(ordered):
-        cam = model.cameras[im.camera_id]
+        cam = image_cameras[vid]
         depths = _depths(im, xyz[seen[vid]])
         depths = depths[depths > 0]
         note = None
@@ -378,7 +393,7 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
                     f"{depths.size} points of the other views that lie in its view")
             notes.append(note)
         d_min, d_max = _range_of(depths)
-        view = View(vid, im, cam, images_dir / im.name, d_min, d_max, len(seen[vid]), note)
+        view = View(vid, im, cam, images_dir / im.name, d_min, d_max, len(seen[vid]), note, resized_from[vid])
         _check_range(view, depths, images_file)
         views.append(view)
     scores = view_scores(centres, seen, xyz)
@@ -395,7 +410,66 @@ def plan_scan(model: SparseModel, images_dir, strict: bool = True) -> ScanPlan:
             why = next(w for (r, _), w in dropped.items() if r == ref)
             raise ScanError(f"{images_file}: image {ordered[ref].name} (view {ref}) has no usable source view "
                             f"(ucs-run would refuse each): {why}")
-    return ScanPlan(model, images_dir, views, pairs, notes, missing, warnings=field_of_view_warnings(model, views))
+    return ScanPlan(model, images_dir, views, pairs, notes, missing,
+                    warnings=resize_warnings + field_of_view_warnings(model, views))
+
+
+def _image_file_size(path: Path) -> tuple[int, int]:
+    """``(width, height)`` of an image file in its stored pixel grid: from its header where the
+    format has one that says it (:func:`~ucsnet_deploy.formats.images.image_size`), else decoded."""
+    import cv2
+
+    from ucsnet_deploy.formats.images import image_size
+
+    size = image_size(path)
+    if size is None:
+        img = read_8bit(path, cv2.IMREAD_UNCHANGED)
+        size = (img.shape[1], img.shape[0])
+    return int(size[0]), int(size[1])
+
+
+def _image_cameras(model: SparseModel, ordered: list[ColmapImage], images_dir: Path, missing: dict):
+    """``(cameras, resized_from, warnings)``, each view's camera as its image file has it: the
+    model's where the sizes agree; for an image resized after the reconstruction by one factor
+    (:func:`.cameras.is_uniform_resize`: COLMAP's ``images_2``, say), its camera
+    :func:`.cameras.rescaled` to it, the model's size in ``resized_from`` and one warning per
+    factor. Any other size is refused, naming the image; a view whose image is missing takes the
+    resize the others of its camera's size have."""
+    sizes = {vid: _image_file_size(images_dir / im.name) for vid, im in enumerate(ordered) if vid not in missing}
+    resize, first = {}, None  # camera size -> image size; the first view's (name, size, camera size)
+    for vid, size in sizes.items():
+        im = ordered[vid]
+        cam = model.cameras[im.camera_id]
+        own = (cam.width, cam.height)
+        if size != own and not is_uniform_resize(own, size):
+            raise ScanError(f"{images_dir / im.name}: image is {size[0]}x{size[1]}, but its camera "
+                            f"{cam.camera_id} in the model is {cam.width}x{cam.height}")
+        if first is None:
+            first = (im.name, size, own)
+        elif size != first[1]:
+            said = lambda name, sz, o: f"{name} is {sz[0]}x{sz[1]}" + (  # noqa: E731
+                f" (its camera {o[0]}x{o[1]})" if sz != o else "")
+            raise ScanError(f"{images_dir / im.name}: {said(im.name, size, own)}, but {said(*first)}: all views "
+                            "of a scan must be the same size (the network runs them as one batch): give every "
+                            "image at one size, the cameras' or one factor of it")
+        resize[own] = size
+    cameras, resized_from, warnings = [], [], []
+    for vid, im in enumerate(ordered):
+        cam = model.cameras[im.camera_id]
+        own = (cam.width, cam.height)
+        size = sizes.get(vid, resize.get(own, own))
+        cameras.append(cam if size == own else rescaled(cam, *size))
+        resized_from.append(None if size == own else own)
+    for own, size in resize.items():
+        if size == own:
+            continue
+        sx, sy = size[0] / own[0], size[1] / own[1]
+        factor = f"{sx:.6g}" if sx == sy else f"{sx:.6g} across and {sy:.6g} down"
+        warnings.append(f"{images_dir}: the images are {size[0]}x{size[1]}, their cameras in the model {own[0]}x"
+                        f"{own[1]}: resized after the reconstruction (by {factor}); the cameras are scaled to "
+                        "match (focal lengths and principal points, as COLMAP rescales a camera), the poses and "
+                        "depth ranges are the model's")
+    return cameras, resized_from, warnings
 
 
 def _as_read_back(view: View, images_file: str) -> Camera:
@@ -494,9 +568,12 @@ def _write_view_image(view: View, out_images: Path) -> str:
 
     suffix = view.source.suffix.lower()
     img = read_8bit(view.source)
-    if img.shape[:2] != (view.camera.height, view.camera.width):
+    if img.shape[:2] != (view.camera.height, view.camera.width):  # changed since the plan read its size
+        model_size = view.resized_from or (view.camera.width, view.camera.height)
         raise ScanError(f"{view.source}: image is {img.shape[1]}x{img.shape[0]}, but its camera "
-                        f"{view.camera.camera_id} in the model is {view.camera.width}x{view.camera.height}")
+                        f"{view.camera.camera_id} in the model is {model_size[0]}x{model_size[1]}"
+                        + (f" (and the image was {view.camera.width}x{view.camera.height})" if view.resized_from
+                           else ""))
     if not view.undistort and suffix in COPIED_SUFFIXES:
         name = f"{view.view_id:08d}{COPIED_SUFFIXES[suffix]}"
         # Upright: the pixels as stored, which the camera describes, also where viewers and
@@ -514,6 +591,75 @@ def _write_view_image(view: View, out_images: Path) -> str:
     return name
 
 
+def scan_model(model: SparseModel, written) -> SparseModel:
+    """The scan's own sparse model: ``model`` as the scan's images show it, which COLMAP (or
+    pycolmap, or ``ucs-run --colmap-output``) reads beside ``images/`` as a workspace.
+
+    ``written``: ``(image_id, file, camera)`` per image in the scan, ``file`` its name in
+    ``images/``, ``camera`` the camera of the image as it was read (the model's, or
+    :func:`.cameras.rescaled` to a resized image: :attr:`View.camera`). Each image keeps its id,
+    camera id and pose and is named ``file``; each camera becomes the ``PINHOLE`` of its
+    undistorted image (:func:`.cameras.pinhole`); each 2D point that observes a 3D point moves
+    to where the undistorted image has it (scaled as the image was, then through
+    :func:`.cameras.normalised_points` and the pinhole), and is dropped where that lies outside
+    the image (the corners an undistortion blackens) or cannot be had; 2D points that observe no
+    3D point are left out. Every 3D point is kept, its track the observations kept (possibly
+    none). Images of ``model`` not in ``written`` (a view whose image is missing) are left out.
+    """
+    cameras, images, tracks = {}, {}, {pid: [] for pid in model.points}
+    for image_id, file, camera in written:
+        im = model.images[image_id]
+        source = model.cameras[im.camera_id]
+        obs = np.flatnonzero(im.point3D_ids >= 0)
+        uv = im.xys[obs] * [camera.width / source.width, camera.height / source.height]
+        x, y, ok = normalised_points(camera, uv[:, 0], uv[:, 1])
+        cam = cameras.setdefault(im.camera_id, pinhole(camera))
+        fx, fy, cx, cy = cam.params
+        with np.errstate(invalid="ignore"):
+            u, v = fx * x + cx, fy * y + cy
+            ok &= (u >= 0) & (u <= cam.width) & (v >= 0) & (v <= cam.height)
+        kept = obs[ok]
+        pids = im.point3D_ids[kept]
+        for idx, pid in enumerate(pids):
+            tracks[int(pid)].append((image_id, idx))
+        images[image_id] = ColmapImage(image_id, im.qvec.copy(), im.tvec.copy(), im.camera_id, file,
+                                       np.stack([u[ok], v[ok]], 1).reshape(-1, 2), pids.astype(np.int64))
+    points = {}
+    for pid, p in model.points.items():
+        track = np.array(tracks[pid], np.int64).reshape(-1, 2)
+        points[pid] = ColmapPoint(pid, p.xyz.copy(), p.rgb.copy(), p.error, track[:, 0], track[:, 1])
+    return SparseModel(cameras, images, points)
+
+
+#: ``views.json``'s ``version`` from which the scan's ``sparse/`` is its own model
+#: (:func:`scan_model`); version 1 scans kept the source model there as it was read (distorted
+#: cameras, the source's image names), which :func:`read_scan_model` converts on reading.
+SCAN_SPARSE_VERSION = 2
+
+
+def read_scan_model(scan_dir, meta: dict | None = None) -> SparseModel | None:
+    """The sparse model of a scan of this module, as :func:`scan_model` gives it, whichever
+    kind its ``sparse/`` holds (``views.json``'s ``version``: see :data:`SCAN_SPARSE_VERSION`);
+    None where the scan has no ``views.json`` or no model. ``meta``: its :func:`read_views`,
+    where the caller has it."""
+    scan_dir = Path(scan_dir)
+    meta = read_views(scan_dir) if meta is None else meta
+    folder = find_model_dir(scan_dir / "sparse") if meta is not None else None
+    if folder is None:
+        return None
+    model = read_model(folder)
+    if meta.get("version", 1) >= SCAN_SPARSE_VERSION:
+        return model
+    written = []
+    for r in meta["views"]:
+        im = model.images.get(int(r["image_id"]))
+        file = r.get("file")
+        if im is None or not isinstance(file, str) or not (scan_dir / "images" / file).is_file():
+            continue  # a view left out of the scan
+        written.append((im.image_id, file, model.cameras[im.camera_id]))  # sizes: a version 1 scan refused others
+    return scan_model(model, written)
+
+
 def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, log=None,
                skip_missing: bool = False) -> Path:
     """Write ``plan`` as a scan at ``out_dir``, replacing it as a whole (only if it is empty or a
@@ -526,7 +672,7 @@ def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, 
     with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
         (tmp / "images").mkdir()
         (tmp / "cams").mkdir()
-        records = []
+        records, written = [], []
         for v in plan.views:
             if v.view_id in plan.missing:
                 continue
@@ -538,10 +684,12 @@ def write_scan(plan: ScanPlan, out_dir, source=None, extra: dict | None = None, 
             records.append({"id": v.view_id, "image_id": v.image.image_id, "name": v.image.name, "file": file,
                             "camera_id": v.camera.camera_id, "camera_model": v.camera.model,
                             "undistorted": v.undistort, "sparse_points": v.sparse_points,
-                            "depth_range": [v.depth_min, v.depth_max], "note": v.note})
+                            "depth_range": [v.depth_min, v.depth_max], "note": v.note,
+                            **({"resized_from": list(v.resized_from)} if v.resized_from else {})})
+            written.append((v.image.image_id, file, v.camera))
         write_pair(tmp / "pair.txt", plan.pairs)
-        write_model(tmp / "sparse", plan.model)
-        meta = {"format": SCAN_FORMAT, "version": 1, "source": str(source) if source else None,
+        write_model(tmp / "sparse", scan_model(plan.model, written))
+        meta = {"format": SCAN_FORMAT, "version": SCAN_SPARSE_VERSION, "source": str(source) if source else None,
                 "model": str(plan.model.path) if plan.model.path else None,
                 "images": str(plan.images_dir), "fingerprint": source_fingerprint(plan),
                 "depth_rule": {"percentiles": list(DEPTH_PERCENTILES), "margin": DEPTH_MARGIN,

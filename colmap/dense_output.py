@@ -21,10 +21,19 @@ writes::
                                                ``pycolmap.stereo_fusion`` call, with
                                                :func:`fusion_options`' settings (COLMAP's
                                                defaults keep a small fraction of the points)
+    shift.json                                 only where the workspace is recentred (below):
+                                               the translation to add to its coordinates
 
 A view's name is its original image name where the scan came from ``ucs-colmap`` (its
 ``views.json``), else ``<id>.jpg``. The world frame is the run's cameras', which for a scan of
-``ucs-colmap`` is the sparse model's: fused points land beside the model's own.
+``ucs-colmap`` is the sparse model's: fused points land beside the model's own. Where the
+cameras lie far from that frame's origin (a georeferenced model: coordinates of 1e6 and more;
+the rule :func:`ucsnet_deploy.custom_ops.projection.recentred` applies to each view of the
+run), the workspace is written recentred: every camera and point minus one shift
+(:func:`workspace_shift`, in float64), which ``shift.json`` and ``stereo/FUSION.txt`` give,
+as COLMAP's fusion computes in float32: of a generated scene 450 to 700 units deep (3 views,
+160x128, true depth), it fused 13241 points in the scene's own frame, 12698 with the frame 1.3e7
+away, 1392 at 1.3e8 and none at 1.3e9; recentred, 13241 at each.
 
 Convention: the run's intrinsics put pixel (0, 0) at the centre of the top-left pixel, COLMAP's
 at its corner: ``cx, cy`` gain half a pixel here. Depth is camera z in the scan's unit.
@@ -32,23 +41,27 @@ at its corner: ``cx, cy`` gain half a pixel here. Depth is camera z in the scan'
 
 from __future__ import annotations
 
+import json
 import shlex
 import textwrap
 from pathlib import Path
 
 import numpy as np
 
+from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import atomic_directory
 from ucsnet_deploy.formats.colmap_dense import (depth_map_path, normal_map_path, write_array, write_fusion_cfg,
                                                 write_patch_match_cfg)
 from ucsnet_deploy.formats.colmap_model import (ColmapCamera, ColmapImage, ColmapPoint, SparseModel,
-                                                find_model_dir, read_model, rotation_to_qvec, write_model)
+                                                rotation_to_qvec, write_model)
+from ucsnet_deploy.custom_ops.projection import RECENTRE_BEYOND
+from ucsnet_deploy.formats.base import camera_centre
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.runtime.fusion import FusionSettings, backproject, project
 
-from .convert import read_8bit, read_views
+from .convert import read_8bit, read_scan_model, read_views
 
 
 #: COLMAP's ``max_normal_error`` that passes any two normals: the angle between them is at most 180 degrees.
@@ -76,13 +89,72 @@ def _option_value(value) -> str:
     return str(value) if isinstance(value, (bool, int)) else repr(float(value))
 
 
-def fusion_instructions(workspace, settings: FusionSettings | None = None) -> str:
+#: The file at the workspace's root that gives the shift of a recentred workspace (:func:`workspace_shift`).
+SHIFT_NAME = "shift.json"
+
+
+def workspace_shift(cameras) -> np.ndarray | None:
+    """The translation ``s`` (3,) a workspace of ``cameras`` (the run's
+    :class:`~ucsnet_deploy.formats.base.Camera` of each view) is written minus (a world point
+    ``X`` is the workspace's ``X - s``), or None where it is written as the run has it.
+
+    A shift is made where the run recentred a view (its camera centre beyond
+    :data:`~ucsnet_deploy.custom_ops.projection.RECENTRE_BEYOND` times its depth range's far end
+    from the origin): the mean camera centre, rounded to the power of ten at or below the largest
+    far end (a round number, which leaves the mean centre within half a depth range of the
+    origin)."""
+    config = UCSNetConfig()
+    centres = np.array([camera_centre(c.extrinsic) for c in cameras], np.float64).reshape(-1, 3)
+    reach = np.array([config.depth_range(c)[1] for c in cameras], np.float64)
+    if not np.any(np.linalg.norm(centres, axis=1) > RECENTRE_BEYOND * reach):
+        return None
+    step = 10.0 ** np.floor(np.log10(reach.max()))
+    return np.round(centres.mean(0) / step) * step
+
+
+def shifted_extrinsic(E: np.ndarray, shift: np.ndarray | None) -> np.ndarray:
+    """``E`` (4, 4) of the same camera in the workspace's frame (``X' = X - shift``): ``E @
+    [[I, shift], [0, 1]]``, in float64; ``E`` itself without a shift."""
+    if shift is None:
+        return E
+    out = np.array(E, np.float64)
+    out[:3, 3] = out[:3, :3] @ shift + out[:3, 3]
+    return out
+
+
+def _shift_text(shift: np.ndarray) -> str:
+    """FUSION.txt's section on a recentred workspace."""
+    values = [repr(float(v)) for v in shift]
+    sums = ", ".join(f"{axis} {'-' if v.startswith('-') else '+'} {v.removeprefix('-')}"
+                     for axis, v in zip("xyz", values))
+    about = textwrap.fill(
+        "This workspace is recentred: the run's cameras lie far from the scan's world origin (a georeferenced "
+        "model), where COLMAP's fusion, which projects in float32, loses most of the points. Every coordinate here "
+        "(the poses and points in sparse/, and the cloud COLMAP fuses from this workspace) is the scan's minus "
+        f"the shift below, which {SHIFT_NAME} beside stereo/ also holds. To move the fused cloud back into "
+        "the scan's frame, add the shift to each point, in float64: float32, as in COLMAP's PLY, keeps about 7 "
+        "significant digits (1 unit at 1e7), so keep the cloud as it is with the shift beside it, or write the "
+        "moved points in double precision.", width=96, break_on_hyphens=False,
+        break_long_words=False)
+    return f"""
+The workspace's frame
+---------------------
+
+{about}
+
+    shift = ({", ".join(values)})
+    x_scan, y_scan, z_scan = {sums}
+"""
+
+
+def fusion_instructions(workspace, settings: FusionSettings | None = None, shift: np.ndarray | None = None) -> str:
     """The text of ``stereo/FUSION.txt`` for the workspace at ``workspace`` (its path as written
     into the commands): COLMAP's fusion of it with :func:`fusion_options` of ``settings`` (default:
     ucs-run's default fusion), as a ``colmap stereo_fusion`` command line (each option
     ``--StereoFusion.<name>``, as COLMAP's option manager names pycolmap's ``StereoFusionOptions``
     attributes) and as a ``pycolmap.stereo_fusion`` call. The output goes beside the workspace:
-    ucs-run refuses to replace a workspace that holds files it did not write."""
+    ucs-run refuses to replace a workspace that holds files it did not write. ``shift``: that of a
+    recentred workspace (:func:`workspace_shift`), and how to move the fused cloud back."""
     ws = Path(workspace).absolute()
     output = ws.parent / f"{ws.name}_fused.ply"
     options = fusion_options(settings or FusionSettings())
@@ -122,7 +194,7 @@ pycolmap:
 The fused cloud is written beside the workspace, not into it: ucs-run replaces this folder as a
 whole, and refuses to while it holds files it did not write (such as a fused.ply). The paths are
 the workspace's as it was written; where it has moved since, give its new path.
-"""
+""" + (_shift_text(shift) if shift is not None else "")
 
 
 def normals_from_depth(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -179,13 +251,13 @@ GRID_STEP = 16
 SEEN_RELATIVE_DEPTH = 0.01
 
 
-def _model_tracks(scan, image_ids: dict[int, int]):
-    """``(xyz (P, 3), rgb (P, 3), tracks)`` of the scan's sparse model, each track the written
-    views that observed the point; None where the scan has no model."""
-    model_dir = find_model_dir(Path(scan.root) / "sparse")
-    if model_dir is None:
+def _model_tracks(scan, image_ids: dict[int, int], meta: dict):
+    """``(xyz (P, 3), rgb (P, 3), tracks)`` of the scan's sparse model
+    (:func:`~.convert.read_scan_model`: a scan's own, whichever kind it holds), each track the
+    written views that observed the point; None where the scan has no model."""
+    model = read_scan_model(scan.root, meta)
+    if model is None:
         return None
-    model = read_model(model_dir)
     view_of = {iid: v for v, iid in image_ids.items()}
     xyz, rgb, tracks = [], [], []
     for p in model.points.values():
@@ -278,7 +350,8 @@ def _rgb(path: Path) -> np.ndarray:
 #: When a workspace may be replaced (``check_replaceable``'s and ``atomic_directory``'s terms): one
 #: this module wrote (its ``stereo/fusion.cfg``), holding nothing but what it writes.
 REPLACE_RULE = {"is_replaceable": lambda p: (p / "stereo" / "fusion.cfg").is_file(),
-                "own_entries": {"images": None, "sparse": r"(cameras|images|points3D)\.bin", "stereo": None}}
+                "own_entries": {"images": None, "sparse": r"(cameras|images|points3D)\.bin", "stereo": None,
+                                SHIFT_NAME: None}}
 
 
 def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
@@ -301,12 +374,14 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
     image_ids = ({int(r["id"]): int(r["image_id"]) for r in meta["views"]} if meta is not None
                  else {v: v + 1 for v in view_ids})
     cameras, images, views = {}, {}, {}
+    cams = {v: read_cam(run / "cams" / f"{v:08d}_cam.txt") for v in view_ids}
+    shift = workspace_shift(list(cams.values()))
     with atomic_directory(out, **REPLACE_RULE) as tmp:
         for sub in ("images", "stereo/depth_maps", "stereo/normal_maps"):
             (tmp / sub).mkdir(parents=True)
         for v in view_ids:
             tag = f"{v:08d}"
-            cam = read_cam(run / "cams" / f"{tag}_cam.txt")
+            cam = cams[v]
             depth = read_pfm(run / "depth" / f"{tag}.pfm")
             conf = read_pfm(run / "confidence" / f"{tag}.pfm")
             if conf.shape != depth.shape:
@@ -314,7 +389,7 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
                                 f"depth map is {depth.shape[1]}x{depth.shape[0]}")
             depth = np.where(np.isfinite(depth) & (conf >= min_confidence), depth, 0.0).astype(np.float32)
             h, w = depth.shape
-            K, E = cam.intrinsic, cam.extrinsic
+            K, E = cam.intrinsic, shifted_extrinsic(cam.extrinsic, shift)
             iid = image_ids[v]
             cameras[iid] = ColmapCamera(iid, "PINHOLE", w, h,
                                         np.array([K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5]))
@@ -327,14 +402,21 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
                 path.parent.mkdir(parents=True, exist_ok=True)
                 write_array(path, array)
             views[v] = (depth, K, E, _rgb(image_file))
-        tracks = _model_tracks(scan, image_ids) if meta is not None else None
+        tracks = _model_tracks(scan, image_ids, meta) if meta is not None else None
+        if tracks is not None and shift is not None:
+            tracks = (tracks[0] - shift, *tracks[1:])
         if tracks is None:
-            tracks = _depth_tracks(views)
+            tracks = _depth_tracks(views)  # of the shifted cameras: shifted already
         write_model(tmp / "sparse", _sparse_model(cameras, images, views, image_ids, *tracks))
         chosen = set(view_ids)
         sources = {ref: [s for s, _ in srcs if s in chosen] for ref, srcs in scan.pairs}
         write_patch_match_cfg(tmp / "stereo" / "patch-match.cfg",
                               [(names[v], [names[s] for s in sources.get(v, [])] or "__auto__") for v in view_ids])
         write_fusion_cfg(tmp / "stereo" / "fusion.cfg", [names[v] for v in view_ids])
-        (tmp / "stereo" / INSTRUCTIONS_NAME).write_text(fusion_instructions(out, settings), encoding="utf-8")
+        (tmp / "stereo" / INSTRUCTIONS_NAME).write_text(fusion_instructions(out, settings, shift), encoding="utf-8")
+        if shift is not None:
+            (tmp / SHIFT_NAME).write_text(json.dumps({
+                "shift": [float(v) for v in shift],
+                "about": "this workspace's coordinates (sparse/, and what COLMAP fuses from it) are the scan's minus "
+                         "shift: add shift, in float64, to move them back"}, indent=2) + "\n", encoding="utf-8")
     return out

@@ -183,11 +183,206 @@ def test_a_copied_photo_s_exif_orientation_is_made_upright_so_viewers_show_what_
             assert cv2.imdecode(np.frombuffer(out, np.uint8), cv2.IMREAD_COLOR).shape == stored.shape, name
 
 
-def test_sparse_model_is_kept_in_the_scan(converted):
+def pinhole_reprojection_errors(model, image):
+    """Pixel distances between each of ``image``'s 2D points and its 3D point projected through
+    the image's pose and its (PINHOLE) camera, written out here."""
+    cam = model.cameras[image.camera_id]
+    assert cam.model == "PINHOLE", cam.model
+    fx, fy, cx, cy = cam.params
+    X = np.array([model.points[int(p)].xyz for p in image.point3D_ids]).reshape(-1, 3)
+    xc = X @ image.rotation.T + image.tvec
+    uv = np.stack([fx * xc[:, 0] / xc[:, 2] + cx, fy * xc[:, 1] / xc[:, 2] + cy], 1)
+    return np.hypot(*(uv - image.xys).T)
+
+
+#: How near its 3D point's projection a 2D point of the scan's model lies: the workspace's
+#: observations are exact projections, so only rounding separates them.
+EXACT_PX = 1e-6
+
+
+def check_sparse_fits_the_scan_images(scan, min_observations=2 * len(POINTS), tolerance=EXACT_PX):
+    """The scan's ``sparse/`` read as COLMAP reads a workspace: every image named as a file in
+    ``images/``, its camera that file's size, each 2D point within ``tolerance`` px of its 3D
+    point's projection and inside the image. Returns the model."""
+    model = read_model(scan / "sparse")
+    files = {p.name for p in (scan / "images").iterdir()}
+    assert len(model.images) == len(files)
+    seen = 0
+    for im in model.images.values():
+        assert im.name in files, (im.name, files)
+        h, w = cv2.imread(str(scan / "images" / im.name)).shape[:2]
+        cam = model.cameras[im.camera_id]
+        assert (cam.width, cam.height) == (w, h), (im.name, cam.width, cam.height, w, h)
+        err = pinhole_reprojection_errors(model, im)
+        assert err.size == 0 or err.max() < tolerance, (im.name, err)
+        assert np.all((im.xys >= 0) & (im.xys <= [w, h])), im.xys
+        seen += err.size
+    assert seen >= min_observations, "too few observations kept: the check would be vacuous"
+    return model
+
+
+def test_the_scan_s_sparse_model_is_a_colmap_model_of_the_scan_s_own_images(converted):
     ws, scan = converted
-    kept, src = read_model(scan / "sparse"), read_model(ws / "sparse" / "0")
-    assert kept.images.keys() == src.images.keys() and len(kept.points) == len(POINTS)
-    np.testing.assert_array_equal(kept.cameras[2].params, OPENCV)
+    model = check_sparse_fits_the_scan_images(scan)
+    src = read_model(ws / "sparse" / "0")
+    meta = json.loads((scan / "views.json").read_text())
+    assert {r["image_id"]: r["file"] for r in meta["views"]} == {i: im.name for i, im in model.images.items()}
+    for iid, im in model.images.items():  # poses, ids and points are the source's
+        np.testing.assert_array_equal(im.qvec, src.images[iid].qvec)
+        np.testing.assert_array_equal(im.tvec, src.images[iid].tvec)
+        assert im.camera_id == src.images[iid].camera_id
+    assert sorted(model.points) == sorted(src.points)
+    np.testing.assert_array_equal(model.cameras[2].params, OPENCV[:4])  # the pinhole part of the OPENCV camera
+    # The distorted view's 2D points moved, far more than the check above allows: it is not vacuous.
+    moved = np.abs(model.images[7].xys - src.images[7].xys[model.images[7].point3D_ids >= 0]).max()
+    assert moved > 1e4 * EXACT_PX, moved
+
+
+def test_pycolmap_reads_the_scan_s_sparse_model_as_a_model_of_its_images(converted):
+    pycolmap = pytest.importorskip("pycolmap", reason="pycolmap (the test extra) reads the model as COLMAP does")
+    _, scan = converted
+    rec = pycolmap.Reconstruction(str(scan / "sparse"))
+    assert rec.num_images() == len(IMAGES) and rec.num_points3D() == len(POINTS)
+    checked = 0
+    for image in rec.images.values():
+        h, w = cv2.imread(str(scan / "images" / image.name)).shape[:2]
+        cam = rec.cameras[image.camera_id]
+        assert (cam.model_name, cam.width, cam.height) == ("PINHOLE", w, h)
+        observed = [p for p in image.points2D if p.has_point3D()]
+        checked += len(observed)
+        for p in observed:
+            uv = image.project_point(rec.points3D[p.point3D_id].xyz)
+            assert uv is not None and np.hypot(*(np.ravel(uv) - p.xy)) < EXACT_PX, (image.name, uv, p.xy)
+    assert checked >= 2 * len(POINTS), "too few observations: the check would be vacuous"
+
+
+def test_an_observation_outside_the_undistorted_image_is_dropped_and_its_point_kept():
+    from ucsnet_deploy.colmap.convert import scan_model
+    from ucsnet_deploy.formats.colmap_model import ColmapCamera, ColmapImage, ColmapPoint, SparseModel
+
+    cam = ColmapCamera(2, "OPENCV", W, H, np.array(OPENCV))
+    # Barrel distortion: the distorted image's corner lies beyond the undistorted image's.
+    im = ColmapImage(7, np.array([1.0, 0, 0, 0]), np.zeros(3), 2, "b_view.png",
+                     np.array([[1.0, 1.0], OPENCV[2:4], [30.0, 20.0]]), np.array([1, 2, -1]))
+    points = {1: ColmapPoint(1, np.array([-0.6, -0.5, 1.0]), np.zeros(3, np.uint8), 0.1, np.array([7]), np.array([0])),
+              2: ColmapPoint(2, np.array([0.0, 0.0, 5.0]), np.zeros(3, np.uint8), 0.1, np.array([7]), np.array([1]))}
+    out = scan_model(SparseModel({2: cam}, {7: im}, points), [(7, "00000000.png", cam)])
+    kept = out.images[7]
+    assert kept.name == "00000000.png" and list(kept.point3D_ids) == [2]  # the corner's and the unobserving one's gone
+    np.testing.assert_allclose(kept.xys, [OPENCV[2:4]], atol=1e-9)  # the principal point stays
+    assert sorted(out.points) == [1, 2] and len(out.points[1].image_ids) == 0
+    assert list(out.points[2].image_ids) == [7] and list(out.points[2].point2D_idxs) == [0]
+
+
+def test_a_scan_written_before_keeps_the_source_model_and_is_read_as_the_new_one(converted, tmp_path):
+    """A version 1 scan's sparse/ is the source model as COLMAP wrote it: read_scan_model gives
+    it as a scan written now has it."""
+    import shutil
+
+    from ucsnet_deploy.colmap.convert import read_scan_model
+    from ucsnet_deploy.formats.colmap_model import write_model
+
+    ws, scan = converted
+    old = tmp_path / "old"
+    shutil.copytree(scan, old)
+    shutil.rmtree(old / "sparse")
+    write_model(old / "sparse", read_model(ws / "sparse" / "0"))
+    meta = json.loads((old / "views.json").read_text())
+    (old / "views.json").write_text(json.dumps({**meta, "version": 1}))
+    new, was = read_scan_model(scan), read_scan_model(old)
+    assert read_model(old / "sparse").cameras[2].model == "OPENCV"  # not vacuous: it is the source's
+    assert new.images.keys() == was.images.keys() and new.points.keys() == was.points.keys()
+    for iid, im in new.images.items():
+        assert was.images[iid].name == im.name
+        np.testing.assert_array_equal(was.images[iid].point3D_ids, im.point3D_ids)
+        np.testing.assert_allclose(was.images[iid].xys, im.xys, atol=1e-9)
+    for cid, cam in new.cameras.items():
+        assert (was.cameras[cid].model, was.cameras[cid].width) == (cam.model, cam.width)
+        np.testing.assert_array_equal(was.cameras[cid].params, cam.params)
+
+
+# --------------------------------------------------------------------------------------------
+# Images resized after the reconstruction (COLMAP's images_2)
+
+
+def halve_images(ws, size=(W // 2, H // 2)):
+    for path in (ws / "images").iterdir():
+        img = cv2.imread(str(path))
+        cv2.imwrite(str(path), cv2.resize(img, size, interpolation=cv2.INTER_AREA))
+
+
+@pytest.fixture(scope="module")
+def halved(tmp_path_factory, converted):
+    """``converted``'s workspace with every image replaced by its half-size copy, converted."""
+    root = tmp_path_factory.mktemp("colmap-ws-half")
+    ws = write_workspace(root / "ws")
+    halve_images(ws)
+    assert run_cli(ws, "--out", root / "scan") == 0
+    return ws, root / "scan"
+
+
+def project_points(cam, X):
+    xc = X @ cam.extrinsic[:3, :3].T + cam.extrinsic[:3, 3]
+    uv = xc @ cam.intrinsic.T
+    return uv[:, :2] / uv[:, 2:]
+
+
+def test_half_size_images_give_cams_of_half_the_focal_length_that_see_every_point_where_the_image_has_it(
+        converted, halved):
+    _, full = converted
+    _, half = halved
+    for vid in range(len(IMAGES)):
+        a = read_cam(full / "cams" / f"{vid:08d}_cam.txt")
+        b = read_cam(half / "cams" / f"{vid:08d}_cam.txt")
+        np.testing.assert_array_equal(b.extrinsic, a.extrinsic)
+        assert (b.depth_min, b.depth_interval) == (a.depth_min, a.depth_interval)
+        np.testing.assert_allclose(b.intrinsic[[0, 1], [0, 1]], a.intrinsic[[0, 1], [0, 1]] / 2, rtol=1e-12)
+        # Pixel (0, 0) the centre of the top-left pixel: a half-size image's pixel centre u is the full one's
+        # (u + 0.5) / 2 - 0.5, not u / 2.
+        np.testing.assert_allclose(project_points(b, POINTS), (project_points(a, POINTS) + 0.5) / 2 - 0.5,
+                                   atol=1e-9)
+    check_sparse_fits_the_scan_images(half)
+
+
+def test_a_half_size_undistorted_image_is_the_full_size_one_halved(converted, halved):
+    """The undistortion of a half-size image samples where the full-size one does: the two agree
+    far better than the full-size image moved by one half-size pixel does."""
+    _, full = converted
+    _, half = halved
+    vid = sorted(IMAGES).index("b_view.png")  # the OPENCV camera: undistorted
+    a = cv2.imread(str(full / "images" / f"{vid:08d}.png")).astype(np.float64)
+    b = cv2.imread(str(half / "images" / f"{vid:08d}.png")).astype(np.float64)
+    halved_a = cv2.resize(a, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+    inner = (slice(8, H // 2 - 8), slice(8, W // 2 - 8))
+    err = np.abs(b - halved_a)[inner].mean()
+    moved = np.abs(np.roll(halved_a, 1, axis=1) - halved_a)[inner].mean()
+    assert err < 0.25 * moved, (err, moved)
+
+
+def test_resized_images_are_warned_about_once_naming_the_factor(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    halve_images(ws)
+    assert run_cli(ws, "--out", tmp_path / "scan") == 0
+    warned = [s for s in capsys.readouterr().err.splitlines() if "resized after the reconstruction" in s]
+    assert len(warned) == 1 and "by 0.5" in warned[0] and f"{W // 2}x{H // 2}" in warned[0], warned
+    meta = json.loads((tmp_path / "scan" / "views.json").read_text())
+    assert [r["resized_from"] for r in meta["views"]] == [[W, H]] * len(IMAGES)
+    assert any("resized after the reconstruction" in n for n in meta["notes"])
+
+
+def test_images_resized_by_two_factors_are_refused(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    halve_images(ws, (W // 2, H // 3))
+    refused(capsys, tmp_path, ws, expect=[str(ws / "images" / "a_view.png"), f"image is {W // 2}x{H // 3}",
+                                          f"its camera 1 in the model is {W}x{H}"])
+
+
+def test_images_of_which_only_some_were_resized_are_refused(tmp_path, capsys):
+    ws = write_workspace(tmp_path / "ws")
+    path = ws / "images" / "c_view.png"
+    cv2.imwrite(str(path), cv2.resize(cv2.imread(str(path)), (W // 2, H // 2), interpolation=cv2.INTER_AREA))
+    refused(capsys, tmp_path, ws, expect=[str(path), f"{W // 2}x{H // 2}", f"a_view.png is {W}x{H}",
+                                          "the same size"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ import struct
 import numpy as np
 import pytest
 
-from ucsnet_deploy.colmap.cameras import intrinsic_matrix, project, undistort_image
+from ucsnet_deploy.colmap.cameras import (intrinsic_matrix, is_uniform_resize, normalised_points, project, rescaled,
+                                         undistort_image)
 from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.formats.colmap_dense import (read_array, read_fusion_cfg, read_patch_match_cfg, write_array,
                                                 write_fusion_cfg, write_patch_match_cfg)
@@ -125,6 +126,58 @@ def test_projection_of_every_model_matches_pycolmap(model):
     expected = pycolmap.Camera(model=model.name, width=640, height=480, params=params).img_from_cam(X)
     u, v = project(ColmapCamera(1, model.name, 640, 480, params), X[:, 0], X[:, 1])
     np.testing.assert_allclose(np.column_stack([u, v]), expected, atol=1e-8)
+
+
+def _camera_params(model, lead_values=(500.0, 520.0)):
+    """Parameters of ``model`` with a distortion that is exercised (as above)."""
+    rng = np.random.default_rng(model.model_id)
+    n = len(model.params)
+    params = np.zeros(n)
+    lead = 1 if model.params[0] == "f" else 2
+    params[:lead] = lead_values[:lead]
+    params[lead:lead + 2] = [320.5, 240.5]
+    params[lead + 2:] = rng.uniform(-0.05, 0.05, n - lead - 2)
+    if model.name == "EUCM":
+        params[-2:] = [0.6, 1.1]
+    if model.name == "FOV":
+        params[-1] = 0.9
+    return params
+
+
+PERSPECTIVE = [m for m in CAMERA_MODELS.values() if m.name != "EQUIRECTANGULAR"]
+
+
+@pytest.mark.parametrize("model", PERSPECTIVE, ids=lambda m: m.name)
+@pytest.mark.parametrize("size", [(320, 240), (321, 241), (1280, 960)])
+def test_a_camera_rescaled_to_its_resized_image_is_pycolmaps_rescale(model, size):
+    params = _camera_params(model)
+    theirs = pycolmap.Camera(model=model.name, width=640, height=480, params=params)
+    theirs.rescale(*size)
+    ours = rescaled(ColmapCamera(1, model.name, 640, 480, params), *size)
+    assert (ours.width, ours.height) == (theirs.width, theirs.height) == size
+    np.testing.assert_allclose(ours.params, theirs.params, rtol=1e-15)
+
+
+@pytest.mark.parametrize("model", PERSPECTIVE, ids=lambda m: m.name)
+def test_normalised_points_invert_the_projection_of_every_model_as_pycolmap_does(model):
+    rng = np.random.default_rng(model.model_id)
+    params = _camera_params(model)
+    cam = ColmapCamera(1, model.name, 640, 480, params)
+    x, y = rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.5, 0.5, 200)
+    u, v = project(cam, x, y)
+    xs, ys, ok = normalised_points(cam, u, v)
+    assert ok.all()
+    np.testing.assert_allclose(np.column_stack([xs, ys]), np.column_stack([x, y]), atol=1e-9)
+    theirs = pycolmap.Camera(model=model.name, width=640, height=480, params=params).cam_from_img(
+        np.column_stack([u, v]))
+    np.testing.assert_allclose(np.column_stack([xs, ys]), theirs, atol=1e-6)
+
+
+@pytest.mark.parametrize("camera, image, uniform", [
+    ((320, 240), (160, 120), True), ((321, 241), (160, 120), True), ((320, 240), (640, 480), True),
+    ((320, 240), (320, 240), False), ((320, 240), (160, 80), False), ((320, 240), (161, 119), False)])
+def test_a_resize_is_uniform_where_one_factor_gives_both_sides_within_half_a_pixel(camera, image, uniform):
+    assert is_uniform_resize(camera, image) == uniform
 
 
 def test_quaternion_round_trip_over_all_angles():
