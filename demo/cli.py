@@ -51,14 +51,15 @@ def main(argv=None):
     out = Path(args.out)
     for part in ("scene", "export", "run"):  # each replaced as a whole below
         check_apart(out / part, {"--checkpoint": ckpt}, "--out")
-    _check_before_work(out, ckpt)
+    read = _check_before_work(out, ckpt)
     t0 = time.perf_counter()
     scene_dir = out / "scene"
     print(f"[1/4] generating held-out scene (seed {args.seed}, {w}x{h}, {args.views} views) -> {scene_dir}")
     synthesize(scene_dir, seed=args.seed, views=args.views, width=w, height=h, cloud=True)
     export_dir = out / "export"
     print(f"[2/4] exporting {ckpt.name} -> {export_dir}")
-    export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m))
+    export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m), read=read)
+    del read
     run_dir = out / "run"
     print(f"[3/4] ucs-run with fusion -> {run_dir}")
     # ucs-run's default backend (auto: the fastest installed that meets fp32 parity; the report says which).
@@ -87,17 +88,20 @@ def main(argv=None):
     return 0
 
 
-def _check_before_work(out: Path, ckpt: Path) -> None:
+def _check_before_work(out: Path, ckpt: Path):
     """What the later steps would refuse, refused before the scene is generated: a part of OUT
     that is not a previous output of its step (someone's files would be deleted), and a
-    checkpoint that cannot be read or does not fit the network."""
+    checkpoint that cannot be read or does not fit the network. Returns the checkpoint object
+    read, for the export to take instead of reading the file again."""
     from ucsnet_deploy.common.fsutil import check_replaceable
     from ucsnet_deploy.export.exporter import REPLACE_RULE as EXPORT_RULE
-    from ucsnet_deploy.models.checkpoint import load_model
+    from ucsnet_deploy.models.checkpoint import model_from, read_checkpoint
     from ucsnet_deploy.runtime.outdir import check_output
     from ucsnet_deploy.synth.scene import REPLACE_RULE as SCENE_RULE
 
     check_replaceable(out / "scene", **SCENE_RULE)
     check_replaceable(out / "export", **EXPORT_RULE)
     check_output(out / "run" / "scene")
-    load_model(ckpt)
+    read = read_checkpoint(ckpt)
+    model_from(read, ckpt)  # fits the network (what the export builds from it)
+    return read

@@ -87,8 +87,15 @@ REPLACE_RULE = {"is_replaceable": _is_previous_export, "own_entries": _is_export
 
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
                       verify: bool = True, trust_checkpoint: bool = False, cases=DEFAULT_CASES,
-                      threads: int | None = None, portable: bool = False, log=print, settings: dict | None = None) -> dict:
+                      threads: int | None = None, portable: bool = False, log=print, settings: dict | None = None,
+                      read=None) -> dict:
     """Export ``checkpoint`` to ``out_dir`` and return the manifest.
+
+    ``read``: the checkpoint object already read from ``checkpoint``
+    (:func:`~ucsnet_deploy.models.checkpoint.read_checkpoint`, trusted as ``trust_checkpoint``
+    says), which is then not read again (a checkpoint takes about a second to read; ``ucs-demo``
+    reads it first, to refuse a bad one before any work). ``checkpoint`` still names it in
+    messages and gives the manifest its sha256.
 
     ``config``: the configuration to export with; where it is ``None``, each of ``settings``
     (``planes``, ``interval_scale``, ``sampling``; ``None`` values ignored), else what the
@@ -117,7 +124,8 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
     check_apart(out_dir, {"CHECKPOINT": checkpoint}, "--out")  # before the export replaces out_dir
     check_replaceable(out_dir, **REPLACE_RULE)  # before the checkpoint is loaded
     t0 = time.perf_counter()
-    obj = read_checkpoint(checkpoint, trust_checkpoint)
+    obj = read_checkpoint(checkpoint, trust_checkpoint) if read is None else read
+    del read
     recorded = recorded_settings(obj, checkpoint)
     if config is None:
         config = inference_config(obj, checkpoint, **(settings or {}))

@@ -177,6 +177,38 @@ def test_ucs_demo_with_two_views_fuses_with_the_one_source_each_view_has(tmp_pat
     assert seen == [1]
 
 
+def test_ucs_demo_reads_the_checkpoint_once_and_hands_it_to_the_export(tmp_path, monkeypatch, capsys):
+    """ucs-demo read the checkpoint to refuse a bad one early, and the export read it again
+    (about a second): the export now takes the object read. Stopped after the export's model is
+    built (no graph is exported)."""
+    import ucsnet_deploy.export.exporter as exporter
+    import ucsnet_deploy.models.checkpoint as checkpoint
+    from ucsnet_deploy.common.errors import UcsError
+    from ucsnet_deploy.demo import cli as demo_cli
+
+    reads, built = [], []
+    real_read, real_model_from = checkpoint.read_checkpoint, checkpoint.model_from
+
+    def read_checkpoint(path, *args, **kwargs):
+        reads.append(path)
+        return real_read(path, *args, **kwargs)
+
+    def model_from(obj, path, config=None):
+        built.append(obj)
+        return real_model_from(obj, path, config)
+
+    def stop(config):
+        raise UcsError("stopped here by the test")
+
+    monkeypatch.setattr(checkpoint, "read_checkpoint", read_checkpoint)
+    monkeypatch.setattr(checkpoint, "model_from", model_from)
+    monkeypatch.setattr(exporter, "graph_specs", stop)  # the first step after the export's model
+    assert demo_cli.main(["--out", str(tmp_path / "demo"), "--size", "64x64", "--views", "2"]) == 2
+    assert "stopped here by the test" in capsys.readouterr().err
+    assert len(reads) == 1, reads
+    assert len(built) == 2 and built[0] is built[1], "the export did not build its model from the object read"
+
+
 _PRINTER = """
 import select
 import sys
