@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 
 from ucsnet_deploy.common.errors import ExportDirError
+from ucsnet_deploy.common.options import Option
 
 from .base import Backend, BackendOptions
 
@@ -27,7 +28,7 @@ BACKENDS = {
 
 def backend_class(name: str) -> type[Backend]:
     if name not in BACKENDS:
-        raise ExportDirError(f"--backend {name}: expected one of {', '.join(BACKENDS)}")
+        raise ExportDirError(Option("backend", name), f": expected one of {', '.join(BACKENDS)}")
     module, _, cls = BACKENDS[name].partition(":")
     return getattr(importlib.import_module(module), cls)
 

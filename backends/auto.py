@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 
 from ucsnet_deploy.common.errors import ExportDirError
+from ucsnet_deploy.common.options import Option, run_flag
 
 from .base import Backend, BackendOptions
 
@@ -44,12 +45,12 @@ def choose_backend(options: BackendOptions, available_providers=None) -> tuple[s
         return "onnxruntime", "--providers names onnxruntime execution providers"
     missing = openvino_import_error()
     if options.precision != "fp32" or options.keep_buffers is not None:
-        flag = (f"--precision {options.precision}" if options.precision != "fp32"
-                else "--keep-buffers" if options.keep_buffers else "--release-buffers")
+        option = (Option("precision", options.precision) if options.precision != "fp32"
+                  else Option("keep_buffers", options.keep_buffers))
         if missing:
-            raise ExportDirError(f"{flag}: only the openvino backend offers it, and OpenVINO cannot be imported "
-                                 f"here ({missing}); pip install openvino, or leave out {flag}")
-        return "openvino", f"{flag} runs on OpenVINO only"
+            raise ExportDirError(option, ": only the openvino backend offers it, and OpenVINO cannot be imported "
+                                 f"here ({missing}); pip install openvino, or leave out ", option)
+        return "openvino", f"{run_flag(option)} runs on OpenVINO only"
     providers = ort_providers() if available_providers is None else list(available_providers)
     for name in GPU_BACKENDS:
         provider = backend_class(name).default_providers[0]
@@ -71,7 +72,8 @@ class AutoBackend(Backend):
     def check_options(cls, options: BackendOptions) -> None:
         """What auto cannot know before choosing; the chosen backend checks the rest."""
         if options.precision not in cls.precisions:
-            raise ExportDirError(f"--precision {options.precision}: expected one of {', '.join(cls.precisions)}")
+            raise ExportDirError(Option("precision", options.precision),
+                                 f": expected one of {', '.join(cls.precisions)}")
 
     def __new__(cls, export_dir, options: BackendOptions | None = None, manifest: dict | None = None, **kwargs):
         from . import backend_class

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
+from ucsnet_deploy.common.options import Option
 
 #: The most threads a backend is given: a pool of thousands (a typo for 10) takes gigabytes and
 #: minutes to start on a small machine.
@@ -82,20 +83,22 @@ class Backend:
 
     @classmethod
     def check_options(cls, options: BackendOptions) -> None:
-        """Refuse options this backend cannot honour, naming the flag."""
+        """Refuse options this backend cannot honour: an :class:`ExportDirError` whose ``option``
+        names the field (each front end says it its own way: ``--release-buffers``, ``keep_buffers=False``)."""
         if options.precision not in cls.precisions:
             others = [n for n in ("openvino",) if n != cls.name]
-            hint = f"; use --backend {others[0]} for reduced precision" if others and options.precision != "fp32" else ""
-            raise ExportDirError(f"--precision {options.precision}: the {cls.name} backend runs "
-                                 f"{', '.join(cls.precisions)} only{hint}")
+            hint = (("; use ", Option("backend", others[0]), " for reduced precision")
+                    if others and options.precision != "fp32" else ())
+            raise ExportDirError(Option("precision", options.precision),
+                                 f": the {cls.name} backend runs {', '.join(cls.precisions)} only", *hint)
         if options.keep_buffers is not None and not cls.supports_keep_buffers:
-            flag = "--keep-buffers" if options.keep_buffers else "--release-buffers"
-            raise ExportDirError(f"{flag}: does not apply to the {cls.name} backend (only openvino)")
+            raise ExportDirError(Option("keep_buffers", options.keep_buffers),
+                                 f": does not apply to the {cls.name} backend (only openvino)")
         if options.providers and not cls.supports_providers:
-            raise ExportDirError(f"--providers: does not apply to the {cls.name} backend (onnxruntime only)")
+            raise ExportDirError(Option("providers"), f": does not apply to the {cls.name} backend (onnxruntime only)")
         if options.threads is not None and not 1 <= int(options.threads) <= MAX_THREADS:
-            raise ExportDirError(f"--threads {options.threads}: expected 1 to {MAX_THREADS} (this machine has "
-                                 f"{os.cpu_count()} cores)")
+            raise ExportDirError(Option("threads", options.threads), f": expected 1 to {MAX_THREADS} (this machine "
+                                 f"has {os.cpu_count()} cores)")
 
     def __init__(self, export_dir, options: BackendOptions | None = None, manifest: dict | None = None, **kwargs):
         """Open the export at ``export_dir``; ``options`` or their fields as keywords

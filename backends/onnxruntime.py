@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
+from ucsnet_deploy.common.options import Option
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
 from .base import Backend, BackendOptions
@@ -43,13 +44,14 @@ def available_providers() -> list[str]:
     return ort.get_available_providers()
 
 
-def check_providers(requested, flag: str = "--providers") -> list[str]:
-    """``requested`` if this onnxruntime has every one of them (an error naming ``flag`` otherwise)."""
+def check_providers(requested, option: Option | None = None) -> list[str]:
+    """``requested`` if this onnxruntime has every one of them (an error naming ``option``,
+    by default ``providers``, otherwise)."""
     avail = available_providers()
     unknown = [p for p in requested if p not in avail]
     if unknown:
-        raise ExportDirError(f"{flag}: {', '.join(unknown)} not available in this onnxruntime "
-                             f"(available: {', '.join(avail)})")
+        raise ExportDirError(option or Option("providers"), f": {', '.join(unknown)} not available in this "
+                             f"onnxruntime (available: {', '.join(avail)})")
     return list(requested)
 
 
@@ -85,7 +87,7 @@ class OnnxRuntimeGraphs(Backend):
     def _open(self, export_dir, options: BackendOptions, manifest: dict | None) -> None:
         self.export = read_export(export_dir, manifest)
         requested = (check_providers(options.providers) if options.providers
-                     else check_providers(self.default_providers, f"--backend {self.name}"))
+                     else check_providers(self.default_providers, Option("backend", self.name)))
         self.threads = options.threads or os.cpu_count()
         self.sessions = {}
         for name in GRAPH_NAMES:

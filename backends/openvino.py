@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from ucsnet_deploy.common.errors import ExportDirError
+from ucsnet_deploy.common.options import Option
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
 from .base import Backend, BackendOptions, ChannelsLastOps, ChannelsLastVolume
@@ -32,11 +33,12 @@ def check_precision(precision: str, capabilities=None, compiled_type: str | None
     the inference precision a compiled model reports (``f32``, ``bf16``, ``f16``); each is
     checked when given."""
     if capabilities is not None and _OV_CAPABILITY[precision] not in capabilities:
-        raise ExportDirError(f"--precision {precision}: this CPU has no {_OV_CAPABILITY[precision]} support in "
-                             f"OpenVINO (it offers {', '.join(capabilities)}); use --precision fp32")
+        raise ExportDirError(Option("precision", precision), f": this CPU has no {_OV_CAPABILITY[precision]} "
+                             f"support in OpenVINO (it offers {', '.join(capabilities)}); use ",
+                             Option("precision", "fp32"))
     if compiled_type is not None and compiled_type != _OV_PRECISION[precision]:
-        raise ExportDirError(f"--precision {precision}: OpenVINO compiled the graph for {compiled_type} "
-                             "instead; use --precision fp32")
+        raise ExportDirError(Option("precision", precision), f": OpenVINO compiled the graph for {compiled_type} "
+                             "instead; use ", Option("precision", "fp32"))
 
 
 class OpenVinoGraphs(Backend):
@@ -74,7 +76,8 @@ class OpenVinoGraphs(Backend):
         try:
             import openvino as ov
         except ImportError:
-            raise ExportDirError("--backend openvino: OpenVINO cannot be imported (pip install openvino)") from None
+            raise ExportDirError(Option("backend", "openvino"), ": OpenVINO cannot be imported (pip install "
+                                 "openvino)") from None
         self.export = read_export(export_dir, manifest)
         precision = self.precision = options.precision
         threads = options.threads

@@ -31,6 +31,7 @@ from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.backends.export_dir import read_export
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.options import run_flag
 from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import open_scan, select_sources
 from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, run_view
@@ -310,12 +311,16 @@ def parse_contender(name: str):
     try:  # the backend's own refusals (:keep where it means nothing), before anything is built
         cls.check_options(options)
     except UcsError as e:
-        why = str(e)
-        for option in ("--keep-buffers", "--release-buffers"):  # ucs-run's flags; here the suffix
-            if why.startswith(option):
-                why = f":{flag}" + why[len(option):]
-        raise UcsError(f"--backends {name}: {why}") from None
+        raise UcsError(f"--backends {name}: {e.phrased(contender_part)}") from None
     return backend, options
+
+
+def contender_part(option) -> str:
+    """An option a backend's refusal names, as a contender says it: ``keep_buffers`` as its suffix
+    (``:keep``, ``:release``), any other as ``ucs-run``'s flag (ucs-bench has the same)."""
+    if option.name == "keep_buffers":
+        return ":keep" if option.value else ":release"
+    return run_flag(option)
 
 
 def default_contenders(available_providers, openvino: bool = True) -> list[str]:

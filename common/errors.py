@@ -6,12 +6,40 @@ was expected. The command-line layer catches it once and prints it without a tra
 
 from __future__ import annotations
 
+import copy
 import functools
 import sys
 
+from .options import Option, run_flag
+
 
 class UcsError(Exception):
-    """An error caused by the user's input: bad file, bad option, unwritable directory."""
+    """An error caused by the user's input: bad file, bad option, unwritable directory.
+
+    A message that names an option holds it as an :class:`~.options.Option` among its parts
+    (``UcsError(Option("threads", 0), ": expected 1 to 1024")``): ``str()`` says it as ``ucs-run``'s
+    flag (``--threads 0: ...``), :meth:`phrased` and :meth:`reworded` as another front end says it,
+    and ``option`` names the option the error concerns (the first one named; None where none is).
+    """
+
+    def __init__(self, *parts):
+        self.parts = parts
+        self.option = next((p.name for p in parts if isinstance(p, Option)), None)
+        super().__init__(*((self.phrased(run_flag),) if self.option is not None else parts))
+
+    def phrased(self, say) -> str:
+        """The message with each option it names said by ``say(option)``."""
+        if self.option is None:
+            return str(self)
+        return "".join(say(p) if isinstance(p, Option) else str(p) for p in self.parts)
+
+    def reworded(self, say) -> "UcsError":
+        """This error, of its own type, with its options said by ``say`` (itself where it names none)."""
+        if self.option is None:
+            return self
+        other = copy.copy(self)
+        other.args = (self.phrased(say),)
+        return other
 
 
 class CheckpointError(UcsError):

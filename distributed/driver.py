@@ -31,8 +31,8 @@ from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.runtime.outdir import OutputLock, claim_output, clean_leftovers
 from ucsnet_deploy.runtime.pipeline import Timer
 from ucsnet_deploy.runtime.report import format_summary
-from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, finish_scan, open_scans, remove_view,
-                                       scan_output, skipped_scan_report, start_scan)
+from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, check_max_size, finish_scan, open_scans,
+                                       remove_view, scan_output, skipped_scan_report, start_scan)
 
 from .cluster import DEFAULT_THREADS, WORKER_START_TIMEOUT_S, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
 from .worker import ViewJob, ViewWorker, WorkerSetup, pack_export, remove_marker, write_marker
@@ -169,6 +169,7 @@ def run_scans_ray(path, export_dir, out_root, options: RunOptions, backend: str 
     require_ray()
     scans, unopened = open_scans(path, options, out_root, export_dir)
     export = read_export(export_dir)
+    check_max_size(options, export.config.size_multiple)
     backend_class(backend).check_options(backend_options)
     out_root = Path(out_root).resolve()
     _check_writable(out_root)

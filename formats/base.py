@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.common.options import Option
 
 
 @dataclass(eq=False)
@@ -142,7 +143,7 @@ def check_depth_range(camera: Camera, depth_range, rule: str) -> None:
             f"{at}: ambiguous depth line '{camera.depth_min:g} {camera.depth_interval:g}': read as DEPTH_MIN "
             f"DEPTH_INTERVAL (the MVSNet convention, the reading taken) it gives d_max {d_max:.6g}, "
             f"{d_max / d_min:.0f} x d_min, which no scene spans; if the second value is DEPTH_MAX, write the "
-            f"four-value form 'DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM DEPTH_MAX' and run with --use-depth-max")
+            f"four-value form 'DEPTH_MIN DEPTH_INTERVAL DEPTH_NUM DEPTH_MAX' and run with ", Option("use_depth_max", True))
     if not (np.isfinite(d_min) and np.isfinite(d_max) and 0 < d_min and d_max < FLOAT32_DEPTHS[1]):
         raise ScanError(f"{at}: depth range [{d_min:.6g}, {d_max:.6g}] ({rule}) is not finite and positive in float32")
     if not d_max > d_min * (1 + 1e-6):

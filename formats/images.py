@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError
+from ucsnet_deploy.common.options import Option
 
 from .textfile import read_bytes
 
@@ -114,7 +115,7 @@ def check_pixels(path, size, max_pixels: int | None) -> None:
     if max_pixels and size is not None and size[0] * size[1] > max_pixels:
         raise ScanError(f"{path}: image is {size[0]}x{size[1]} ({size[0] * size[1]} pixels, "
                         f"{size[0] * size[1] / 1e6:.3g} megapixels), above the limit of {max_pixels} pixels "
-                        f"(--max-pixels): refused before decoding")
+                        "(", Option("max_pixels"), "): refused before decoding")
 
 
 def load_image(path, max_pixels: int | None = DEFAULT_MAX_PIXELS, reduce: int = 1) -> np.ndarray:
@@ -145,6 +146,19 @@ def reduction_for(size, target) -> int:
         if size[0] // r >= 2 * target[0] and size[1] // r >= 2 * target[1]:
             return r
     return 1
+
+
+def max_size_refusal(max_width: int, max_height: int, multiple: int) -> str | None:
+    """Why ``max_width`` x ``max_height`` cannot be the largest processed size (None where it
+    can): the one rule of ``ucs-run --max-size`` and the API's ``max_size``. Each side must be at
+    least the export's size ``multiple`` (``model.size_multiple`` of its manifest): :func:`network_size`
+    floors every side to a multiple of it, so a smaller one leaves no image a pixel, and each image
+    would be refused in turn."""
+    for side, value in (("width", max_width), ("height", max_height)):
+        if value < multiple:
+            return (f"a {side} of {value} leaves no image a side of {multiple} pixels after resizing ({multiple}: "
+                    "the export's size multiple, model.size_multiple in its manifest.json)")
+    return None
 
 
 def network_size(width: int, height: int, max_width: int, max_height: int,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ucsnet_deploy.backends.args import add_backend_arguments, backend_options
@@ -12,8 +13,26 @@ from ucsnet_deploy.distributed.args import add_ray_arguments, ray_options
 
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE
 
-from .fusion import FusionSettings
+from .fusion import FusionSettingError, FusionSettings, check_setting
 from .pipeline import OPS
+
+
+def fusion_setting(field: str):
+    """An argparse type for fusion setting ``field``: a number of its kind within its bounds, as
+    :func:`~.fusion.check_setting` holds them (a value out of them is a usage error naming the flag)."""
+    kind = FusionSettings.BOUNDS[field].kind
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = text
+        try:
+            return check_setting(field, value)
+        except FusionSettingError as e:
+            raise argparse.ArgumentTypeError(f"expected {e.expected}, got {text!r}") from None
+
+    return parse
 
 
 def build_parser():
@@ -34,18 +53,18 @@ def build_parser():
     p.add_argument("--fuse", action="store_true", help="also write fused.ply, fused by geometric consistency")
     p.add_argument("--max-pixels", type=number_type(int, minimum=1), default=DEFAULT_MAX_PIXELS,
                    help="refuse images with more pixels than this, from their header, before decoding")
-    p.add_argument("--fuse-reprojection", type=number_type(above=0), default=fs.max_reprojection_px,
+    p.add_argument("--fuse-reprojection", type=fusion_setting("max_reprojection_px"), default=fs.max_reprojection_px,
                    help="fusion: largest reprojection error in pixels")
-    p.add_argument("--fuse-relative-depth", type=number_type(above=0), default=fs.max_relative_depth,
+    p.add_argument("--fuse-relative-depth", type=fusion_setting("max_relative_depth"), default=fs.max_relative_depth,
                    help="fusion: largest relative depth difference")
-    p.add_argument("--fuse-min-views", type=number_type(int, minimum=0), default=fs.min_consistent,
+    p.add_argument("--fuse-min-views", type=fusion_setting("min_consistent"), default=fs.min_consistent,
                    help="fusion: source views that must agree")
-    p.add_argument("--fuse-confidence", type=number_type(minimum=0, maximum=1), default=fs.min_confidence,
+    p.add_argument("--fuse-confidence", type=fusion_setting("min_confidence"), default=fs.min_confidence,
                    help="fusion: smallest stage-3 confidence kept")
     p.add_argument("--colmap-output", action="store_true",
                    help="also write OUT/<scan>/colmap/: the depth and normal maps as a COLMAP dense workspace "
                         "(stereo/depth_maps/*.geometric.bin, normal_maps, fusion.cfg, sparse/ in the scan's world "
-                        "frame) for colmap stereo_fusion or pycolmap.stereo_fusion; an earlier one is replaced "
+                        "frame, recentred far from the origin: shift.json) for colmap stereo_fusion or pycolmap.stereo_fusion; an earlier one is replaced "
                         "only with nothing added (write stereo_fusion's output elsewhere)")
     add_backend_arguments(p)
     p.add_argument("--portable", action="store_true", help="the same as --backend portable")

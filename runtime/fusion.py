@@ -23,11 +23,61 @@ angles) is dropped. The confidence is the reference's stage-3 confidence at the 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import numbers
+from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
+from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.formats.ply import PointCloud
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """What a fusion setting takes: a ``kind`` (int: a count; float: any finite real number) from
+    ``lowest`` (excluded where ``above``) to ``highest`` (None: no upper bound)."""
+
+    kind: type
+    lowest: float
+    highest: float | None = None
+    above: bool = False
+
+    def expected(self) -> str:
+        what = "an int" if self.kind is int else "a finite number"
+        if self.highest is not None:
+            return f"{what} from {self.lowest:g} to {self.highest:g}"
+        return f"{what} {'more than' if self.above else 'of at least'} {self.lowest:g}"
+
+    def holds(self, value) -> bool:
+        return (math.isfinite(value) and (value > self.lowest if self.above else value >= self.lowest)
+                and (self.highest is None or value <= self.highest))
+
+
+class FusionSettingError(UcsError, ValueError):
+    """A fusion setting out of its :class:`Bounds` (or not a number of its kind: ``wrong_type``):
+    ``field`` names it, ``expected`` says what it takes. Each front end says the setting its own
+    way (``ucs-run`` as its ``--fuse-*`` flag, the API as ``fusion.<field>``)."""
+
+    def __init__(self, field: str, value, expected: str, wrong_type: bool = False):
+        self.field, self.value, self.expected, self.wrong_type = field, value, expected, wrong_type
+        super().__init__(f"{field}: expected {expected}, got {value!r}")
+
+    def __reduce__(self):  # pickled (to and from a worker) with its fields, not its message
+        return type(self), (self.field, self.value, self.expected, self.wrong_type)
+
+
+def check_setting(field: str, value):
+    """``value`` if fusion setting ``field`` takes it (:data:`FusionSettings.BOUNDS`), else a
+    :class:`FusionSettingError`. A bool is no number here (True is no count of views)."""
+    bounds = FusionSettings.BOUNDS[field]
+    kind = numbers.Integral if bounds.kind is int else numbers.Real
+    if not isinstance(value, kind) or isinstance(value, (bool, np.bool_)):
+        raise FusionSettingError(field, value, bounds.expected(), wrong_type=True)
+    if not bounds.holds(value):
+        raise FusionSettingError(field, value, bounds.expected())
+    return value
 
 
 @dataclass(frozen=True)
@@ -42,6 +92,21 @@ class FusionSettings:
     #: On a plane the departure is the square of the relative depth change per pixel (1 % at a
     #: grazing 10 % per pixel); a step between surfaces of relative height j gives j / 2.
     normal_max_departure: float = 0.02
+    #: Each setting's bounds, held here once: what ``ucs-run``'s ``--fuse-*`` options and the
+    #: API's ``fusion`` take (:meth:`check`, :func:`check_setting`).
+    BOUNDS: ClassVar[dict] = {
+        "max_reprojection_px": Bounds(float, 0, above=True), "max_relative_depth": Bounds(float, 0, above=True),
+        "min_consistent": Bounds(int, 0), "min_confidence": Bounds(float, 0, 1), "sources": Bounds(int, 0),
+        "normal_max_departure": Bounds(float, 0, above=True),
+    }
+
+    def check(self) -> "FusionSettings":
+        """These settings, or a :class:`FusionSettingError` naming the first one out of its
+        bounds (:data:`BOUNDS`: what ``ucs-run``'s ``--fuse-*`` options and the API's ``fusion``
+        take alike)."""
+        for f in fields(self):
+            check_setting(f.name, getattr(self, f.name))
+        return self
 
 
 @dataclass

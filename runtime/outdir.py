@@ -16,6 +16,7 @@ import shutil
 from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.options import Option
 from ucsnet_deploy.common.fsutil import (STAGED_FILE, TEMPFILE_RANDOM, check_replaceable, clean_stale_directories,
                                          overlapping_input, staged_file_name)
 
@@ -41,16 +42,18 @@ def check_no_overlap(scan_root: Path, out_scan: Path, export_dir=None) -> None:
     an input's folder perhaps)."""
     scan_root, out_scan = Path(scan_root).resolve(), Path(out_scan).resolve()
     if overlapping_input(out_scan, {"PATH": scan_root}):
-        raise UcsError(f"--out: the output folder {out_scan} would overlap the input scan {scan_root}; "
-                       "choose an --out outside the scan (outputs go to OUT/<scan name>/)")
+        raise UcsError(Option("out"), f": the output folder {out_scan} would overlap the input scan {scan_root}; "
+                       "choose an ", Option("out"), " outside the scan (outputs go to OUT/<scan name>/)")
     if export_dir is not None and overlapping_input(out_scan, {"--model": export_dir}):
-        raise UcsError(f"--out: the output folder {out_scan} would overlap the export {Path(export_dir).resolve()} "
-                       "(--model); choose an --out apart from the export")
+        raise UcsError(Option("out"), f": the output folder {out_scan} would overlap the export "
+                       f"{Path(export_dir).resolve()} (", Option("export_dir"), "); choose an ", Option("out"),
+                       " apart from the export")
     for root, dirs, _ in os.walk(out_scan):  # nothing when it does not exist yet; links are not followed
         for name in dirs:
             if os.path.islink(os.path.join(root, name)):
                 raise UcsError(f"{os.path.join(root, name)}: a link to a folder, inside the output scan; ucs-run "
-                               "writes only into folders of its own (remove the link or choose another --out)")
+                               "writes only into folders of its own (remove the link or choose another ",
+                               Option("out"), ")")
 
 
 class OutputLock:
@@ -119,9 +122,9 @@ def check_output(out_scan: Path, colmap_output: bool = False) -> None:
             shown = ", ".join(taken[:3]) + (f" and {len(taken) - 3} more" if len(taken) > 3 else "")
             raise UcsError(f"{out_scan}: not an output of ucs-run (it has no {RECORDS}/ folder), but it holds {shown}, "
                            "names a run writes: it would write into them or remove them, so the folder is refused "
-                           "(choose another --out, or move those out)")
+                           "(choose another ", Option("out"), ", or move those out)")
     if colmap_output:
-        check_workspace(out_scan, "--colmap-output replaces it")
+        check_workspace(out_scan, Option("colmap_output", True), " replaces it")
 
 
 def claim_output(out_scan: Path, colmap_output: bool = False) -> None:
@@ -134,16 +137,17 @@ def claim_output(out_scan: Path, colmap_output: bool = False) -> None:
         raise UcsError(f"{Path(out_scan) / RECORDS}: cannot be created ({exc.strerror})") from None
 
 
-def check_workspace(out_scan: Path, why: str) -> None:
-    """Refuse ``OUT/<scan>/colmap/`` where a run must replace or remove it (``why`` says which)
-    but it is not a workspace of ucs-run's, or it holds what the user added (COLMAP's own
-    ``fused.ply``, say): those would be deleted with it."""
+def check_workspace(out_scan: Path, *why) -> None:
+    """Refuse ``OUT/<scan>/colmap/`` where a run must replace or remove it (``why``, parts of a
+    message as :class:`~ucsnet_deploy.common.errors.UcsError` takes them, says which) but it is not
+    a workspace of ucs-run's, or it holds what the user added (COLMAP's own ``fused.ply``, say):
+    those would be deleted with it."""
     from ucsnet_deploy.colmap.dense_output import REPLACE_RULE
 
     try:
         check_replaceable(Path(out_scan) / "colmap", **REPLACE_RULE)
     except UcsError as exc:
-        raise UcsError(f"{exc}; {why}") from None
+        raise UcsError(f"{exc}; ", *why) from None
 
 
 def clean_leftovers(out_scan: Path) -> list[Path]:

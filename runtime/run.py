@@ -28,12 +28,13 @@ import numpy as np
 
 from ucsnet_deploy.backends import BackendOptions, open_backend
 from ucsnet_deploy.common.errors import ScanError, UcsError
+from ucsnet_deploy.common.options import Option
 from ucsnet_deploy.common.fsutil import sha256_file, write_text_atomic
 from ucsnet_deploy.common.names import MAPS, STAGE_SUFFIXES
 from ucsnet_deploy.common.versions import cpu_description, package_versions
 from ucsnet_deploy.formats import find_scans, select_sources
 from ucsnet_deploy.formats.base import check_view
-from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, load_image
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, load_image, max_size_refusal
 from ucsnet_deploy.formats.mvsnet import find_image, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
 from ucsnet_deploy.formats.ply import write_ply
@@ -368,7 +369,7 @@ def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspa
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
         raise UcsError(f"{backend.export.export_dir}: the {backend.name} backend failed on view {ids[0]:08d} "
                        f"({type(exc).__name__}: {first}); check that the export is complete (ucs-export again) "
-                       "and that the machine has the memory for this size (--max-size)") from None
+                       "and that the machine has the memory for this size (", Option("max_size"), ")") from None
 
 
 def scan_output(scan, out_root: Path, export_dir=None) -> Path:
@@ -549,13 +550,22 @@ def open_scans(path, options: RunOptions, out_root=None, export_dir=None):
     return scans, unopened
 
 
+def check_max_size(options: RunOptions, multiple: int) -> None:
+    """Refuse a ``max_size`` with a side below the export's size ``multiple``
+    (:func:`~ucsnet_deploy.formats.images.max_size_refusal`), before any image is read."""
+    why = max_size_refusal(options.max_width, options.max_height, multiple)
+    if why:
+        raise UcsError(Option("max_size", options.max_size), f": {why}")
+
+
 def check_fusion_sources(scan, min_consistent: int) -> None:
     """Refuse ``--fuse-min-views`` above the most sources any view of ``scan`` has (its pair.txt
     ranks them; fusion checks a point against all of them): no point could be kept, and the run
     would end in an empty ``fused.ply``."""
     most = max((len(entry[1]) for entry in scan.pairs), default=0)
     if min_consistent > most:
-        raise ScanError(f"--fuse-min-views {min_consistent}: a point is kept where that many of its view's sources "
+        raise ScanError(Option("fusion.min_consistent", min_consistent), ": a point is kept where that many of its "
+                        "view's sources "
                         f"agree, but no view of {scan.root} has more than {most} sources (its pair.txt): expected "
                         f"at most {most}")
 
@@ -579,6 +589,7 @@ def run_scans(path, export_dir, out_root, options: RunOptions, backend: str = "a
 def run_opened(scans, unopened, opened, out_root, options: RunOptions, command_line=None, log=print) -> list[dict]:
     """:func:`run_scans` for scans :func:`open_scans` opened, in a backend already open
     (``opened``; the Python API's model)."""
+    check_max_size(options, opened.config.size_multiple)
     if options.ops == "fast":
         from ucsnet_deploy.custom_ops.fast import set_threads
 

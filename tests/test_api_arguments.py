@@ -273,17 +273,6 @@ def test_run_says_the_keyword_where_ucs_run_names_its_flag(api_workdir, model, t
     assert not (tmp_path / "out" / "scan").exists()
 
 
-def test_keywords_leave_other_commands_flags_as_they_are():
-    """A command of another tool suggested in a message keeps its flags (they are that tool's)."""
-    from ucsnet_deploy.api import _keywords
-
-    assert _keywords("x.ckpt: a file; export it first: ucs-export x.ckpt --out EXPORT_DIR, then give it") == \
-        "x.ckpt: a file; export it first: ucs-export x.ckpt --out EXPORT_DIR, then give it"
-    assert _keywords("--threads 0: expected 1 to 1024; use --backend openvino or --precision fp32") == \
-        "threads=0: expected 1 to 1024; use backend='openvino' or precision='fp32'"
-    assert _keywords("--release-buffers: does not apply") == "keep_buffers=False: does not apply"
-
-
 def test_every_refusal_of_the_api_is_a_ucs_error_that_one_except_catches(api_workdir, model):
     """The documented promise: ``except UcsError`` catches every user error of the API."""
     from ucsnet_deploy import api

@@ -255,3 +255,58 @@ def test_read_ply_bad_file_names_the_file_and_the_problem(tmp_path, damage, what
     with pytest.raises(UcsError) as exc:
         read_ply(bad)
     assert str(bad) in str(exc.value) and what in str(exc.value)
+
+
+#: ucs-run's flag of each fusion setting it takes (the others, sources and normal_max_departure,
+#: are the API's only)
+FUSION_FLAGS = {"max_reprojection_px": "--fuse-reprojection", "max_relative_depth": "--fuse-relative-depth",
+                "min_consistent": "--fuse-min-views", "min_confidence": "--fuse-confidence"}
+#: Values around each setting's bounds, good and bad
+PROBES = [-1, 0, 0.5, 1, 2, 1.5, float("nan"), float("inf")]
+
+
+def _ucs_run_takes(flag: str, value, capsys) -> bool:
+    from ucsnet_deploy.runtime.cli import build_parser
+
+    try:
+        build_parser().parse_args(["scan", "--model", "m", "--out", "o", flag, str(value)])
+    except SystemExit as exc:
+        err = capsys.readouterr().err
+        assert exc.code == 2 and f"argument {flag}: expected" in err, err  # a usage error naming the flag
+        return False
+    return True
+
+
+def _api_takes(field: str, value) -> bool:
+    from ucsnet_deploy import api
+
+    try:
+        api._checked_fusion(FusionSettings(**{field: value}), FusionSettings)
+    except api.ArgumentError as exc:
+        assert str(exc).startswith(f"fusion.{field}: expected "), str(exc)
+        return False
+    return True
+
+
+@pytest.mark.parametrize("field", list(FusionSettings.BOUNDS))
+def test_fusion_settings_check_holds_the_bounds_that_ucs_run_and_the_api_both_apply(field, capsys):
+    """The API's fusion= and ucs-run's --fuse-* options each stated the bounds; now check() holds
+    them, and each front end takes exactly what it takes (an int setting: whole numbers only)."""
+    from ucsnet_deploy.runtime.fusion import FusionSettingError
+
+    kind = FusionSettings.BOUNDS[field].kind
+    refused = 0
+    for value in PROBES:
+        value = int(value) if kind is int and float(value).is_integer() else value
+        try:
+            FusionSettings(**{field: value}).check()
+            taken = True
+        except FusionSettingError as exc:
+            assert exc.field == field and not str(exc).startswith("--"), str(exc)
+            taken = False
+        refused += not taken
+        assert _api_takes(field, value) == taken, (field, value)
+        if field in FUSION_FLAGS:
+            assert _ucs_run_takes(FUSION_FLAGS[field], value, capsys) == taken, (field, value)
+    assert 0 < refused < len(PROBES), "the probes do not straddle the bounds: the test is vacuous"
+    assert FusionSettings().check() == FusionSettings()

@@ -357,6 +357,19 @@ def test_bad_option_fails_cleanly_naming_it(args, needle, base_scan, exported, t
     assert_clean_failure(capsys, rc, out, needle)
 
 
+def test_a_max_size_below_the_exports_size_multiple_is_refused_before_any_view(base_scan, exported, tmp_path,
+                                                                               capsys, monkeypatch):
+    """--max-size 20x128 was taken and every image then refused in turn ("too small for the
+    network after resizing"); now refused at once, naming the flag and the export's multiple."""
+    import ucsnet_deploy.runtime.run as run
+
+    monkeypatch.setattr(run, "run_scan", lambda *a, **k: pytest.fail("a scan was run"))
+    out = tmp_path / "out"
+    rc = ucs_run(base_scan, exported, out, "--max-size", "20x128")
+    assert rc == 2
+    assert_clean_failure(capsys, rc, out, "--max-size 20x128: a width of 20", "32 pixels", "size multiple")
+
+
 def test_missing_scan_directory_fails_cleanly(exported, tmp_path, capsys):
     rc = ucs_run(tmp_path / "no_such_scan", exported, tmp_path / "out")
     assert_clean_failure(capsys, rc, tmp_path / "out", str(tmp_path / "no_such_scan"))

@@ -37,10 +37,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import numbers
 import os
-import re
 
 import numpy as np
 
@@ -50,7 +48,7 @@ from ucsnet_deploy.backends.base import MAX_THREADS
 from ucsnet_deploy.common.errors import ArrayError, ScanError, UcsError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
 from ucsnet_deploy.formats.base import check_geometry, check_view
-from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, resize_for_network
+from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, max_size_refusal, resize_for_network
 from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, Workspace, get_ops, load_view_input,
                                             prepare_for_size, run_view)
 
@@ -162,8 +160,8 @@ def _checked_max_pixels(max_pixels) -> int | None:
 
 def _checked_max_size(max_size, multiple: int) -> tuple[int, int]:
     """``max_size`` as ``(width, height)``: two ints, each at least the export's size ``multiple``
-    (``ucs-run --max-size`` takes any positive sides; one below the multiple leaves no image any
-    pixel after resizing, so it is refused here, before any image is read)."""
+    (:func:`~ucsnet_deploy.formats.images.max_size_refusal`, the rule ``ucs-run --max-size``
+    follows too), refused here, before any image is read."""
     expected = f"(width, height), two ints of at least {multiple} (the export's size multiple)"
     try:
         pair = tuple(max_size) if not isinstance(max_size, (str, bytes, dict)) else None
@@ -174,10 +172,11 @@ def _checked_max_size(max_size, multiple: int) -> tuple[int, int]:
     for side, value in zip(("width", "height"), pair):
         if not _is_int(value):
             raise ArrayError(f"max_size: expected {expected}, got {_shown(max_size)}: the {side} is {_shown(value)}")
-        if value < multiple:
-            raise ArrayError(f"max_size: expected {expected}, got {tuple(int(v) for v in pair)}: a {side} of "
-                             f"{int(value)} leaves no image a side of {multiple} pixels after resizing")
-    return int(pair[0]), int(pair[1])
+    width, height = int(pair[0]), int(pair[1])
+    why = max_size_refusal(width, height, multiple)
+    if why:
+        raise ArrayError(f"max_size: expected {expected}, got {(width, height)}: {why}")
+    return width, height
 
 
 def _checked_providers(providers) -> tuple[str, ...] | None:
@@ -199,21 +198,17 @@ def _checked_providers(providers) -> tuple[str, ...] | None:
 
 def _checked_fusion(fusion, settings_type):
     """``fusion`` a :class:`~ucsnet_deploy.runtime.fusion.FusionSettings` with the values
-    ``ucs-run``'s ``--fuse-*`` options take (named by field: ``fusion.min_consistent``)."""
+    ``ucs-run``'s ``--fuse-*`` options take (its :meth:`check`; named by field: ``fusion.min_consistent``)."""
+    from ucsnet_deploy.runtime.fusion import FusionSettingError
+
     if not isinstance(fusion, settings_type):
         raise ArgumentTypeError(f"fusion: expected a ucsnet_deploy.runtime.fusion.FusionSettings "
                                 f"(FusionSettings(min_consistent=3), say), got {_shown(fusion)}")
-    for field, positive in (("max_reprojection_px", True), ("max_relative_depth", True),
-                            ("min_confidence", False), ("normal_max_departure", True)):
-        value = getattr(fusion, field)
-        what = "more than 0" if positive else "from 0 to 1"
-        if not isinstance(value, numbers.Real) or isinstance(value, (bool, np.bool_)):
-            raise ArgumentTypeError(f"fusion.{field}: expected a number {what}, got {_shown(value)}")
-        if not (math.isfinite(value) and (value > 0 if positive else 0 <= value <= 1)):
-            raise ArgumentError(f"fusion.{field}: expected a finite number {what}, got {value!r}")
-    _checked_int(fusion.min_consistent, "fusion.min_consistent", "source views that must agree on a point",
-                 minimum=0)
-    _checked_int(fusion.sources, "fusion.sources", "sources a point is checked against, at most", minimum=0)
+    try:
+        fusion.check()
+    except FusionSettingError as e:
+        kind, got = (ArgumentTypeError, _shown(e.value)) if e.wrong_type else (ArgumentError, repr(e.value))
+        raise kind(f"fusion.{e.field}: expected {e.expected}, got {got}") from None
 
 
 def _checked_run_options(options: dict, run_options, ops: str, multiple: int) -> dict:
@@ -240,8 +235,11 @@ def _checked_run_options(options: dict, run_options, ops: str, multiple: int) ->
         options["views"] = _checked_views(options["views"])
     for side in ("max_width", "max_height"):
         if side in options:
-            options[side] = _checked_int(options[side], side, f"the largest processed image's {side[4:]}; less "
-                                         "than the export's size multiple leaves no image a pixel", minimum=multiple)
+            value = options[side] = _checked_int(options[side], side, f"the largest processed image's {side[4:]}")
+            why = max_size_refusal(*((value, multiple) if side == "max_width" else (multiple, value)), multiple)
+            if why:
+                raise ArgumentError(f"{side}: expected an int of at least {multiple} (the export's size multiple), "
+                                    f"got {value}: {why}")
     for flag in ("use_depth_max", "overwrite", "keep_going", "fuse", "progress", "colmap_output"):
         if flag in options:
             options[flag] = _checked_bool(options[flag], flag)
@@ -253,64 +251,25 @@ def _checked_run_options(options: dict, run_options, ops: str, multiple: int) ->
     return options
 
 
-#: ``ucs-run``'s flags as the API's keywords say them: (keyword, how the flag's value shows: "str"
-#: quoted, "num" as it is, None: the flag takes none).
-_FLAG_KEYWORDS = {
-    "--backend": ("backend", "str"), "--precision": ("precision", "str"), "--threads": ("threads", "num"),
-    "--providers": ("providers", None), "--keep-buffers": ("keep_buffers=True", None),
-    "--release-buffers": ("keep_buffers=False", None), "--portable": ("backend='portable'", None),
-    "--ops": ("ops", "str"), "--views": ("views", "num"), "--max-size": ("max_size", None),
-    "--max-pixels": ("max_pixels", "num"), "--use-depth-max": ("use_depth_max=True", None),
-    "--fuse": ("fuse=True", None), "--fuse-min-views": ("fusion.min_consistent", "num"),
-    "--fuse-reprojection": ("fusion.max_reprojection_px", "num"),
-    "--fuse-relative-depth": ("fusion.max_relative_depth", "num"),
-    "--fuse-confidence": ("fusion.min_confidence", "num"), "--colmap-output": ("colmap_output=True", None),
-    "--keep-going": ("keep_going=True", None), "--overwrite": ("overwrite=True", None),
-    "--out": ("out", None), "--model": ("export_dir", None),
-}
-_FLAG = re.compile(r"(?<![\w-])(--[a-z][a-z-]*)(?: ([\w.+-]+))?")
-#: A command of another tool suggested in a message (``ucs-export CKPT --out EXPORT_DIR``): its
-#: flags are that tool's, and stay.
-_OTHER_COMMAND = re.compile(r"(\bucs-(?!run\b)[a-z]+\b[^;)]*)")
-
-
-def _keywords(message: str) -> str:
-    """``message`` with ``ucs-run``'s flags said as the API's keywords (``--threads 0`` as
-    ``threads=0``, ``--release-buffers`` as ``keep_buffers=False``)."""
-
-    def keyword(m: re.Match) -> str:
-        if m.group(1) not in _FLAG_KEYWORDS:
-            return m.group(0)
-        name, kind = _FLAG_KEYWORDS[m.group(1)]
-        value = m.group(2)
-        if value is None:
-            return name
-        if kind == "str" and re.fullmatch(r"[\w.+-]+", value) and not value.isdigit():
-            return f"{name}={value!r}"
-        if kind == "num" and re.fullmatch(r"[-+]?\d[\d.e+-]*", value):
-            return f"{name}={value}"
-        return f"{name} {value}"
-
-    parts = _OTHER_COMMAND.split(message)
-    return "".join(part if i % 2 else _FLAG.sub(keyword, part) for i, part in enumerate(parts))
+def _keyword(option) -> str:
+    """An option a message names (:class:`~ucsnet_deploy.common.options.Option`) as the API's
+    keyword: with the value where the message shows one (``threads=0``, ``precision='bf16'``,
+    ``keep_buffers=False``), else the keyword alone (``out``, ``providers``)."""
+    return f"{option.name}={option.value!r}" if option.shown else option.name
 
 
 def _in_keywords(function):
-    """``function`` with the :class:`UcsError` it raises worded with the API's keywords (the code
-    underneath is ``ucs-run``'s and names its flags)."""
+    """``function`` with the :class:`UcsError` it raises saying the options it names as the API's
+    keywords (the code underneath is ``ucs-run``'s, whose messages say its flags)."""
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
         try:
             return function(*args, **kwargs)
         except UcsError as exc:
-            message = _keywords(str(exc))
-            if message == str(exc):
+            reworded = exc.reworded(_keyword)
+            if reworded is exc:
                 raise
-            try:
-                reworded = type(exc)(message)
-            except Exception:  # an error type that takes other arguments: left as it is
-                raise exc from None
             raise reworded from None
 
     return wrapper
@@ -371,7 +330,7 @@ class Model:
             check_view(cams[0], 0, list(enumerate(cams))[1:], (d_min, d_max), "as given",
                        lambda i: f"extrinsics[{i}]")
         except ScanError as e:
-            raise ArrayError(_keywords(str(e))) from None
+            raise ArrayError(e.phrased(_keyword)) from None
         resized = {}
         for i, (img, cam) in enumerate(zip(images, cams)):
             try:
@@ -529,5 +488,5 @@ def open_export(export_dir, backend: str = "auto", threads: int | None = None, p
     try:  # what the backend cannot honour (bf16 on onnxruntime, keep_buffers off openvino), before opening it
         backend_class(backend).check_options(options)
     except UcsError as exc:
-        raise ArgumentError(_keywords(str(exc))) from None
+        raise ArgumentError(exc.phrased(_keyword)) from None
     return Model(open_backend(backend, export_dir, options), ops)
