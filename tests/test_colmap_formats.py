@@ -109,17 +109,9 @@ def test_every_camera_model_has_pycolmaps_id_name_and_parameter_count():
 @pytest.mark.parametrize("model", [m for m in CAMERA_MODELS.values() if m.name != "EQUIRECTANGULAR"],
                          ids=lambda m: m.name)
 def test_projection_of_every_model_matches_pycolmap(model):
-    rng = np.random.default_rng(model.model_id)
-    n = len(model.params)
-    params = np.zeros(n)
-    lead = 1 if model.params[0] == "f" else 2
-    params[:lead] = [500.0, 520.0][:lead]
-    params[lead:lead + 2] = [320.5, 240.5]
-    params[lead + 2:] = rng.uniform(-0.05, 0.05, n - lead - 2)
-    if model.name == "EUCM":
-        params[-2:] = [0.6, 1.1]
-    if model.name == "FOV":
-        params[-1] = 0.9
+    params = _camera_params(model)
+    n, lead = len(model.params), 1 if model.params[0] == "f" else 2
+    rng = np.random.default_rng(model.model_id + 1000)
     if n > lead + 2:
         assert np.any(params[lead + 2:] != 0)  # the distortion terms are exercised
     X = np.column_stack([rng.uniform(-0.6, 0.6, 200), rng.uniform(-0.5, 0.5, 200), np.ones(200)])
@@ -129,7 +121,7 @@ def test_projection_of_every_model_matches_pycolmap(model):
 
 
 def _camera_params(model, lead_values=(500.0, 520.0)):
-    """Parameters of ``model`` with a distortion that is exercised (as above)."""
+    """Parameters of ``model`` with a distortion that is exercised."""
     rng = np.random.default_rng(model.model_id)
     n = len(model.params)
     params = np.zeros(n)
