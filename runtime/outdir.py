@@ -27,6 +27,11 @@ WRITE_TEST = re.compile(rf"{re.escape(WRITE_TEST_PREFIX)}{TEMPFILE_RANDOM}")
 #: Files and folders that describe the scan's views as a whole: stale as soon as any view changes,
 #: or the options they were made with (the fusion's, say: ``run.products_identity``).
 PRODUCTS = ("fused.ply", "eval.json", "report.json", "report.html", "colmap")
+#: The products made with each key of ``run.products_identity`` (beyond the views' maps): a run
+#: whose key differs from the earlier run's removes those only. The fusion's go with ``eval.json``
+#: (its ``--points`` figures are of the cloud) and the reports (which show both).
+PRODUCTS_OF = {"fusion": ("fused.ply", "eval.json", "report.json", "report.html"),
+               "colmap_output": ("colmap",)}
 #: Where a run keeps its views' records; made before anything else is written, so a folder that
 #: has it is an output of ucs-run (one whose first run was killed included).
 RECORDS = "records"
@@ -176,12 +181,12 @@ def clean_leftovers(out_scan: Path) -> list[Path]:
     return removed
 
 
-def remove_products(out_scan: Path) -> None:
-    """Remove the scan's products (:data:`PRODUCTS`); a ``colmap/`` holding more than the
-    workspace a run wrote is refused first (:func:`check_workspace`)."""
-    if (Path(out_scan) / "colmap").exists():
+def remove_products(out_scan: Path, names=PRODUCTS) -> None:
+    """Remove the scan's products ``names`` (default all: :data:`PRODUCTS`); a ``colmap/``
+    holding more than the workspace a run wrote is refused first (:func:`check_workspace`)."""
+    if "colmap" in names and (Path(out_scan) / "colmap").exists():
         check_workspace(out_scan, "this run changes the maps or the options it was made with, so it would be removed")
-    for name in PRODUCTS:
+    for name in names:
         path = Path(out_scan) / name
         if path.is_dir():
             shutil.rmtree(path)

@@ -43,8 +43,8 @@ from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
 from .pipeline import ScanFeatures, Timer, Workspace, get_ops, load_view_input, prepare_for_size, run_view
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
-from .outdir import (WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output, claim_output, clean_leftovers,
-                     remove_products)
+from .outdir import (PRODUCTS, PRODUCTS_OF, WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output,
+                     claim_output, clean_leftovers, remove_products)
 from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
 
 
@@ -405,8 +405,12 @@ def start_scan(scan, backend, out: Path, options: RunOptions) -> _ScanRun:
     # rebuilds those it is asked for). First of all: a colmap/ it may not remove refuses the run
     # before anything is removed.
     previous = _previous_report(out)
-    if run.todo or gone or previous.get("identity") != run.identity or previous.get("products") != run.products:
+    if run.todo or gone or previous.get("identity") != run.identity or not isinstance(previous.get("products"), dict):
         remove_products(out)
+    else:  # the same maps: only the products whose own options changed go (--colmap-output keeps eval.json)
+        changed = {k for k in {*previous["products"], *run.products}
+                   if previous["products"].get(k) != run.products.get(k)}
+        remove_products(out, sorted({name for k in changed for name in PRODUCTS_OF.get(k, PRODUCTS)}))
     for vid in gone:
         remove_view(out, vid)
     if gone:

@@ -306,3 +306,31 @@ def test_a_run_killed_while_writing_its_products_leaves_no_page_or_report_of_an_
     if (out / "report.json").is_file():
         points = len(read_ply(out / "fused.ply").points)
         assert report_of(out)["fusion"]["points"] == points
+
+
+@pytest.mark.parametrize("toggled", ["on", "off"])
+def test_toggling_colmap_output_alone_keeps_the_evaluation_and_replaces_only_the_workspace(
+        toggled, scan, exported, tmp_path):
+    """The maps and the fusion unchanged: eval.json (of those maps and that cloud) stays, and the
+    output is what a fresh run with the second options writes, with that eval.json beside it."""
+    out = tmp_path / "out" / scan.name
+    first, second = ((), ("--colmap-output",)) if toggled == "on" else (("--colmap-output",), ())
+    args = ("--views", 3, "--fuse")
+    assert ucs_run(scan, out.parent, exported, *args, *first) == 0
+    assert (out / "colmap").is_dir() == (toggled == "off")
+    evaluate(out, scan)
+    evaluation = (out / "eval.json").read_bytes()
+    assert ucs_run(scan, out.parent, exported, *args, *second) == 0
+    assert report_of(out)["skipped"] == ref_ids(scan)  # the views were not redone
+    assert (out / "eval.json").read_bytes() == evaluation
+    assert (out / "colmap").is_dir() == (toggled == "on")
+    fresh = tmp_path / "fresh" / scan.name
+    assert ucs_run(scan, fresh.parent, exported, *args, *second) == 0
+    fusion_txt = "colmap/stereo/FUSION.txt"  # it names the workspace's own path
+    if toggled == "on":
+        assert ((out / fusion_txt).read_text().replace(str(out.parent), "OUT")
+                == (fresh / fusion_txt).read_text().replace(str(fresh.parent), "OUT"))
+        (out / fusion_txt).write_bytes((fresh / fusion_txt).read_bytes())
+    assert_same_as_fresh(out, fresh, extra={"eval.json"})
+    html = (out / "report.html").read_text()
+    assert "stage3" in html or "stage 3" in html  # the page shows the kept evaluation's table
