@@ -25,11 +25,12 @@ class UcsError(Exception):
     def __init__(self, *parts):
         self.parts = parts
         self.option = next((p.name for p in parts if isinstance(p, Option)), None)
-        super().__init__(*((self.phrased(run_flag),) if self.option is not None else parts))
+        # One message however many parts it was built of (a plain one of several is joined too).
+        super().__init__(*((self.phrased(run_flag),) if self.option is not None or len(parts) > 1 else parts))
 
     def phrased(self, say) -> str:
         """The message with each option it names said by ``say(option)``."""
-        if self.option is None:
+        if self.option is None and len(self.parts) <= 1:
             return str(self)
         return "".join(say(p) if isinstance(p, Option) else str(p) for p in self.parts)
 

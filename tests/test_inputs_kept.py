@@ -315,6 +315,9 @@ def test_ucs_run_keeps_what_the_user_added_to_its_colmap_workspace(rerun, export
     err = refused_untouched("ucs-run", run_argv(scan, exported, run.parent, *rerun), capsys, tmp_path,
                             str(run / "colmap"), "fused.ply, fused.ply.vis")
     assert "which this tool does not write" in err
+    assert "', '" not in err and "('" not in err, err  # one sentence, not the parts of a message
+    if rerun[0] == "--views":
+        assert "; this run changes the maps or the options it was made with" in err, err
     # Without the additions, the same run goes ahead.
     (run / "colmap" / "fused.ply").unlink()
     (run / "colmap" / "fused.ply.vis").unlink()

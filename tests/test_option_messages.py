@@ -121,3 +121,15 @@ def test_ucs_run_and_the_api_refuse_a_max_size_by_one_rule_naming_the_multiple_a
         assert api_refused.startswith("max_size: "), api_refused
         for message in (run_refused, api_refused):
             assert f"{multiple} pixels" in message and "size multiple" in message, message
+
+
+def test_an_error_built_of_several_plain_parts_is_one_message_and_survives_pickling():
+    import pickle
+
+    from ucsnet_deploy.common.errors import ScanError
+
+    exc = ScanError("colmap: holds fused.ply; ", "this run would remove it")
+    assert str(exc) == "colmap: holds fused.ply; this run would remove it"
+    assert exc.option is None and exc.phrased(str) == str(exc)
+    again = pickle.loads(pickle.dumps(exc))
+    assert type(again) is ScanError and str(again) == str(exc)
