@@ -30,7 +30,7 @@ def fusion_setting(field: str):
         try:
             return check_setting(field, value)
         except FusionSettingError as e:
-            raise argparse.ArgumentTypeError(f"expected {e.expected}, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected {e.expected}, got {text}") from None
 
     return parse
 

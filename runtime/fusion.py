@@ -43,12 +43,16 @@ class Bounds:
     lowest: float
     highest: float | None = None
     above: bool = False
+    #: What the setting is, said after the bounds.
+    meaning: str = ""
 
     def expected(self) -> str:
         what = "an int" if self.kind is int else "a finite number"
         if self.highest is not None:
-            return f"{what} from {self.lowest:g} to {self.highest:g}"
-        return f"{what} {'more than' if self.above else 'of at least'} {self.lowest:g}"
+            bounds = f"{what} from {self.lowest:g} to {self.highest:g}"
+        else:
+            bounds = f"{what} {'more than' if self.above else 'of at least'} {self.lowest:g}"
+        return f"{bounds} ({self.meaning})" if self.meaning else bounds
 
     def holds(self, value) -> bool:
         return (math.isfinite(value) and (value > self.lowest if self.above else value >= self.lowest)
@@ -95,9 +99,13 @@ class FusionSettings:
     #: Each setting's bounds, held here once: what ``ucs-run``'s ``--fuse-*`` options and the
     #: API's ``fusion`` take (:meth:`check`, :func:`check_setting`).
     BOUNDS: ClassVar[dict] = {
-        "max_reprojection_px": Bounds(float, 0, above=True), "max_relative_depth": Bounds(float, 0, above=True),
-        "min_consistent": Bounds(int, 0), "min_confidence": Bounds(float, 0, 1), "sources": Bounds(int, 0),
-        "normal_max_departure": Bounds(float, 0, above=True),
+        "max_reprojection_px": Bounds(float, 0, above=True, meaning="the largest reprojection error in pixels"),
+        "max_relative_depth": Bounds(float, 0, above=True, meaning="the largest relative depth difference"),
+        "min_consistent": Bounds(int, 0, meaning="source views that must agree on a point"),
+        "min_confidence": Bounds(float, 0, 1, meaning="the smallest stage-3 confidence kept"),
+        "sources": Bounds(int, 0, meaning="sources a point is checked against, at most"),
+        "normal_max_departure": Bounds(float, 0, above=True, meaning="the largest departure of a depth from its "
+                                                                     "neighbours' mean that gets a normal, relative"),
     }
 
     def check(self) -> "FusionSettings":

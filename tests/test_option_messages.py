@@ -120,7 +120,7 @@ def test_ucs_run_and_the_api_refuse_a_max_size_by_one_rule_naming_the_multiple_a
         assert run_refused.startswith(f"--max-size {width}x{height}: "), run_refused
         assert api_refused.startswith("max_size: "), api_refused
         for message in (run_refused, api_refused):
-            assert f"{multiple} pixels" in message and "size multiple" in message, message
+            assert f"{multiple} pixels" in message and message.count("size multiple") == 1, message
 
 
 def test_an_error_built_of_several_plain_parts_is_one_message_and_survives_pickling():
@@ -133,3 +133,26 @@ def test_an_error_built_of_several_plain_parts_is_one_message_and_survives_pickl
     assert exc.option is None and exc.phrased(str) == str(exc)
     again = pickle.loads(pickle.dumps(exc))
     assert type(again) is ScanError and str(again) == str(exc)
+
+
+@pytest.mark.parametrize("flag, field, bad, meaning", [
+    ("--fuse-min-views", "min_consistent", -1, "source views that must agree on a point"),
+    ("--fuse-confidence", "min_confidence", 1.5, "the smallest stage-3 confidence kept"),
+    ("--fuse-reprojection", "max_reprojection_px", 0, "the largest reprojection error in pixels"),
+])
+def test_a_fusion_setting_out_of_bounds_says_what_the_setting_is_in_both_front_ends(flag, field, bad, meaning,
+                                                                                      capsys):
+    import dataclasses
+
+    from ucsnet_deploy import api
+    from ucsnet_deploy.runtime.cli import build_parser
+    from ucsnet_deploy.runtime.fusion import FusionSettings
+
+    with pytest.raises(SystemExit) as stop:
+        build_parser().parse_args(["scan", "--model", "m", "--out", "o", flag, str(bad)])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}: " in err and meaning in err and f"got {bad}" in err and "'" not in err.splitlines()[-1]
+    with pytest.raises(api.ArgumentError) as refused:
+        api._checked_fusion(dataclasses.replace(FusionSettings(), **{field: bad}), FusionSettings)
+    assert str(refused.value).startswith(f"fusion.{field}: ") and meaning in str(refused.value)

@@ -175,7 +175,8 @@ def _checked_max_size(max_size, multiple: int) -> tuple[int, int]:
     width, height = int(pair[0]), int(pair[1])
     why = max_size_refusal(width, height, multiple)
     if why:
-        raise ArrayError(f"max_size: expected {expected}, got {(width, height)}: {why}")
+        raise ArrayError(f"max_size: expected (width, height), two ints of at least {multiple}, got "
+                         f"{(width, height)}: {why}")  # why says what the multiple is
     return width, height
 
 
@@ -238,8 +239,7 @@ def _checked_run_options(options: dict, run_options, ops: str, multiple: int) ->
             value = options[side] = _checked_int(options[side], side, f"the largest processed image's {side[4:]}")
             why = max_size_refusal(*((value, multiple) if side == "max_width" else (multiple, value)), multiple)
             if why:
-                raise ArgumentError(f"{side}: expected an int of at least {multiple} (the export's size multiple), "
-                                    f"got {value}: {why}")
+                raise ArgumentError(f"{side}: expected an int of at least {multiple}, got {value}: {why}")
     for flag in ("use_depth_max", "overwrite", "keep_going", "fuse", "progress", "colmap_output"):
         if flag in options:
             options[flag] = _checked_bool(options[flag], flag)
