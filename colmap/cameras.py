@@ -87,13 +87,21 @@ def pinhole(camera: ColmapCamera) -> ColmapCamera:
                         np.array(focal_and_centre(camera), np.float64))
 
 
+#: The least change of size a resize is taken for: an image a few percent smaller than its camera
+#: (4000x3000 of a 4032x3024 camera) is more likely cropped than resized, and a crop's camera is
+#: not the rescaled one (its principal point moves by the crop's offset).
+MIN_RESIZE_CHANGE = 0.1
+
+
 def is_uniform_resize(camera_size, image_size) -> bool:
-    """Whether ``image_size`` ``(w, h)`` is ``camera_size`` times one factor ``s`` (``s != 1``)
-    within rounding: some ``s`` with ``|W s - w| <= 0.5`` and ``|H s - h| <= 0.5``."""
+    """Whether ``image_size`` ``(w, h)`` is ``camera_size`` times one factor ``s`` within rounding
+    (some ``s`` with ``|W s - w| <= 0.5`` and ``|H s - h| <= 0.5``) that changes the size by at
+    least :data:`MIN_RESIZE_CHANGE` (``|s - 1| >= 0.1``: COLMAP's ``images_2``, not a crop)."""
     (W, H), (w, h) = camera_size, image_size
     if (W, H) == (w, h) or min(W, H, w, h) < 1:
         return False
-    return max((w - 0.5) / W, (h - 0.5) / H) <= min((w + 0.5) / W, (h + 0.5) / H)
+    low, high = max((w - 0.5) / W, (h - 0.5) / H), min((w + 0.5) / W, (h + 0.5) / H)
+    return low <= high and (low <= 1 - MIN_RESIZE_CHANGE or high >= 1 + MIN_RESIZE_CHANGE)
 
 
 def rescaled(camera: ColmapCamera, width: int, height: int) -> ColmapCamera:

@@ -41,6 +41,7 @@ at its corner: ``cx, cy`` gain half a pixel here. Depth is camera z in the scan'
 
 from __future__ import annotations
 
+import itertools
 import json
 import shlex
 import textwrap
@@ -101,14 +102,15 @@ def workspace_shift(cameras) -> np.ndarray | None:
     A shift is made where the run recentred a view (its camera centre beyond
     :data:`~ucsnet_deploy.custom_ops.projection.RECENTRE_BEYOND` times its depth range's far end
     from the origin): the mean camera centre, rounded to the power of ten at or below the largest
-    far end (a round number, which leaves the mean centre within half a depth range of the
+    far end, and to whole units at least (a round number, exact in float64 and in its decimal
+    text, which leaves the mean centre within half a depth range, or half a unit, of the
     origin)."""
     config = UCSNetConfig()
     centres = np.array([camera_centre(c.extrinsic) for c in cameras], np.float64).reshape(-1, 3)
     reach = np.array([config.depth_range(c)[1] for c in cameras], np.float64)
     if not np.any(np.linalg.norm(centres, axis=1) > RECENTRE_BEYOND * reach):
         return None
-    step = 10.0 ** np.floor(np.log10(reach.max()))
+    step = 10.0 ** max(np.floor(np.log10(reach.max())), 0.0)  # whole units at least: a shift written exactly
     return np.round(centres.mean(0) / step) * step
 
 
@@ -256,8 +258,41 @@ def _model_tracks(scan, image_ids: dict[int, int], meta: dict):
     (:func:`~.convert.read_scan_model`: a scan's own, whichever kind it holds), each track the
     written views that observed the point; None where the scan has no model."""
     model = read_scan_model(scan.root, meta)
-    if model is None:
-        return None
+    return None if model is None else model_tracks(model, image_ids)
+
+
+def model_tracks(model: SparseModel, image_ids: dict[int, int]):
+    """``(xyz (P, 3), rgb (P, 3), tracks)`` of the points of ``model`` that views of
+    ``image_ids`` (view id -> image id) observe, each track those views, ascending
+    (:func:`model_tracks_reference`, as arrays)."""
+    view_of = {iid: v for v, iid in image_ids.items()}
+    P = len(model.points)
+    pts = list(model.points.values())
+    lengths = np.fromiter((len(p.image_ids) for p in pts), np.int64, P)
+    iids = np.concatenate([p.image_ids for p in pts]).astype(np.int64) if lengths.sum() else np.zeros(0, np.int64)
+    owner = np.repeat(np.arange(P), lengths)
+    known = np.fromiter(view_of, np.int64, len(view_of))
+    sorter = np.argsort(known, kind="stable")
+    at = np.minimum(np.searchsorted(known, iids, sorter=sorter), max(known.size - 1, 0))
+    found = known[sorter[at]] == iids if known.size else np.zeros(iids.size, bool)
+    views = np.fromiter(view_of.values(), np.int64, len(view_of))[sorter[at[found]]] if known.size else iids[:0]
+    owner = owner[found]
+    order = np.lexsort((views, owner))
+    owner, views = owner[order], views[order]
+    first = np.r_[True, (owner[1:] != owner[:-1]) | (views[1:] != views[:-1])] if owner.size else owner.astype(bool)
+    owner, views = owner[first], views[first]
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]]) if owner.size else owner
+    ends = np.r_[starts[1:], owner.size].astype(np.int64)
+    rows = owner[starts]
+    flat = views.tolist()
+    tracks = [flat[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
+    xyz = np.array([pts[r].xyz for r in rows.tolist()]).reshape(-1, 3)
+    rgb = np.array([pts[r].rgb for r in rows.tolist()], np.uint8).reshape(-1, 3)
+    return xyz, rgb, tracks
+
+
+def model_tracks_reference(model: SparseModel, image_ids: dict[int, int]):
+    """:func:`model_tracks`, point by point: the specification."""
     view_of = {iid: v for v, iid in image_ids.items()}
     xyz, rgb, tracks = [], [], []
     for p in model.points.values():
@@ -308,7 +343,44 @@ def _sees(view, X) -> np.ndarray:
 
 def _sparse_model(cameras, images, views, image_ids, xyz, rgb, tracks) -> SparseModel:
     """The model COLMAP's fusion reads: it pairs views by the points they share, so every
-    point's track is there, each observation a 2D point at the point's projection."""
+    point's track is there, each observation a 2D point at the point's projection
+    (:func:`_sparse_model_reference`, as arrays; tracks naming a view twice, or one not in
+    ``views``, are left to it)."""
+    K = len(tracks)
+    lengths = np.fromiter(map(len, tracks), np.int64, K)
+    flat = np.fromiter(itertools.chain.from_iterable(tracks), np.int64, int(lengths.sum()))
+    owner = np.repeat(np.arange(K), lengths)
+    order = np.lexsort((owner, flat))  # by view, each view's points ascending
+    v_sorted, o_sorted = flat[order], owner[order]
+    twice = (v_sorted[1:] == v_sorted[:-1]) & (o_sorted[1:] == o_sorted[:-1])
+    view_ids = np.fromiter(views, np.int64, len(views))
+    keys = np.fromiter(image_ids, np.int64, len(image_ids))
+    vals = np.fromiter(image_ids.values(), np.int64, len(image_ids))
+    if twice.any() or not np.isin(flat, view_ids).all() or not np.isin(view_ids, keys).all():
+        return _sparse_model_reference(cameras, images, views, image_ids, xyz, rgb, tracks)
+    starts = np.searchsorted(v_sorted, view_ids)
+    ends = np.searchsorted(v_sorted, view_ids, side="right")
+    idx = np.empty(flat.size, np.int64)
+    idx[order] = np.arange(flat.size) - np.searchsorted(v_sorted, v_sorted)  # place among its view's points
+    sorter = np.argsort(keys, kind="stable")
+    image_of = vals[sorter[np.searchsorted(keys, flat, sorter=sorter)]]
+    bounds = np.r_[0, np.cumsum(lengths)].tolist()
+    points = {}
+    for k in range(K):
+        a, b = bounds[k], bounds[k + 1]
+        points[k + 1] = ColmapPoint(k + 1, xyz[k], rgb[k], 0.0, image_of[a:b], idx[a:b])
+    for v, a, b in zip(views, starts.tolist(), ends.tolist()):
+        pids = o_sorted[a:b] + 1
+        _, Kv, E, _ = views[v]
+        u, w, _ = _uvz(Kv, E, xyz[pids - 1].reshape(-1, 3))
+        im = images[image_ids[v]]
+        im.xys = np.stack([u + 0.5, w + 0.5], 1).reshape(-1, 2)
+        im.point3D_ids = pids.astype(np.int64)
+    return SparseModel(cameras, images, points)
+
+
+def _sparse_model_reference(cameras, images, views, image_ids, xyz, rgb, tracks) -> SparseModel:
+    """:func:`_sparse_model`, observation by observation: the specification."""
     obs = {v: [] for v in views}
     points = {}
     for k, track in enumerate(tracks):
@@ -402,7 +474,9 @@ def write_colmap_workspace(run_scan_dir, scan, view_ids, out_dir=None,
                 path.parent.mkdir(parents=True, exist_ok=True)
                 write_array(path, array)
             views[v] = (depth, K, E, _rgb(image_file))
-        tracks = _model_tracks(scan, image_ids, meta) if meta is not None else None
+        # The views written: a run under --keep-going may have done fewer than the scan has.
+        written_ids = {v: image_ids[v] for v in view_ids}
+        tracks = _model_tracks(scan, written_ids, meta) if meta is not None else None
         if tracks is not None and shift is not None:
             tracks = (tracks[0] - shift, *tracks[1:])
         if tracks is None:

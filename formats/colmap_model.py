@@ -296,14 +296,26 @@ def read_model(folder) -> SparseModel:
         also = (f"; {other.name} is there, but a model is in one encoding: convert it to .{ext} (colmap "
                 "model_converter)" if other.is_file() else "")
         raise ScanError(f"{points_path}: no such file (a sparse model has cameras, images and points3D){also}")
+    read = _read_files(folder, ext)
+    _check_model(folder, ext, *read)
+    cameras, (images, _, _), (points, _, _) = read
+    return SparseModel(cameras, images, points, folder)
+
+
+def _read_files(folder: Path, ext: str):
+    """``(cameras, (images, image_at, obs_at), (points, point_at, track_at))`` of the model's
+    three files in encoding ``ext``, each file checked on its own (not yet against the others)."""
     if ext == "bin":
-        cameras = read_cameras_binary(folder / "cameras.bin")
-        images, image_at, obs_at = read_images_binary(folder / "images.bin")
-        points, point_at, track_at = read_points_binary(points_path)
-    else:
-        cameras = read_cameras_text(folder / "cameras.txt")
-        images, image_at, obs_at = read_images_text(folder / "images.txt")
-        points, point_at, track_at = read_points_text(points_path)
+        return (read_cameras_binary(folder / "cameras.bin"), read_images_binary(folder / "images.bin"),
+                read_points_binary(folder / "points3D.bin"))
+    return (read_cameras_text(folder / "cameras.txt"), read_images_text(folder / "images.txt"),
+            read_points_text(folder / "points3D.txt"))
+
+
+def _check_model(folder: Path, ext: str, cameras, read_images, read_points) -> None:
+    """The checks of :func:`read_model` across the files of :func:`_read_files`."""
+    (images, image_at, obs_at), (points, point_at, track_at) = read_images, read_points
+    points_path = folder / f"points3D.{ext}"
     named = {}
     for img in images.values():
         # One file, however spelled: "./a.jpg", "a.jpg" and "sub//a.jpg", "sub/a.jpg" are one each.
@@ -318,28 +330,38 @@ def read_model(folder) -> SparseModel:
         if img.camera_id not in cameras:
             raise ScanError(f"{image_at[img.image_id]}: image {img.image_id} ({img.name}) names camera "
                             f"{img.camera_id}, which {folder / f'cameras.{ext}'} does not define")
-    for pt in points.values():
-        unknown = [int(i) for i in pt.image_ids if int(i) not in images]
-        if unknown:
-            raise ScanError(f"{point_at[pt.point3D_id]}: point {pt.point3D_id}'s track names image "
-                            f"{unknown[0]}, which {folder / f'images.{ext}'} does not define")
-    _check_observations(images, points, obs_at, track_at, folder / f"images.{ext}", points_path)
-    return SparseModel(cameras, images, points, folder)
+    tracks = _flat_tracks(points)
+    pids, iids = tracks[:2]
+    unknown = np.flatnonzero(~np.isin(iids, np.fromiter(images, np.int64, len(images))))
+    if unknown.size:  # the first point, in the file's order, whose track names an unknown image
+        e = int(unknown[0])
+        raise ScanError(f"{point_at[int(pids[e])]}: point {pids[e]}'s track names image "
+                        f"{iids[e]}, which {folder / f'images.{ext}'} does not define")
+    _check_observations(images, points, obs_at, track_at, folder / f"images.{ext}", points_path, tracks)
 
 
-def _check_observations(images, points, obs_at, track_at, images_path, points_path) -> None:
+def _flat_tracks(points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(point ids, image ids, 2D point indices, positions in the track)``, int64, of every track
+    element of ``points`` in their order."""
+    pts = points.values()
+    lengths = np.fromiter((len(p.image_ids) for p in pts), np.int64, len(points))
+    if not points or not lengths.sum():
+        return (np.zeros(0, np.int64),) * 4
+    pids = np.repeat(np.fromiter(points, np.int64, len(points)), lengths)
+    iids = np.concatenate([p.image_ids for p in pts]).astype(np.int64)
+    idxs = np.concatenate([p.point2D_idxs for p in pts]).astype(np.int64)
+    ks = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return pids, iids, idxs, ks
+
+
+def _check_observations(images, points, obs_at, track_at, images_path, points_path, tracks=None) -> None:
     """Refuse a model whose two halves of an observation disagree, as COLMAP cannot read it: a
     track element ``(IMAGE_ID, POINT2D_IDX)`` must name a 2D point the image has, whose
     ``POINT3D_ID`` is the track's point, each once; an image's 2D point with a ``POINT3D_ID``
-    must name a point whose track names that 2D point."""
-    if points:
-        pids = np.concatenate([np.full(len(p.image_ids), pid, np.int64) for pid, p in points.items()])
-        iids = np.concatenate([p.image_ids for p in points.values()]).astype(np.int64)
-        idxs = np.concatenate([p.point2D_idxs for p in points.values()]).astype(np.int64)
-        ks = np.concatenate([np.arange(len(p.image_ids)) for p in points.values()])
-    else:
-        pids = iids = idxs = ks = np.zeros(0, np.int64)
-    known = np.array(sorted(points), np.int64)
+    must name a point whose track names that 2D point. ``tracks``: :func:`_flat_tracks` of
+    ``points``, where the caller has it."""
+    pids, iids, idxs, ks = _flat_tracks(points) if tracks is None else tracks
+    known = np.sort(np.fromiter(points, np.int64, len(points)))
     named = np.unique(np.concatenate([im.point3D_ids[im.point3D_ids >= 0] for im in images.values()]
                                      + [np.zeros(0, np.int64)]))
     absent = np.setdiff1d(named, known)
@@ -562,10 +584,88 @@ def read_images_binary(path):
     return images, at, obs_at
 
 
+#: One record of ``points3D.bin`` before its track (packed: 51 bytes).
+_POINT_HEAD = np.dtype([("id", "<u8"), ("xyz", "<f8", 3), ("rgb", "u1", 3), ("error", "<f8"), ("n", "<u8")])
+
+
 def read_points_binary(path):
     """``points3D.bin``: uint64 count; per point uint64 id, float64 xyz, uint8 rgb, float64 error,
-    uint64 track length, then per element uint32 image id and uint32 2D point index."""
+    uint64 track length, then per element uint32 image id and uint32 2D point index.
+
+    The file is read whole by :func:`_points_binary_fast`; a file it does not take (any error) is
+    read again by :func:`read_points_binary_reference`, the specification, which names the
+    first problem (the tests hold the two together)."""
     f = _Bytes(path)
+    read = _points_binary_fast(f)
+    if read is None:
+        f.pos = 0
+        return read_points_binary_reference(f)
+    return read
+
+
+def _points_binary_fast(f: "_Bytes"):
+    """:func:`read_points_binary_reference`'s result, or None where it would raise (other than
+    on the count, raised here as there): the records found by one walk over their track
+    lengths, then parsed and checked as arrays. 200k points: 0.3 s against 6 s record by record."""
+    count = f.count("points", _POINT_HEAD.itemsize)
+    data, size = f.data, len(f.data)
+    length_at = struct.Struct("<Q").unpack_from
+    starts, pos = [], f.pos
+    for _ in range(count):
+        if pos + _POINT_HEAD.itemsize > size:
+            return None
+        starts.append(pos)
+        pos += _POINT_HEAD.itemsize + 8 * length_at(data, pos + _POINT_HEAD.itemsize - 8)[0]
+        if pos > size:
+            return None
+    if pos != size:
+        return None
+    starts = np.array(starts, np.int64)
+    raw = np.frombuffer(data, np.uint8)
+    head = np.zeros(size + 1, np.int8)
+    np.add.at(head, starts, 1)
+    np.add.at(head, starts + _POINT_HEAD.itemsize, -1)
+    head = np.cumsum(head[:size], dtype=np.int8).view(bool)
+    rec = raw[head].view(_POINT_HEAD)
+    body = ~head
+    body[:f.pos] = False  # the count
+    track = raw[body].view("<u4").reshape(-1, 2).astype(np.int64)
+    ids = rec["id"]
+    xyz = np.ascontiguousarray(rec["xyz"], np.float64)
+    if (ids > MAX_POINT_ID).any() or not (np.abs(xyz) < MAX_SCENE_COORDINATE).all() \
+            or np.unique(ids).size != ids.size:
+        return None
+    lengths = rec["n"].astype(np.int64)
+    ends = np.cumsum(lengths)
+    rgb = np.ascontiguousarray(rec["rgb"])
+    image_ids, point2D_idxs = np.ascontiguousarray(track[:, 0]), np.ascontiguousarray(track[:, 1])
+    points = {}
+    for k, (pid, err, a, b) in enumerate(zip(ids.tolist(), rec["error"].tolist(), (ends - lengths).tolist(),
+                                             ends.tolist())):
+        points[pid] = ColmapPoint(pid, xyz[k], rgb[k], err, image_ids[a:b], point2D_idxs[a:b])
+    return (points, _Places(f.path, ids, starts, lambda path, o: f"{path} (byte {o})"),
+            _Places(f.path, ids, starts + _POINT_HEAD.itemsize, lambda path, o: _Entries(path, offset=o, size=8)))
+
+
+class _Places:
+    """``id -> place`` (for messages) of records of a binary file at ``offsets``, made on lookup:
+    a place for each of 200k points up front cost more than reading them."""
+
+    def __init__(self, path: Path, ids: np.ndarray, offsets: np.ndarray, make):
+        self.path, self.make = path, make
+        order = np.argsort(ids, kind="stable")
+        self.ids, self.offsets = ids[order].astype(np.int64), offsets[order]
+
+    def __getitem__(self, key):
+        i = int(np.searchsorted(self.ids, key))
+        if i == self.ids.size or self.ids[i] != key:
+            raise KeyError(key)
+        return self.make(self.path, int(self.offsets[i]))
+
+
+def read_points_binary_reference(f):
+    """:func:`read_points_binary` record by record (``f``: a path, or a :class:`_Bytes` at 0)."""
+    f = f if isinstance(f, _Bytes) else _Bytes(f)
     points, at, track_at = {}, {}, {}
     for k in range(f.count("points", 8 + 24 + 3 + 8 + 8)):
         start = f.pos
@@ -609,6 +709,39 @@ def _images_bytes(images) -> bytes:
 
 
 def _points_bytes(points) -> bytes:
+    """``points3D.bin``'s bytes, assembled as arrays; points whose values do not fit the fields
+    (a negative id, a colour beyond 0-255, an id or index beyond uint32) are written by
+    :func:`_points_bytes_reference`, the specification, which raises or wraps them as it does."""
+    P = len(points)
+    pts = list(points.values())
+    lengths = np.fromiter((len(p.image_ids) for p in pts), np.int64, P)
+    if P == 0 or lengths.size != P or any(len(p.point2D_idxs) != n for p, n in zip(pts, lengths.tolist())):
+        return _points_bytes_reference(points)
+    ids = np.array([p.point3D_id for p in pts])
+    rgb = np.array([p.rgb for p in pts]).reshape(P, -1)
+    track = np.stack([np.concatenate([p.image_ids for p in pts]), np.concatenate([p.point2D_idxs for p in pts])], 1)
+    if (ids.dtype.kind not in "iu" or rgb.dtype.kind not in "iu" or rgb.shape[1] != 3 or track.dtype.kind not in "iu"
+            or ids.min() < 0 or ids.max() > (1 << 64) - 1 or rgb.min() < 0 or rgb.max() > 255
+            or (track.size and (track.min() < 0 or track.max() > MAX_UINT32))):
+        return _points_bytes_reference(points)
+    head = np.empty(P, _POINT_HEAD)
+    head["id"], head["rgb"], head["n"] = ids, rgb, lengths
+    head["xyz"] = np.array([np.asarray(p.xyz, np.float64) for p in pts]).reshape(P, 3)
+    head["error"] = np.array([float(p.error) for p in pts])
+    out = np.empty(8 + P * _POINT_HEAD.itemsize + 8 * int(lengths.sum()), np.uint8)
+    out[:8] = np.frombuffer(struct.pack("<Q", P), np.uint8)
+    starts = 8 + np.arange(P) * _POINT_HEAD.itemsize + 8 * (np.cumsum(lengths) - lengths)
+    is_head = np.zeros(out.size + 1, np.int8)
+    np.add.at(is_head, starts, 1)
+    np.add.at(is_head, starts + _POINT_HEAD.itemsize, -1)
+    is_head = np.cumsum(is_head[:out.size], dtype=np.int8).view(bool)
+    out[is_head] = head.view(np.uint8)
+    is_head[:8] = True
+    out[~is_head] = track.astype("<u4").view(np.uint8).ravel()
+    return out.tobytes()
+
+
+def _points_bytes_reference(points) -> bytes:
     out = [struct.pack("<Q", len(points))]
     for p in points.values():
         out.append(struct.pack("<Q3d3BdQ", p.point3D_id, *map(float, p.xyz), *map(int, p.rgb), float(p.error),

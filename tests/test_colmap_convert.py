@@ -377,6 +377,18 @@ def test_images_resized_by_two_factors_are_refused(tmp_path, capsys):
                                           f"its camera 1 in the model is {W}x{H}"])
 
 
+def test_images_cropped_a_few_percent_are_refused_not_taken_as_resized(tmp_path, capsys):
+    """A centre crop of 95 % on both sides is one factor within rounding, but its camera is not the
+    rescaled one (the principal point moves by the crop's offset, the focal length stays)."""
+    ws = write_workspace(tmp_path / "ws")
+    w, h = round(W * 0.95), round(H * 0.95)
+    for path in (ws / "images").iterdir():
+        img = cv2.imread(str(path))
+        x0, y0 = (W - w) // 2, (H - h) // 2
+        cv2.imwrite(str(path), img[y0:y0 + h, x0:x0 + w])
+    refused(capsys, tmp_path, ws, expect=[f"image is {w}x{h}", f"in the model is {W}x{H}", "a cropped image is not"])
+
+
 def test_images_of_which_only_some_were_resized_are_refused(tmp_path, capsys):
     ws = write_workspace(tmp_path / "ws")
     path = ws / "images" / "c_view.png"

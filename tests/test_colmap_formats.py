@@ -167,7 +167,10 @@ def test_normalised_points_invert_the_projection_of_every_model_as_pycolmap_does
 
 @pytest.mark.parametrize("camera, image, uniform", [
     ((320, 240), (160, 120), True), ((321, 241), (160, 120), True), ((320, 240), (640, 480), True),
-    ((320, 240), (320, 240), False), ((320, 240), (160, 80), False), ((320, 240), (161, 119), False)])
+    ((320, 240), (320, 240), False), ((320, 240), (160, 80), False), ((320, 240), (161, 119), False),
+    # Near 1: a crop (4000x3000 of 4032x3024 is 0.992 on both sides), not a resize; 0.9 is one.
+    ((4032, 3024), (4000, 3000), False), ((160, 120), (152, 114), False), ((160, 120), (144, 108), True),
+    ((160, 120), (176, 132), True), ((160, 120), (168, 126), False)])
 def test_a_resize_is_uniform_where_one_factor_gives_both_sides_within_half_a_pixel(camera, image, uniform):
     assert is_uniform_resize(camera, image) == uniform
 

@@ -281,3 +281,26 @@ def test_a_georeferenced_scan_of_ucs_colmap_keeps_its_sparse_points_moved_by_the
     np.testing.assert_allclose(sorted((p.xyz + shift).tolist() for p in points.values()),
                                sorted((POINTS + offset).tolist()), rtol=0, atol=1e-6)
     assert all(np.linalg.norm(p.xyz) < 1e3 for p in points.values())
+
+
+def test_a_keep_going_run_of_a_ucs_colmap_scan_writes_the_workspace_of_the_views_it_did(exported, tmp_path, capsys):
+    """A view whose image went bad is skipped; the workspace holds the others, their sparse points
+    tracked in them only (it stopped with an internal KeyError naming the skipped view)."""
+    from test_colmap_convert import write_workspace
+
+    from ucsnet_deploy.colmap.cli import main as colmap_main
+    from ucsnet_deploy.formats.colmap_model import read_model
+
+    ws = write_workspace(tmp_path / "ws")
+    assert colmap_main([str(ws), "--out", str(tmp_path / "scan")]) == 0
+    bad = tmp_path / "scan" / "images" / "00000001.png"
+    bad.write_bytes(bad.read_bytes()[:100])
+    capsys.readouterr()
+    rc = main([str(tmp_path / "scan"), "--model", str(exported), "--out", str(tmp_path / "out"), "--no-progress",
+               "--threads", "1", "--keep-going", "--colmap-output"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "internal error" not in err and "view 00000001 skipped" in err, err
+    model = read_model(tmp_path / "out" / "scan" / "colmap" / "sparse")
+    assert len(model.images) == 2 and len(model.points) > 0
+    listed = {int(i) for p in model.points.values() for i in p.image_ids}
+    assert listed <= set(model.images), (listed, sorted(model.images))

@@ -156,3 +156,17 @@ def test_a_fusion_setting_out_of_bounds_says_what_the_setting_is_in_both_front_e
     with pytest.raises(api.ArgumentError) as refused:
         api._checked_fusion(dataclasses.replace(FusionSettings(), **{field: bad}), FusionSettings)
     assert str(refused.value).startswith(f"fusion.{field}: ") and meaning in str(refused.value)
+
+
+def test_the_api_says_keep_going_as_its_keyword_for_a_workspace_with_a_missing_image(exported, tmp_path):
+    from test_colmap_convert import write_workspace
+
+    from ucsnet_deploy import api
+
+    ws = write_workspace(tmp_path / "ws")
+    (ws / "images" / "c_view.png").unlink()
+    model = api.open_export(exported, threads=1)
+    with pytest.raises(UcsError) as refused:
+        model.run(ws, tmp_path / "out")
+    message = str(refused.value)
+    assert "c_view.png" in message and "keep_going=True" in message and "--keep-going" not in message, message
