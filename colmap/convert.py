@@ -308,17 +308,21 @@ def field_of_view_warnings(model: SparseModel, views: list[View]) -> list[str]:
     return warnings
 
 
-#: Pairs of views whose angles :func:`view_scores` computes at once (memory: about 80 bytes each).
+#: The most (view pair, point) angles :func:`view_scores` computes at once, for one view (memory: about
+#: 80 bytes each); a view with more is scored pair by pair.
 SCORE_CHUNK = 1 << 21
 
 
 def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:
     """(V, V) MVSNet view-selection scores over shared points (0 on the diagonal).
 
-    :func:`view_scores_reference` over the points' tracks instead of over pairs of views: each
-    point gives the angle of every pair of views that sees it (300 views, 200k points: 0.6 s
-    against 6.7 s), and each pair's weights are summed in the reference's order (the points'
-    rows, ascending, by ``np.sum``), so that the scores are the reference's to the bit."""
+    :func:`view_scores_reference` over the points' tracks instead of over pairs of views: for
+    each view ``i``, each point it sees gives the angle between ``i`` and every later view that
+    sees it (300 views, 200k points: 0.6 s against 6.7 s), and each pair's weights are summed in
+    the reference's order (the points' rows, ascending, by ``np.sum``), so that the scores are
+    the reference's to the bit. Memory is bounded by one view's pairs: a view whose points give
+    more than :data:`SCORE_CHUNK` pairs (long tracks: every point seen by hundreds of views) is
+    scored pair by pair, as the reference does."""
     V = len(seen)
     scores = np.zeros((V, V))
     counts = np.fromiter(map(len, seen), np.int64, V)
@@ -335,52 +339,48 @@ def view_scores(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) ->
     # per-pair values, element by element.
     ray = centres[views] - xyz[rows]
     length = np.linalg.norm(ray, axis=1)
-    keys, weights = [], []
-    cum = np.cumsum(later)
-    for a, b in _chunks(cum, SCORE_CHUNK):
-        n = later[a:b]
-        first = np.repeat(np.arange(a, b), n)
-        second = first + 1 + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        i, j = views[first], views[second]
+    of_view = np.argsort(views, kind="stable")  # each view's observations, its points ascending
+    bounds = np.r_[0, np.cumsum(counts)].tolist()
+    for i in range(V):
+        firsts = of_view[bounds[i]:bounds[i + 1]]
+        n = later[firsts]
+        total = int(n.sum())
+        if total > SCORE_CHUNK:
+            _score_row(scores, i, centres, seen, xyz)
+            continue
+        if total == 0:
+            continue
+        first = np.repeat(firsts, n)
+        second = first + 1 + np.arange(total) - np.repeat(np.cumsum(n) - n, n)
         cos = np.einsum("ij,ij->i", ray[first], ray[second]) / (length[first] * length[second])
-        theta = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-        keys.append(i * V + j)
-        weights.append(angle_weight(theta))
-    keys, weights = np.concatenate(keys), np.concatenate(weights)
-    order = np.argsort(keys, kind="stable")  # points ascending within a pair, as the chunks came
-    keys, weights = keys[order], weights[order]
-    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-    for key, a, b in zip(keys[starts].tolist(), starts.tolist(), np.r_[starts[1:], keys.size].tolist()):
-        i, j = divmod(key, V)
-        scores[i, j] = scores[j, i] = float(weights[a:b].sum())
+        weights = angle_weight(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+        j = views[second]
+        by_j = np.argsort(j, kind="stable")  # points ascending within each pair, as they came
+        j, weights = j[by_j], weights[by_j]
+        starts = np.flatnonzero(np.r_[True, j[1:] != j[:-1]])
+        for other, a, b in zip(j[starts].tolist(), starts.tolist(), np.r_[starts[1:], j.size].tolist()):
+            scores[i, other] = scores[other, i] = float(weights[a:b].sum())
     return scores
 
 
-def _chunks(cum: np.ndarray, limit: int):
-    """``(a, b)`` ranges of elements whose counts (``cum``: their cumulative sum) add up to about
-    ``limit`` each (one element more where one alone exceeds it)."""
-    a = 0
-    while a < cum.size:
-        base = cum[a - 1] if a else 0
-        b = max(int(np.searchsorted(cum, base + limit, side="right")), a + 1)
-        yield a, b
-        a = b
+def _score_row(scores: np.ndarray, i: int, centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> None:
+    """Fill ``scores`` for view ``i`` and each later view, pair by pair (:func:`view_scores_reference`)."""
+    for j in range(i + 1, len(seen)):
+        shared = np.intersect1d(seen[i], seen[j], assume_unique=True)
+        if shared.size == 0:
+            continue
+        X = xyz[shared]
+        a, b = centres[i] - X, centres[j] - X
+        cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
+        theta = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        scores[i, j] = scores[j, i] = float(angle_weight(theta).sum())
 
 
 def view_scores_reference(centres: np.ndarray, seen: list[np.ndarray], xyz: np.ndarray) -> np.ndarray:
     """:func:`view_scores`, pair by pair of views: the specification."""
-    V = len(seen)
-    scores = np.zeros((V, V))
-    for i in range(V):
-        for j in range(i + 1, V):
-            shared = np.intersect1d(seen[i], seen[j], assume_unique=True)
-            if shared.size == 0:
-                continue
-            X = xyz[shared]
-            a, b = centres[i] - X, centres[j] - X
-            cos = np.einsum("ij,ij->i", a, b) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1))
-            theta = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-            scores[i, j] = scores[j, i] = float(angle_weight(theta).sum())
+    scores = np.zeros((len(seen), len(seen)))
+    for i in range(len(seen)):
+        _score_row(scores, i, centres, seen, xyz)
     return scores
 
 

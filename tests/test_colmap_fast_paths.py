@@ -238,8 +238,9 @@ def test_the_points_each_image_observes_are_the_reference_s():
     assert a.value.args == b.value.args == (5555,)
 
 
-@pytest.mark.parametrize("chunk", [convert.SCORE_CHUNK, 7])
+@pytest.mark.parametrize("chunk", [convert.SCORE_CHUNK, 40, 7])
 def test_view_scores_are_the_reference_s_to_the_bit(chunk, monkeypatch):
+    """Whole views at once, some views pair by pair (their pairs over the bound), all of them so."""
     monkeypatch.setattr(convert, "SCORE_CHUNK", chunk)
     model = small_model()
     ordered = sorted(model.images.values(), key=lambda im: im.name)
@@ -321,3 +322,28 @@ def test_the_benchmark_runs_at_a_small_size_and_prints_every_phase(capsys):
     for phase in bench.PHASES:
         assert f"  {phase} " in out, out
     assert "digests: observations" in out
+
+
+def test_view_scores_hold_one_view_s_pairs_at_a_time(monkeypatch):
+    """Every point seen by every view (a turntable's long tracks): the pairs made at once are one
+    view's, not the whole model's (which grows with the square of the track length)."""
+    bench_model = bench.synthetic_model(12, 300, (320, 240), "SIMPLE_RADIAL", 0)
+    ordered = sorted(bench_model.images.values(), key=lambda im: im.name)
+    seen = [np.arange(len(bench_model.points), dtype=np.int64) for _ in ordered]  # each point in every view
+    centres = np.array([im.centre for im in ordered])
+    xyz = convert.points_in_id_order(bench_model)[1]
+    made = []
+    real_repeat = np.repeat
+
+    def counting_repeat(a, repeats, *args, **kwargs):
+        out = real_repeat(a, repeats, *args, **kwargs)
+        made.append(out.size)
+        return out
+
+    monkeypatch.setattr(convert.np, "repeat", counting_repeat)
+    fast = convert.view_scores(centres, seen, xyz)
+    monkeypatch.undo()
+    assert np.array_equal(fast, convert.view_scores_reference(centres, seen, xyz))
+    one_view = 300 * 11  # view 0's pairs: each of its points with the 11 later views
+    whole = 300 * 12 * 11 // 2
+    assert max(made) <= max(one_view, 12 * 300), (max(made), one_view, whole)
