@@ -56,7 +56,7 @@ from ucsnet_deploy.formats.colmap_dense import (depth_map_path, normal_map_path,
                                                 write_patch_match_cfg)
 from ucsnet_deploy.formats.colmap_model import (ColmapCamera, ColmapImage, ColmapPoint, SparseModel,
                                                 rotation_to_qvec, write_model)
-from ucsnet_deploy.custom_ops.projection import RECENTRE_BEYOND
+from ucsnet_deploy.custom_ops.projection import far_from_origin, origin_moved
 from ucsnet_deploy.formats.base import camera_centre
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
@@ -108,20 +108,16 @@ def workspace_shift(cameras) -> np.ndarray | None:
     config = UCSNetConfig()
     centres = np.array([camera_centre(c.extrinsic) for c in cameras], np.float64).reshape(-1, 3)
     reach = np.array([config.depth_range(c)[1] for c in cameras], np.float64)
-    if not np.any(np.linalg.norm(centres, axis=1) > RECENTRE_BEYOND * reach):
+    if not any(far_from_origin(c, r) for c, r in zip(centres, reach)):
         return None
     step = 10.0 ** max(np.floor(np.log10(reach.max())), 0.0)  # whole units at least: a shift written exactly
     return np.round(centres.mean(0) / step) * step
 
 
 def shifted_extrinsic(E: np.ndarray, shift: np.ndarray | None) -> np.ndarray:
-    """``E`` (4, 4) of the same camera in the workspace's frame (``X' = X - shift``): ``E @
-    [[I, shift], [0, 1]]``, in float64; ``E`` itself without a shift."""
-    if shift is None:
-        return E
-    out = np.array(E, np.float64)
-    out[:3, 3] = out[:3, :3] @ shift + out[:3, 3]
-    return out
+    """``E`` (4, 4) of the same camera in the workspace's frame (``X' = X - shift``:
+    :func:`~ucsnet_deploy.custom_ops.projection.origin_moved`); ``E`` itself without a shift."""
+    return E if shift is None else origin_moved(E, shift)
 
 
 def _shift_text(shift: np.ndarray) -> str:

@@ -89,19 +89,28 @@ def inverse32(P: np.ndarray) -> np.ndarray:
 RECENTRE_BEYOND = 100.0
 
 
+def far_from_origin(centre, depth_max: float) -> bool:
+    """Whether a camera whose centre is ``centre`` (3,) lies beyond :data:`RECENTRE_BEYOND` x
+    ``depth_max`` from the world's origin: where float32 projections lose sub-pixel precision."""
+    return bool(np.linalg.norm(centre) > RECENTRE_BEYOND * float(depth_max))
+
+
+def origin_moved(E: np.ndarray, c) -> np.ndarray:
+    """Extrinsics ``E`` (..., 4, 4) in float64 for the world's origin moved to ``c`` (3,): ``E @
+    [[I, c], [0, 1]]`` (a world point ``X`` is ``X' + c``)."""
+    shift = np.eye(4)
+    shift[:3, 3] = c
+    return np.asarray(E, np.float64) @ shift
+
+
 def recentred(E: np.ndarray, depth_max: float) -> np.ndarray:
     """The extrinsics ``E`` (N, 4, 4) of one reference view (first) and its sources, in float64,
-    with the world's origin moved to the reference camera's centre ``c`` where it lies beyond
-    :data:`RECENTRE_BEYOND` x ``depth_max`` from it (``E_i @ [[I, c], [0, 1]]``: a world point
-    ``X`` is ``X' + c``); else ``E`` as given."""
+    with the world's origin moved to the reference camera's centre ``c`` where it is
+    :func:`far_from_origin` (:func:`origin_moved`); else ``E`` as given."""
     E = np.asarray(E, np.float64)
     R, t = E[0, :3, :3], E[0, :3, 3]
     c = -R.T @ t
-    if not np.linalg.norm(c) > RECENTRE_BEYOND * float(depth_max):
-        return E
-    shift = np.eye(4)
-    shift[:3, 3] = c
-    return E @ shift
+    return origin_moved(E, c) if far_from_origin(c, depth_max) else E
 
 
 def relative_projections(K: np.ndarray, E: np.ndarray, scale: float) -> np.ndarray:
