@@ -103,10 +103,10 @@ def _loadmat(path: Path, keys: tuple[str, ...], what: str) -> dict:
         size = path.stat().st_size
     except OSError as exc:
         raise UcsError(f"{path}: cannot be read ({exc.strerror or exc}); {expected}") from None
-    if size < _MAT_HEADER:
-        raise UcsError(f"{path}: {'empty (0 bytes)' if size == 0 else f'truncated ({size} bytes)'}, "
-                       f"shorter than a .mat file's {_MAT_HEADER}-byte header; {expected}")
+    if size == 0:
+        raise UcsError(f"{path}: empty (0 bytes); {expected}")
     try:
+        # A v4 file (no 128-byte header: a small one may be shorter) is read too, as MATLAB does.
         data = loadmat(path)
     except MemoryError:
         raise
@@ -116,6 +116,9 @@ def _loadmat(path: Path, keys: tuple[str, ...], what: str) -> dict:
     except Exception as exc:  # noqa: BLE001 - scipy's parser fails on damaged files in many ways
         # A truncated or damaged file gives MatReadError, OSError, ValueError, IndexError,
         # TypeError or zlib.error, depending on where it breaks.
+        if size < _MAT_HEADER:
+            raise UcsError(f"{path}: truncated ({size} bytes), shorter than a v5 .mat file's {_MAT_HEADER}-byte "
+                           f"header and not a v4 one; {expected}") from None
         reason = str(exc).strip() or type(exc).__name__
         raise UcsError(f"{path}: not a readable MATLAB file, damaged or truncated ({reason}); "
                        f"{expected}") from None
@@ -197,6 +200,9 @@ def read_obs_mask(path) -> ObservationMask:
                        f"min {bb[0].tolist()} max {bb[1].tolist()}")
     if mask.size == 0:
         raise UcsError(f"{path}: ObsMask: an empty grid (shape {mask.shape}); expected the scan's observed voxels")
+    if mask.dtype.kind == "f" and not np.isfinite(mask).all():
+        raise UcsError(f"{path}: ObsMask: {int((~np.isfinite(mask)).sum())} voxels are NaN or infinite; expected a "
+                       "logical grid (0: not observed, 1: observed), which MATLAB cannot make of NaN")
     return ObservationMask(mask.astype(bool), bb[0].copy(), float(res.ravel()[0]), bb[1].copy())
 
 

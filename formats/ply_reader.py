@@ -73,6 +73,8 @@ def _read_header(f, path):
         raw = lines.next_line()
         if not raw:
             raise UcsError(f"{path}: truncated PLY header: no 'end_header' line")
+        if raw.split()[:1] in ([b"comment"], [b"obj_info"]):
+            continue  # free text, in any encoding (a UTF-8 comment: a name, a unit)
         try:
             tokens = raw.decode("ascii").split()
         except UnicodeDecodeError:

@@ -116,6 +116,8 @@ def _main(args, clouds: bool, out: Path, own: bool):
         _positive(flag, value)
     if args.scan_id is not None and args.dtu is None:
         raise UcsError("--scan-id: applies to --dtu")
+    if args.scan_id is not None and args.scan_id < 1:
+        raise UcsError(f"--scan-id {args.scan_id}: expected a DTU scan number, 1 or more (scan1 to scan128)")
     run = Path(args.run)
     # Before anything is computed: the run's own output is no ground truth, and the metrics
     # file must be writable as a whole and apart from every input.

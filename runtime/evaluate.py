@@ -113,6 +113,9 @@ def check_run_folder(run_dir) -> None:
     scan ucs-run reads (its input), or ucs-run's ``--out`` folder (one folder per scan), naming
     what to give instead. Anything else is left to the readers, which name the missing file."""
     run = Path(run_dir)
+    if not run.exists() and not run.is_symlink():
+        raise UcsError(f"RUN {run_dir}: no such folder; expected the folder ucs-run writes for one scan "
+                       "(OUT/<scan> after ucs-run SCAN --out OUT)")
     if not run.is_dir() or _is_run_output(run):
         return
     if _is_input_scan(run):

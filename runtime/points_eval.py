@@ -60,10 +60,23 @@ def voxel_downsample(points: np.ndarray, voxel: float, what: str = "--downsample
     ``what`` names the voxel size in the refusal of one too small for the cloud's extent."""
     if len(points) == 0:
         return np.zeros(0, np.int64)
-    scaled = np.floor(np.asarray(points, np.float64) / voxel)
-    if not float(np.abs(scaled).max()) < 2.0 ** 62:  # not in int64: every point would share one voxel
+    with np.errstate(over="ignore"):
+        scaled = np.floor(np.asarray(points, np.float64) / voxel)
+    if not np.isfinite(scaled).all():  # a finite point over a tiny voxel: no voxel index holds it
         raise UcsError(f"{what} {voxel:g}: the cloud reaches {float(np.abs(points).max()):g} from the origin, "
-                       f"over 2^62 voxels of that size; expected a voxel size that is a length in the scene")
+                       f"beyond any voxel index of that size; expected a voxel size that is a length in the scene")
+    # Voxel indices past 2^53 are not exact integers in int64 arithmetic below: the points so far
+    # out (outliers, a few at most) are told apart by their float indices, which are whole numbers
+    # there, and share no voxel with the others.
+    far = np.abs(scaled).max(axis=1) >= 2.0 ** 53
+    if far.mean() > 0.5:  # most of the cloud: the voxel is no length in the scene
+        raise UcsError(f"{what} {voxel:g}: {int(far.sum())} of the cloud's {len(far)} points lie over 2^53 voxels "
+                       f"of that size from the origin; expected a voxel size that is a length in the scene")
+    if far.any():
+        near = np.flatnonzero(~far)
+        _, first_far = np.unique(scaled[far], axis=0, return_index=True)
+        kept = near[voxel_downsample(np.asarray(points)[near], voxel, what)] if near.size else near
+        return np.sort(np.r_[kept, np.flatnonzero(far)[first_far]])
     cells = scaled.astype(np.int64)
     cells -= cells.min(axis=0)
     span = cells.max(axis=0) + 1
@@ -304,7 +317,10 @@ def cloud_overlap(fused: np.ndarray, gt: np.ndarray, acc_from: np.ndarray, d_acc
         out["warning"] = (f"the fused cloud and the ground-truth cloud do not overlap: their bounding boxes "
                           f"({_box_text(flo, fhi)} and {_box_text(glo, ghi)}) do not intersect")
     elif beyond:
-        typical = f"{median:.4g}" if median is not None else f"beyond {limit:.4g}"
+        # Undefined: over half the points lie beyond where the distances were measured (max_dist,
+        # or the limit where it is the farther).
+        measured = limit if max_dist is None or max_dist < limit else max_dist
+        typical = f"{median:.4g}" if median is not None else f"beyond {measured:.4g}"
         spaced = f", and {OVERLAP_SPACINGS:g} times its point spacing ({spacing:.4g})" if spacing else ""
         out["warning"] = (f"the fused cloud barely overlaps the ground-truth cloud: the median distance from a "
                           f"fused point to the ground truth, {typical}, is over {OVERLAP_FRACTION:.0%} of the "
@@ -453,6 +469,16 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
     out["max_dist_default"] = max_dist_default
     if dtu is not None:
         out["dtu"] = dtu
+        empty = []
+        if out["accuracy"]["points"] == 0:
+            empty.append(f"no fused point lies in an observed voxel of {files.obs_mask} (inside its "
+                         f"{dtu_eval.BLOCK:g} mm block grid), so accuracy is over no point")
+        if out["completeness"]["points"] == 0:
+            empty.append(f"no point of the reference cloud lies above the ground plane of {files.plane} (inside "
+                         "the mask's block grid), so completeness is over no point")
+        if empty:
+            said = "; ".join(empty) + f": are the DTU files those of scan {scan_id}, in the fused cloud's frame?"
+            out["warning"] = said if not out["warning"] else f"{out['warning']}; and {said}"
     return out
 
 

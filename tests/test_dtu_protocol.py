@@ -280,3 +280,54 @@ def test_an_observation_mask_whose_box_is_inverted_or_grid_empty_is_refused(tmp_
     rc, err = _eval(capsys, run, "--dtu", dtu)
     assert_one_line_error(rc, err, path, "ObsMask" if case == "empty" else "BB")
     assert not (run / "eval.json").exists()
+
+
+def test_a_plane_saved_as_matlab_v4_is_read_as_matlab_reads_it(tmp_path, capsys):
+    """A v4 file has no 128-byte header (this one is 54 bytes): read, not called truncated."""
+    pts = _f32(ORIGIN + np.random.default_rng(1).uniform(0, 20, (50, 3)))
+    dtu, run = _layout(tmp_path, pts, pts)
+    path = dtu / "ObsMask" / "Plane3.mat"
+    scipy_io.savemat(path, {"P": np.array([[0.0], [0], [1], [-(ORIGIN[2] + 10)]])}, format="4")
+    assert path.stat().st_size < 128
+    rc, err = _eval(capsys, run, "--dtu", dtu)
+    assert rc == 0, err
+    r = json.loads((run / "eval.json").read_text())["points"]
+    # Above z = ORIGIN_z + 10: the reference points the v4 plane keeps, and only those.
+    assert r["completeness"]["points"] == int((pts[:, 2] > ORIGIN[2] + 10).sum())
+    assert 0 < r["completeness"]["points"] < len(pts)
+
+
+def test_an_observation_mask_holding_nan_is_refused_naming_it(tmp_path, capsys):
+    pts = _f32(ORIGIN + np.random.default_rng(1).uniform(0, 20, (50, 3)))
+    dtu, run = _layout(tmp_path, pts, pts)
+    mask = np.ones(SHAPE)
+    mask[2, 3, 1] = np.nan
+    path = dtu / "ObsMask" / "ObsMask3_10.mat"
+    scipy_io.savemat(path, {"ObsMask": mask, "BB": np.stack([ORIGIN, ORIGIN + RES * np.array(SHAPE)]),
+                            "Res": np.array([[RES]])})
+    rc, err = _eval(capsys, run, "--dtu", dtu)
+    assert_one_line_error(rc, err, path, "ObsMask", "1 voxels are NaN", "logical grid")
+    assert not (run / "eval.json").exists()
+
+
+@pytest.mark.parametrize("case", ["mask_all_false", "plane_all_below"])
+def test_dtu_figures_over_no_point_are_warned_of_naming_the_file_that_removed_them(tmp_path, capsys, case):
+    """An observation mask that observes nothing the fused cloud holds, or a plane with every
+    reference point below it: the figure is over no point, said in a warning naming the file."""
+    pts = _f32(ORIGIN + np.random.default_rng(1).uniform(0, 20, (50, 3)))
+    plane = (0.0, 0.0, 1.0, -(ORIGIN[2] + 1000.0)) if case == "plane_all_below" else (0.0, 0.0, 1.0, -(ORIGIN[2] - 100.0))
+    dtu, run = _layout(tmp_path, pts, pts, plane=plane)
+    if case == "mask_all_false":
+        scipy_io.savemat(dtu / "ObsMask" / "ObsMask3_10.mat",
+                         {"ObsMask": np.zeros(SHAPE, bool), "BB": np.stack([ORIGIN, ORIGIN + RES * np.array(SHAPE)]),
+                          "Res": np.array([[RES]])})
+    rc, err = _eval(capsys, run, "--dtu", dtu)
+    assert rc == 0, err
+    r = json.loads((run / "eval.json").read_text())["points"]
+    measure, other, file = (("accuracy", "completeness", "ObsMask3_10.mat") if case == "mask_all_false"
+                            else ("completeness", "accuracy", "Plane3.mat"))
+    assert r[measure]["points"] == 0 and r[other]["points"] > 0
+    warned = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warned) == 1 and str(dtu / "ObsMask" / file) in warned[0], err
+    assert f"{measure} is over no point" in warned[0] and "scan 3" in warned[0], warned
+    assert r["warning"] == warned[0][len("warning: "):]

@@ -448,7 +448,7 @@ def test_a_downsample_voxel_too_small_for_the_clouds_extent_is_refused(made, cap
     pytest.importorskip("scipy.spatial")
     run, _, gt_ply = made
     rc, _, err = _eval(capsys, run, "--points", gt_ply, "--downsample", "1e-300")
-    assert_one_line_error(rc, err, "--downsample", "2^62")
+    assert_one_line_error(rc, err, "--downsample", "over 2^53 voxels", "a length in the scene")
     assert not (run / "eval.json").exists()
 
 

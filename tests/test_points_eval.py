@@ -300,3 +300,65 @@ def test_ucs_synth_writes_the_ground_truth_cloud(synth_scan):
     expected_points, expected_colours = ground_truth_cloud(synth_scan)
     assert np.array_equal(points, expected_points) and np.array_equal(colours, expected_colours)
     assert colours.std() > 0  # textured surfaces: colours are not all one value
+
+
+def test_voxel_downsampling_gives_far_outliers_voxels_of_their_own():
+    """One point 1e300 away and one 3000 away from a cloud of a few units: the voxel size is a
+    length in the scene, so the cloud is downsampled as without them and each outlier kept."""
+    rng = np.random.default_rng(2)
+    pts = np.concatenate([rng.uniform(-3, 3, (1500, 3)), [[1e300, 0.0, 0.0], [0.0, 0.0, 3000.0]],
+                          [[1e300, 0.0, 0.0], [-1e300, 5.0, 1.0]]])
+    keep = voxel_downsample(pts, 0.7)
+    first = {}
+    for i, p in enumerate(pts):  # Python floats: floor(p / V) exact at every magnitude
+        first.setdefault(tuple(float(np.floor(v / 0.7)) for v in p), i)
+    assert keep.tolist() == sorted(first.values())
+    assert {1500, 1501, 1503} <= set(keep.tolist()) and 1502 not in keep  # the twin outlier shares a voxel
+
+
+def test_voxel_downsampling_refuses_a_voxel_too_small_for_any_index(tmp_path):
+    with pytest.raises(UcsError, match="beyond any voxel index"):
+        voxel_downsample(np.array([[1e300, 0.0, 0.0], [0.0, 0.0, 0.0]]), 1e-300)
+    # Finite indices, but most points past 2^53 voxels: no length in the scene either.
+    with pytest.raises(UcsError, match=r"3 of the cloud's 4 points lie over 2\^53 voxels"):
+        voxel_downsample(np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0, 0], [0.0, 0.0, 0.0]]), 1e-300)
+
+
+def test_the_overlap_warning_names_the_distance_it_measured_to(tmp_path):
+    """A one-point ground truth far from every fused point: the median distance is beyond
+    --max-dist (20), which the warning says (not the 0-wide ground truth's limit)."""
+    rng = np.random.default_rng(3)
+    fused = np.concatenate([rng.uniform(0, 1, (100, 3)), rng.uniform(99, 100, (100, 3))])  # boxes meet
+    r = compare_clouds(fused, np.array([[50.0, 50.0, 50.0]]), max_dist=20.0)
+    assert r["warning"] is not None and "beyond 20," in r["warning"], r["warning"]
+
+
+@pytest.mark.parametrize("flag", ["--points", "--gt"])
+def test_a_missing_run_folder_is_named_as_the_folder(tmp_path, capsys, flag):
+    _, gt = _run_with_clouds(tmp_path)
+    missing = tmp_path / "out" / "no_such_scan"
+    assert eval_cli.main([str(missing), flag, str(gt if flag == "--points" else tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"RUN {missing}: no such folder" in err and "Traceback" not in err and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("n", ["0", "-1"])
+def test_a_dtu_scan_number_below_one_is_refused(tmp_path, capsys, n):
+    run, gt = _run_with_clouds(tmp_path)
+    assert eval_cli.main([str(run), "--dtu", str(tmp_path), "--scan-id", n]) == 2
+    err = capsys.readouterr().err
+    assert f"--scan-id {n}: expected a DTU scan number, 1 or more" in err, err
+
+
+def test_ply_reader_takes_comments_in_any_encoding(tmp_path):
+    """A UTF-8 comment (a name, a unit) is free text; the rest of the header stays ASCII."""
+    xyz = np.random.default_rng(7).normal(0, 1, (4, 3)).astype(np.float32)
+    header = ("ply\nformat binary_little_endian 1.0\ncomment scanné à 0,2 mm — µm\nobj_info café\n"
+              "element vertex 4\nproperty float x\nproperty float y\nproperty float z\nend_header\n").encode()
+    (tmp_path / "u.ply").write_bytes(header + xyz.astype("<f4").tobytes())
+    assert np.array_equal(read_ply_points(tmp_path / "u.ply"), xyz.astype(np.float64))
+    # Outside a comment, a non-ASCII byte is still refused, naming the line.
+    (tmp_path / "v.ply").write_bytes(header.replace(b"element vertex", "élément vertex".encode()) +
+                                     xyz.astype("<f4").tobytes())
+    with pytest.raises(UcsError, match=r"v\.ply.*5.*non-ASCII"):
+        read_ply_points(tmp_path / "v.ply")
