@@ -156,14 +156,6 @@ def check_geometry(extrinsic, intrinsic, rotation_at: str, intrinsic_at: str) ->
 #: moves it to 1 / (2 s) of the side: halved, the far corner; doubled, 25 % of the side off. A
 #: resize between about 0.71 and 1.67 stays inside and is not caught.
 MAX_PRINCIPAL_POINT_OFFSET = 0.2
-#: A principal point within this fraction of each side of the centre of the image turned a
-#: quarter (``h`` x ``w`` for a ``w`` x ``h`` one) while at least :data:`MIN_TURNED_OFFSET` of a side
-#: from its own image's centre is the camera of the other orientation: a portrait photo given its
-#: landscape camera (12.5 % and 16.7 % off on 4:3, inside :data:`MAX_PRINCIPAL_POINT_OFFSET`), or
-#: an EXIF rotation applied to the pixels and not to the camera. No crop or resize with its
-#: intrinsic changed to match puts it there; a nearly square image (under 6 % apart) is not judged.
-TURNED_TOLERANCE = 0.02
-MIN_TURNED_OFFSET = 0.06
 
 
 def check_principal_point(intrinsic, size, image, camera_file=None) -> None:
@@ -171,24 +163,13 @@ def check_principal_point(intrinsic, size, image, camera_file=None) -> None:
     of a side from the centre of the ``size`` ``(width, height)`` image it is for (``image``, its
     file; ``camera_file``, where the intrinsic was read): the camera of an image of another size
     (a resize or crop without its intrinsic), which would be read as a camera looking far off
-    the image's centre; and one at the centre of the image turned a quarter, not of its own
-    (:data:`TURNED_TOLERANCE`: the camera of the other orientation)."""
+    the image's centre."""
     K = np.asarray(intrinsic, np.float64)
     w, h = int(size[0]), int(size[1])
     off = ((K[0, 2] - (w - 1) / 2) / w, (K[1, 2] - (h - 1) / 2) / h)
-    # The same measure in the image turned a quarter (h x w).
-    turned = ((K[0, 2] - (h - 1) / 2) / h, (K[1, 2] - (w - 1) / 2) / w)
-    far = max(abs(off[0]), abs(off[1]))
-    where = f"{camera_file}: the intrinsic of {image}" if camera_file is not None else f"{image}: its intrinsic"
-    if far >= MIN_TURNED_OFFSET and max(abs(turned[0]), abs(turned[1])) <= TURNED_TOLERANCE:
-        raise ScanError(f"{where} puts the principal point at ({K[0, 2]:g}, {K[1, 2]:g}), the centre of a {h}x{w} "
-                        f"image, {abs(off[0]) * 100:.1f} % of the width and {abs(off[1]) * 100:.1f} % of the height "
-                        f"from the centre of this {w}x{h} one: the camera of the image turned a quarter (a portrait "
-                        "photo given its landscape camera, or an image rotated without its camera); expected the "
-                        "camera of the image as stored: store the image the way its camera was calibrated, or give "
-                        "it the camera of its own orientation")
-    if far <= MAX_PRINCIPAL_POINT_OFFSET:
+    if max(abs(off[0]), abs(off[1])) <= MAX_PRINCIPAL_POINT_OFFSET:
         return
+    where = f"{camera_file}: the intrinsic of {image}" if camera_file is not None else f"{image}: its intrinsic"
     hint = ""
     if K[0, 2] > -0.5 and K[1, 2] > -0.5:
         # Both axes off by one factor: the image resized by it, the intrinsic left as it was

@@ -457,23 +457,6 @@ def test_node_runner_refuses_an_intrinsic_of_another_image_size_as_ucs_run_does(
     assert said(proc.stderr) == said(python), (proc.stderr, python)
 
 
-def test_node_runner_refuses_the_camera_of_the_image_turned_a_quarter_as_ucs_run_does(export_dir, small_scan,
-                                                                                     tmp_path, capsys):
-    """A portrait photo given its landscape camera: the principal point is inside the resize
-    rule's 20 % (12.5 % and 10 % off on 160x128) but at the turned image's centre."""
-    import cv2
-
-    image = small_scan / "images" / "00000001.png"
-    cv2.imwrite(str(image), cv2.rotate(cv2.imread(str(image)), cv2.ROTATE_90_COUNTERCLOCKWISE))
-    proc = run_node(export_dir, small_scan, tmp_path / "out", *FAST, check=False)
-    _assert_refused(proc, str(small_scan / "cams" / "00000001_cam.txt"), "turned a quarter", "160x128 image",
-                    "this 128x160 one")
-    assert ucs_run(small_scan, export_dir, tmp_path / "py", "--views", 3) != 0
-    python = capsys.readouterr().err
-    said = lambda err: err[err.index("principal point"):].strip()  # noqa: E731
-    assert said(proc.stderr) == said(python), (proc.stderr, python)
-
-
 # --------------------------------------------------------------------------------------------
 # Command line (node only: run.js parses before it loads a package)
 

@@ -193,14 +193,6 @@ def _image_resized_without_its_intrinsic(s):
             "resized by about 0.5", "another size"]
 
 
-def _image_turned_without_its_camera(s):
-    # A portrait photo given the camera of its landscape twin: the principal point lies inside
-    # the 20 % that a resize is judged by (12.5 % and 10 % off), at the turned image's centre.
-    cv2.imwrite(str(image(s, 3)), cv2.rotate(cv2.imread(str(image(s, 3))), cv2.ROTATE_90_CLOCKWISE))
-    return [f"{s / 'cams' / '00000003_cam.txt'}", f"{image(s, 3)}", "turned a quarter", f"{WIDTH}x{HEIGHT} image",
-            f"this {HEIGHT}x{WIDTH} one"]
-
-
 def _too_small_for_the_network(s):
     for p in sorted((s / "images").iterdir()):
         cv2.imwrite(str(p), cv2.resize(cv2.imread(str(p)), (40, 20)))
@@ -211,8 +203,7 @@ SCAN_CASES = {f.__name__[1:]: f for f in (
     _missing_image, _corrupt_image, _truncated_image, _cam_missing_depth_line, _cam_missing_matrix_row,
     _cam_non_numeric, _cam_nan, _cam_singular_extrinsic, _cam_zero_interval, _cam_negative_interval,
     _cam_zero_depth_min, _pair_names_missing_view, _pair_count_too_large, _pair_count_too_small,
-    _pair_sources_count_mismatch, _image_resized_without_its_intrinsic, _image_turned_without_its_camera,
-    _too_small_for_the_network)}
+    _pair_sources_count_mismatch, _image_resized_without_its_intrinsic, _too_small_for_the_network)}
 
 
 @pytest.mark.parametrize("case", SCAN_CASES)

@@ -117,25 +117,12 @@ function checkDepthRange(cam, [dMin, dMax], rule) {
 // side from the image's centre is the intrinsic of an image of another size (resized or cropped
 // without it).
 const MAX_PRINCIPAL_POINT_OFFSET = 0.2;
-// formats/base.py TURNED_TOLERANCE, MIN_TURNED_OFFSET: a principal point at the centre of the image
-// turned a quarter (h x w), well off its own image's centre, is the camera of the other orientation.
-const TURNED_TOLERANCE = 0.02;
-const MIN_TURNED_OFFSET = 0.06;
 
 function checkPrincipalPoint(K, w, h, image, cameraFile) {
   const [cx, cy] = [K[0][2], K[1][2]];
   const off = [(cx - (w - 1) / 2) / w, (cy - (h - 1) / 2) / h];
-  const turned = [(cx - (h - 1) / 2) / h, (cy - (w - 1) / 2) / w];
-  const far = Math.max(Math.abs(off[0]), Math.abs(off[1]));
+  if (Math.max(Math.abs(off[0]), Math.abs(off[1])) <= MAX_PRINCIPAL_POINT_OFFSET) return;
   const pct = (v) => `${(Math.abs(v) * 100).toFixed(1)} %`;
-  if (far >= MIN_TURNED_OFFSET && Math.max(Math.abs(turned[0]), Math.abs(turned[1])) <= TURNED_TOLERANCE) {
-    throw new ScanError(`${cameraFile}: the intrinsic of ${image} puts the principal point at (${fmtG(cx)}, ` +
-      `${fmtG(cy)}), the centre of a ${h}x${w} image, ${pct(off[0])} of the width and ${pct(off[1])} of the ` +
-      `height from the centre of this ${w}x${h} one: the camera of the image turned a quarter (a portrait photo ` +
-      'given its landscape camera, or an image rotated without its camera); expected the camera of the image as ' +
-      'stored: store the image the way its camera was calibrated, or give it the camera of its own orientation');
-  }
-  if (far <= MAX_PRINCIPAL_POINT_OFFSET) return;
   let hint = '';
   if (cx > -0.5 && cy > -0.5) {
     const r = [w / 2 / (cx + 0.5), h / 2 / (cy + 0.5)];
