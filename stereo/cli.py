@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 from pathlib import Path
 
@@ -64,8 +65,9 @@ def main(argv=None):
         line = f"SGBM fills {s['sgbm']['filled']:.1%} of view 0"
         if "all_gt_pixels" in s["sgbm"]:
             a, f = s["sgbm"]["all_gt_pixels"], s["sgbm"]["sgbm_filled"]
+            of_filled = f"{f['within_2pct']:.1%} of those it fills" if f.get("pixels") else "it fills none of them"
             line += (f"; within 2 %: {a['within_2pct']:.1%} of the ground-truth pixels (holes count as misses), "
-                     f"{f.get('within_2pct', 0):.1%} of those it fills; median {a['median_rel']:.2%}")
+                     f"{of_filled}; median {a['median_rel']:.2%}")
         print(line)
     from ucsnet_deploy.formats.images import DEFAULT_MAX_SIZE
 
@@ -74,8 +76,10 @@ def main(argv=None):
     size_hint = (f" --max-size {w}x{h} (or ucs-stereo --downscale 2: ucs-run resizes above "
                  f"{limit[0]}x{limit[1]} by default, and ucs-eval then needs the ground truth at that size)"
                  if bigger else "")
-    points = (f" (with --points {Path(args.out) / 'gt_points.ply'}: run with --fuse --fuse-min-views 1, each view "
-              "having one source)" if s.get("ground_truth_pixels") else "")
-    print(f"next: ucs-run {args.out} --model EXPORT_DIR --out OUT{size_hint}, then ucs-eval OUT/<scan> --gt {args.out}"
+    # Quoted where a shell needs it (spaces, non-ASCII), so the hint can be pasted as it is.
+    out = shlex.quote(args.out)
+    points = (f" (with --points {shlex.quote(str(Path(args.out) / 'gt_points.ply'))}: run with --fuse "
+              "--fuse-min-views 1, each view having one source)" if s.get("ground_truth_pixels") else "")
+    print(f"next: ucs-run {out} --model EXPORT_DIR --out OUT{size_hint}, then ucs-eval OUT/<scan> --gt {out}"
           + points)
     return 0

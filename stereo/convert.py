@@ -28,6 +28,7 @@ infinite, NaN, at or beyond infinity) in the ground truth is unknown.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -229,8 +230,6 @@ def _previous_scan(path: Path) -> bool:
 def _check_writable(out: Path) -> None:
     """Refuse, before the work, an OUT that cannot be created: its nearest existing ancestor is
     not a folder, or is not writable."""
-    import os
-
     parent = out.absolute().parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
@@ -421,10 +420,13 @@ def pair_sgbm(pair: Pair, log=None) -> tuple[np.ndarray, dict]:
     from the far end's disparity to the near end's (:func:`.sgbm.search_range`), so that SGBM is
     neither given disparities the scene does not have nor denied negative ones (far points and
     a large ``doffs``). A search the image is too narrow for is clamped to what it allows, said
-    in the record and, with ``log``, as a warning."""
+    in the record and, with ``log``, as a warning that says what SGBM's output then is: points
+    whose disparity lies beyond the search get a wrong depth from within it or a hole (with
+    ground truth: the share of its pixels that do), and what a search pulled below the far end
+    finds there is dropped (:func:`.sgbm.kept_from`)."""
     from ucsnet_deploy.runtime.depth_scores import relative_error, scores
 
-    from .sgbm import search_range, sgbm_depth
+    from .sgbm import kept_from, search_range, sgbm_depth
 
     K0 = pair.K[0]
     baseline, doffs = -pair.E[1][0, 3], pair.summary["doffs"]
@@ -434,12 +436,39 @@ def pair_sgbm(pair: Pair, log=None) -> tuple[np.ndarray, dict]:
         least = float(K0[0, 0] * baseline / far - doffs)
     width = pair.images[0].shape[1]
     first, num, clamped = search_range(least, wanted, width)
+    last, keep = first + num - 1, kept_from(least, wanted, width)
     depth = sgbm_depth(pair.images[0], pair.images[1], K0[0, 0], baseline, doffs, wanted, least)
-    record = {"filled": float((depth > 0).mean()), "disparities_searched": [first, first + num - 1]}
+    record = {"filled": float((depth > 0).mean()), "disparities_searched": [first, last]}
     if clamped:
-        note = (f"the depth range's nearest depth needs disparities up to {wanted:.6g} px, but a {width}-pixel-wide "
-                f"view allows SGBM a search of at most {num} disparities, leaving the leftmost columns "
-                f"unscored: searched {first}-{first + num - 1} px (clamped), nearer points are holes")
+        def at(d, side):  # the depth of disparity d, said where there is one
+            z = K0[0, 0] * baseline / (d + doffs) if d + doffs > 0 else float("inf")
+            return f" ({side} than depth {z:.6g})" if np.isfinite(z) else ""
+
+        says = [f"a {width}-pixel-wide view allows SGBM a search of at most {num} disparities from {first} px "
+                f"(it leaves the columns its search spans at the image's edge unscored): searched {first}-{last} px "
+                f"(clamped), but the depth range's disparities are {least:.6g}-{wanted:.6g} px"]
+        if keep > last:
+            says.append(f"every disparity searched is below the range's far end ({keep} px): what SGBM finds is "
+                        "dropped, the whole view is holes")
+        if wanted > last and keep <= last:
+            says.append(f"a point whose disparity is above {last} px{at(last, 'nearer')} cannot be matched: SGBM gives "
+                        "it a wrong, farther depth from within its search, or a hole")
+        if least < first:
+            says.append(f"a point whose disparity is below {first} px{at(first, 'farther')} cannot be matched: SGBM "
+                        "gives it a wrong, nearer depth from within its search, or a hole")
+        if first < keep <= last:
+            says.append(f"what it finds below {keep} px (beyond the range's far end; searched only because the "
+                        "search could not start there) is dropped as holes")
+        if keep > first:
+            record["disparities_kept"] = [keep, last] if keep <= last else []
+        if pair.depth is not None:
+            known = pair.depth[pair.depth > 0].astype(np.float64)
+            gt_disp = K0[0, 0] * baseline / known - doffs
+            outside = float(((gt_disp < keep) | (gt_disp > last)).mean())
+            record["ground_truth_outside_search"] = outside
+            kept = f"the {keep}-{last} px it keeps" if keep <= last else "those it keeps (none)"
+            says.append(f"{outside:.1%} of the ground-truth pixels have disparities outside {kept}")
+        note = "; ".join(says)
         record["search_clamped"] = note
         if log is not None:
             log(f"warning: --sgbm: {note}")
@@ -449,6 +478,30 @@ def pair_sgbm(pair: Pair, log=None) -> tuple[np.ndarray, dict]:
         record["all_gt_pixels"] = scores(rel)  # SGBM's holes count as misses (100 % off)
         record["sgbm_filled"] = scores(rel[depth[m] > 0])
     return depth, record
+
+
+#: The pair folder's files ucs-stereo reads (the mask with --nonoccluded; one ground truth).
+PAIR_FILES = (*mb.IMAGES, mb.CALIB, *mb.GT_NAMES, mb.NONOCC_MASK)
+
+
+def _check_files_apart(folder: Path, out: Path) -> dict:
+    """Refuse, before any work, an output folder that one of the pair's files (:data:`PAIR_FILES`)
+    resolves into, through a link: the scan replaces ``out`` as a whole, so the file the link
+    points to, an input, would be written over or deleted (the pair folder's own path is apart
+    from ``out``: the caller checked). Returns ``{name: path}`` of the files there, the inputs
+    the final swap checks again."""
+    from ucsnet_deploy.common.fsutil import overlapping_input
+
+    present = {name: folder / name for name in PAIR_FILES if os.path.lexists(folder / name)}
+    hit = overlapping_input(out, present)
+    if hit is not None:
+        name, path = hit
+        target, o = path.resolve(), out.resolve()
+        how = "is" if target == o else "lies inside" if target.is_relative_to(o) else "holds"
+        raise UcsError(f"{path}: a link to {target}, which {how} the output folder --out {out}: writing the "
+                       f"scan replaces {out} as a whole and would write over this input; copy {name} into the "
+                       "pair folder or choose an --out apart from every file the pair's links point to")
+    return present
 
 
 def convert_pair(folder, out, downscale: int = 1, disparity_range=None, sgbm: bool = False, log=print,
@@ -464,8 +517,10 @@ def convert_pair(folder, out, downscale: int = 1, disparity_range=None, sgbm: bo
     from ucsnet_deploy.runtime.points_eval import ground_truth_cloud
 
     folder, out = Path(folder), Path(out)
+    inputs = {"PAIR": folder}
     if folder.is_dir():
-        check_apart(out, {"PAIR": folder}, "--out")
+        check_apart(out, inputs, "--out")
+        inputs.update(_check_files_apart(folder, out))
     check_replaceable(out, **REPLACE_RULE)
     _check_writable(out)
     pair = load_pair(folder, downscale, disparity_range, nonoccluded, log)
@@ -474,7 +529,7 @@ def convert_pair(folder, out, downscale: int = 1, disparity_range=None, sgbm: bo
     sgbm_map = None
     if sgbm:
         sgbm_map, summary["sgbm"] = pair_sgbm(pair, log)
-    with atomic_directory(out, inputs={"PAIR": folder}, **REPLACE_RULE) as tmp:
+    with atomic_directory(out, inputs=inputs, **REPLACE_RULE) as tmp:
         for sub in ("images", "cams"):
             (tmp / sub).mkdir()
         for i, (img, K, E) in enumerate(((images[0], K0, E0), (images[1], K1, E1))):

@@ -35,6 +35,9 @@ IMAGES = ("im0.png", "im1.png")
 #: Ground-truth disparity of the left view, by dataset: Middlebury, then ETH3D.
 GT_NAMES = ("disp0.pfm", "disp0GT.pfm")
 REQUIRED = ("cam0", "cam1", "doffs", "baseline")
+#: Every key read (lower case, as Middlebury and ETH3D write them); the others (isint, dyavg,
+#: dymax) are ignored.
+KEYS = (*REQUIRED, "width", "height", "ndisp", "vmin", "vmax")
 #: Where the left view's pixels are also seen by the right one (255; 128 occluded, 0 unknown).
 NONOCC_MASK = "mask0nocc.png"
 _MATRIX = re.compile(r"^\[(.*)\]$")
@@ -89,6 +92,10 @@ def read_calib(path) -> Calib:
         key = key.strip()
         if not eq or not key:
             raise ScanError(f"{where(path, n)}: expected key=value, got {raw.strip()[:80]!r}")
+        if key not in KEYS and key.lower() in KEYS:
+            # Strict, as the datasets write it: a near-miss is named, not ignored (a 'Vmin' would
+            # silently give other bounds) nor reported as a missing key.
+            raise ScanError(f"{where(path, n)}: found {key!r}; keys are lower case (expected {key.lower()}=)")
         if key in values:
             raise ScanError(f"{where(path, n)}: {key} is given twice (first on line {lines[key]})")
         values[key], lines[key] = value.strip(), n

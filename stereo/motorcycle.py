@@ -14,6 +14,7 @@ truth is scikit-image's disparity, infinite where unknown (as Middlebury writes 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     out = write_motorcycle(args.out)
     print(f"wrote {out} ({', '.join(FILES)})")
-    print(f"next: ucs-stereo {out} --out SCAN --sgbm", file=sys.stderr)
+    print(f"next: ucs-stereo {shlex.quote(str(out))} --out SCAN --sgbm", file=sys.stderr)  # pasteable
     return 0
 
 

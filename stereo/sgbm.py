@@ -43,15 +43,28 @@ def search_range(min_disparity: float, max_disparity: float, width: int) -> tupl
     return bounded, num, clamped or bounded != first
 
 
+def kept_from(min_disparity: float, max_disparity: float, width: int) -> int:
+    """The smallest disparity :func:`sgbm_depth` keeps: the start of the search
+    (:func:`search_range`) or, where the image's width pulled that start below the scene's far
+    end (``floor(min_disparity)``), that far end: a disparity below it is one the scene does not
+    have (a depth beyond the far end), found only because the search had to start lower."""
+    first, _, _ = search_range(min_disparity, max_disparity, width)
+    lo = float(min_disparity)
+    wanted = int(math.floor(lo)) if math.isfinite(lo) and lo < max_disparity else first
+    return max(first, wanted)
+
+
 def sgbm_depth(left, right, f, baseline, doffs, max_disparity: float, min_disparity: float = 0.0) -> np.ndarray:
     """OpenCV SGBM (3-way, 5x5 blocks, the P1/P2 the OpenCV docs suggest) of the RGB uint8
     ``left`` and ``right`` images turned into depth ``f * baseline / (d + doffs)``; 0 where SGBM
-    gives no disparity (or one no depth belongs to: ``d + doffs <= 0``). Disparities from
+    gives no disparity (or one no depth belongs to: ``d + doffs <= 0``, or one below the scene's
+    far end that only a search the width clamped finds: :func:`kept_from`). Disparities from
     ``min_disparity`` to ``max_disparity`` are searched (:func:`search_range`: the start
     floored, the count rounded up to 16 and at most what the image's width allows)."""
     import cv2
 
     first, num, _ = search_range(min_disparity, max_disparity, left.shape[1])
+    keep = kept_from(min_disparity, max_disparity, left.shape[1])
     block = 5
     sgbm = cv2.StereoSGBM_create(minDisparity=first, numDisparities=num, blockSize=block,
                                  P1=8 * 3 * block**2, P2=32 * 3 * block**2, disp12MaxDiff=1,
@@ -59,6 +72,6 @@ def sgbm_depth(left, right, f, baseline, doffs, max_disparity: float, min_dispar
                                  mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
     d = sgbm.compute(cv2.cvtColor(left, cv2.COLOR_RGB2GRAY), cv2.cvtColor(right, cv2.COLOR_RGB2GRAY))
     d = d.astype(np.float32) / 16.0
-    found = (d >= first) & (d + doffs > 0)  # OpenCV marks no match as first - 1
+    found = (d >= keep) & (d + doffs > 0)  # OpenCV marks no match as first - 1 (keep >= first)
     with np.errstate(divide="ignore"):
         return np.where(found, f * baseline / np.where(found, d + doffs, 1.0), 0.0).astype(np.float32)

@@ -216,6 +216,18 @@ def test_a_missing_calibration_key_is_named(good_pair, tmp_path, capsys):
     refused(capsys, tmp_path, good_pair, expect=["calib.txt", "missing baseline"])
 
 
+@pytest.mark.parametrize("line, old, new", [(4, "baseline=", "Baseline="), (9, "vmin=", "Vmin=")])
+def test_a_calibration_key_in_another_case_is_named_at_its_line_not_missed_or_ignored(good_pair, tmp_path, capsys,
+                                                                                      line, old, new):
+    """Keys are lower case, as Middlebury and ETH3D write them: a near-miss is named at its line
+    (not reported as a missing baseline, nor a Vmin ignored for bounds from the ground truth)."""
+    if old == "vmin=":
+        (good_pair / "calib.txt").write_text((good_pair / "calib.txt").read_text() + "vmin=2\nvmax=60\n")
+    _edit(good_pair / "calib.txt", old, new)
+    refused(capsys, tmp_path, good_pair,
+            expect=[f"calib.txt:{line}", f"found {new[:-1]!r}", "lower case", f"expected {old}"], absent=["missing"])
+
+
 def test_a_malformed_matrix_names_its_line(good_pair, tmp_path, capsys):
     text = (good_pair / "calib.txt").read_text().splitlines()
     text[1] = "cam1=[281.6 0 138.5; 0 283.5]"
@@ -329,6 +341,30 @@ def test_the_next_step_it_prints_for_the_point_cloud_runs(good_pair, exported, t
     assert rc == 0, err
     rc, out, err = run_tool("ucs-eval", [runs / scan.name, "--points", scan / "gt_points.ply"], capsys)
     assert rc == 0 and "accuracy" in out.lower(), (out, err)
+
+
+def test_the_next_step_hints_quote_paths_a_shell_would_split_and_only_those(good_pair, tmp_path, capsys):
+    """A path with spaces or non-ASCII letters is quoted in the ``next:`` lines (ucs-stereo's and
+    the Motorcycle writer's), so that pasted into a shell it is one argument; a plain one is not."""
+    import shlex
+
+    plain, odd = tmp_path / "plain", tmp_path / "out \u00fc" / "scan \u00e9"
+    for out in (plain, odd):
+        rc, stdout, err = run_tool("ucs-stereo", [good_pair, "--out", out], capsys)
+        assert rc == 0, err
+        hint = next(s for s in stdout.splitlines() if s.startswith("next:"))
+        words = shlex.split(hint)
+        assert words[1:3] == ["ucs-run", str(out)] and words[words.index("--gt") + 1] == str(out), hint
+        assert words[words.index("--points") + 1] == f"{out / 'gt_points.ply'}:", hint
+        assert (f"ucs-run {out} --model" in hint) == (out == plain), hint
+    pytest.importorskip("skimage.data", reason="scikit-image (the test extra) ships the pair")
+    from ucsnet_deploy.stereo.motorcycle import main as write_main
+
+    folder = tmp_path / "moto \u00fc"
+    capsys.readouterr()
+    assert write_main([str(folder)]) == 0
+    hint = next(s for s in capsys.readouterr().err.splitlines() if s.startswith("next:"))
+    assert shlex.split(hint)[1:3] == ["ucs-stereo", str(folder)], hint
 
 
 # --------------------------------------------------------------------------------------------

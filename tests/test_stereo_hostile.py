@@ -377,3 +377,91 @@ def test_sgbm_depth_runs_for_any_far_end_however_far_outside_the_image(width, lo
     assert depth.shape == (48, width) and np.isfinite(depth).all()
     first, num, clamped = search_range(lo, 5.0, width)
     assert clamped or first == int(np.floor(lo)) or lo >= 5.0
+
+
+# --------------------------------------------------------------------------------------------
+# A pair file that is a link into --out: refused before anything is written
+
+#: Each input ucs-stereo reads, and the file of a previous scan its link points to.
+LINKED = {"im0.png": "images/00000000.png", "im1.png": "images/00000001.png", "disp0.pfm": "depth_gt/00000000.pfm",
+          "calib.txt": "stereo.json", "mask0nocc.png": "images/00000000.png"}
+
+
+def _tree_state(folder):
+    """Every file under ``folder`` with its inode and bytes: what a replacement would change."""
+    import os
+
+    return {p.relative_to(folder).as_posix(): (os.stat(p).st_ino, p.read_bytes())
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("name", list(LINKED))
+def test_a_pair_file_linked_into_out_is_refused_naming_the_link_its_target_and_out(name, tmp_path, capsys):
+    """Replacing --out as a whole would write over (delete) the file the link points to, an input:
+    refused in one line naming the link, where it resolves and --out, before anything is written
+    (the mask is checked without --nonoccluded too: it is the pair's file all the same)."""
+    pair = make_pair(tmp_path / "pair")
+    out = tmp_path / "S"
+    _converted(capsys, pair, out)
+    linked = tmp_path / "lk"
+    linked.mkdir()
+    for other in ("im0.png", "im1.png", "calib.txt", "disp0.pfm"):
+        if other != name:
+            (linked / other).write_bytes((pair / other).read_bytes())
+    target = out / LINKED[name]
+    (linked / name).symlink_to(target)
+    before = _tree_state(out)
+    rc, _, err = run_tool("ucs-stereo", [linked, "--out", out, "--downscale", "2"], capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+    for piece in (str(linked / name), str(target.resolve()), f"--out {out}"):
+        assert piece in lines[0], lines[0]
+    assert _tree_state(out) == before  # the link's target, and all of --out, untouched
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S", "lk", "pair"]  # nothing half-written
+    # A link that resolves apart from --out is read as before (the mask's: into S, apart from S2).
+    (linked / name).unlink()
+    (linked / name).symlink_to((pair / name) if name != "mask0nocc.png" else (out / LINKED[name]))
+    assert run_tool("ucs-stereo", [linked, "--out", tmp_path / "S2", "--downscale", "2"], capsys)[0] == 0
+
+
+# --------------------------------------------------------------------------------------------
+# SGBM on a view narrower than its scene's disparities: what it outputs is what it says
+
+
+def _narrow_pair(folder, calib_extra, w=32, h=32, disp=40):
+    """A pair whose every pixel's disparity (``disp``) is beyond what a ``w``-pixel-wide view lets
+    SGBM search (nor has its match inside the right image)."""
+    make_pair(folder, w=w, h=h, disp=disp, gt=False, calib_extra=calib_extra)
+    write_pfm(folder / "disp0.pfm", np.full((h, w), float(disp), np.float32))
+    return folder
+
+
+def test_sgbm_clamped_below_a_narrow_scenes_disparities_gives_no_depth_beyond_its_far_end(tmp_path, capsys):
+    """The scene's far end is at disparity ~7, its points at 40, but a 32-pixel-wide view lets SGBM
+    search only 0-15: what it finds below the far end (depths the scene does not have) is
+    dropped, and the warning says what SGBM gives the points beyond its search (a wrong depth or a
+    hole, not 'holes') and how many ground-truth pixels that is (here all)."""
+    summary, stdout, err = _converted(capsys, _narrow_pair(tmp_path / "pair", "vmin=8\nvmax=64\n"), tmp_path / "scan",
+                                      "--sgbm")
+    record = summary["sgbm"]
+    least = F * BASELINE / summary["depth_bounds"][1] - DOFFS  # the range's far end, as a disparity
+    assert record["disparities_searched"][0] < np.floor(least) <= record["disparities_searched"][1], record
+    sgbm = read_pfm(tmp_path / "scan" / "sgbm" / "00000000.pfm")
+    found = F * BASELINE / sgbm[sgbm > 0].astype(np.float64) - DOFFS
+    assert (found >= np.floor(least) - 1e-3).all(), np.unique(np.round(found))
+    assert record["ground_truth_outside_search"] == 1.0
+    assert "100.0% of the ground-truth pixels have disparities outside" in err, err
+    assert "cannot be matched" in err and "a wrong, farther depth" in err and "nearer points are holes" not in err, err
+    assert f"SGBM fills {record['filled']:.1%}" in stdout
+
+
+def test_sgbm_whose_whole_search_lies_below_the_far_end_leaves_holes_and_says_so(tmp_path, capsys):
+    """Disparities 30-50 on a 32-pixel-wide view: the search (0-15) lies wholly below the scene's
+    far end, so SGBM's output is all holes, as the warning says (it had filled part of the view
+    with depths beyond the far end)."""
+    summary, stdout, err = _converted(capsys, _narrow_pair(tmp_path / "pair", "vmin=30\nvmax=50\n"), tmp_path / "scan",
+                                      "--sgbm")
+    assert summary["sgbm"]["filled"] == 0.0
+    assert not read_pfm(tmp_path / "scan" / "sgbm" / "00000000.pfm").any()
+    assert "the whole view is holes" in err and "SGBM fills 0.0% of view 0" in stdout, err
+    assert "it fills none of them" in stdout, stdout
