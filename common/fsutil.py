@@ -240,6 +240,15 @@ def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> 
         raise UcsError(f"{path}: a link (to {os.readlink(path)}); give the folder itself, not a link to it")
     if path.exists() and not path.is_dir():
         raise UcsError(f"{path}: exists and is not a directory")
+    try:
+        here = Path.cwd().resolve()
+    except OSError:  # the working folder was removed: nothing to keep it from
+        here = None
+    if here is not None and path.exists() and (here == path.resolve() or path.resolve() in here.parents):
+        what = "is the current folder" if here == path.resolve() else f"holds the current folder ({here})"
+        raise UcsError(f"{path}: {what}; the output is written as a new folder that replaces it as a whole, which "
+                       "would leave this shell in a deleted folder; give a folder's name in it (e.g. ./out) or "
+                       "run from elsewhere")
     if not path.exists() or all(_is_litter(p) for p in path.iterdir()):
         return
     if not is_replaceable(path):

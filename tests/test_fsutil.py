@@ -314,3 +314,24 @@ def test_published_files_are_synced_to_the_disk_before_their_rename(tmp_path, mo
     synced = {name for kind, name in events if kind == "sync"}
     assert {"f.pfm", "g.txt"} <= synced and events[-1] == ("rename", "d")
     assert all(kind == "sync" for kind, _ in events[:-1]), events
+
+
+@pytest.mark.parametrize("where", ["the folder itself", "a folder inside it"])
+def test_a_folder_holding_the_current_folder_is_not_replaced(tmp_path, monkeypatch, where):
+    """``ucs-synth .``: replacing the folder a shell stands in would leave it in a deleted folder
+    (it then lists nothing, and the next run cannot name its own folder)."""
+    out = tmp_path / "out"
+    (out / "sub").mkdir(parents=True)
+    here = out if where == "the folder itself" else out / "sub"
+    monkeypatch.chdir(here)
+    said = "is the current folder" if where == "the folder itself" else "holds the current folder"
+    with pytest.raises(UcsError, match=said):
+        check_replaceable(out)
+    with pytest.raises(UcsError, match=said):
+        with atomic_directory(out) as tmp:
+            (tmp / "a").write_text("x")
+    assert os.path.samefile(os.getcwd(), here) and (out / "sub").is_dir()  # still where it was
+    # A new folder inside the current one is written as before.
+    with atomic_directory(here / "new") as tmp:
+        (tmp / "a").write_text("x")
+    assert (here / "new" / "a").read_text() == "x"

@@ -392,3 +392,46 @@ def test_running_out_of_memory_gives_ucs_trains_own_advice(tmp_path, capsys, mon
     rc, _, err = run_tool("ucs-train", [tmp_path / "run", *T], capsys)
     line = assert_one_line_error(rc, err, "out of memory", "--size", "--batch", code=1)
     assert "--max-size" not in line
+
+
+@pytest.mark.parametrize("extra,named", [(["--steps", "5"], "--steps"), (["--seed", "3"], "--seed"),
+                                         (["--generator", "world", "--families", "tabletop"], "--generator, --families"),
+                                         (["--loss-in-intervals"], "--loss-in-intervals")])
+def test_validate_refuses_the_training_options_it_would_pass_over(tmp_path, capsys, base_checkpoint, no_rendering,
+                                                                 extra, named):
+    rc, _, err = run_tool("ucs-train", ["--validate", base_checkpoint, "--val-scenes", "1", *extra], capsys)
+    assert_one_line_error(rc, err, named, "--validate does not read", "--val-families")
+
+
+def test_average_refuses_the_validation_options_it_would_pass_over(tmp_path, capsys, base_checkpoint):
+    out = tmp_path / "avg"
+    rc, _, err = run_tool("ucs-train", [out, "--average", base_checkpoint, base_checkpoint, "--size", "320x256"], capsys)
+    assert_one_line_error(rc, err, "--size", "--average does not read")
+    assert not out.exists()
+
+
+def test_validate_scores_the_families_asked_for(tmp_path, capsys, base_checkpoint, monkeypatch):
+    """--val-families tabletop: the rendered scenes are tabletop's (it was garden's, without a word),
+    and the tables say it is a family training draws."""
+    from ucsnet_deploy.training import validate
+
+    asked = []
+
+    def record(families, *a, **k):
+        asked.append(tuple(families))
+        raise KeyboardInterrupt  # stop before the rendering: what was asked is known
+
+    monkeypatch.setattr(train_data, "world_validation_samples", record)
+    rc, _, err = run_tool("ucs-train", ["--validate", base_checkpoint, "--val-scenes", "1", "--val-families",
+                                        "tabletop"], capsys)
+    assert rc != 0 and "interrupted" in err, err  # stopped where the samples would be rendered
+    assert asked == [("tabletop",)]
+    assert validate.family_label(("tabletop",)) == "tabletop (trained on)"
+    assert validate.family_label(None) == validate.family_label(("garden",)) == "held-out family"
+
+
+def test_a_refused_validate_leaves_no_output_folder_behind(tmp_path, capsys, no_rendering):
+    out = tmp_path / "new" / "deep"
+    rc, _, err = run_tool("ucs-train", ["--validate", tmp_path / "nosuch.ckpt", "--val-scenes", "1", out], capsys)
+    assert rc == 2 and "nosuch.ckpt" in err, err
+    assert not (tmp_path / "new").exists()

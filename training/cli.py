@@ -135,11 +135,42 @@ def main(argv=None):
         return 1
 
 
+#: Options that only training reads (dest -> the option as written): refused with --validate and
+#: --average, which would pass over them without a word.
+TRAINING_ONLY = {"steps": "--steps", "batch": "--batch", "steps_per_epoch": "--steps-per-epoch",
+                 "scenes": "--scenes", "resume": "--resume", "seed": "--seed", "no_bf16": "--no-bf16",
+                 "dtu": "--dtu", "generator": "--generator", "families": "--families", "pool": "--pool",
+                 "reuse": "--reuse", "legacy_fraction": "--legacy-fraction", "warmup": "--warmup",
+                 "keep_checkpoints": "--keep-checkpoints", "loss_in_intervals": "--loss-in-intervals",
+                 "fp32_stages": "--fp32-stages"}
+#: Options that --validate reads and --average does not.
+VALIDATION_ONLY = {"size": "--size", "views": "--views", "val_scenes": "--val-scenes",
+                   "val_families": "--val-families"}
+
+
+def _check_options_apply(parser, args) -> None:
+    """Refuse, with --validate or --average, an option given that the mode does not read (a value
+    other than its default): a user asking --validate for --val-families tabletop --steps 5 gets
+    what was asked or a refusal, never the defaults without a word."""
+    mode = "--validate" if args.validate else "--average" if args.average else None
+    if mode is None:
+        return
+    ignored = dict(TRAINING_ONLY, **(VALIDATION_ONLY if mode == "--average" else {}))
+    given = [flag for dest, flag in ignored.items() if getattr(args, dest) != parser.get_default(dest)]
+    if given:
+        reads = ("--size, --views, --val-scenes, --val-families, --pair, --pair-downscale and --threads"
+                 if mode == "--validate" else "OUT and --threads")
+        raise UcsError(f"{', '.join(given)}: {mode} does not read {'it' if len(given) == 1 else 'them'} (training "
+                       f"does); it reads {reads}")
+
+
 def _main(argv=None):
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     w, h = args.size
     if args.validate and args.average:
         raise UcsError("--validate and --average: give one of them (average first, then validate OUT/average.ckpt)")
+    _check_options_apply(parser, args)
     if (args.validate or args.average) and args.device != "cpu":
         raise UcsError(f"--device {args.device}: applies to training; --validate and --average run on the CPU")
     if (args.pair or args.pair_downscale != 1) and not args.validate:
@@ -172,7 +203,7 @@ def _main(argv=None):
             torch.set_num_threads(args.threads)
         with _folder_lock(args.out, "validation") if args.out else contextlib.nullcontext():
             main_validate(args.validate, (w, h), args.val_scenes, views=args.views, pairs=args.pair,
-                          pair_downscale=args.pair_downscale,
+                          pair_downscale=args.pair_downscale, families=args.val_families,
                           out_json=Path(args.out) / "validation.json" if args.out else None)
         return 0
     if not args.out:
@@ -201,15 +232,39 @@ def _main(argv=None):
 @contextlib.contextmanager
 def _folder_lock(out, mode: str):
     """Hold OUT's lock for one ``--average`` or ``--validate`` run (``mode``), so that a second such
-    run into the same folder is refused instead of racing this one's file; OUT is made if missing."""
+    run into the same folder is refused instead of racing this one's file; OUT is made if missing,
+    and removed again where the run left it empty (refused, failed, interrupted)."""
     from pathlib import Path
 
     from ucsnet_deploy.runtime.outdir import OutputLock
 
     out = Path(out)
+    made = _missing_folders(out)
     _make_out(out)
-    with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
-        yield
+    try:
+        with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
+            yield
+    finally:
+        _remove_if_empty(made)
+
+
+def _missing_folders(out) -> list:
+    """``out`` and its ancestors that do not exist yet, deepest first (what :func:`_make_out` makes)."""
+    from pathlib import Path
+
+    out = Path(out).absolute()
+    return [p for p in (out, *out.parents) if not p.exists() and not p.is_symlink()]
+
+
+def _remove_if_empty(folders) -> None:
+    """Remove ``folders`` (deepest first) that are empty: nothing was written in what a run made."""
+    import os
+
+    for folder in folders:
+        try:
+            os.rmdir(folder)
+        except OSError:
+            return
 
 
 def _make_out(out) -> None:
@@ -226,7 +281,6 @@ def _train_locked(args, settings) -> int:
     """Train into ``args.out`` holding its lock for the run's life (scenes included), so that a
     second run into the same folder is refused instead of mixing its checkpoints with this one's;
     a folder this run made and left empty (refused, failed) is removed."""
-    import os
     from pathlib import Path
 
     from ucsnet_deploy.runtime.outdir import OutputLock
@@ -234,18 +288,14 @@ def _train_locked(args, settings) -> int:
     from .train import check_training_out
 
     out = Path(args.out)
-    made = not out.exists()
+    made = _missing_folders(out)
     _make_out(out)
     try:
         with OutputLock(out, tool="ucs-train", what="training output folder"):
             check_training_out(out, args.resume)  # again, holding the lock: a run may have finished meanwhile
             return _train(args, settings)
     finally:
-        if made:
-            try:
-                os.rmdir(out)  # only where empty: nothing was written
-            except OSError:
-                pass
+        _remove_if_empty(made)
 
 
 def _train(args, settings) -> int:

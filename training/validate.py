@@ -147,7 +147,9 @@ def stage_table(model, samples, masks=None) -> dict:
     return table
 
 
-def held_out_samples(size, scenes: int, views: int = 3):
+def held_out_samples(size, scenes: int, views: int = 3, families=None):
+    """``scenes`` validation scenes (seeds from :data:`VAL_SEED_BASE`) of each of ``families``
+    (default: the held-out ones, which training never draws)."""
     from ucsnet_deploy.common.errors import UcsError
     from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
 
@@ -156,8 +158,18 @@ def held_out_samples(size, scenes: int, views: int = 3):
     check_scene_views(views, "a held-out scene")
     if scenes < 1:
         raise UcsError(f"--val-scenes {scenes}: validation scores at least 1 held-out scene")
-    return world_validation_samples(HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes), *size, views,
-                                    parallax=True)
+    return world_validation_samples(families or HELD_OUT_FAMILIES, range(VAL_SEED_BASE, VAL_SEED_BASE + scenes),
+                                    *size, views, parallax=True)
+
+
+def family_label(families) -> str:
+    """How the tables name the rendered families scored: "held-out family" for the held-out ones
+    (the default), else the families' names, those training draws marked so."""
+    from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
+
+    if not families or tuple(families) == tuple(HELD_OUT_FAMILIES):
+        return "held-out family"
+    return ", ".join(f if f in HELD_OUT_FAMILIES else f"{f} (trained on)" for f in families)
 
 
 def demo_sample():
@@ -170,20 +182,22 @@ def demo_sample():
 
 
 def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 480), held=None, pair=None,
-                        demo=None, views: int = 3, extra_pairs=(), model=None) -> dict:
+                        demo=None, views: int = 3, extra_pairs=(), model=None, families=None) -> dict:
     """The held-out family's, the real pair's and (where ``demo`` samples are given) the demo
     scene's tables for checkpoint ``path``, run with the settings it records (as ``ucs-export``
     exports it); ``model``: the network already loaded from ``path``."""
     from ucsnet_deploy.models import load_model
+    from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES
 
     if model is None:
         model = load_model(path)
     t0 = time.perf_counter()
-    held = held if held is not None else held_out_samples(size, scenes, views)
+    held = held if held is not None else held_out_samples(size, scenes, views, families)
     views_n, _, h, w = np.shape(held[0]["images"])  # what the samples are, whoever made them
     out = {"checkpoint": str(path), "planes": list(model.config.planes),
            "interval_scale": model.config.interval_scale, "held_out": stage_table(model, held),
-           "held_out_protocol": {"size": [int(w), int(h)], "views": int(views_n), "scenes": len(held)}}
+           "held_out_protocol": {"size": [int(w), int(h)], "views": int(views_n), "scenes": len(held),
+                                 "families": list(families or HELD_OUT_FAMILIES)}}
     sample, extra = pair if pair is not None else motorcycle_pair(pair_size)
     out["real_pair"] = {name: stage_table(model, [sample], [m]) for name, m in extra["regions"].items()}
     if demo:
@@ -218,12 +232,15 @@ def format_tables(result: dict, sgbm: dict) -> str:
         return (f"  {name:<22}{stage:<8}{s['median_rel'] * 100:>10.2f}%{s['within_1pct']:>8.1%}"
                 f"{s['within_2pct']:>8.1%}{s['within_5pct']:>8.1%}")
     proto = result["held_out_protocol"]
-    lines.append(f"  held-out family: {proto['scenes']} scenes at {proto['size'][0]}x{proto['size'][1]}, "
+    label = family_label(proto.get("families"))
+    lines.append(f"  {label}: {proto['scenes']} scenes at {proto['size'][0]}x{proto['size'][1]}, "
                  f"{proto['views']} views each")
     for k in ("stage1", "stage2", "stage3"):
-        lines.append(row("held-out family", k, result["held_out"][k]))
+        lines.append(row(label if len(label) <= 21 else "rendered families", k, result["held_out"][k]))
     if "stage3_by_parallax" in result["held_out"]:
-        lines.append("  held-out stage 3 by parallax (pixels a 2 % depth change moves in the best source "
+        short = ("held-out" if label == "held-out family" else label.split(" (")[0] if "," not in label
+                 else "rendered families")
+        lines.append(f"  {short} stage 3 by parallax (pixels a 2 % depth change moves in the best source "
                      "that sees the point): share of pixels, within 2 %")
         lines.append("    " + format_parallax_line(result["held_out"]["stage3_by_parallax"]))
     for region, table in result["real_pair"].items():
@@ -262,7 +279,7 @@ def pair_samples(folders, downscale: int = 1) -> list:
 
 
 def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=print, demo=True, views=3,
-                  pairs=(), pair_downscale: int = 1) -> list:
+                  pairs=(), pair_downscale: int = 1, families=None) -> list:
     """Validate every checkpoint of ``checkpoints`` (:func:`validate_checkpoint`) on the same
     samples. What a user can get wrong is refused before anything is rendered: ``views`` and
     ``scenes`` out of range, a checkpoint that cannot be loaded (each is read and checked first),
@@ -278,14 +295,14 @@ def main_validate(checkpoints, size=(320, 256), scenes=6, out_json=None, log=pri
                        "family); give --val-scenes 1 or more")
     models = [load_model(ckpt) for ckpt in checkpoints]  # a bad last one found now, not after the rendering
     extra_pairs = pair_samples(pairs, pair_downscale)  # a folder a user got wrong, before any rendering
-    held = held_out_samples(size, scenes, views)
+    held = held_out_samples(size, scenes, views, families)
     pair = motorcycle_pair()
     sgbm = sgbm_table(pair)
     demo = demo_sample() if demo else None
     results = []
     for ckpt, model in zip(checkpoints, models):
         r = validate_checkpoint(ckpt, size, scenes, held=held, pair=pair, demo=demo, extra_pairs=extra_pairs,
-                                model=model)
+                                model=model, families=families)
         r["sgbm"] = sgbm
         results.append(r)
         log(format_tables(r, sgbm))
