@@ -3,28 +3,50 @@ writes the scene's ground-truth cloud ``OUT/gt_points.ply`` (for ``ucs-eval --po
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 
 
-#: Sides of a rendered image: the smallest a scan's stage 1 can be built from, and the largest that
-#: renders in bounded memory (a 8192x8192 scene of 5 views holds about 5 GB of float32 buffers).
-MIN_SIDE, MAX_SIDE = 16, 8192
+#: Sides of a rendered image: the smallest ucs-run can run (it resizes each side down to a
+#: multiple of the network's 32, stage 1 being at 1/4 size and its 3D U-Net halving that three
+#: times: a side under 32 leaves nothing), and the largest that renders in bounded memory (a
+#: 8192x8192 scene of 5 views holds about 5 GB of float32 buffers).
+MIN_SIDE, MAX_SIDE = 32, 8192
 #: The longer side at most this many times the shorter: the generated cameras' field of view is
 #: set across the width, so a taller image sees ever more down (16x2048 would see 178 degrees).
 MAX_ASPECT = 8
+#: Views of a scan, but for ``--family stereo``: a rectified pair, always two.
+DEFAULT_VIEWS, STEREO_VIEWS = 5, 2
 
 
 def check_size(width: int, height: int, low: int = MIN_SIDE) -> None:
-    """Refuse a scene size the generator cannot render as a camera could see it."""
+    """Refuse a scene size the generator cannot render as a camera could see it, or that ucs-run
+    cannot run (a side under ``low``, the network's size multiple)."""
     if not low <= min(width, height) <= max(width, height) <= MAX_SIDE:
-        raise UcsError(f"--size: each side must be {low} to {MAX_SIDE} pixels, got {width}x{height}")
+        raise UcsError(f"--size: each side must be {low} to {MAX_SIDE} pixels (the network needs at least {low}: "
+                       f"ucs-run resizes each side down to a multiple of {low}), got {width}x{height}")
     if max(width, height) > MAX_ASPECT * min(width, height):
         raise UcsError(f"--size {width}x{height}: one side over {MAX_ASPECT} times the other; the generated cameras' "
                        "field of view is set across the width, so such an image would see nearly 180 degrees the "
                        f"other way: expected sides within {MAX_ASPECT}:1")
+
+
+def scene_views(views: int | None, family: str) -> int:
+    """The number of views to render: ``views`` as ``--views`` gave it (None: not given), checked
+    against ``family`` (stereo is always a pair)."""
+    if family == "stereo":
+        if views is not None and views != STEREO_VIEWS:
+            raise UcsError(f"--views {views}: --family stereo is always {STEREO_VIEWS} views (a rectified pair); "
+                           f"leave --views out or give --views {STEREO_VIEWS}")
+        return STEREO_VIEWS
+    views = DEFAULT_VIEWS if views is None else views
+    if views < 2:
+        raise UcsError(f"--views: a scan needs at least 2 views, got {views}")
+    return views
 
 
 def build_parser():
@@ -35,16 +57,78 @@ def build_parser():
         "cloud that ucs-eval --points compares with.")
     p.add_argument("out", help="scan directory to write (replaced as a whole; only an empty "
                                "directory or a previous ucs-synth scan with nothing added is replaced)")
-    p.add_argument("--views", type=int, default=5, help="number of cameras")
-    p.add_argument("--size", type=size_type(), default=(640, 480), help="image size WIDTHxHEIGHT")
+    p.add_argument("--views", type=int, default=None,
+                   help=f"number of cameras (default {DEFAULT_VIEWS}; --family stereo is always "
+                        f"{STEREO_VIEWS}, a rectified pair, and takes no other)")
+    p.add_argument("--size", type=size_type(), default=(640, 480),
+                   help=f"image size WIDTHxHEIGHT, each side {MIN_SIDE} to {MAX_SIDE}")
     p.add_argument("--seed", type=number_type(int, minimum=0), default=0, help="scene seed (0 or more)")
     from .world import FAMILIES
 
     p.add_argument("--family", choices=("planes", *FAMILIES), default="planes",
-                   help="scene family: planes and boxes on a ring, or a synth.world family")
+                   help="scene family: planes and boxes on a ring, or a synth.world family (stereo: "
+                        f"always {STEREO_VIEWS} views, a rectified pair)")
     p.add_argument("--format", choices=("jpg", "png"), default="jpg",
                    help="image format (jpg at quality 95)")
     return p
+
+
+class ScanLock:
+    """OUT's lock for one ucs-synth run (:class:`~ucsnet_deploy.runtime.outdir.OutputLock`, as
+    ucs-run and ucs-train lock theirs), so that a second run into the same OUT is refused at once,
+    naming the process that holds it, instead of replacing this run's scan behind its back.
+
+    OUT itself is replaced as a whole when the scan is published, so the lock file lies beside it:
+    ``.<OUT's name>.ucs-synth.lock`` in OUT's folder (made where missing, and removed again where
+    the run publishes nothing), which the run removes as it ends."""
+
+    def __init__(self, out):
+        self.out = Path(out).absolute()
+        self._lock = None
+        self._made = []  # folders above OUT this run made, deepest last
+
+    def __enter__(self):
+        from ucsnet_deploy.common.fsutil import cannot_write_in
+        from ucsnet_deploy.runtime.outdir import OutputLock
+
+        parent = self.out.parent
+        missing = [p for p in (parent, *parent.parents) if not p.exists()]
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise cannot_write_in(parent, exc) from None
+        self._made = list(reversed(missing))
+        lock = OutputLock(parent, tool="ucs-synth", what="scan")
+        lock.path = parent.resolve() / f".{self.out.name}.ucs-synth.lock"
+        try:
+            lock.__enter__()
+        except UcsError as exc:
+            self._remove_made()
+            if not isinstance(exc.__context__, BlockingIOError):
+                raise  # the lock file could not be made: its own message
+            try:
+                holder = lock.path.read_text(encoding="utf-8", errors="replace").strip()
+            except OSError:
+                holder = ""
+            raise UcsError(f"{self.out}: another run ({holder or 'another process'}) is writing this scan; "
+                           "wait for it to finish or stop it, then run again") from None
+        self._lock = lock
+        return self
+
+    def __exit__(self, *exc):
+        if self._lock is not None:
+            self._lock.__exit__(*exc)
+            self._lock = None
+        self._remove_made()
+
+    def _remove_made(self) -> None:
+        """Remove the folders above OUT this run made, where nothing was put in them."""
+        if self.out.exists():
+            return
+        for folder in reversed(self._made):
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        self._made = []
 
 
 @cli_entry
@@ -52,13 +136,13 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     width, height = args.size
     check_size(width, height)
-    if args.views < 2:
-        raise UcsError(f"--views: a scan needs at least 2 views, got {args.views}")
+    views = scene_views(args.views, args.family)
     from .scene import synthesize
 
-    info = synthesize(args.out, seed=args.seed, views=args.views, width=width, height=height,
-                      image_format=args.format, family=args.family, cloud=True)
-    print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
-          f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
-    print(f"wrote {Path(args.out) / 'gt_points.ply'}: {info['cloud_points']} ground-truth points")
+    with ScanLock(args.out):
+        info = synthesize(args.out, seed=args.seed, views=views, width=width, height=height,
+                          image_format=args.format, family=args.family, cloud=True)
+        print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "
+              f"{info['depth_lo']:.1f}-{info['depth_hi']:.1f} mm ({info['seconds']:.1f} s)")
+        print(f"wrote {Path(args.out) / 'gt_points.ply'}: {info['cloud_points']} ground-truth points")
     return 0

@@ -20,8 +20,8 @@ import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.fsutil import atomic_directory, check_replaceable
-from ucsnet_deploy.formats.base import Camera
-from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, Camera, check_view
+from ucsnet_deploy.formats.mvsnet import as_read_back, published_camera, write_cam, write_pair
 from ucsnet_deploy.formats.pfm import write_pfm
 
 from .rig import ring_rig
@@ -38,6 +38,10 @@ OCTAVE_CELLS = (1.2, 2.4, 4.8, 9.6, 19.2, 38.4, 76.8)
 MAX_ATLAS_TEXELS = 4_000_000
 LIGHT = np.array([-0.35, -0.75, -0.55]) / np.linalg.norm([-0.35, -0.75, -0.55])  # towards the light
 SUPERSAMPLE = 2
+#: The widest depth range (d_max / d_min) a rendered view is given: a little inside the widest
+#: ucs-run takes (:data:`~ucsnet_deploy.formats.base.MAX_DEPTH_RATIO`), so that a tall image
+#: that sees the ground at its feet and a wall far off still gets a range ucs-run runs.
+SCAN_MAX_DEPTH_RATIO = 0.99 * MAX_DEPTH_RATIO
 
 
 @dataclass
@@ -87,8 +91,13 @@ class Scene:
         return PUBLISHED.depth_max(self.depth_min, self.depth_interval)
 
     def camera(self, i: int) -> Camera:
-        return Camera(self.extrinsics[i].copy(), self.intrinsics[i].copy(),
-                      float(self.depth_min[i]), float(self.depth_interval[i]))
+        """View ``i``'s camera as its cam file states it: the two-value depth line ``DEPTH_MIN
+        DEPTH_INTERVAL``, or where that would be ambiguous (a range over about 200 x wide has
+        ``DEPTH_INTERVAL >= DEPTH_MIN``, which ucs-run refuses) the four-value one with 192 planes and
+        the published ``d_max``, which gives the same range read either way
+        (:func:`~ucsnet_deploy.formats.mvsnet.published_camera`)."""
+        return published_camera(self.extrinsics[i].copy(), self.intrinsics[i].copy(),
+                                float(self.depth_min[i]), float(self.depth_interval[i]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -332,9 +341,13 @@ def render_view(surfaces, K, E, width, height, atlases):
     return np.round(img * 255).astype(np.uint8), depth
 
 
-def depth_range(depth, margin=0.03):
+def depth_range(depth, margin=0.03, max_ratio=None):
     """``(d_min, interval)`` of a depth map: d_min a little below its nearest valid depth, and the
-    published ``d_max = d_min + 1.06 * 191.5 * interval`` a little beyond its farthest."""
+    published ``d_max = d_min + 1.06 * 191.5 * interval`` a little beyond its farthest.
+
+    ``max_ratio``: where the range would span more (``d_max / d_min``), d_min is raised to
+    ``d_max / max_ratio`` as long as that stays 1 % below the nearest depth (a span too wide for
+    that keeps its range, which ucs-run refuses as no scene's)."""
     valid = depth[depth > 0]
     if valid.size == 0:
         raise ValueError("the view sees nothing: no depth range")
@@ -343,7 +356,16 @@ def depth_range(depth, margin=0.03):
     # Positive however wide the span (over about 34 x the pad would pass the camera): at least a
     # tenth of the nearest depth, which leaves every narrower span's range as it was.
     d_min = max(lo - pad, 0.1 * lo)
-    return d_min, PUBLISHED.depth_interval(d_min, hi + pad)
+    d_max = hi + pad
+    if max_ratio is not None and d_max > max_ratio * d_min and d_max / max_ratio <= 0.99 * lo:
+        d_min = d_max / max_ratio
+    return d_min, PUBLISHED.depth_interval(d_min, d_max)
+
+
+def view_depth_range(depth):
+    """:func:`depth_range` of a rendered view: within :data:`SCAN_MAX_DEPTH_RATIO`, so that
+    ucs-run takes it."""
+    return depth_range(depth, max_ratio=SCAN_MAX_DEPTH_RATIO)
 
 
 def render_scene(seed: int, views: int = 5, width: int = 640, height: int = 480,
@@ -358,7 +380,7 @@ def render_scene(seed: int, views: int = 5, width: int = 640, height: int = 480,
     atlases = {}
     images, depths = zip(*(render_view(surfaces, K[i], E[i], width, height, atlases)
                            for i in range(views)))
-    ranges = np.array([depth_range(d) for d in depths])
+    ranges = np.array([view_depth_range(d) for d in depths])
     return Scene(np.stack(images), np.stack(depths), K, E, ranges[:, 0], ranges[:, 1], surfaces)
 
 
@@ -424,19 +446,35 @@ def is_generated_scan(path: Path) -> bool:
 REPLACE_RULE = {"is_replaceable": is_generated_scan, "own_entries": GENERATED_ENTRIES}
 
 
+def check_cameras(out_dir, scene: Scene, pairs) -> None:
+    """Refuse, before anything is written, a scene with a view whose camera ``ucs-run`` would
+    refuse as its cam file states it (:func:`~ucsnet_deploy.formats.base.check_view`: its depth
+    range by the published rule, its sources' baselines); ``pairs`` as :func:`view_pairs` gives
+    them, ``out_dir`` named in the message."""
+    cams = [scene.camera(i) for i in range(len(scene.images))]
+    rule = f"d_min + {PUBLISHED.depth_interval_factor:g} x DEPTH_INTERVAL"
+    for ref, sources in pairs:
+        where = f"{Path(out_dir)}: view {ref}'s camera (cams/{ref:08d}_cam.txt)"
+        cam = as_read_back(cams[ref], where)
+        check_view(cam, ref, [(s, cams[s]) for s, _ in sources], PUBLISHED.depth_range(cam), rule, where)
+
+
 def write_scan(out_dir, scene: Scene, image_format: str = "jpg", cloud: bool = False,
                info: dict | None = None) -> Path:
     """Write ``scene`` in the published layout, replacing ``out_dir`` as a whole (only if it is
     empty or a previous scan): ``images/``, ``cams/``, ``pair.txt`` and ``depth_gt/*.pfm``; with
     ``cloud`` also ``gt_points.ply``, the ground-truth cloud, made in the same staged folder (so
     the scan and its cloud are published together or not at all), its size in ``info``
-    (``cloud_points``) where given."""
+    (``cloud_points``) where given. Every camera is first checked as ``ucs-run`` checks it
+    (:func:`check_cameras`), so that nothing is written that it would refuse."""
     import cv2
 
     if image_format not in ("jpg", "png"):
         raise ValueError(f"image_format: expected 'jpg' or 'png', got {image_format!r}")
     params = [cv2.IMWRITE_JPEG_QUALITY, 95] if image_format == "jpg" else []
     out_dir = Path(out_dir)
+    pairs = view_pairs(scene)
+    check_cameras(out_dir, scene, pairs)
     with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
         for sub in ("images", "cams", "depth_gt"):
             (tmp / sub).mkdir()
@@ -448,7 +486,7 @@ def write_scan(out_dir, scene: Scene, image_format: str = "jpg", cloud: bool = F
             (tmp / "images" / f"{i:08d}.{image_format}").write_bytes(buf.tobytes())
             write_cam(tmp / "cams" / f"{i:08d}_cam.txt", scene.camera(i))
             write_pfm(tmp / "depth_gt" / f"{i:08d}.pfm", scene.depths[i])
-        write_pair(tmp / "pair.txt", view_pairs(scene))
+        write_pair(tmp / "pair.txt", pairs)
         if cloud:
             from ucsnet_deploy.formats.ply import write_ply
             from ucsnet_deploy.runtime.points_eval import ground_truth_cloud

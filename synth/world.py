@@ -28,7 +28,7 @@ import numpy as np
 from . import rigs
 from .photometric import ViewEffects, apply_effects
 from .raster import rasterize
-from .scene import SUPERSAMPLE, Scene, _supersampled_intrinsics, depth_range
+from .scene import SUPERSAMPLE, Scene, _supersampled_intrinsics, view_depth_range
 from .shapes import (Mesh, box, cylinder, fbm_heights, height_field, merge, plane, random_rotation,
                      rotation, sphere)
 from .textures import random_material
@@ -307,6 +307,6 @@ def render_world(family: str, seed: int, views: int = 5, width: int = 640, heigh
         radiance = render_radiance(world, v, width, height, parts)
         images.append(apply_effects(radiance, world.K[v], ViewEffects.draw(rng, effects), rng))
         depths.append(render_depth(world, v, width, height, parts[0]))
-    ranges = np.array([depth_range(d) for d in depths])
+    ranges = np.array([view_depth_range(d) for d in depths])
     return Scene(np.stack(images), np.stack(depths), world.K.copy(), world.E.copy(), ranges[:, 0], ranges[:, 1],
                  world.meshes)

@@ -222,9 +222,168 @@ def test_the_depth_range_of_a_wide_span_stays_positive():
         assert depth_range(np.array([lo, hi]))[0] == lo - pad
 
 
-@pytest.mark.parametrize("size", ["16x2048", "2048x16", "100x900"])
+@pytest.mark.parametrize("size", ["32x4096", "4096x32", "100x900"])
 def test_a_size_too_far_from_square_for_a_camera_is_refused_naming_it(size, tmp_path, capsys):
     assert cli.main([str(tmp_path / "s"), "--size", size, "--views", "2"]) == 2
     err = capsys.readouterr().err
     assert f"--size {size}" in err and "8:1" in err and "Traceback" not in err, err
     assert not (tmp_path / "s").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# Tall and narrow scans: cam files ucs-run reads unambiguously
+
+
+#: Sizes whose cameras see from the ground at their feet to a wall far off: ranges over 200 x
+#: wide, whose two-value depth line ucs-run refuses as ambiguous (and some over its 1000 x).
+TALL_SIZES = [(32, 256), (40, 320)]
+SWEEP_SEEDS = range(12)
+#: Seeds with a view from near to over 97 x as far (its range was d_min = 0.1 x the nearest depth,
+#: over 1000 x wide: 1109 x, 1052 x and 1241 x at 32x256).
+WIDEST_SEEDS = {"street": (21, 22, 56)}
+
+
+def _flat_radiance(world, view, width, height, parts=None):
+    """A grey image in place of the textured render: the cam files do not depend on it."""
+    return np.full((height, width, 3), 0.5, np.float32)
+
+
+def _line_12(path) -> list[str]:
+    return path.read_text().splitlines()[11].split()
+
+
+#: Ring, street and garden had a third to three quarters of their views refused; tabletop few
+#: (2 of 150 at 32x256), planes and stereo none: they go with it, to show their lines unchanged.
+@pytest.mark.parametrize("families", [("ring",), ("street",), ("garden",), ("tabletop", "planes", "stereo")])
+def test_every_cam_file_of_a_tall_or_narrow_scene_is_read_by_ucs_run_as_intended(families, tmp_path, monkeypatch):
+    """Where the padded range was over about 200 x wide, the two-value line ``DEPTH_MIN
+    DEPTH_INTERVAL`` (DEPTH_INTERVAL >= DEPTH_MIN) was refused by ucs-run as ambiguous (104 of 150
+    ring views at 32x256), and some street views spanned over its 1000 x (:data:`WIDEST_SEEDS`),
+    which no depth line could state: every cam file now passes
+    the runtime's reading and checks, gives the same range read by the published rule or by its
+    DEPTH_MAX, and that range covers the view's ground-truth depths. Lines that were fine keep
+    their two values, byte for byte."""
+    from ucsnet_deploy.synth import world
+
+    monkeypatch.setattr(world, "render_radiance", _flat_radiance)
+    for family in families:
+        _check_tall_cam_files(family, tmp_path)
+
+
+def _check_tall_cam_files(family, tmp_path):
+    from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, check_depth_range
+    from ucsnet_deploy.formats.mvsnet import PUBLISHED_PLANES, write_cam
+    from ucsnet_deploy.synth import world
+    from ucsnet_deploy.synth.scene import PUBLISHED
+
+    forms = {2: 0, 4: 0}
+    for width, height in TALL_SIZES:
+        for seed in (*SWEEP_SEEDS, *WIDEST_SEEDS.get(family, ())):
+            if family == "planes":
+                scene = render_scene(seed, 5, width, height)
+            else:
+                scene = world.render_world(family, seed, 5, width, height, effects=0.0)
+            for i in range(len(scene.depths)):
+                path = tmp_path / f"{family}-{width}x{height}-{seed}-{i}_cam.txt"
+                write_cam(path, scene.camera(i))
+                cam = read_cam(path)
+                tokens = _line_12(path)
+                at = f"{family} seed {seed} {width}x{height} view {i}: {' '.join(tokens)}"
+                published = PUBLISHED.depth_range(cam)
+                check_depth_range(cam, published, "published rule")  # ucs-run's check, as it reads the file
+                assert PUBLISHED.depth_range(cam, use_depth_max=True) == published, at
+                assert published[1] / published[0] <= MAX_DEPTH_RATIO, at
+                d_min, interval = scene.depth_min[i], scene.depth_interval[i]
+                assert published == (d_min, scene.depth_max[i]), at  # the range the scene was made with
+                valid = scene.depths[i][scene.depths[i] > 0]
+                assert published[0] < valid.min() and valid.max() < published[1], at
+                forms[len(tokens)] += 1
+                if interval < d_min:  # unambiguous: the two-value line, as it always was
+                    assert tokens == [repr(float(d_min)), repr(float(interval))], at
+                else:
+                    assert len(tokens) == 4 and tokens[2] == str(PUBLISHED_PLANES), at
+    assert forms[2] > 0, forms
+    if family in ("ring", "street", "garden"):  # a third to three quarters of their views
+        assert forms[4] > 0, forms
+
+
+def test_the_depth_range_of_a_rendered_view_stays_inside_what_ucs_run_takes():
+    """A view from near to over about 97 x as far got d_min = 0.1 x its nearest depth and a range
+    over ucs-run's 1000 x; a rendered view's range is kept within it (while it can still cover the
+    view), and the converters' plain ``depth_range`` is as it was."""
+    from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO
+    from ucsnet_deploy.synth.scene import PUBLISHED, depth_range, view_depth_range
+
+    for lo, hi in ((1.0, 100.0), (3.0, 360.0), (1.0, 900.0)):
+        d_min, interval = view_depth_range(np.array([lo, hi]))
+        d_max = PUBLISHED.depth_max(d_min, interval)
+        assert d_min < 0.99 * lo and hi < d_max and d_max / d_min <= MAX_DEPTH_RATIO, (lo, hi, d_min, d_max)
+        assert depth_range(np.array([lo, hi]))[0] == 0.1 * lo
+    for lo, hi in ((1.0, 50.0), (10.0, 40.0), (5.0, 6.0)):  # narrower spans: as they always were
+        assert view_depth_range(np.array([lo, hi])) == depth_range(np.array([lo, hi]))
+
+
+def test_ucs_synth_writes_a_tall_scan_whose_cameras_pass_ucs_runs_checks(tmp_path, capsys):
+    """The reviewer's scan (street, 40x320, seed 5): ucs-run refused its view 0 as ambiguous. Each
+    reference view of the written scan, read as ucs-run reads it, passes ucs-run's checks."""
+    from ucsnet_deploy.formats.base import check_view, select_sources
+    from ucsnet_deploy.synth.scene import PUBLISHED
+
+    out = tmp_path / "x"
+    assert cli.main([str(out), "--family", "street", "--size", "40x320", "--views", "3", "--seed", "5"]) == 0
+    scan = open_scan(out)
+    assert len(_line_12(out / "cams" / "00000000_cam.txt")) == 4
+    for entry in scan.pairs:
+        ref, sources = select_sources(entry, 3)
+        cam = scan.camera(ref)
+        check_view(cam, ref, [(s, scan.camera(s)) for s in sources], PUBLISHED.depth_range(cam), "published rule",
+                   scan.pairs_source)
+        gt = read_pfm(out / "depth_gt" / f"{ref:08d}.pfm")
+        d_min, d_max = PUBLISHED.depth_range(cam)
+        assert d_min < gt[gt > 0].min() and gt.max() < d_max
+
+
+# --------------------------------------------------------------------------------------------
+# Options
+
+
+@pytest.mark.parametrize("size", ["31x31", "64x24", "32x31", "16x16", "24x64"])
+def test_a_size_under_32_a_side_that_ucs_run_cannot_run_is_refused_naming_it(size, tmp_path, capsys):
+    """16-31 px a side was written, but ucs-run resizes each side down to a multiple of 32 and
+    refuses what is left under 32."""
+    assert cli.main([str(tmp_path / "s"), "--size", size, "--views", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "--size" in err and "32" in err and size in err and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "s").exists() and list(tmp_path.iterdir()) == []
+
+
+def test_the_smallest_size_ucs_synth_takes_is_one_the_network_runs(tmp_path, capsys):
+    from ucsnet_deploy.formats.images import DEFAULT_MAX_SIZE, network_size
+
+    assert cli.MIN_SIDE == 32
+    assert cli.main([str(tmp_path / "s"), "--size", "32x32", "--views", "2", "--format", "png"]) == 0
+    assert network_size(32, 32, *DEFAULT_MAX_SIZE, 32) == (32, 32)
+    with pytest.raises(UcsError, match="--size"):
+        cli.check_size(31, 32)
+
+
+@pytest.mark.parametrize("views", ["40", "3", "1"])
+def test_views_other_than_two_with_the_stereo_family_are_refused_naming_both(views, tmp_path, capsys):
+    """--family stereo wrote 2 views whatever --views asked (and said "2 views")."""
+    assert cli.main([str(tmp_path / "s"), "--family", "stereo", "--views", views, "--size", "64x48"]) == 2
+    err = capsys.readouterr().err
+    assert f"--views {views}" in err and "--family stereo" in err and "2" in err and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_stereo_family_takes_its_default_or_two_views_and_the_help_says_so(tmp_path, capsys):
+    for extra in ([], ["--views", "2"]):
+        out = tmp_path / f"s{len(extra)}"
+        assert cli.main([str(out), "--family", "stereo", "--size", "64x48", "--format", "png", *extra]) == 0
+        assert "2 views" in capsys.readouterr().out
+        assert open_scan(out).view_ids == [0, 1]
+    help_text = " ".join(cli.build_parser().format_help().split())
+    assert "stereo is always 2" in help_text, help_text
+    assert cli.main([str(tmp_path / "p"), "--size", "64x48", "--format", "png"]) == 0  # planes: 5 by default
+    assert open_scan(tmp_path / "p").view_ids == list(range(5))
