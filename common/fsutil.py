@@ -230,12 +230,30 @@ def foreign_entries(path, own_entries) -> list[str]:
     return sorted(foreign)
 
 
+def missing_folders(path) -> list[Path]:
+    """``path`` and its ancestors that do not exist yet, deepest first: what a ``mkdir(parents=True)``
+    of it makes, for :func:`remove_empty_folders` to take back where nothing was put in them
+    (``..`` collapsed as a shell reads it)."""
+    path = Path(os.path.abspath(path))
+    return [p for p in (path, *path.parents) if not p.exists() and not p.is_symlink()]
+
+
+def remove_empty_folders(folders) -> None:
+    """Remove ``folders`` (deepest first, as :func:`missing_folders` lists them) while they are
+    empty: stop at the first that is not (something was written there) or is gone."""
+    for folder in folders:
+        try:
+            os.rmdir(folder)
+        except OSError:
+            return
+
+
 def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> None:
     """Refuse, before any work, the folder ``path`` that :func:`atomic_directory` would refuse to
     replace: a file, or a non-empty folder that ``is_replaceable`` does not take for a previous
     output or that holds names beyond ``own_entries`` (the user's notes, files another tool put
     there: replacing the folder would delete them)."""
-    path = Path(path).absolute()
+    path = Path(os.path.abspath(path))  # 'out/..' is the folder above out, as a shell reads it
     if path.is_symlink():  # replacing it would put a folder where the link was, and leave its target
         raise UcsError(f"{path}: a link (to {os.readlink(path)}); give the folder itself, not a link to it")
     if path.exists() and not path.is_dir():
@@ -278,7 +296,7 @@ def atomic_directory(path, is_replaceable=lambda p: True, inputs: dict | None = 
     """
     if inputs:
         check_apart(path, inputs)
-    path = Path(path).absolute()
+    path = Path(os.path.abspath(path))
     check_replaceable(path, is_replaceable, own_entries)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

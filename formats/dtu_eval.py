@@ -96,7 +96,7 @@ def _loadmat(path: Path, keys: tuple[str, ...], what: str) -> dict:
     ``what``: the file's role, for messages (e.g. "observation mask")."""
     from scipy.io import loadmat  # the optional 'eval' extra; ucs-eval checks for it first
 
-    expected = f"expected the DTU {what}: a MATLAB v5 .mat holding {', '.join(keys)}"
+    expected = f"expected the DTU {what}: a MATLAB v5 .mat (as DTU ships it; v4 is read too) holding {', '.join(keys)}"
     if not path.is_file():
         raise UcsError(f"{path}: no such file; {expected}")
     try:
@@ -116,10 +116,10 @@ def _loadmat(path: Path, keys: tuple[str, ...], what: str) -> dict:
     except Exception as exc:  # noqa: BLE001 - scipy's parser fails on damaged files in many ways
         # A truncated or damaged file gives MatReadError, OSError, ValueError, IndexError,
         # TypeError or zlib.error, depending on where it breaks.
-        if size < _MAT_HEADER:
-            raise UcsError(f"{path}: truncated ({size} bytes), shorter than a v5 .mat file's {_MAT_HEADER}-byte "
-                           f"header and not a v4 one; {expected}") from None
         reason = str(exc).strip() or type(exc).__name__
+        if size < _MAT_HEADER:
+            raise UcsError(f"{path}: truncated or damaged ({size} bytes: shorter than a v5 .mat file's "
+                           f"{_MAT_HEADER}-byte header, and not a whole v4 one: {reason}); {expected}") from None
         raise UcsError(f"{path}: not a readable MATLAB file, damaged or truncated ({reason}); "
                        f"{expected}") from None
     missing = [k for k in keys if k not in data]

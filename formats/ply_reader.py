@@ -80,7 +80,7 @@ def _read_header(f, path):
         except UnicodeDecodeError:
             raise UcsError(f"{where(path, number)}: the PLY header has non-ASCII bytes; "
                            f"expected 'end_header' before the data") from None
-        if not tokens or tokens[0] in ("comment", "obj_info"):
+        if not tokens:
             continue
         key = tokens[0]
         if key == "end_header":

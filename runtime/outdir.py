@@ -67,13 +67,16 @@ class OutputLock:
 
     By default ucs-run's lock on an output scan (:data:`LOCK_NAME`); another tool names itself
     (``tool``: its lock file is ``.<tool>.lock``) and what the folder is to it (``what``), which
-    the refusal of a second writer states."""
+    the refusal of a second writer states. ``lock_file``: the lock file's path instead, for a
+    folder replaced as a whole (a lock inside it would go with it): beside it."""
 
-    def __init__(self, out_scan: Path, tool: str = "ucs-run", what: str = "output scan", by: str | None = None):
+    def __init__(self, out_scan: Path, tool: str = "ucs-run", what: str = "output scan", by: str | None = None,
+                 lock_file: Path | None = None):
         # by: the program holding the lock, where another than ``tool`` takes its lock (ucs-eval
         # writing into a run's folder holds ucs-run's), named to a second writer.
-        self.tool, self.what, self.by = tool, what, by or tool
-        self.path = Path(out_scan) / (LOCK_NAME if tool == "ucs-run" else f".{tool}.lock")
+        self.tool, self.what, self.by, self.folder = tool, what, by or tool, Path(out_scan)
+        self.path = Path(lock_file) if lock_file is not None else \
+            self.folder / (LOCK_NAME if tool == "ucs-run" else f".{tool}.lock")
         self._fd = None
 
     def __enter__(self):
@@ -87,7 +90,7 @@ class OutputLock:
             except BlockingIOError:
                 holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
                 os.close(fd)
-                raise UcsError(f"{self.path.parent}: another run ({holder}) is writing this {self.what}; "
+                raise UcsError(f"{self.folder}: another run ({holder}) is writing this {self.what}; "
                                "wait for it to finish or stop it, then run again") from None
             # The holder before us removes the file as it lets go: a lock on a removed file guards
             # nothing, so take the one at the path now.

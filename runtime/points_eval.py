@@ -60,22 +60,24 @@ def voxel_downsample(points: np.ndarray, voxel: float, what: str = "--downsample
     ``what`` names the voxel size in the refusal of one too small for the cloud's extent."""
     if len(points) == 0:
         return np.zeros(0, np.int64)
+    points = np.asarray(points, np.float64)
     with np.errstate(over="ignore"):
-        scaled = np.floor(np.asarray(points, np.float64) / voxel)
-    if not np.isfinite(scaled).all():  # a finite point over a tiny voxel: no voxel index holds it
-        raise UcsError(f"{what} {voxel:g}: the cloud reaches {float(np.abs(points).max()):g} from the origin, "
-                       f"beyond any voxel index of that size; expected a voxel size that is a length in the scene")
-    # Voxel indices past 2^53 are not exact integers in int64 arithmetic below: the points so far
-    # out (outliers, a few at most) are told apart by their float indices, which are whole numbers
-    # there, and share no voxel with the others.
-    far = np.abs(scaled).max(axis=1) >= 2.0 ** 53
+        scaled = np.floor(points / voxel)
+    # Voxel indices from 2^53 on would overflow the int64 arithmetic below (the shift to the
+    # corner, the one-integer keys): the points so far out (outliers, a few at most) are told apart
+    # by their float indices, whole numbers there, or where an index overflows float64 itself by
+    # the coordinate; they share no voxel with the others.
+    far = ~(np.abs(scaled).max(axis=1) < 2.0 ** 53)  # inf too
     if far.mean() > 0.5:  # most of the cloud: the voxel is no length in the scene
         raise UcsError(f"{what} {voxel:g}: {int(far.sum())} of the cloud's {len(far)} points lie over 2^53 voxels "
                        f"of that size from the origin; expected a voxel size that is a length in the scene")
     if far.any():
         near = np.flatnonzero(~far)
-        _, first_far = np.unique(scaled[far], axis=0, return_index=True)
-        kept = near[voxel_downsample(np.asarray(points)[near], voxel, what)] if near.size else near
+        index = scaled[far]
+        overflow = ~np.isfinite(index)
+        key = np.concatenate([np.where(overflow, points[far], index), overflow], axis=1)
+        _, first_far = np.unique(key, axis=0, return_index=True)
+        kept = near[voxel_downsample(points[near], voxel, what)]
         return np.sort(np.r_[kept, np.flatnonzero(far)[first_far]])
     cells = scaled.astype(np.int64)
     cells -= cells.min(axis=0)
@@ -474,11 +476,12 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
             empty.append(f"no fused point lies in an observed voxel of {files.obs_mask} (inside its "
                          f"{dtu_eval.BLOCK:g} mm block grid), so accuracy is over no point")
         if out["completeness"]["points"] == 0:
-            empty.append(f"no point of the reference cloud lies above the ground plane of {files.plane} (inside "
-                         "the mask's block grid), so completeness is over no point")
+            empty.append(f"no point of the reference cloud lies above the ground plane of {files.plane} inside the "
+                         f"block grid of {files.obs_mask}, so completeness is over no point")
         if empty:
-            said = "; ".join(empty) + f": are the DTU files those of scan {scan_id}, in the fused cloud's frame?"
-            out["warning"] = said if not out["warning"] else f"{out['warning']}; and {said}"
+            said = "; ".join(empty) + (f": are the DTU files those of scan {scan_id}, and the clouds in DTU's "
+                                       "frame and unit (mm)?")
+            out["warning"] = said if not out["warning"] else f"{out['warning']} Also, {said}"
     return out
 
 

@@ -465,7 +465,7 @@ def pair_sgbm(pair: Pair, log=None) -> tuple[np.ndarray, dict]:
             known = pair.depth[pair.depth > 0].astype(np.float64)
             gt_disp = K0[0, 0] * baseline / known - doffs
             outside = float(((gt_disp < keep) | (gt_disp > last)).mean())
-            record["ground_truth_outside_search"] = outside
+            record["ground_truth_outside_kept"] = outside
             kept = f"the {keep}-{last} px it keeps" if keep <= last else "those it keeps (none)"
             says.append(f"{outside:.1%} of the ground-truth pixels have disparities outside {kept}")
         note = "; ".join(says)
@@ -488,8 +488,8 @@ def _check_files_apart(folder: Path, out: Path) -> dict:
     """Refuse, before any work, an output folder that one of the pair's files (:data:`PAIR_FILES`)
     resolves into, through a link: the scan replaces ``out`` as a whole, so the file the link
     points to, an input, would be written over or deleted (the pair folder's own path is apart
-    from ``out``: the caller checked). Returns ``{name: path}`` of the files there, the inputs
-    the final swap checks again."""
+    from ``out``: the caller checked). Returns ``{name: path}`` of the files there, which
+    :func:`~ucsnet_deploy.common.fsutil.atomic_directory` is given as its inputs too."""
     from ucsnet_deploy.common.fsutil import overlapping_input
 
     present = {name: folder / name for name in PAIR_FILES if os.path.lexists(folder / name)}

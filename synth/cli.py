@@ -3,7 +3,6 @@ writes the scene's ground-truth cloud ``OUT/gt_points.ply`` (for ``ucs-eval --po
 
 from __future__ import annotations
 
-import contextlib
 import os
 from pathlib import Path
 
@@ -83,52 +82,38 @@ class ScanLock:
     the run publishes nothing), which the run removes as it ends."""
 
     def __init__(self, out):
-        self.out = Path(out).absolute()
+        self.out = Path(os.path.abspath(out))  # 'a/..' is a's parent, as a shell reads it
         self._lock = None
-        self._made = []  # folders above OUT this run made, deepest last
+        self._made = []  # folders above OUT this run made, deepest first
 
     def __enter__(self):
-        from ucsnet_deploy.common.fsutil import cannot_write_in
+        from ucsnet_deploy.common.fsutil import cannot_write_in, missing_folders, remove_empty_folders
         from ucsnet_deploy.runtime.outdir import OutputLock
 
         parent = self.out.parent
-        missing = [p for p in (parent, *parent.parents) if not p.exists()]
+        self._made = missing_folders(parent)
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise cannot_write_in(parent, exc) from None
-        self._made = list(reversed(missing))
-        lock = OutputLock(parent, tool="ucs-synth", what="scan")
-        lock.path = parent.resolve() / f".{self.out.name}.ucs-synth.lock"
+        lock = OutputLock(self.out, tool="ucs-synth", what="scan",
+                          lock_file=parent.resolve() / f".{self.out.name}.ucs-synth.lock")
         try:
             lock.__enter__()
-        except UcsError as exc:
-            self._remove_made()
-            if not isinstance(exc.__context__, BlockingIOError):
-                raise  # the lock file could not be made: its own message
-            try:
-                holder = lock.path.read_text(encoding="utf-8", errors="replace").strip()
-            except OSError:
-                holder = ""
-            raise UcsError(f"{self.out}: another run ({holder or 'another process'}) is writing this scan; "
-                           "wait for it to finish or stop it, then run again") from None
+        except UcsError:
+            remove_empty_folders(self._made)
+            raise
         self._lock = lock
         return self
 
     def __exit__(self, *exc):
+        from ucsnet_deploy.common.fsutil import remove_empty_folders
+
         if self._lock is not None:
             self._lock.__exit__(*exc)
             self._lock = None
-        self._remove_made()
-
-    def _remove_made(self) -> None:
-        """Remove the folders above OUT this run made, where nothing was put in them."""
-        if self.out.exists():
-            return
-        for folder in reversed(self._made):
-            with contextlib.suppress(OSError):
-                os.rmdir(folder)
-        self._made = []
+        if not self.out.exists():  # nothing published: the folders made for it go again
+            remove_empty_folders(self._made)
 
 
 @cli_entry

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.config import UCSNetConfig
+from ucsnet_deploy.common.errors import ScanError
 from ucsnet_deploy.common.fsutil import atomic_directory, check_replaceable
 from ucsnet_deploy.formats.base import MAX_DEPTH_RATIO, Camera, check_view
 from ucsnet_deploy.formats.mvsnet import as_read_back, published_camera, write_cam, write_pair
@@ -456,7 +457,11 @@ def check_cameras(out_dir, scene: Scene, pairs) -> None:
     for ref, sources in pairs:
         where = f"{Path(out_dir)}: view {ref}'s camera (cams/{ref:08d}_cam.txt)"
         cam = as_read_back(cams[ref], where)
-        check_view(cam, ref, [(s, cams[s]) for s, _ in sources], PUBLISHED.depth_range(cam), rule, where)
+        try:
+            check_view(cam, ref, [(s, cams[s]) for s, _ in sources], PUBLISHED.depth_range(cam), rule, where)
+        except ScanError as exc:
+            raise ScanError(f"{exc} (nothing written: ucs-run would refuse this view of the scene; try another "
+                            "--seed, or a --size less tall or wide)") from None
 
 
 def write_scan(out_dir, scene: Scene, image_format: str = "jpg", cloud: bool = False,

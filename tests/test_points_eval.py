@@ -316,12 +316,16 @@ def test_voxel_downsampling_gives_far_outliers_voxels_of_their_own():
     assert {1500, 1501, 1503} <= set(keep.tolist()) and 1502 not in keep  # the twin outlier shares a voxel
 
 
-def test_voxel_downsampling_refuses_a_voxel_too_small_for_any_index(tmp_path):
-    with pytest.raises(UcsError, match="beyond any voxel index"):
-        voxel_downsample(np.array([[1e300, 0.0, 0.0], [0.0, 0.0, 0.0]]), 1e-300)
-    # Finite indices, but most points past 2^53 voxels: no length in the scene either.
+def test_voxel_downsampling_refuses_a_voxel_no_length_in_the_scene_and_keeps_overflowing_outliers(tmp_path):
+    # Most points past 2^53 voxels: the voxel is no length in the scene.
     with pytest.raises(UcsError, match=r"3 of the cloud's 4 points lie over 2\^53 voxels"):
         voxel_downsample(np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0, 0], [0.0, 0.0, 0.0]]), 1e-300)
+    # One point whose index overflows float64 (1e300 / 1e-10), two copies of another: each
+    # distinct outlier its own voxel, the copies one, the rest downsampled as without them.
+    rng = np.random.default_rng(4)
+    pts = np.concatenate([rng.uniform(-1e-9, 1e-9, (50, 3)), [[1e300, 0, 0], [1e300, 0, 0], [-1e300, 0, 0]]])
+    keep = voxel_downsample(pts, 1e-10).tolist()
+    assert keep == sorted(voxel_downsample(pts[:50], 1e-10).tolist() + [50, 52])
 
 
 def test_the_overlap_warning_names_the_distance_it_measured_to(tmp_path):

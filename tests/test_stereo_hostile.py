@@ -449,7 +449,15 @@ def test_sgbm_clamped_below_a_narrow_scenes_disparities_gives_no_depth_beyond_it
     sgbm = read_pfm(tmp_path / "scan" / "sgbm" / "00000000.pfm")
     found = F * BASELINE / sgbm[sgbm > 0].astype(np.float64) - DOFFS
     assert (found >= np.floor(least) - 1e-3).all(), np.unique(np.round(found))
-    assert record["ground_truth_outside_search"] == 1.0
+    # Not vacuous: the same search, its output kept from its own start (a far end at 0), does find
+    # disparities below the scene's far end, which the filter drops.
+    from ucsnet_deploy.stereo.sgbm import sgbm_depth
+
+    left, right = (cv2.cvtColor(cv2.imread(str(tmp_path / "pair" / n)), cv2.COLOR_BGR2RGB) for n in ("im0.png", "im1.png"))
+    raw = sgbm_depth(left, right, F, BASELINE, DOFFS, F * BASELINE / summary["depth_bounds"][0] - DOFFS, 0.0)
+    raw_found = F * BASELINE / raw[raw > 0].astype(np.float64) - DOFFS
+    assert raw_found.size and (raw_found < np.floor(least) - 1e-3).any(), np.unique(np.round(raw_found))
+    assert record["ground_truth_outside_kept"] == 1.0
     assert "100.0% of the ground-truth pixels have disparities outside" in err, err
     assert "cannot be matched" in err and "a wrong, farther depth" in err and "nearer points are holes" not in err, err
     assert f"SGBM fills {record['filled']:.1%}" in stdout

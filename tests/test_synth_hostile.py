@@ -70,3 +70,15 @@ def test_a_second_ucs_synth_into_the_same_out_is_refused_naming_the_run_that_hol
     # Once the first run has ended, OUT is free again.
     assert synth_cli.main([str(a) for a in [*argv, "--seed", "2"]]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["logs", "scan"]
+
+
+def test_an_out_spelled_with_dotdot_is_the_folder_a_shell_means_and_leaves_nothing_behind(tmp_path, capsys):
+    """``a/new/..`` is ``a``: refused there as a folder holding the user's files, and neither the
+    ``new`` folder nor a lock file is left behind."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "notes.txt").write_text("mine")
+    rc = synth_cli.main([str(tmp_path / "a" / "new" / ".."), "--size", "64x48", "--views", "2"])
+    err = capsys.readouterr().err
+    assert_one_line_error(rc, err, str(tmp_path / "a"), "not empty")
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]

@@ -435,3 +435,11 @@ def test_a_refused_validate_leaves_no_output_folder_behind(tmp_path, capsys, no_
     rc, _, err = run_tool("ucs-train", ["--validate", tmp_path / "nosuch.ckpt", "--val-scenes", "1", out], capsys)
     assert rc == 2 and "nosuch.ckpt" in err, err
     assert not (tmp_path / "new").exists()
+
+
+def test_validate_with_the_stereo_family_needs_two_views(tmp_path, capsys, base_checkpoint, no_rendering):
+    """The stereo family renders 2 views whatever --views asks: scoring it with 3 would print
+    "3 views each" over pairs."""
+    rc, _, err = run_tool("ucs-train", ["--validate", base_checkpoint, "--val-scenes", "1", "--val-families",
+                                        "garden,stereo", "--views", "3"], capsys)
+    assert_one_line_error(rc, err, "--val-families garden,stereo", "--views 3", "always 2 views", "--views 2")

@@ -158,7 +158,7 @@ def _check_options_apply(parser, args) -> None:
     ignored = dict(TRAINING_ONLY, **(VALIDATION_ONLY if mode == "--average" else {}))
     given = [flag for dest, flag in ignored.items() if getattr(args, dest) != parser.get_default(dest)]
     if given:
-        reads = ("--size, --views, --val-scenes, --val-families, --pair, --pair-downscale and --threads"
+        reads = ("OUT, --size, --views, --val-scenes, --val-families, --pair, --pair-downscale and --threads"
                  if mode == "--validate" else "OUT and --threads")
         raise UcsError(f"{', '.join(given)}: {mode} does not read {'it' if len(given) == 1 else 'them'} (training "
                        f"does); it reads {reads}")
@@ -182,6 +182,10 @@ def _main(argv=None):
 
         if not args.out:
             raise UcsError("OUT: the output directory is required with --average (it gets average.ckpt)")
+        if args.threads:
+            import torch
+
+            torch.set_num_threads(args.threads)
         with _folder_lock(args.out, "average"):
             written = average_checkpoints(args.average, args.out)
         print(f"wrote {written} (mean of {len(args.average)} checkpoints)")
@@ -193,6 +197,9 @@ def _main(argv=None):
         from .validate import main_validate
 
         check_scene_views(args.views, "a held-out scene")  # before OUT is made or anything is loaded
+        if args.val_families and "stereo" in args.val_families and args.views != 2:
+            raise UcsError(f"--val-families {','.join(args.val_families)} with --views {args.views}: the stereo "
+                           "family is always 2 views (a rectified pair); give --views 2 to score it")
         if args.val_scenes < 1:
             raise UcsError(f"--val-scenes {args.val_scenes}: --validate scores at least 1 held-out scene (of each "
                            "held-out family); give --val-scenes 1 or more")
@@ -236,35 +243,19 @@ def _folder_lock(out, mode: str):
     and removed again where the run left it empty (refused, failed, interrupted)."""
     from pathlib import Path
 
+    from ucsnet_deploy.common.fsutil import missing_folders, remove_empty_folders
     from ucsnet_deploy.runtime.outdir import OutputLock
 
     out = Path(out)
-    made = _missing_folders(out)
+    made = missing_folders(out)
     _make_out(out)
     try:
         with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
             yield
     finally:
-        _remove_if_empty(made)
+        remove_empty_folders(made)
 
 
-def _missing_folders(out) -> list:
-    """``out`` and its ancestors that do not exist yet, deepest first (what :func:`_make_out` makes)."""
-    from pathlib import Path
-
-    out = Path(out).absolute()
-    return [p for p in (out, *out.parents) if not p.exists() and not p.is_symlink()]
-
-
-def _remove_if_empty(folders) -> None:
-    """Remove ``folders`` (deepest first) that are empty: nothing was written in what a run made."""
-    import os
-
-    for folder in folders:
-        try:
-            os.rmdir(folder)
-        except OSError:
-            return
 
 
 def _make_out(out) -> None:
@@ -283,19 +274,20 @@ def _train_locked(args, settings) -> int:
     a folder this run made and left empty (refused, failed) is removed."""
     from pathlib import Path
 
+    from ucsnet_deploy.common.fsutil import missing_folders, remove_empty_folders
     from ucsnet_deploy.runtime.outdir import OutputLock
 
     from .train import check_training_out
 
     out = Path(args.out)
-    made = _missing_folders(out)
+    made = missing_folders(out)
     _make_out(out)
     try:
         with OutputLock(out, tool="ucs-train", what="training output folder"):
             check_training_out(out, args.resume)  # again, holding the lock: a run may have finished meanwhile
             return _train(args, settings)
     finally:
-        _remove_if_empty(made)
+        remove_empty_folders(made)
 
 
 def _train(args, settings) -> int:
