@@ -106,6 +106,12 @@ class UCSNetConfig:
             return camera.depth_min, camera.depth_max
         return camera.depth_min, self.depth_max(camera.depth_min, camera.depth_interval)
 
+    def depth_rule(self, camera, use_depth_max: bool = False) -> str:
+        """How :meth:`depth_range` makes the view's range, as messages say it."""
+        if use_depth_max and camera.depth_max is not None:
+            return "DEPTH_MAX of the cam file"
+        return f"d_min + {self.depth_interval_factor:g} x DEPTH_INTERVAL"
+
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 

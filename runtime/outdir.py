@@ -17,8 +17,9 @@ from pathlib import Path
 
 from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.common.options import Option
-from ucsnet_deploy.common.fsutil import (STAGED_FILE, TEMPFILE_RANDOM, check_replaceable, clean_stale_directories,
-                                         overlapping_input, staged_file_name)
+from ucsnet_deploy.common.fsutil import (STAGED_FILE, TEMPFILE_RANDOM, cannot_write_in, check_replaceable,
+                                         clean_stale_directories, missing_folders, overlapping_input,
+                                         remove_empty_folders, staged_file_name)
 
 LOCK_NAME = ".ucs-run.lock"
 #: The name of the file a run makes to test that it can write (``tempfile``'s random part after it).
@@ -112,6 +113,23 @@ class OutputLock:
                 self.path.unlink()
             os.close(self._fd)  # closing releases the lock
             self._fd = None
+
+
+@contextlib.contextmanager
+def lock_in_folder(folder, lock: OutputLock):
+    """Make ``folder`` where missing (a file in the way named, not mkdir's "File exists"), hold
+    ``lock`` (whose file lies in it) for the block, and take back the folders this made where the
+    run left them empty (refused, failed, interrupted: nothing was written)."""
+    made = missing_folders(folder)
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise cannot_write_in(Path(folder), exc) from None
+    try:
+        with lock:
+            yield lock
+    finally:
+        remove_empty_folders(made)
 
 
 def check_output(out_scan: Path, colmap_output: bool = False) -> None:

@@ -294,8 +294,7 @@ class _ScanRun:
         """The view's depth range by the export's rule, checked with its sources' baselines; None
         (and the failure recorded) where it cannot be right."""
         cam, cfg = self.cams[ref], self.backend.config
-        rule = ("DEPTH_MAX of the cam file" if self.options.use_depth_max and cam.depth_max is not None
-                else f"d_min + {cfg.depth_interval_factor:g} x DEPTH_INTERVAL")
+        rule = cfg.depth_rule(cam, self.options.use_depth_max)
         depth_range = cfg.depth_range(cam, self.options.use_depth_max)
         try:
             check_view(cam, ref, [(s, self.cams[s]) for s in usable], depth_range, rule,

@@ -72,7 +72,7 @@ def build_parser():
     return p
 
 
-class ScanLock:
+def scan_lock(out):
     """OUT's lock for one ucs-synth run (:class:`~ucsnet_deploy.runtime.outdir.OutputLock`, as
     ucs-run and ucs-train lock theirs), so that a second run into the same OUT is refused at once,
     naming the process that holds it, instead of replacing this run's scan behind its back.
@@ -80,40 +80,11 @@ class ScanLock:
     OUT itself is replaced as a whole when the scan is published, so the lock file lies beside it:
     ``.<OUT's name>.ucs-synth.lock`` in OUT's folder (made where missing, and removed again where
     the run publishes nothing), which the run removes as it ends."""
+    from ucsnet_deploy.runtime.outdir import OutputLock, lock_in_folder
 
-    def __init__(self, out):
-        self.out = Path(os.path.abspath(out))  # 'a/..' is a's parent, as a shell reads it
-        self._lock = None
-        self._made = []  # folders above OUT this run made, deepest first
-
-    def __enter__(self):
-        from ucsnet_deploy.common.fsutil import cannot_write_in, missing_folders, remove_empty_folders
-        from ucsnet_deploy.runtime.outdir import OutputLock
-
-        parent = self.out.parent
-        self._made = missing_folders(parent)
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise cannot_write_in(parent, exc) from None
-        lock = OutputLock(self.out, tool="ucs-synth", what="scan",
-                          lock_file=parent.resolve() / f".{self.out.name}.ucs-synth.lock")
-        try:
-            lock.__enter__()
-        except UcsError:
-            remove_empty_folders(self._made)
-            raise
-        self._lock = lock
-        return self
-
-    def __exit__(self, *exc):
-        from ucsnet_deploy.common.fsutil import remove_empty_folders
-
-        if self._lock is not None:
-            self._lock.__exit__(*exc)
-            self._lock = None
-        if not self.out.exists():  # nothing published: the folders made for it go again
-            remove_empty_folders(self._made)
+    out = Path(os.path.abspath(out))  # 'a/..' is a's parent, as a shell reads it
+    lock_file = out.parent.resolve() / f".{out.name}.ucs-synth.lock"  # one lock however OUT is spelled
+    return lock_in_folder(out.parent, OutputLock(out, tool="ucs-synth", what="scan", lock_file=lock_file))
 
 
 @cli_entry
@@ -124,7 +95,7 @@ def main(argv=None):
     views = scene_views(args.views, args.family)
     from .scene import synthesize
 
-    with ScanLock(args.out):
+    with scan_lock(args.out):
         info = synthesize(args.out, seed=args.seed, views=views, width=width, height=height,
                           image_format=args.format, family=args.family, cloud=True)
         print(f"wrote {args.out}: {info['views']} views {width}x{height}, depths "

@@ -453,12 +453,12 @@ def check_cameras(out_dir, scene: Scene, pairs) -> None:
     range by the published rule, its sources' baselines); ``pairs`` as :func:`view_pairs` gives
     them, ``out_dir`` named in the message."""
     cams = [scene.camera(i) for i in range(len(scene.images))]
-    rule = f"d_min + {PUBLISHED.depth_interval_factor:g} x DEPTH_INTERVAL"
     for ref, sources in pairs:
         where = f"{Path(out_dir)}: view {ref}'s camera (cams/{ref:08d}_cam.txt)"
         cam = as_read_back(cams[ref], where)
         try:
-            check_view(cam, ref, [(s, cams[s]) for s, _ in sources], PUBLISHED.depth_range(cam), rule, where)
+            check_view(cam, ref, [(s, cams[s]) for s, _ in sources], PUBLISHED.depth_range(cam),
+                       PUBLISHED.depth_rule(cam), where)
         except ScanError as exc:
             raise ScanError(f"{exc} (nothing written: ucs-run would refuse this view of the scene; try another "
                             "--seed, or a --size less tall or wide)") from None

@@ -236,58 +236,26 @@ def _main(argv=None):
     return _train_locked(args, settings)
 
 
-@contextlib.contextmanager
 def _folder_lock(out, mode: str):
-    """Hold OUT's lock for one ``--average`` or ``--validate`` run (``mode``), so that a second such
+    """OUT's lock for one ``--average`` or ``--validate`` run (``mode``), so that a second such
     run into the same folder is refused instead of racing this one's file; OUT is made if missing,
     and removed again where the run left it empty (refused, failed, interrupted)."""
-    from pathlib import Path
+    from ucsnet_deploy.runtime.outdir import OutputLock, lock_in_folder
 
-    from ucsnet_deploy.common.fsutil import missing_folders, remove_empty_folders
-    from ucsnet_deploy.runtime.outdir import OutputLock
-
-    out = Path(out)
-    made = missing_folders(out)
-    _make_out(out)
-    try:
-        with OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"):
-            yield
-    finally:
-        remove_empty_folders(made)
-
-
-
-
-def _make_out(out) -> None:
-    """OUT made where missing; refused naming a file in the way (mkdir says only "File exists")."""
-    from ucsnet_deploy.common.fsutil import cannot_write_in
-
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise cannot_write_in(out, exc) from None
+    return lock_in_folder(out, OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"))
 
 
 def _train_locked(args, settings) -> int:
     """Train into ``args.out`` holding its lock for the run's life (scenes included), so that a
     second run into the same folder is refused instead of mixing its checkpoints with this one's;
     a folder this run made and left empty (refused, failed) is removed."""
-    from pathlib import Path
-
-    from ucsnet_deploy.common.fsutil import missing_folders, remove_empty_folders
-    from ucsnet_deploy.runtime.outdir import OutputLock
+    from ucsnet_deploy.runtime.outdir import OutputLock, lock_in_folder
 
     from .train import check_training_out
 
-    out = Path(args.out)
-    made = missing_folders(out)
-    _make_out(out)
-    try:
-        with OutputLock(out, tool="ucs-train", what="training output folder"):
-            check_training_out(out, args.resume)  # again, holding the lock: a run may have finished meanwhile
-            return _train(args, settings)
-    finally:
-        remove_empty_folders(made)
+    with lock_in_folder(args.out, OutputLock(args.out, tool="ucs-train", what="training output folder")):
+        check_training_out(args.out, args.resume)  # again, holding the lock: a run may have finished meanwhile
+        return _train(args, settings)
 
 
 def _train(args, settings) -> int:
