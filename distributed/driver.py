@@ -85,13 +85,14 @@ def worker_error(exc: BaseException) -> str:
 
 class _Collector:
     """What :meth:`_ScanRun.load_inputs` takes as the scan's features: here each view's image,
-    put in the object store for a worker to featurise. Milliseconds come later, from the worker."""
+    put in the object store for a worker to featurise (with the turns it is needed at).
+    Milliseconds come later, from the worker."""
 
     def __init__(self, ray):
         self.ray, self.images = ray, {}
 
-    def add(self, view_id, image):
-        self.images[view_id] = self.ray.put(np.ascontiguousarray(image, np.float32))
+    def add(self, view_id, image, turns=(0,)):
+        self.images[view_id] = (self.ray.put(np.ascontiguousarray(image, np.float32)), tuple(turns))
         return None
 
 
@@ -273,8 +274,8 @@ class _Loop:
             kind, what = task
             job.in_flight += 1
             if kind == "features":
-                maps, info = actor.features.options(num_returns=2).remote(self.export_pack, what,
-                                                                           job.images.pop(what))
+                image, turns = job.images.pop(what)
+                maps, info = actor.features.options(num_returns=2).remote(self.export_pack, what, image, turns)
                 job.features_out += 1
                 self.in_flight[info] = (kind, job, actor, (what, maps))
             else:
@@ -283,7 +284,8 @@ class _Loop:
                 ids = [ref, *usable]
                 view = ViewJob(job.name, ids, {v: job.run.cams[v] for v in ids}, depth_range,
                                [job.feature_refs[v] for v in ids], [self.ray.put(job.run.images[ref])],
-                               str(job.run.out))
+                               str(job.run.out), job.run.source_turns(ref, usable),
+                               {v: job.run.images[v].shape[:2] for v in ids})
                 self.in_flight[actor.run_view.remote(self.export_pack, view)] = (kind, job, actor, what)
 
     def _take(self, ref):

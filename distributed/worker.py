@@ -30,6 +30,7 @@ from ucsnet_deploy.common.names import MAPS
 from ucsnet_deploy.runtime.pipeline import ScanFeatures, Timer, Workspace, get_ops, prepare_for_size
 from ucsnet_deploy.runtime.report import RssSampler, peak_rss_mb
 from ucsnet_deploy.runtime.run import _guarded_view, write_view
+from ucsnet_deploy.runtime.turns import turned_size
 
 MARKER_PREFIX = ".ucs-ray-"
 
@@ -123,7 +124,9 @@ class WorkerSetup:
 class ViewJob:
     """One reference view: ``ids`` (reference first), their cameras of the processed images, the
     depth range; ``features``: ``[ObjectRef]`` per id of its maps (:meth:`ViewWorker.features`);
-    ``image``: ``[ObjectRef]`` of the reference's uint8 image (for the files); ``out``: OUT/<scan>."""
+    ``image``: ``[ObjectRef]`` of the reference's uint8 image (for the files); ``out``: OUT/<scan>;
+    ``turns``: per source the quarter turns it runs at; ``sizes``: per id its processed (height,
+    width)."""
 
     scan: str
     ids: list
@@ -132,6 +135,8 @@ class ViewJob:
     features: list
     image: list
     out: str
+    turns: list
+    sizes: dict
 
 
 def _maps_bytes(maps) -> int:
@@ -176,16 +181,19 @@ class ViewWorker:
         return {"node": self.node, "pid": self.pid, "seconds": time.perf_counter() - t0,
                 "process_peak_rss_mb": peak_rss_mb()}
 
-    def features(self, export_pack, view_id: int, image: np.ndarray):
-        """One view's features from its (H, W, 3) float32 image, in the form the backend reads:
-        ``(maps, info)``, two returns (the maps stay in the object store, ``info`` is small)."""
+    def features(self, export_pack, view_id: int, image: np.ndarray, turns=(0,)):
+        """One view's features from its (H, W, 3) float32 image, as stored and at each of ``turns``,
+        in the form the backend reads: ``(maps, info)``, two returns (the maps, ``{turns: maps}``,
+        stay in the object store, ``info`` is small)."""
         t0 = time.perf_counter()
         self._open(export_pack)
-        prepare_for_size(self.backend, self.ops, self.workspace, image.shape[:2])
+        for k in sorted({0, *turns}):
+            prepare_for_size(self.backend, self.ops, self.workspace, turned_size(image.shape[:2], k))
         with ScanFeatures(self.backend, self.ops, budget_bytes=1 << 62) as holder:
-            ms = holder.add(view_id, image)
-            maps = holder.maps[view_id]
-        return maps, {**self._stamp(t0), "features_ms": ms, "bytes": _maps_bytes(maps) + int(image.nbytes)}
+            ms = holder.add(view_id, image, turns)
+            maps = holder.of_view(view_id)
+        moved = sum(_maps_bytes(m) for m in maps.values()) + int(image.nbytes)
+        return maps, {**self._stamp(t0), "features_ms": ms, "bytes": moved}
 
     def run_view(self, export_pack, job: ViewJob) -> dict:
         """The three stages of ``job``'s reference view; its files written here where --out is
@@ -195,13 +203,15 @@ class ViewWorker:
         t0 = time.perf_counter()
         self._open(export_pack)
         features = ScanFeatures(self.backend, self.ops)
-        features.maps = dict(zip(job.ids, ray.get(job.features)))
+        features.maps = {(v, k): m for v, per_turn in zip(job.ids, ray.get(job.features))
+                         for k, m in per_turn.items()}
+        features.sizes = dict(job.sizes)
         fetch_ms = (time.perf_counter() - t0) * 1e3
         moved = sum(_maps_bytes(m) for m in features.maps.values())
         timer = Timer()
         with RssSampler() as rss:
             stages = _guarded_view(self.backend, self.ops, features, job.ids, job.cameras, job.depth_range, timer,
-                                   self.workspace)
+                                   self.workspace, job.turns)
         maps = [{k: np.asarray(s[k]) for k in MAPS} for s in stages]
         if self.writes:
             image = ray.get(job.image[0])

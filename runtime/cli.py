@@ -15,6 +15,7 @@ from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE
 
 from .fusion import FusionSettingError, FusionSettings, check_setting
 from .pipeline import OPS
+from .turns import TURN_SOURCES
 
 
 def fusion_setting(field: str):
@@ -50,6 +51,11 @@ def build_parser():
     p.add_argument("--use-depth-max", action="store_true",
                    help="use the cam file's DEPTH_MAX when it has one (default: the published d_min + "
                         f"{cfg.depth_interval_factor:g} * DEPTH_INTERVAL, the factor read from the export's manifest)")
+    p.add_argument("--turn-sources", choices=TURN_SOURCES, default="auto",
+                   help="auto: run a source rolled a quarter or half turn against its reference (a photo "
+                        "stored sideways, a top-down orbit) turned back, with its camera turned to match, "
+                        "which the network matches far better (the portable backend: half turns only); "
+                        "off: every source as stored, as the published evaluation runs it")
     p.add_argument("--fuse", action="store_true", help="also write fused.ply, fused by geometric consistency")
     p.add_argument("--max-pixels", type=number_type(int, minimum=1), default=DEFAULT_MAX_PIXELS,
                    help="refuse images with more pixels than this, from their header, before decoding")
@@ -94,7 +100,7 @@ def main(argv=None):
         views=args.views, max_width=args.max_size[0], max_height=args.max_size[1],
         use_depth_max=args.use_depth_max, overwrite=args.overwrite, keep_going=args.keep_going,
         fuse=args.fuse, ops=args.ops, progress=not args.no_progress, max_pixels=args.max_pixels,
-        colmap_output=args.colmap_output,
+        colmap_output=args.colmap_output, turn_sources=args.turn_sources,
         fusion=FusionSettings(max_reprojection_px=args.fuse_reprojection,
                               max_relative_depth=args.fuse_relative_depth,
                               min_consistent=args.fuse_min_views, min_confidence=args.fuse_confidence))

@@ -25,6 +25,8 @@ from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_var
 from ucsnet_deploy.custom_ops.depth_regression import depth_regression
 from ucsnet_deploy.custom_ops.projection import recentred, relative_projections
 
+from ucsnet_deploy.runtime.turns import turn_camera, turn_image
+
 #: The NumPy reference operators: the specification, slow.
 REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
                                 warp_variance=warp_variance, depth_regression=depth_regression,
@@ -208,22 +210,39 @@ def check_one_batch(views, why=None) -> None:
 
 
 class ScanFeatures:
-    """Each view's three feature maps in the form the backend reads, computed once per scan;
-    spilled to memory-mapped files past a budget."""
+    """Each view's three feature maps in the form the backend reads, computed once per scan (and
+    once per turn a source is run at: :mod:`~ucsnet_deploy.runtime.turns`); spilled to
+    memory-mapped files past a budget. ``maps`` is keyed by ``(view id, turns)``."""
 
     def __init__(self, backend, ops, budget_bytes=2 << 30):
         self.backend, self.ops = backend, ops
         self.budget, self.used, self.maps, self._dir = budget_bytes, 0, {}, None
+        self.sizes = {}  # view id: (height, width) of its processed image, as stored
+        self.turned_ms = {}  # view id: milliseconds of its turned features
 
-    def add(self, view_id, image) -> float:
-        """Compute view ``view_id``'s features from its (H, W, 3) image; returns the milliseconds."""
-        t = time.perf_counter()
-        feats = self.backend.features(np.ascontiguousarray(image.transpose(2, 0, 1)[None]))
-        ms = (time.perf_counter() - t) * 1e3
-        self._put(view_id, [self.backend.prepare_features(f[0], self.ops) for f in feats])
+    def add(self, view_id, image, turns=(0,)) -> float:
+        """Compute view ``view_id``'s features from its (H, W, 3) image, as stored and turned by each
+        of ``turns`` (quarter turns; 0 is always among them); returns the milliseconds of the
+        features as stored (those of the turns are in ``turned_ms``)."""
+        self.sizes[view_id] = tuple(int(x) for x in image.shape[:2])
+        ms = 0.0
+        for k in sorted({0, *(int(t) % 4 for t in turns)}):
+            t = time.perf_counter()
+            turned = np.ascontiguousarray(turn_image(image, k).transpose(2, 0, 1)[None])
+            feats = self.backend.features(turned)
+            spent = (time.perf_counter() - t) * 1e3
+            if k:
+                self.turned_ms[view_id] = self.turned_ms.get(view_id, 0.0) + spent
+            else:
+                ms = spent
+            self._put((view_id, k), [self.backend.prepare_features(f[0], self.ops) for f in feats])
         return ms
 
-    def _put(self, vid, feats):
+    def of_view(self, view_id) -> dict:
+        """``{turns: maps}`` of one view (what a Ray worker hands back)."""
+        return {k: m for (v, k), m in self.maps.items() if v == view_id}
+
+    def _put(self, key, feats):
         size = sum(f.nbytes for f in feats)
         if self.used + size > self.budget:
             if self._dir is None:
@@ -232,18 +251,22 @@ class ScanFeatures:
             for s, f in enumerate(feats):
                 # A map prepared by the ops (not an ndarray) keeps its array in ``data``.
                 arr = f if isinstance(f, np.ndarray) else f.data
-                mm = np.lib.format.open_memmap(os.path.join(self._dir, f"{vid}_{s}.npy"), "w+", arr.dtype, arr.shape)
+                name = f"{key[0]}_{key[1]}_{s}.npy"
+                mm = np.lib.format.open_memmap(os.path.join(self._dir, name), "w+", arr.dtype, arr.shape)
                 mm[...] = arr
                 stored.append(mm if isinstance(f, np.ndarray) else type(f)(mm))
             feats = stored
         else:
             self.used += size
-        self.maps[vid] = feats
+        self.maps[key] = feats
 
-    def stages(self, view_ids):
-        """Per stage the maps of ``view_ids`` (views, not copies)."""
+    def stages(self, view_ids, turns=None):
+        """Per stage the maps of ``view_ids`` (views, not copies), each at its ``turns`` (a turn per
+        view; None: all as stored)."""
+        turns = [0] * len(view_ids) if turns is None else list(turns)
+        keys = list(zip(view_ids, turns))
         n = len(next(iter(self.maps.values()))) if self.maps else 0
-        return [[self.maps[v][s] for v in view_ids] for s in range(n)]
+        return [[self.maps[key][s] for key in keys] for s in range(n)]
 
     def close(self):
         self.maps.clear()
@@ -259,19 +282,22 @@ class ScanFeatures:
 
 
 def run_view(backend, ops, features: ScanFeatures, view_ids, cameras, depth_range, timer: Timer | None = None,
-             workspace: Workspace | None = None, with_probability=False):
+             workspace: Workspace | None = None, with_probability=False, turns=None):
     """The three stages of reference view ``view_ids[0]`` with sources ``view_ids[1:]``.
 
     ``cameras``: view id to its :class:`~ucsnet_deploy.formats.base.Camera` of the processed image
-    (as :func:`load_view_input` returns it); ``depth_range``: ``(d_min, d_max)``. Returns per stage a
-    dict of (h_s, w_s) maps: depth, confidence, interval (and hypotheses, probability where the
-    backend gives them).
+    (as :func:`load_view_input` returns it); ``depth_range``: ``(d_min, d_max)``; ``turns``: per
+    source the quarter turns it is run at (:func:`~ucsnet_deploy.runtime.turns.source_turns`;
+    ``features`` must hold them), None: all as stored. Returns per stage a dict of (h_s, w_s)
+    maps: depth, confidence, interval (and hypotheses, probability where the backend gives them).
     """
-    K = np.stack([cameras[v].intrinsic for v in view_ids])
+    turns = [0, *([0] * (len(view_ids) - 1) if turns is None else turns)]
+    cams = [turn_camera(cameras[v], k, features.sizes[v]) if k else cameras[v] for v, k in zip(view_ids, turns)]
+    K = np.stack([c.intrinsic for c in cams])
     # Far from the world's origin, the origin moved to the reference camera (float64) first.
-    E = recentred(np.stack([cameras[v].extrinsic for v in view_ids]), depth_range[1])
-    stages = backend.infer_view(features.stages(view_ids), K, E, depth_range[0], depth_range[1], ops, timer=timer,
-                                workspace=workspace, with_probability=with_probability)
+    E = recentred(np.stack([c.extrinsic for c in cams]), depth_range[1])
+    stages = backend.infer_view(features.stages(view_ids, turns), K, E, depth_range[0], depth_range[1], ops,
+                                timer=timer, workspace=workspace, with_probability=with_probability)
     size = tuple(np.shape(stages[-1]["depth"]))
     backend.warm_up = size not in backend.sizes_run
     backend.sizes_run.add(size)

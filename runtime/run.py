@@ -47,6 +47,7 @@ from .preview import preview_image, preview_scale, render_scan_previews, write_j
 from .outdir import (PRODUCTS, PRODUCTS_OF, WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output,
                      claim_output, clean_leftovers, remove_products)
 from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
+from .turns import turned_size, turns_needed
 
 
 @dataclasses.dataclass
@@ -63,6 +64,7 @@ class RunOptions:
     progress: bool = True
     max_pixels: int | None = DEFAULT_MAX_PIXELS
     colmap_output: bool = False  # also OUT/<scan>/colmap/: a COLMAP dense workspace of the maps
+    turn_sources: str = "auto"  # runtime.turns.TURN_SOURCES: sources turned to the reference's roll
 
     @property
     def max_size(self) -> tuple[int, int]:
@@ -72,7 +74,7 @@ class RunOptions:
         """The options a view's outputs depend on (a rerun with others redoes the view); ``--ops``
         is among them too, in :func:`run_identity` (the portable graph runs none of ours)."""
         return {"views": self.views, "max_size": [self.max_width, self.max_height],
-                "use_depth_max": self.use_depth_max}
+                "use_depth_max": self.use_depth_max, "turn_sources": self.turn_sources}
 
 
 def view_files(out: Path, vid: int) -> list[Path]:
@@ -220,6 +222,7 @@ class _ScanRun:
         done = {r for r, _ in self.todo}
         self.skipped = [r for r, _ in self.plan if r not in done]
         self.cams, self.images, self.feature_ms = {}, {}, {}
+        self.turns = {}  # per reference {source: quarter turns}, planned by load_inputs
 
     def inputs_of(self, ref, srcs) -> dict:
         """``{view id (str): fingerprint}`` of the views view ``ref``'s outputs are made from."""
@@ -246,8 +249,22 @@ class _ScanRun:
         Views may be of several sizes (photos of two cameras; portrait and landscape files): each
         view is processed at its own size, features are computed per view, and the warp samples
         each source at its own size. Only the portable graph, which takes a reference's views as
-        one batch, needs one processed size."""
+        one batch, needs one processed size.
+
+        Sources rolled against their reference are featurised turned as well (once per view and
+        turn, :mod:`~ucsnet_deploy.runtime.turns`), planned from the cameras before any image is
+        read; only half turns where the backend runs one batch of one size."""
         needed = sorted({v for r, s in self.todo for v in [r, *s]})
+        self.turns, turns_of_view = turns_needed(self.todo, self._extrinsic_or_none, self.options.turn_sources,
+                                                 odd_turns=not self.backend.end_to_end)
+        turned = [k for per in self.turns.values() for k in per.values() if k]
+        if turned:
+            counts = ", ".join(f"{n} by {what}" for n, what in ((turned.count(k), what) for k, what in
+                               ((1, "a quarter turn"), (2, "a half turn"), (3, "three quarters"))) if n)
+            views = sum(1 for per in self.turns.values() if any(per.values()))
+            self.notes.append(f"{views} view{'s' * (views > 1)} ran sources rolled against them turned back to "
+                              f"their roll ({counts}; each record's source_turns says which; --turn-sources off "
+                              "runs them as stored)")
         first = None
         for vid in needed:
             try:
@@ -269,11 +286,24 @@ class _ScanRun:
             except ScanError as exc:
                 self.fail(vid, exc)
                 continue
+            turns = sorted(turns_of_view.get(vid, {0}))
             if workspace is not None:  # once per size (prepare_for_size returns at once after)
-                prepare_for_size(self.backend, self.ops, workspace, view.image.shape[:2])
-            self.feature_ms[vid] = features.add(vid, view.image)
+                for k in turns:
+                    prepare_for_size(self.backend, self.ops, workspace, turned_size(view.image.shape[:2], k))
+            self.feature_ms[vid] = features.add(vid, view.image, turns)
             self.cams[vid] = view.camera
             self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
+
+    def _extrinsic_or_none(self, vid):
+        try:
+            return self.scan.camera(vid).extrinsic
+        except UcsError:  # said where the view is loaded
+            return None
+
+    def source_turns(self, ref, usable) -> list[int]:
+        """The quarter turns each of ``ref``'s sources ``usable`` runs at (as :meth:`load_inputs`
+        planned them)."""
+        return [self.turns.get(ref, {}).get(s, 0) for s in usable]
 
     def usable_sources(self, ref, srcs):
         """The sources of ``ref`` that could be read (noted where some could not); None: skip ``ref``."""
@@ -319,7 +349,8 @@ class _ScanRun:
         lat["features"] = None if whole else self.feature_ms[ref]
         lat["total"] = (lat["features"] or 0.0) + sum(timer.ms.values())
         img = self.images[ref]
-        entry = {"id": ref, "sources": usable, "size": [int(img.shape[1]), int(img.shape[0])],
+        entry = {"id": ref, "sources": usable, "source_turns": self.source_turns(ref, usable),
+                 "size": [int(img.shape[1]), int(img.shape[0])],
                  "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
                  # The first view a process runs pays lazy compilation (graphs, kernels): a warm-up.
@@ -360,10 +391,10 @@ def _previous_report(out: Path) -> dict:
     return report if isinstance(report, dict) else {}
 
 
-def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspace):
+def _guarded_view(backend, ops, features, ids, cams, depth_range, timer, workspace, turns=None):
     """:func:`run_view`, with a failure inside the backend said in one line naming the export."""
     try:
-        return run_view(backend, ops, features, ids, cams, depth_range, timer, workspace=workspace)
+        return run_view(backend, ops, features, ids, cams, depth_range, timer, workspace=workspace, turns=turns)
     except (UcsError, MemoryError, KeyboardInterrupt):
         raise
     except Exception as exc:  # the backends' runtimes raise their own untyped errors
@@ -445,7 +476,7 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
             timer = Timer()
             with RssSampler() as rss:
                 stages = _guarded_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
-                                       workspace)
+                                       workspace, run.source_turns(ref, usable))
             run.write_view(ref, stages)
             # A warm-up: the backend's first view at its size, which compiles for its shapes.
             views_report.append(run.record(ref, usable, depth_range, timer, backend.warm_up, rss.peak_mb))

@@ -219,7 +219,8 @@ def test_node_report_has_ucs_run_view_fields_and_its_own_backend(node_out, porta
         assert js["latency_ms"]["total"] > 0
         # The portable graph times features and stages only as a whole, as ucs-run --portable.
         assert all((js["latency_ms"][k] is None) == (pv["latency_ms"][k] is None) for k in LATENCY_KEYS)
-    assert report["options"] == py["options"]
+    # The same options, but for the turns: this runner runs every source as stored.
+    assert report["options"] == {**py["options"], "turn_sources": "off"} and py["options"]["turn_sources"] == "auto"
 
 
 # --------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import pytest
 import torch
 from portable_support import (DEPTH_P99_RTOL, STAGE_SUFFIXES, png_scan, portable_export, rel_diff, split_run,
                               ucs_run)
+from turn_support import store_turned
 
 from ucsnet_deploy.common.manifest import FORMAT_VERSION, GRAPH_NAMES, manifest_config
 from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_variance
@@ -270,6 +271,31 @@ def test_ucs_run_portable_writes_the_split_layout_and_matches_its_depth(scan, ex
     mean_row = next(line for line in format_summary(report).splitlines() if line.split()[:1] == ["mean"])
     cells = mean_row.split()[1:]  # features, stage1, stage2, stage3, total
     assert cells[:4] == ["-", "-", "-", "-"] and float(cells[4]) > 0
+
+
+def test_ucs_run_portable_turns_a_source_stored_upside_down_back(scan, export_dir, portable_run, tmp_path):
+    """The portable graph takes a reference's views as one batch of one size: a half turn keeps the
+    size, so a view stored upside down is turned back there too, and the references it serves get
+    the upright scan's depth (run as stored, they do not)."""
+    turned = tmp_path / scan.name
+    shutil.copytree(scan, turned)
+    store_turned(turned, 2, 2)
+    for mode in ("auto", "off"):
+        assert ucs_run(turned, export_dir, tmp_path / mode, "--portable", "--turn-sources", mode) == 0
+    refs = [int(p.stem) for p in (portable_run["out"] / "records").glob("*.json")]
+    served = 0
+    for vid in refs:
+        rec = json.loads((tmp_path / "auto" / scan.name / "records" / f"{vid:08d}.json").read_text())["view"]
+        if vid == 2 or 2 not in rec["sources"]:
+            continue
+        served += 1
+        assert dict(zip(rec["sources"], rec["source_turns"]))[2] == 2
+        upright = read_pfm(portable_run["out"] / "depth" / f"{vid:08d}.pfm")
+        auto = rel_diff(read_pfm(tmp_path / "auto" / scan.name / "depth" / f"{vid:08d}.pfm"), upright)
+        off = rel_diff(read_pfm(tmp_path / "off" / scan.name / "depth" / f"{vid:08d}.pfm"), upright)
+        assert np.percentile(auto, 99) <= DEPTH_P99_RTOL, f"view {vid}: p99 {np.percentile(auto, 99):.3g}"
+        assert np.percentile(off, 99) > 10 * DEPTH_P99_RTOL, f"view {vid}: as stored, p99 {np.percentile(off, 99):.3g}"
+    assert served >= 2
 
 
 def _copy(export_dir, dest):

@@ -26,6 +26,7 @@ import pytest
 
 from portable_support import rel_diff, ucs_run
 from test_runtime import layout_files, leftovers
+from turn_support import store_turned
 
 from ucsnet_deploy.formats.mvsnet import read_pair
 from ucsnet_deploy.formats.pfm import read_pfm
@@ -61,6 +62,9 @@ def scans(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("ray-scans")
     for name, seed in (("alpha", 21), ("beta", 22)):
         synthesize(root / name, seed=seed, views=VIEWS, width=WIDTH, height=HEIGHT)
+    # A view stored upside down: the workers featurise it turned back for the references it serves
+    # (a half turn keeps its size, which a Ray Data row of one (N, H, W, 3) array needs).
+    store_turned(root / "beta", 1, 2)
     return root
 
 
@@ -117,6 +121,8 @@ def test_ray_local_on_two_scans_gives_the_depth_of_one_process_with_every_file_a
         assert sum(r["views"] for r in rows) == VIEWS
         assert all(r["node"] and r["seconds"] > 0 and r["peak_rss_mb"] > 50 for r in rows)
         assert all(v["worker"]["wrote_files"] and v["worker"]["object_store_bytes"] > 0 for v in rep["views"])
+    turns = {v["id"]: dict(zip(v["sources"], v["source_turns"])) for v in reports["beta"]["views"]}
+    assert turns[0][1] == 2 and turns[2][1] == 2 and turns[1] == {0: 2, 2: 2}, turns
 
     # A rerun finds every view done (the records are a local run's), locally and on Ray.
     assert ucs_run(scans, exported, tmp_path, "--views", VIEWS) == 0

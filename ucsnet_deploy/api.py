@@ -51,6 +51,7 @@ from ucsnet_deploy.formats.base import check_geometry, check_principal_point, ch
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, max_size_refusal, resize_for_network
 from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, Workspace, check_one_batch, get_ops,
                                             load_view_input, prepare_for_size, run_view)
+from ucsnet_deploy.runtime.turns import TURN_SOURCES, source_turns, turned_size
 
 __all__ = ["ArgumentError", "ArgumentTypeError", "ArrayError", "Model", "UcsError", "ViewResult", "open_export",
            "open_scan"]
@@ -76,6 +77,9 @@ class ViewResult:
     camera: Camera
     view_ids: list
     latency_ms: dict
+    #: Per source (``view_ids[1:]``) the quarter turns it ran at (``turn_sources``); all 0 where
+    #: none was turned.
+    source_turns: list = dataclasses.field(default_factory=list)
 
     @property
     def depth(self) -> np.ndarray:
@@ -140,6 +144,10 @@ def _checked_choice(value, name: str, choices, what: str) -> str:
     if value not in choices:
         raise ArgumentError(f"{name}: expected one of {listed} ({what}), got {value!r}")
     return value
+
+
+def _checked_turn_sources(value) -> str:
+    return _checked_choice(value, "turn_sources", TURN_SOURCES, "sources turned to the reference's roll, or not")
 
 
 def _checked_path(value, name: str, what: str):
@@ -244,6 +252,8 @@ def _checked_run_options(options: dict, run_options, ops: str, multiple: int) ->
         if flag in options:
             options[flag] = _checked_bool(options[flag], flag)
     options["ops"] = _checked_choice(options["ops"], "ops", OPS, "custom-operator implementations")
+    if "turn_sources" in options:
+        options["turn_sources"] = _checked_turn_sources(options["turn_sources"])
     if "max_pixels" in options:
         options["max_pixels"] = _checked_max_pixels(options["max_pixels"])
     if "fusion" in options:
@@ -296,25 +306,29 @@ class Model:
         """The export's configuration (planes, lambda, scales, depth rule), from its manifest."""
         return self.backend.config
 
-    def _infer(self, images: dict, cameras: dict, ids, depth_range) -> ViewResult:
+    def _infer(self, images: dict, cameras: dict, ids, depth_range, turn_sources: str) -> ViewResult:
         timer = Timer()
-        for vid in ids:  # views may be of several sizes: each readied once
-            prepare_for_size(self.backend, self.ops, self._workspace, images[vid].shape[:2])
+        turns = source_turns([cameras[v].extrinsic for v in ids], turn_sources, odd_turns=not self.backend.end_to_end)
         with ScanFeatures(self.backend, self.ops) as features:
-            for vid in ids:
-                features.add(vid, images[vid])
+            for vid, k in zip(ids, [0, *turns]):
+                # views may be of several sizes: each readied once
+                prepare_for_size(self.backend, self.ops, self._workspace, turned_size(images[vid].shape[:2], k))
+                features.add(vid, images[vid], (k,))
             stages = run_view(self.backend, self.ops, features, ids, cameras, depth_range, timer,
-                              workspace=self._workspace)
-        return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms))
+                              workspace=self._workspace, turns=turns)
+        return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms), turns)
 
-    def infer(self, images, intrinsics, extrinsics, depth_range, max_size=DEFAULT_MAX_SIZE) -> ViewResult:
+    def infer(self, images, intrinsics, extrinsics, depth_range, max_size=DEFAULT_MAX_SIZE,
+              turn_sources: str = "auto") -> ViewResult:
         """Arrays in, maps out: ``images`` (N, H, W, 3) RGB, float32 in [0, 1] or uint8, reference
         first; ``intrinsics`` (N, 3, 3) of those images; ``extrinsics`` (N, 4, 4) or (N, 3, 4),
         world to camera; ``depth_range`` (d_min, d_max); ``max_size`` (width, height), positive
-        ints, each at least the export's size multiple. Arrays that break this convention, or
-        cameras that ``ucs-run`` would refuse in a file, raise :class:`ArrayError` naming the
-        argument and the view."""
+        ints, each at least the export's size multiple; ``turn_sources`` as ``ucs-run
+        --turn-sources`` (``"auto"``: a source rolled a quarter or half turn against the reference
+        runs turned back). Arrays that break this convention, or cameras that ``ucs-run`` would
+        refuse in a file, raise :class:`ArrayError` naming the argument and the view."""
         max_width, max_height = _checked_max_size(max_size, self.config.size_multiple)
+        turn_sources = _checked_turn_sources(turn_sources)
         images = _checked_images(images)
         n = len(images)
         intrinsics = _checked_matrices(intrinsics, "intrinsics", n, ((3, 3),))
@@ -341,14 +355,16 @@ class Model:
                                                                self.config.size_multiple)
             except ScanError as e:
                 raise ArrayError(f"images[{i}]: {e}") from None
-        return self._infer(resized, dict(enumerate(cams)), list(range(n)), (d_min, d_max))
+        return self._infer(resized, dict(enumerate(cams)), list(range(n)), (d_min, d_max), turn_sources)
 
     @_in_keywords
     def infer_view(self, scan, ref: int, views: int = 5, max_size=DEFAULT_MAX_SIZE,
-                   use_depth_max: bool = False, max_pixels: int | None = DEFAULT_MAX_PIXELS) -> ViewResult:
+                   use_depth_max: bool = False, max_pixels: int | None = DEFAULT_MAX_PIXELS,
+                   turn_sources: str = "auto") -> ViewResult:
         """Reference view ``ref`` of ``scan`` (a path or an opened :class:`Scan`) with its best
         ``views - 1`` sources (``views``: an int, at least 2), in memory; ``max_size``, the
-        depth rule (``use_depth_max``) and ``max_pixels`` as :meth:`run`'s options."""
+        depth rule (``use_depth_max``), ``max_pixels`` and ``turn_sources`` as :meth:`run`'s
+        options."""
         if not isinstance(scan, (Scan, str, os.PathLike)):
             raise ArgumentTypeError(f"scan: expected a scan folder (a str or os.PathLike) or a Scan of "
                                     f"ucsnet_deploy.formats.open_scan, got {_shown(scan)}")
@@ -357,6 +373,7 @@ class Model:
         max_size = _checked_max_size(max_size, self.config.size_multiple)
         use_depth_max = _checked_bool(use_depth_max, "use_depth_max")
         max_pixels = _checked_max_pixels(max_pixels)
+        turn_sources = _checked_turn_sources(turn_sources)
         scan = scan if isinstance(scan, Scan) else open_scan(scan)
         entry = next((e for e in scan.pairs if e[0] == ref), None)
         if entry is None:
@@ -371,7 +388,7 @@ class Model:
             check_one_batch([inputs[vid] for vid in ids])
         cams = {vid: v.camera for vid, v in inputs.items()}
         return self._infer({vid: v.image for vid, v in inputs.items()}, cams, ids,
-                           self.config.depth_range(cams[ref], use_depth_max))
+                           self.config.depth_range(cams[ref], use_depth_max), turn_sources)
 
     @_in_keywords
     def run(self, path, out, **options) -> list[dict]:

@@ -1,0 +1,292 @@
+"""Sources rolled against their reference (``ucs-run --turn-sources``, ``runtime/turns.py``).
+
+The geometry first, from first principles (a ray through a pixel of the image and the ray through
+where that pixel lands in the turned image are one ray), then the network: one rendered scene is
+written upright and with three of its views stored turned (a quarter turn, a half turn and three
+quarters, each camera describing the stored image exactly, as a photo stored sideways with its
+EXIF tag is described by COLMAP). Run as stored (``off``), the bundled weights match the turned
+sources worse; with ``auto`` each is turned back before its features are computed, which gives
+the upright scan's depth for every upright reference.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ucsnet_deploy.formats.base import Camera
+from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
+from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
+from ucsnet_deploy.models.bundled import bundled_checkpoint
+from ucsnet_deploy.runtime import cli as run_cli
+from ucsnet_deploy.runtime.turns import (MIN_ROLL_DEG, relative_roll, roll_turns, source_turns, turn_image,
+                                         turn_matrices, turned_size)
+from ucsnet_deploy.synth.scene import depth_range, render_scene, view_pairs
+
+SEED, SIZE = 11, (320, 256)
+#: The views stored turned, and by how many quarter turns (clockwise as seen).
+STORED_TURNS = {2: 1, 3: 3, 4: 2}
+
+
+def _random_camera(rng, w, h):
+    f = rng.uniform(0.6, 1.4) * w
+    K = np.array([[f * rng.uniform(0.9, 1.1), rng.uniform(-2, 2), rng.uniform(0.3, 0.7) * (w - 1)],
+                  [0, f, rng.uniform(0.3, 0.7) * (h - 1)], [0, 0, 1]])
+    q = rng.normal(size=4)
+    a, b, c, d = q / np.linalg.norm(q)
+    R = np.array([[a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+                  [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
+                  [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
+    E = np.eye(4)
+    E[:3, :3], E[:3, 3] = R, rng.normal(size=3) * 3
+    return K, E
+
+
+def _pixel_after_turns(u, v, w, h, k):
+    """Where pixel (u, v) of a w x h image lands after k clockwise quarter turns (counted by hand:
+    one turn takes column u to row u and row v to column h - 1 - v)."""
+    for _ in range(k % 4):
+        u, v, w, h = h - 1 - v, u, h, w
+    return u, v
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 3, 5])
+def test_a_turned_camera_sees_each_ray_at_the_pixel_the_turned_image_moves_it_to(k):
+    rng = np.random.default_rng(40 + k)
+    w, h = 37, 23  # odd, unequal sides: an off-by-one or a swapped side shows
+    K, E = _random_camera(rng, w, h)
+    K2, E2 = turn_matrices(K, E, k, (h, w))
+    assert E2[3].tolist() == [0, 0, 0, 1]
+    # The camera centre is where it was; only the axes turn, about the optical axis.
+    centre = -E[:3, :3].T @ E[:3, 3]
+    assert np.allclose(-E2[:3, :3].T @ E2[:3, 3], centre, atol=1e-12)
+    assert np.allclose(E2[2, :3], E[2, :3])
+    image = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
+    turned = turn_image(image, k)
+    assert turned.shape[:2] == turned_size((h, w), k)
+    for u, v in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1), (11, 7), (30, 19)]:
+        depth = rng.uniform(1, 10)
+        X_cam = depth * np.linalg.solve(K, [u, v, 1.0])
+        X = E[:3, :3].T @ (X_cam - E[:3, 3])
+        p = K2 @ (E2[:3, :3] @ X + E2[:3, 3])
+        got = p[:2] / p[2]
+        expected = _pixel_after_turns(u, v, w, h, k)
+        assert np.allclose(got, expected, atol=1e-9), (u, v, got, expected)
+        assert np.isclose(p[2], depth)  # depth along the optical axis is unchanged
+        assert (turned[expected[1], expected[0]] == image[v, u]).all()
+
+
+def test_four_turns_give_back_the_camera_and_the_image():
+    rng = np.random.default_rng(3)
+    K, E = _random_camera(rng, 64, 48)
+    K4, E4 = turn_matrices(K, E, 4, (48, 64))
+    assert np.allclose(K4, K, atol=1e-12) and np.array_equal(E4, E)
+    K1, E1 = turn_matrices(K, E, 1, (48, 64))
+    K13, E13 = turn_matrices(K1, E1, 3, turned_size((48, 64), 1))
+    assert np.allclose(K13, K, atol=1e-12) and np.array_equal(E13, E)
+    image = rng.random((48, 64, 3), dtype=np.float32)
+    assert np.array_equal(turn_image(turn_image(image, 1), 3), image)
+    assert turn_image(image, 0) is image
+
+
+def _rolled(E, degrees):
+    """``E`` with its camera rolled about its optical axis by ``degrees``."""
+    t = math.radians(degrees)
+    Rz = np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
+    out = E.copy()
+    out[:3] = Rz @ E[:3]
+    return out
+
+
+@pytest.mark.parametrize("roll", [-175, -130, -100, -80, -60, -50, -20, 0, 15, 50, 58, 90, 120, 140, 180])
+def test_the_turns_chosen_leave_a_source_within_45_degrees_of_the_reference_roll(roll):
+    rng = np.random.default_rng(int(roll) + 500)
+    _, ref = _random_camera(rng, 64, 48)
+    # The source looks a little elsewhere (a yaw and a pitch of up to 20 degrees), then rolls.
+    yaw, pitch = np.radians(rng.uniform(-20, 20, 2))
+    Ry = np.array([[math.cos(yaw), 0, math.sin(yaw)], [0, 1, 0], [-math.sin(yaw), 0, math.cos(yaw)]])
+    Rx = np.array([[1, 0, 0], [0, math.cos(pitch), -math.sin(pitch)], [0, math.sin(pitch), math.cos(pitch)]])
+    src = ref.copy()
+    src[:3] = Ry @ Rx @ ref[:3]
+    src = _rolled(src, roll)
+    k = roll_turns(ref, src)
+    before = relative_roll(ref, src)
+    _, turned = turn_matrices(np.eye(3), src, k, (48, 64))
+    after = relative_roll(ref, turned)
+    assert after is not None and before is not None
+    if abs(before) <= MIN_ROLL_DEG:
+        assert k == 0, (roll, before, k)
+    else:
+        assert k != 0 and abs(after) <= 45 + 1e-9, (roll, before, k, after)
+        assert abs(after) < abs(before)
+
+
+def test_a_roll_is_read_while_one_image_axis_is_shared_and_not_from_a_source_facing_the_reference():
+    ref = np.eye(4)
+    across = np.eye(4)
+    across[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]  # a quarter yaw: only the y axis is in both images
+    assert roll_turns(ref, across) == 0
+    assert roll_turns(ref, _rolled(across, 90)) == 3  # the shared vertical shows sideways: turned back
+    facing = np.eye(4)
+    facing[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking back at the reference: its image seen mirrored
+    for roll in (0, 90, 180):
+        assert relative_roll(ref, _rolled(facing, roll)) is None and roll_turns(ref, _rolled(facing, roll)) == 0
+
+
+def test_off_and_one_batch_backends_keep_what_they_cannot_turn():
+    ref = np.eye(4)
+    srcs = [_rolled(ref, a) for a in (0, 90, 180, -90)]
+    assert source_turns([ref, *srcs]) == [0, 3, 2, 1]
+    assert source_turns([ref, *srcs], "off") == [0, 0, 0, 0]
+    assert source_turns([ref, *srcs], odd_turns=False) == [0, 0, 2, 0]
+    with pytest.raises(ValueError, match="turn_sources"):
+        source_turns([ref, *srcs], "sometimes")
+
+
+# --------------------------------------------------------------------------------------------
+# The network on a scene with views stored turned
+
+
+def _write_view(scan: Path, vid: int, image, depth, K, E) -> None:
+    d_min, interval = depth_range(depth)
+    cv2.imwrite(str(scan / "images" / f"{vid:08d}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    write_cam(scan / "cams" / f"{vid:08d}_cam.txt", Camera(E, K, d_min, interval))
+    write_pfm(scan / "depth_gt" / f"{vid:08d}.pfm", depth)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    from ucsnet_deploy.export.exporter import export_checkpoint
+
+    root = tmp_path_factory.mktemp("turns")
+    scene = render_scene(SEED, views=5, width=SIZE[0], height=SIZE[1])
+    pairs = view_pairs(scene)
+    for name in ("upright", "turned"):
+        scan = root / name
+        for sub in ("images", "cams", "depth_gt"):
+            (scan / sub).mkdir(parents=True)
+        write_pair(scan / "pair.txt", pairs)
+        for vid in range(5):
+            image, depth = scene.images[vid], scene.depths[vid]
+            K, E = scene.intrinsics[vid], scene.extrinsics[vid]
+            k = STORED_TURNS.get(vid, 0) if name == "turned" else 0
+            K, E = turn_matrices(K, E, k, depth.shape)
+            _write_view(scan, vid, turn_image(image, k), turn_image(depth, k), K, E)
+    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    # A square box: no view is scaled, so a turned view turned back is its upright self, pixel for pixel.
+    common = ["--model", str(root / "export"), "--no-progress", "--threads", "2", "--max-size", "320x320"]
+    for scan, out, mode in (("upright", "up", "auto"), ("turned", "auto", "auto"), ("turned", "off", "off")):
+        assert run_cli.main([str(root / scan), "--out", str(root / out), "--turn-sources", mode, *common]) == 0
+    return root
+
+
+def _within_2pct(out: Path, scan: Path, vid: int) -> float:
+    depth, truth = read_pfm(out / "depth" / f"{vid:08d}.pfm"), read_pfm(scan / "depth_gt" / f"{vid:08d}.pfm")
+    assert depth.shape == truth.shape
+    ok = truth > 0
+    return float((np.abs(depth[ok] - truth[ok]) / truth[ok] < 0.02).mean())
+
+
+def _record(out: Path, vid: int) -> dict:
+    return json.loads((out / "records" / f"{vid:08d}.json").read_text())["view"]
+
+
+def test_turned_sources_are_turned_back_and_upright_references_get_the_upright_depth(runs):
+    for vid in (0, 1):  # upright references; sources 2, 3, 4 stored turned
+        rec = _record(runs / "auto" / "turned", vid)
+        turns = dict(zip(rec["sources"], rec["source_turns"]))
+        assert turns == {s: (-STORED_TURNS.get(s, 0)) % 4 for s in rec["sources"]}, turns
+        assert _record(runs / "off" / "turned", vid)["source_turns"] == [0] * len(rec["sources"])
+        upright = read_pfm(runs / "up" / "upright" / "depth" / f"{vid:08d}.pfm")
+        auto = read_pfm(runs / "auto" / "turned" / "depth" / f"{vid:08d}.pfm")
+        rel = np.abs(auto - upright) / upright
+        assert float(np.percentile(rel, 99)) <= 1e-4, f"view {vid}: p99 {np.percentile(rel, 99):.3g}"
+
+
+def test_the_report_says_sources_were_turned_and_how(runs):
+    auto = json.loads((runs / "auto" / "turned" / "report.json").read_text())
+    said = [n for n in auto["notes"] if "turned back" in n]
+    # 5 references, 4 sources each: every pair but views 0 and 1 differs by (ref's turns - source's).
+    assert said == ["5 views ran sources rolled against them turned back to their roll (6 by a quarter turn, "
+                    "6 by a half turn, 6 by three quarters; each record's source_turns says which; "
+                    "--turn-sources off runs them as stored)"], auto["notes"]
+    for name in ("up/upright", "off/turned"):
+        assert not [n for n in json.loads((runs / name / "report.json").read_text())["notes"] if "turn" in n]
+
+
+def test_run_as_stored_the_turned_sources_match_worse(runs):
+    """What ``auto`` is for: the same views, sources left turned, lose accuracy (this fails if the
+    network were invariant to a quarter turn, and then ``auto`` would be pointless)."""
+    for vid in (0, 1):
+        up = _within_2pct(runs / "up" / "upright", runs / "upright", vid)
+        off = _within_2pct(runs / "off" / "turned", runs / "turned", vid)
+        auto = _within_2pct(runs / "auto" / "turned", runs / "turned", vid)
+        print(f"view {vid}: within 2 %: upright {up:.3f}, turned sources turned back {auto:.3f}, as stored {off:.3f}")
+        assert up > 0.6, up  # the weights work on this scene: the comparison means something
+        assert abs(auto - up) < 0.005
+        assert off < up - 0.03, (vid, up, off)
+
+
+def test_a_turned_reference_is_matched_with_its_sources_turned_to_it(runs):
+    """View 2 stored a quarter turn: as a reference it keeps its frame (its maps are of the stored
+    image), and its upright sources are turned to its roll."""
+    rec = _record(runs / "auto" / "turned", 2)
+    turns = dict(zip(rec["sources"], rec["source_turns"]))
+    assert turns == {s: (STORED_TURNS[2] - STORED_TURNS.get(s, 0)) % 4 for s in rec["sources"]}, turns
+    assert read_pfm(runs / "auto" / "turned" / "depth" / "00000002.pfm").shape == (320, 256)
+    up = _within_2pct(runs / "up" / "upright", runs / "upright", 2)
+    auto = _within_2pct(runs / "auto" / "turned", runs / "turned", 2)
+    off = _within_2pct(runs / "off" / "turned", runs / "turned", 2)
+    print(f"view 2 (stored turned): within 2 %: upright scan {up:.3f}, auto {auto:.3f}, off {off:.3f}")
+    assert auto > off + 0.03 and auto > up - 0.04, (up, auto, off)
+
+
+def test_the_python_api_turns_sources_as_ucs_run_does(runs):
+    from ucsnet_deploy.api import ArgumentError, open_export
+    from ucsnet_deploy.formats.mvsnet import read_cam
+
+    model = open_export(runs / "export", threads=2)
+    for mode, out in (("auto", "auto"), ("off", "off")):
+        result = model.infer_view(runs / "turned", 0, max_size=(320, 320), turn_sources=mode)
+        expected = [(-STORED_TURNS.get(s, 0)) % 4 if mode == "auto" else 0 for s in result.view_ids[1:]]
+        assert result.source_turns == expected
+        rel = np.abs(result.depth - read_pfm(runs / out / "turned" / "depth" / "00000000.pfm"))
+        assert float(rel.max()) <= 1e-4 * float(result.depth.max()), mode
+    # Arrays in (one (N, H, W, 3) array: the views of one size, the half-turned source among them).
+    ids = [v for v in model.infer_view(runs / "turned", 0, max_size=(320, 320)).view_ids
+           if STORED_TURNS.get(v, 0) % 2 == 0]
+    images = np.stack([cv2.cvtColor(cv2.imread(str(runs / "turned" / "images" / f"{v:08d}.png")), cv2.COLOR_BGR2RGB)
+                       for v in ids])
+    cams = [read_cam(runs / "turned" / "cams" / f"{v:08d}_cam.txt") for v in ids]
+    K, E = [c.intrinsic for c in cams], [c.extrinsic for c in cams]
+    d_range = tuple(float(x) for x in model.config.depth_range(cams[0]))
+    arrays = model.infer(images, K, E, d_range, max_size=(320, 320))
+    assert arrays.source_turns == [(-STORED_TURNS.get(v, 0)) % 4 for v in ids[1:]] and 2 in arrays.source_turns
+    off = model.infer(images, K, E, d_range, max_size=(320, 320), turn_sources="off")
+    assert off.source_turns == [0] * (len(ids) - 1)
+    truth = read_pfm(runs / "turned" / "depth_gt" / "00000000.pfm")
+    ok = truth > 0
+    scores = [float((np.abs(r.depth[ok] - truth[ok]) / truth[ok] < 0.02).mean()) for r in (arrays, off)]
+    assert scores[0] > scores[1] + 0.01, scores
+    with pytest.raises(ArgumentError, match="turn_sources"):
+        model.infer(images, K, E, d_range, turn_sources="yes")
+
+
+def test_the_option_is_part_of_what_a_view_is_made_with(runs):
+    """Last in this file: it reruns into the ``off`` output."""
+    report = json.loads((runs / "off" / "turned" / "report.json").read_text())
+    assert report["options"]["turn_sources"] == "off"
+    argv = [str(runs / "turned"), "--out", str(runs / "off"), "--model", str(runs / "export"), "--no-progress",
+            "--threads", "2", "--max-size", "320x320"]
+    assert run_cli.main(argv + ["--turn-sources", "off"]) == 0  # the same options: nothing to redo
+    assert json.loads((runs / "off" / "turned" / "report.json").read_text())["skipped"] == list(range(5))
+    assert run_cli.main(argv + ["--turn-sources", "auto"]) == 0  # another: every view redone
+    assert json.loads((runs / "off" / "turned" / "report.json").read_text())["skipped"] == []
+    for vid in range(5):
+        a = read_pfm(runs / "off" / "turned" / "depth" / f"{vid:08d}.pfm")
+        assert np.array_equal(a, read_pfm(runs / "auto" / "turned" / "depth" / f"{vid:08d}.pfm")), vid
