@@ -25,10 +25,12 @@ import numpy as np
 #: with its reference's roll; ``off`` runs every source as stored (the published evaluation).
 TURN_SOURCES = ("auto", "off")
 
-#: A source is turned only where its roll against the reference is more than this (degrees): a
-#: quarter turn then leaves it within 45 degrees of upright; near the halfway mark the view is
-#: run as stored, as the published evaluation runs it.
-MIN_ROLL_DEG = 55.0
+#: A source is turned where its roll against the reference is more than this (degrees): the turns
+#: that leave it nearest upright. The network loses accuracy steadily with the roll (measured with
+#: the bundled weights, sources of two rendered 320x256 scenes rolled alike: 91.3/89.4 % within 2 %
+#: upright, 90.9/88.6 at 10 degrees, 88.4/85.5 at 20, 83.4/83.0 at 30, 79.6/78.8 at 40, 77.8/76.4
+#: at 45), so the nearest turn is the better one on either side of 45.
+MIN_ROLL_DEG = 45.0
 
 #: Below this (the norm of the fitted rotation, 2 for views that differ only by a roll), the
 #: reference's image axes hardly show in the source (one looks across the other): no roll is read.
@@ -97,7 +99,7 @@ def relative_roll(reference_extrinsic, source_extrinsic) -> float | None:
 
 def roll_turns(reference_extrinsic, source_extrinsic) -> int:
     """The quarter turns (0-3) that bring the source nearest the reference's roll; 0 within
-    :data:`MIN_ROLL_DEG` of it or where no roll can be read."""
+    :data:`MIN_ROLL_DEG` of it (a tie stays as stored) or where no roll can be read."""
     roll = relative_roll(reference_extrinsic, source_extrinsic)
     if roll is None or abs(roll) <= MIN_ROLL_DEG:
         return 0
