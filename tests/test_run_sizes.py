@@ -17,22 +17,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from render_support import write_rendered_view
 
-from ucsnet_deploy.formats.base import Camera
-from ucsnet_deploy.formats.mvsnet import read_cam, write_cam, write_pair
-from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
+from ucsnet_deploy.formats.mvsnet import read_cam, write_pair
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
-from ucsnet_deploy.synth.scene import depth_range, render_scene, render_view, view_pairs
+from ucsnet_deploy.synth.scene import render_scene, render_view, view_pairs
 
 SEED, SIZE = 11, (320, 256)
-
-
-def _write_view(scan: Path, vid: int, image, depth, K, E) -> None:
-    d_min, interval = depth_range(depth)
-    cv2.imwrite(str(scan / "images" / f"{vid:08d}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    write_cam(scan / "cams" / f"{vid:08d}_cam.txt", Camera(E, K, d_min, interval))
-    write_pfm(scan / "depth_gt" / f"{vid:08d}.pfm", depth)
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +56,7 @@ def scans(tmp_path_factory):
                 K = small_K
             else:
                 image, depth = scene.images[vid], scene.depths[vid]
-            _write_view(scan, vid, image, depth, K, E)
+            write_rendered_view(scan, vid, image, depth, K, E)
     export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
     for name in ("uniform", "mixed"):
         assert run_cli.main([str(root / name), "--model", str(root / "export"), "--out", str(root / "out"),

@@ -18,15 +18,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from render_support import write_rendered_view
 
-from ucsnet_deploy.formats.base import Camera
-from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
-from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
+from ucsnet_deploy.formats.mvsnet import write_pair
+from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
 from ucsnet_deploy.runtime.turns import (MIN_ROLL_DEG, relative_roll, roll_turns, source_turns, turn_image,
                                          turn_matrices, turned_size)
-from ucsnet_deploy.synth.scene import depth_range, render_scene, view_pairs
+from ucsnet_deploy.synth.scene import render_scene, view_pairs
 
 SEED, SIZE = 11, (320, 256)
 #: The views stored turned, and by how many quarter turns (clockwise as seen).
@@ -152,13 +152,6 @@ def test_off_and_one_batch_backends_keep_what_they_cannot_turn():
 # The network on a scene with views stored turned
 
 
-def _write_view(scan: Path, vid: int, image, depth, K, E) -> None:
-    d_min, interval = depth_range(depth)
-    cv2.imwrite(str(scan / "images" / f"{vid:08d}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    write_cam(scan / "cams" / f"{vid:08d}_cam.txt", Camera(E, K, d_min, interval))
-    write_pfm(scan / "depth_gt" / f"{vid:08d}.pfm", depth)
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     from ucsnet_deploy.export.exporter import export_checkpoint
@@ -176,7 +169,7 @@ def runs(tmp_path_factory):
             K, E = scene.intrinsics[vid], scene.extrinsics[vid]
             k = STORED_TURNS.get(vid, 0) if name == "turned" else 0
             K, E = turn_matrices(K, E, k, depth.shape)
-            _write_view(scan, vid, turn_image(image, k), turn_image(depth, k), K, E)
+            write_rendered_view(scan, vid, turn_image(image, k), turn_image(depth, k), K, E)
     export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
     # A square box: no view is scaled, so a turned view turned back is its upright self, pixel for pixel.
     common = ["--model", str(root / "export"), "--no-progress", "--threads", "2", "--max-size", "320x320"]
