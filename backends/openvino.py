@@ -3,6 +3,7 @@ picks it on a machine without an onnxruntime GPU provider)."""
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
@@ -39,6 +40,25 @@ def check_precision(precision: str, capabilities=None, compiled_type: str | None
     if compiled_type is not None and compiled_type != _OV_PRECISION[precision]:
         raise ExportDirError(Option("precision", precision), f": OpenVINO compiled the graph for {compiled_type} "
                              "instead; use ", Option("precision", "fp32"))
+
+
+@functools.lru_cache(maxsize=None)
+def cpu_capabilities() -> tuple[str, ...] | None:
+    """What OpenVINO's CPU plugin says this CPU can run (its OPTIMIZATION_CAPABILITIES: ``FP32``,
+    ``BF16`` where the CPU has AVX512-BF16 or AMX, ``FP16``, ...), or None where OpenVINO cannot be
+    imported. Asked once per process."""
+    try:
+        import openvino as ov
+    except ImportError:
+        return None
+    return tuple(ov.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"))
+
+
+def runs_precision(precision: str) -> bool:
+    """Whether ``--backend openvino --precision PRECISION`` runs on this CPU (:func:`check_precision`
+    refuses it otherwise)."""
+    caps = cpu_capabilities()
+    return caps is not None and _OV_CAPABILITY[precision] in caps
 
 
 class OpenVinoGraphs(Backend):
@@ -97,7 +117,7 @@ class OpenVinoGraphs(Backend):
         if self.cache_dir is not None:
             self._core.set_property({"CACHE_DIR": str(self.cache_dir)})
         self.compile_ms, self.compiled, self.from_cache = 0.0, 0, 0
-        check_precision(precision, capabilities=self._core.get_property("CPU", "OPTIMIZATION_CAPABILITIES"))
+        check_precision(precision, capabilities=cpu_capabilities())
         self._props = {"INFERENCE_PRECISION_HINT": _OV_PRECISION[precision],
                        "INFERENCE_NUM_THREADS": int(self.threads), "PERFORMANCE_HINT": "LATENCY", "NUM_STREAMS": 1}
         self._models, self._paths, self._compiled = {}, {}, {}

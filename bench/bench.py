@@ -323,13 +323,13 @@ def contender_part(option) -> str:
     return run_flag(option)
 
 
-def default_contenders(available_providers, openvino: bool = True) -> list[str]:
+def default_contenders(available_providers, openvino: bool = True, bf16: bool = True) -> list[str]:
     """What ``ucs-run`` runs with no flags and with ``--precision bf16`` (``auto``; bf16 only where
-    OpenVINO is installed), onnxruntime on the CPU, and onnxruntime on CUDA and TensorRT where
-    this onnxruntime has them."""
+    OpenVINO is installed and this CPU runs it: ``bf16``), onnxruntime on the CPU, and onnxruntime
+    on CUDA and TensorRT where this onnxruntime has them."""
     from ucsnet_deploy.backends import backend_class
 
-    out = ["auto:fp32"] + (["auto:bf16"] if openvino else []) + ["onnxruntime:fp32"]
+    out = ["auto:fp32"] + (["auto:bf16"] if openvino and bf16 else []) + ["onnxruntime:fp32"]
     for name in ("onnxruntime-cuda", "onnxruntime-tensorrt"):
         if backend_class(name).default_providers[0] in available_providers:
             out.append(f"{name}:fp32")

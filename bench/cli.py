@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -25,7 +26,7 @@ def build_parser():
                         "neither: as ucs-run without them, kept for bf16 and fp16; "
                         "onnxruntime-cuda:fp32 and onnxruntime-tensorrt:fp32 run on a GPU). Default: auto:fp32 and "
                         "auto:bf16 (what ucs-run runs without flags and with --precision bf16; bf16 where OpenVINO "
-                        "is installed), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "
+                        "is installed and this CPU has BF16), onnxruntime on the CPU, and on CUDA and TensorRT where this onnxruntime "
                         "has them")
     p.add_argument("--reps", type=number_type(int, minimum=1), default=5, help="measured repetitions, after --warmup")
     p.add_argument("--warmup", type=number_type(int, minimum=0), default=1, help="repetitions run first and not counted (a --sweep's other configurations: 1 each)")
@@ -51,12 +52,16 @@ def main(argv=None):
     from .bench import parse_contender
 
     if args.backends is None:
-        from ucsnet_deploy.backends.auto import openvino_import_error
         from ucsnet_deploy.backends.onnxruntime import available_providers
+        from ucsnet_deploy.backends.openvino import cpu_capabilities, runs_precision
 
         from .bench import default_contenders
 
-        backends = default_contenders(available_providers(), openvino=openvino_import_error() is None)
+        caps = cpu_capabilities()
+        backends = default_contenders(available_providers(), openvino=caps is not None, bf16=runs_precision("bf16"))
+        if caps is not None and "auto:bf16" not in backends:
+            print(f"note: auto:bf16 left out: this CPU has no BF16 support in OpenVINO (it offers "
+                  f"{', '.join(caps)}); --precision bf16 is refused here", file=sys.stderr)
     else:
         backends = [b.strip() for b in args.backends.split(",") if b.strip()]
         if not backends:

@@ -14,6 +14,7 @@ import pytest
 from ucsnet_deploy.backends import BackendOptions, backend_class, open_backend
 from ucsnet_deploy.backends.args import add_backend_arguments, backend_options
 from ucsnet_deploy.backends.auto import choose_backend, openvino_import_error
+from ucsnet_deploy.backends.openvino import cpu_capabilities, runs_precision
 from ucsnet_deploy.common.errors import ExportDirError
 
 CPU_ONLY = ["CPUExecutionProvider"]
@@ -52,7 +53,13 @@ def test_auto_on_the_cpu_picks_openvino_and_opens_exactly_that(exported, have_op
     assert info["precision"] == "fp32" and info["startup_ms"] > 0
 
 
-def test_auto_with_bf16_runs_openvino_in_bf16(exported, have_openvino):
+def test_auto_with_bf16_runs_openvino_in_bf16_where_this_cpu_can(exported, have_openvino):
+    if not runs_precision("bf16"):  # a CPU without AVX512-BF16 or AMX: refused, not run in fp32
+        with pytest.raises(ExportDirError, match=r"^--precision bf16: this CPU has no BF16 support in OpenVINO "
+                                                 r"\(it offers [^)]*FP32[^)]*\); use --precision fp32$"):
+            open_backend("auto", exported, threads=1, precision="bf16")
+        print(f"this CPU has no BF16 in OpenVINO ({', '.join(cpu_capabilities())}): checked the refusal only")
+        return
     backend = open_backend("auto", exported, threads=1, precision="bf16")
     assert backend.name == "openvino" and backend.precision == "bf16"
     assert "--precision bf16" in backend.describe()["why"]

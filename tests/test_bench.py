@@ -20,11 +20,15 @@ from ucsnet_deploy.bench.bench import format_result, load_view, run_bench
 from ucsnet_deploy.bench.cli import main as bench_main
 from ucsnet_deploy.models import load_model, save_checkpoint
 from ucsnet_deploy.backends import backend_class
+from ucsnet_deploy.backends.openvino import cpu_capabilities, runs_precision
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.runtime.pipeline import get_ops, infer_view
 
 WIDTH, HEIGHT, VIEWS, REPS = 128, 96, 3, 2
-BACKENDS = ("onnxruntime:fp32", "openvino:bf16")
+#: OpenVINO in bf16 where this CPU runs it (AVX512-BF16 or AMX; OpenVINO refuses it elsewhere), else
+#: in fp32: a second backend beside onnxruntime either way.
+OV_CONTENDER = "openvino:bf16" if runs_precision("bf16") else "openvino:fp32"
+BACKENDS = ("onnxruntime:fp32", OV_CONTENDER)
 #: The baseline: the published path in eager PyTorch; and UCSNet.forward beside it.
 PYTORCH = "pytorch-published:fp32"
 EAGER = "pytorch-eager:fp32"
@@ -58,7 +62,7 @@ def bench(checkpoint, work_dir, **kw):
 
 @pytest.fixture(scope="module")
 def bench_run(peaked_checkpoint, exported, tmp_path_factory):
-    pytest.importorskip("openvino", reason="the bench's openvino:bf16 contender needs OpenVINO (a dependency of "
+    pytest.importorskip("openvino", reason=f"the bench's {OV_CONTENDER} contender needs OpenVINO (a dependency of "
                         "the package), which cannot be imported here: pip install openvino")
     import numba
 
@@ -122,14 +126,22 @@ def test_reported_parity_equals_an_independent_comparison_with_the_published_pat
                 f"independent comparison {value:.3g}")
 
 
-def test_parity_figures_tell_fp32_from_bf16(bench_run):
-    """The comparison is not degenerate: fp32 agrees to rounding, bf16 measurably less."""
+def test_parity_figures_of_fp32_contenders_agree_to_rounding(bench_run):
     c = bench_run["result"]["contenders"]
-    fp32, bf16 = c["onnxruntime:fp32"]["parity_vs_pytorch"]["stage3"], c["openvino:bf16"]["parity_vs_pytorch"]["stage3"]
     assert c[PYTORCH]["parity_vs_pytorch"]["stage3"]["max_rel"] == 0.0
     # UCSNet.forward is another implementation (float64 projections, sums out of place): close, not equal.
     eager = c[EAGER]["parity_vs_pytorch"]["stage3"]
     assert 0 < eager["max_rel"] and eager["p99_rel"] < 1e-4
+    for name in (n for n in BACKENDS if n.endswith(":fp32")):
+        assert c[name]["parity_vs_pytorch"]["stage3"]["p99_rel"] < 1e-4, name
+
+
+@pytest.mark.skipif(OV_CONTENDER != "openvino:bf16", reason=f"this CPU has no BF16 in OpenVINO (its CPU plugin "
+                    f"offers {', '.join(cpu_capabilities() or ())}): the bench runs {OV_CONTENDER}, no bf16")
+def test_parity_figures_tell_fp32_from_bf16(bench_run):
+    """The comparison is not degenerate: fp32 agrees to rounding, bf16 measurably less."""
+    c = bench_run["result"]["contenders"]
+    fp32, bf16 = c["onnxruntime:fp32"]["parity_vs_pytorch"]["stage3"], c["openvino:bf16"]["parity_vs_pytorch"]["stage3"]
     assert fp32["p99_rel"] < 1e-4
     assert bf16["median_rel"] > 10 * fp32["median_rel"]
 
@@ -458,9 +470,30 @@ def test_gpu_contenders_name_their_providers_and_join_the_default_where_availabl
     assert bench_module.parse_contender("auto:bf16") == ("auto", BackendOptions(precision="bf16"))
     assert bench_module.default_contenders(["CPUExecutionProvider"]) == ["auto:fp32", "auto:bf16", "onnxruntime:fp32"]
     assert bench_module.default_contenders(["CPUExecutionProvider"], openvino=False) == ["auto:fp32", "onnxruntime:fp32"]
+    assert bench_module.default_contenders(["CPUExecutionProvider"], bf16=False) == ["auto:fp32", "onnxruntime:fp32"]
     assert bench_module.default_contenders(["TensorrtExecutionProvider", "CUDAExecutionProvider",
                                             "CPUExecutionProvider"]) == [
         "auto:fp32", "auto:bf16", "onnxruntime:fp32", "onnxruntime-cuda:fp32", "onnxruntime-tensorrt:fp32"]
+
+
+@pytest.mark.parametrize("caps, bf16", [(("WINOGRAD", "FP32", "INT8", "BIN", "EXPORT_IMPORT"), False),
+                                         (("FP32", "BF16", "INT8"), True)], ids=["without-bf16", "with-bf16"])
+def test_default_contenders_run_bf16_only_where_this_cpu_has_it_and_say_so(monkeypatch, capsys, caps, bf16):
+    """With no --backends, a CPU without BF16 (OpenVINO's capabilities as such a CPU reports them)
+    benches fp32 only, saying why, instead of failing on the auto:bf16 contender it cannot run."""
+    import ucsnet_deploy.backends.openvino as ov_backend
+    import ucsnet_deploy.bench.cli as bench_cli
+
+    seen = []
+    monkeypatch.setattr(ov_backend, "cpu_capabilities", lambda: caps)
+    monkeypatch.setattr(bench_cli, "_bench", lambda args, backends, work_dir: seen.append(backends) or 0)
+    assert bench_main([]) == 0
+    assert ("auto:bf16" in seen[0]) is bf16 and "auto:fp32" in seen[0] and "onnxruntime:fp32" in seen[0]
+    err = capsys.readouterr().err
+    if bf16:
+        assert "left out" not in err
+    else:
+        assert "auto:bf16 left out: this CPU has no BF16 support in OpenVINO (it offers WINOGRAD, FP32" in err
 
 
 @pytest.mark.parametrize("name, expected", [("auto:fp64", "fp64"), ("onnxruntime:bf16", "bf16"),

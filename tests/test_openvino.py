@@ -19,7 +19,7 @@ from ucsnet_deploy.export.verify import verification_inputs  # noqa: E402
 from ucsnet_deploy.runtime.cli import main  # noqa: E402
 from ucsnet_deploy.backends import open_backend  # noqa: E402
 from ucsnet_deploy.backends.onnxruntime import OnnxRuntimeGraphs  # noqa: E402
-from ucsnet_deploy.backends.openvino import OpenVinoGraphs  # noqa: E402
+from ucsnet_deploy.backends.openvino import OpenVinoGraphs, cpu_capabilities, runs_precision  # noqa: E402
 from ucsnet_deploy.runtime.pipeline import get_ops, infer_view  # noqa: E402
 from ucsnet_deploy.formats.mvsnet import read_pair  # noqa: E402
 from ucsnet_deploy.formats.pfm import read_pfm  # noqa: E402
@@ -40,6 +40,14 @@ BF16_MIN_MEDIAN_DIFF = 1e-5
 PROBABILITY_ATOL = (1e-4, 1e-4, 3e-4)
 
 
+#: Why a bf16 test does not run on this CPU (OpenVINO refuses bf16 where the CPU has neither
+#: AVX512-BF16 nor AMX; test_ucs_run_bf16_where_the_cpu_has_none_is_refused_before_anything_is_written
+#: checks that refusal on every CPU).
+BF16_SKIP = (f"this CPU has no BF16 in OpenVINO (its CPU plugin offers {', '.join(cpu_capabilities() or ())}): "
+             "bf16 cannot run here")
+needs_bf16 = pytest.mark.skipif(not runs_precision("bf16"), reason=BF16_SKIP)
+
+
 def rel_diff(a, b):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     return np.abs(a - b) / np.abs(b)
@@ -57,7 +65,7 @@ def depths(exported):
     ort = OnnxRuntimeGraphs(exported, threads=1)
     inputs = verification_inputs(96, 128, VIEWS, ort.config)
     out = {"onnxruntime": run_view(ort, inputs)}
-    for precision in ("fp32", "bf16"):
+    for precision in ("fp32", "bf16") if runs_precision("bf16") else ("fp32",):
         graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
         assert graphs.name == "openvino" and graphs.precision == precision
         out[precision] = run_view(graphs, inputs)
@@ -72,6 +80,7 @@ def test_openvino_fp32_depth_equals_onnxruntime_depth_at_p99(depths, stage):
     assert p99 <= FP32_P99_RTOL, f"OpenVINO fp32 depth differs from onnxruntime's: p99 {p99:.3g} relative"
 
 
+@needs_bf16
 @pytest.mark.parametrize("stage", [0, 1, 2], ids=["stage1", "stage2", "stage3"])
 def test_bf16_median_depth_difference_from_fp32_is_small(depths, stage):
     bf16, fp32 = depths["bf16"][stage], depths["fp32"][stage]
@@ -82,6 +91,7 @@ def test_bf16_median_depth_difference_from_fp32_is_small(depths, stage):
     assert median < BF16_MEDIAN_RTOL, f"bf16 depth differs from fp32 by a median {median:.3g} relative"
 
 
+@needs_bf16
 def test_bf16_really_runs_reduced_so_its_depth_differs_from_fp32(depths):
     """A bf16 hint the CPU plugin ignored would give fp32's depth to rounding."""
     fp32_rounding = np.median(rel_diff(depths["fp32"][2]["depth"], depths["onnxruntime"][2]["depth"]))
@@ -117,8 +127,8 @@ def test_prepare_compiles_what_the_first_view_would_and_changes_no_result(export
     and 3 compile in the background during the view); keeping them, all four graphs, each stage
     run once, so that the first view compiles nothing. The results are those of a backend that
     was not prepared."""
-    if precision == "bf16" and "BF16" not in __import__("openvino").Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
-        pytest.skip("this CPU has no bf16 in OpenVINO")
+    if precision == "bf16" and not runs_precision("bf16"):
+        pytest.skip(BF16_SKIP)
     images, K, E, dmin, dmax = verification_inputs(64, 96, 3, OpenVinoGraphs(exported, threads=1).config)
 
     def view(backend):  # as ucs-run runs a view: features one view at a time, the backend's ops
@@ -179,7 +189,7 @@ def test_a_precision_the_cpu_cannot_run_is_refused_not_run_in_another():
 def test_buffers_are_kept_by_default_for_reduced_precision_and_given_back_in_fp32(exported):
     assert OpenVinoGraphs(exported, threads=1, precision="fp32").keep_buffers is False
     assert OpenVinoGraphs(exported, threads=1, precision="fp32", keep_buffers=True).keep_buffers is True
-    if "BF16" in __import__("openvino").Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES"):
+    if runs_precision("bf16"):
         assert OpenVinoGraphs(exported, threads=1, precision="bf16").keep_buffers is True
         assert OpenVinoGraphs(exported, threads=1, precision="bf16", keep_buffers=False).keep_buffers is False
 
@@ -231,9 +241,27 @@ def tiny_scan(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def bf16_run(tiny_scan, exported, tmp_path_factory):
+    if not runs_precision("bf16"):
+        pytest.skip(BF16_SKIP)
     out = tmp_path_factory.mktemp("openvino-run")
     rc = ucs_run(tiny_scan, exported, out, "--backend", "openvino", "--precision", "bf16")
     return {"rc": rc, "out": out}
+
+
+@pytest.mark.parametrize("backend", ["openvino", "auto"])
+def test_ucs_run_bf16_where_the_cpu_has_none_is_refused_before_anything_is_written(tiny_scan, exported, tmp_path,
+                                                                                  monkeypatch, capsys, backend):
+    """A CPU without AVX512-BF16 or AMX (OpenVINO's capabilities as such a CPU reports them): bf16
+    is refused naming the option and what the CPU offers, not run in fp32 under a bf16 label."""
+    import ucsnet_deploy.backends.openvino as ov_backend
+
+    monkeypatch.setattr(ov_backend, "cpu_capabilities", lambda: ("WINOGRAD", "FP32", "INT8", "BIN", "EXPORT_IMPORT"))
+    assert not ov_backend.runs_precision("bf16")
+    assert ucs_run(tiny_scan, exported, tmp_path / "out", "--backend", backend, "--precision", "bf16") == 2
+    err = capsys.readouterr().err
+    assert "--precision bf16: this CPU has no BF16 support in OpenVINO (it offers WINOGRAD, FP32" in err
+    assert "use --precision fp32" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_ucs_run_openvino_bf16_writes_outputs_and_records_backend_and_precision(bf16_run, tiny_scan):
@@ -328,6 +356,9 @@ def test_openvino_is_handed_the_volume_channels_last_in_its_networks_precision(e
                                                                                 dtype):
     from ucsnet_deploy.backends.base import ChannelsLastVolume
 
+    if precision == "bf16" and not runs_precision("bf16"):
+        pytest.skip(BF16_SKIP)
+
     graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
     seen = []
     stage = graphs.stage
@@ -341,18 +372,20 @@ def test_openvino_is_handed_the_volume_channels_last_in_its_networks_precision(e
                                        for d, s, ch in zip(cfg.planes, cfg.feature_scales, cfg.feature_channels)]
 
 
-def test_channels_last_depth_equals_the_graphs_layout_depth(exported):
+@pytest.mark.parametrize("precision, bound", [("fp32", FP32_P99_RTOL), ("bf16", BF16_MEDIAN_RTOL)])
+def test_channels_last_depth_equals_the_graphs_layout_depth(exported, precision, bound):
     """fp32: the same networks on the same values, another layout and the regression as the
     custom op: equal to rounding; bf16: the volume rounded to bf16 by us instead of by OpenVINO."""
-    for precision, bound in (("fp32", FP32_P99_RTOL), ("bf16", BF16_MEDIAN_RTOL)):
-        graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
-        inputs = verification_inputs(64, 96, 3, graphs.config)
-        ours = backend_view(graphs, inputs)
-        theirs = run_view(graphs, inputs)
-        for s in range(3):
-            diff = rel_diff(ours[s]["depth"], theirs[s]["depth"])
-            stat = np.percentile(diff, 99) if precision == "fp32" else np.median(diff)
-            assert stat <= bound, f"{precision} stage {s + 1}: {stat:.3g}"
+    if precision == "bf16" and not runs_precision("bf16"):
+        pytest.skip(BF16_SKIP)
+    graphs = OpenVinoGraphs(exported, threads=1, precision=precision)
+    inputs = verification_inputs(64, 96, 3, graphs.config)
+    ours = backend_view(graphs, inputs)
+    theirs = run_view(graphs, inputs)
+    for s in range(3):
+        diff = rel_diff(ours[s]["depth"], theirs[s]["depth"])
+        stat = np.percentile(diff, 99) if precision == "fp32" else np.median(diff)
+        assert stat <= bound, f"{precision} stage {s + 1}: {stat:.3g}"
 
 
 def test_channels_last_probability_is_a_distribution_matching_onnxruntime(exported):
