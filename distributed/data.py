@@ -22,8 +22,11 @@ captures, another stage of the pipeline).
 the centre of the top-left pixel; ``extrinsics`` (N, 4, 4) or (N, 3, 4) world to camera;
 ``depth_range`` (2,) ``d_min, d_max`` in the cameras' unit. Images are resized by the published rule (to at most
 ``max_size`` and to multiples of the export's size multiple); out come ``depth``, ``confidence``,
-``interval`` (h, w) float32 of the processed image and ``intrinsic`` (3, 3), that image's camera.
-The input columns are dropped; every other column (an id, a scan name) passes through.
+``interval`` (h, w) float32 of the processed image and ``intrinsic`` (3, 3), that image's camera,
+and ``source_turns`` (N - 1,) and ``reference_turns`` (), the quarter turns the views ran at
+(``turn_sources``, as ``ucs-run --turn-sources``: views rolled against each other turned to one
+roll, the maps in the reference's frame as given). The input columns are dropped; every other
+column (an id, a scan name) passes through.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from ucsnet_deploy.common.errors import ArrayError, UcsError
 
 #: The columns every row must have (see the module's convention).
 INPUT_COLUMNS = ("images", "intrinsics", "extrinsics", "depth_range")
-OUTPUT_COLUMNS = ("depth", "confidence", "interval", "intrinsic")
+OUTPUT_COLUMNS = ("depth", "confidence", "interval", "intrinsic", "source_turns", "reference_turns")
 
 
 def _column(values: list) -> np.ndarray:
@@ -51,11 +54,12 @@ class DepthPredictor:
     the export opened once per actor, a batch of views per call (see the module docstring)."""
 
     def __init__(self, export_dir, backend: str = "onnxruntime", threads: int | None = None,
-                 precision: str = "fp32", ops: str = "fast", max_size=(1600, 1184)):
+                 precision: str = "fp32", ops: str = "fast", max_size=(1600, 1184), turn_sources: str = "auto"):
         from ucsnet_deploy import api
 
         self.model = api.open_export(export_dir, backend=backend, threads=threads, precision=precision, ops=ops)
         self.max_size = tuple(int(v) for v in max_size)
+        self.turn_sources = api._checked_turn_sources(turn_sources)
 
     def __call__(self, batch: dict) -> dict:
         missing = [c for c in INPUT_COLUMNS if c not in batch]
@@ -66,13 +70,15 @@ class DepthPredictor:
         passed = {k: v for k, v in batch.items() if k not in INPUT_COLUMNS}
         for j, (images, K, E, depth_range) in enumerate(zip(*(batch[c] for c in INPUT_COLUMNS))):
             try:
-                result = self.model.infer(images, K, E, depth_range, self.max_size)
+                result = self.model.infer(images, K, E, depth_range, self.max_size, self.turn_sources)
             except ArrayError as e:
                 row = ", ".join(f"{k} {v[j]}" for k, v in passed.items() if np.ndim(v[j]) == 0)
                 raise ArrayError(f"DepthPredictor: row {j} of the batch ({row or 'no other columns'}): {e}") from None
             for c, value in zip(OUTPUT_COLUMNS, (result.depth, result.confidence, result.interval,
                                                  result.camera.intrinsic)):
                 out[c].append(np.asarray(value, np.float32))
+            out["source_turns"].append(np.asarray(result.source_turns, np.int64))
+            out["reference_turns"].append(np.asarray(result.reference_turns, np.int64))
         return {**passed, **{c: _column(v) for c, v in out.items()}}
 
 

@@ -275,16 +275,19 @@ class _Loop:
             job.in_flight += 1
             if kind == "features":
                 image, turns = job.images.pop(what)
-                maps, info = actor.features.options(num_returns=2).remote(self.export_pack, what, image, turns)
+                turns = sorted(set(turns))
+                info, *maps = actor.features.options(num_returns=1 + len(turns)).remote(
+                    self.export_pack, what, image, turns)
                 job.features_out += 1
-                self.in_flight[info] = (kind, job, actor, (what, maps))
+                self.in_flight[info] = (kind, job, actor, (what, dict(zip(turns, maps))))
             else:
                 ref, usable, depth_range = what
                 remove_view(job.run.out, ref)  # its earlier files go before it is redone, as in a local run
                 ids = [ref, *usable]
+                turns = job.run.view_turns(ref, usable)
                 view = ViewJob(job.name, ids, {v: job.run.cams[v] for v in ids}, depth_range,
-                               [job.feature_refs[v] for v in ids], [self.ray.put(job.run.images[ref])],
-                               str(job.run.out), job.run.source_turns(ref, usable),
+                               [job.feature_refs[v][k] for v, k in zip(ids, turns)],
+                               [self.ray.put(job.run.images[ref])], str(job.run.out), turns,
                                {v: job.run.images[v].shape[:2] for v in ids})
                 self.in_flight[actor.run_view.remote(self.export_pack, view)] = (kind, job, actor, what)
 

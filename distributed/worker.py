@@ -123,10 +123,10 @@ class WorkerSetup:
 @dataclasses.dataclass
 class ViewJob:
     """One reference view: ``ids`` (reference first), their cameras of the processed images, the
-    depth range; ``features``: ``[ObjectRef]`` per id of its maps (:meth:`ViewWorker.features`);
-    ``image``: ``[ObjectRef]`` of the reference's uint8 image (for the files); ``out``: OUT/<scan>;
-    ``turns``: per source the quarter turns it runs at; ``sizes``: per id its processed (height,
-    width)."""
+    depth range; ``features``: ``[ObjectRef]`` per id of its maps at the turns it runs at
+    (:meth:`ViewWorker.features`); ``image``: ``[ObjectRef]`` of the reference's uint8 image (for
+    the files); ``out``: OUT/<scan>; ``turns``: per id, reference first, the quarter turns it runs
+    at; ``sizes``: per id its processed (height, width), as stored."""
 
     scan: str
     ids: list
@@ -182,18 +182,20 @@ class ViewWorker:
                 "process_peak_rss_mb": peak_rss_mb()}
 
     def features(self, export_pack, view_id: int, image: np.ndarray, turns=(0,)):
-        """One view's features from its (H, W, 3) float32 image, as stored and at each of ``turns``,
-        in the form the backend reads: ``(maps, info)``, two returns (the maps, ``{turns: maps}``,
-        stay in the object store, ``info`` is small)."""
+        """One view's features from its (H, W, 3) float32 image at each of ``turns`` (sorted, as
+        the driver asks), in the form the backend reads: ``(info, maps, ...)``, one return per
+        turn after ``info`` (the maps stay in the object store, each turn's apart, so that a view
+        run fetches only the turn it runs each view at; ``info`` is small)."""
         t0 = time.perf_counter()
         self._open(export_pack)
-        for k in sorted({0, *turns}):
+        turns = sorted(set(turns))
+        for k in turns:
             prepare_for_size(self.backend, self.ops, self.workspace, turned_size(image.shape[:2], k))
         with ScanFeatures(self.backend, self.ops, budget_bytes=1 << 62) as holder:
             ms = holder.add(view_id, image, turns)
-            maps = holder.of_view(view_id)
-        moved = sum(_maps_bytes(m) for m in maps.values()) + int(image.nbytes)
-        return maps, {**self._stamp(t0), "features_ms": ms, "bytes": moved}
+            maps = [holder.maps[(view_id, k)] for k in turns]
+        moved = sum(_maps_bytes(m) for m in maps) + int(image.nbytes)
+        return ({**self._stamp(t0), "features_ms": ms, "bytes": moved}, *maps)
 
     def run_view(self, export_pack, job: ViewJob) -> dict:
         """The three stages of ``job``'s reference view; its files written here where --out is
@@ -203,8 +205,7 @@ class ViewWorker:
         t0 = time.perf_counter()
         self._open(export_pack)
         features = ScanFeatures(self.backend, self.ops)
-        features.maps = {(v, k): m for v, per_turn in zip(job.ids, ray.get(job.features))
-                         for k, m in per_turn.items()}
+        features.maps = dict(zip(zip(job.ids, job.turns), ray.get(job.features)))
         features.sizes = dict(job.sizes)
         fetch_ms = (time.perf_counter() - t0) * 1e3
         moved = sum(_maps_bytes(m) for m in features.maps.values())

@@ -25,7 +25,7 @@ from ucsnet_deploy.custom_ops import adaptive_thin_volume, plane_sweep, warp_var
 from ucsnet_deploy.custom_ops.depth_regression import depth_regression
 from ucsnet_deploy.custom_ops.projection import recentred, relative_projections
 
-from ucsnet_deploy.runtime.turns import turn_camera, turn_image
+from ucsnet_deploy.runtime.turns import turn_camera, turn_image, turn_matrices, turned_size
 
 #: The NumPy reference operators: the specification, slow.
 REFERENCE_OPS = SimpleNamespace(name="reference", plane_sweep=plane_sweep, adaptive_thin_volume=adaptive_thin_volume,
@@ -187,26 +187,56 @@ def load_view_input(scan, view_id: int, max_size, config, max_pixels: int | None
     return ViewInput(img, dataclasses.replace(cam, intrinsic=K), path, size)
 
 
-def check_one_batch(views, why=None) -> None:
+def resized_as_turned(view: ViewInput, k: int) -> ViewInput:
+    """``view`` with its camera resized as the published rule resizes the image turned ``k`` times:
+    the rule scales an intrinsic's rows (no half-pixel shift), which is not the same in a turned
+    frame (a principal point on an axis the turn flips moves by 1 - scale pixels), so a view that
+    runs turned ``k`` times gets, turned, the camera its upright self would have. The image is
+    unchanged (a bilinear resize and a turn commute); so is the view where nothing was resized."""
+    k %= 4
+    h, w = view.image.shape[:2]
+    W0, H0 = view.original_size
+    if not k or (w, h) == (W0, H0):
+        return view
+    cam = view.camera
+    K = np.array(cam.intrinsic, np.float64)
+    K[0] /= w / W0
+    K[1] /= h / H0  # the intrinsic of the file's image
+    K_t, E_t = turn_matrices(K, cam.extrinsic, k, (H0, W0))
+    (th0, tw0), (th, tw) = turned_size((H0, W0), k), turned_size((h, w), k)
+    K_t[0] *= tw / tw0
+    K_t[1] *= th / th0  # the rule, in the turned frame
+    K_back, _ = turn_matrices(K_t, E_t, -k % 4, (th, tw))
+    camera = dataclasses.replace(cam, intrinsic=K_back.astype(np.asarray(cam.intrinsic).dtype, copy=False))
+    return dataclasses.replace(view, camera=camera)
+
+
+def check_one_batch(views, why=None, turns=None) -> None:
     """The portable graph runs a reference's views as one batch: every :class:`ViewInput` of
-    ``views`` must be processed to the size the first was; a :class:`ScanError` naming the first
-    that is not, and the first. ``why``: the message's parts after the sizes, for another batch
-    than the portable graph's."""
+    ``views``, turned by its ``turns`` (quarter turns per view; None: none), must be processed to
+    the size the first was; a :class:`ScanError` naming the first that is not, and the first.
+    ``why``: the message's parts after the sizes, for another batch than the portable graph's."""
     from ucsnet_deploy.common.options import Option
 
-    first = views[0]
+    turns = [0] * len(views) if turns is None else list(turns)
+    shapes = [turned_size(v.image.shape[:2], k) for v, k in zip(views, turns)]
 
-    def said(v):
-        w, h = v.image.shape[1], v.image.shape[0]
-        return f"{v.original_size[0]}x{v.original_size[1]}" + (
-            f", processed to {w}x{h}" if tuple(v.original_size) != (w, h) else "")
+    def said(i):
+        v, (h, w) = views[i], shapes[i]
+        stored_h, stored_w = v.image.shape[:2]
+        text = f"{v.original_size[0]}x{v.original_size[1]}"
+        if tuple(v.original_size) != (stored_w, stored_h):
+            text += f", processed to {stored_w}x{stored_h}"
+        if turns[i] % 2:
+            text += f", turned to {w}x{h} to its reference's roll"
+        return text
 
     why = why or (Option("backend", "portable"), " runs a reference's views as one batch of one size: run views of "
                   "several sizes with the split graphs (", Option("backend", "onnxruntime"), " or openvino), which "
                   "take each view at its own size")
-    for view in views[1:]:
-        if view.image.shape[:2] != first.image.shape[:2]:
-            raise ScanError(f"{view.path}: image is {said(view)}, but {first.path} is {said(first)}; ", *why)
+    for i in range(1, len(views)):
+        if shapes[i] != shapes[0]:
+            raise ScanError(f"{views[i].path}: image is {said(i)}, but {views[0].path} is {said(0)}; ", *why)
 
 
 class ScanFeatures:
@@ -218,29 +248,17 @@ class ScanFeatures:
         self.backend, self.ops = backend, ops
         self.budget, self.used, self.maps, self._dir = budget_bytes, 0, {}, None
         self.sizes = {}  # view id: (height, width) of its processed image, as stored
-        self.turned_ms = {}  # view id: milliseconds of its turned features
 
     def add(self, view_id, image, turns=(0,)) -> float:
-        """Compute view ``view_id``'s features from its (H, W, 3) image, as stored and turned by each
-        of ``turns`` (quarter turns; 0 is always among them); returns the milliseconds of the
-        features as stored (those of the turns are in ``turned_ms``)."""
+        """Compute view ``view_id``'s features from its (H, W, 3) image at each of ``turns``
+        (quarter turns; 0: as stored); returns their milliseconds, all turns together."""
         self.sizes[view_id] = tuple(int(x) for x in image.shape[:2])
-        ms = 0.0
-        for k in sorted({0, *(int(t) % 4 for t in turns)}):
-            t = time.perf_counter()
+        t = time.perf_counter()
+        for k in sorted({int(t) % 4 for t in turns}):
             turned = np.ascontiguousarray(turn_image(image, k).transpose(2, 0, 1)[None])
             feats = self.backend.features(turned)
-            spent = (time.perf_counter() - t) * 1e3
-            if k:
-                self.turned_ms[view_id] = self.turned_ms.get(view_id, 0.0) + spent
-            else:
-                ms = spent
             self._put((view_id, k), [self.backend.prepare_features(f[0], self.ops) for f in feats])
-        return ms
-
-    def of_view(self, view_id) -> dict:
-        """``{turns: maps}`` of one view (what a Ray worker hands back)."""
-        return {k: m for (v, k), m in self.maps.items() if v == view_id}
+        return (time.perf_counter() - t) * 1e3
 
     def _put(self, key, feats):
         size = sum(f.nbytes for f in feats)
@@ -287,18 +305,57 @@ def run_view(backend, ops, features: ScanFeatures, view_ids, cameras, depth_rang
 
     ``cameras``: view id to its :class:`~ucsnet_deploy.formats.base.Camera` of the processed image
     (as :func:`load_view_input` returns it); ``depth_range``: ``(d_min, d_max)``; ``turns``: per
-    source the quarter turns it is run at (:func:`~ucsnet_deploy.runtime.turns.source_turns`;
-    ``features`` must hold them), None: all as stored. Returns per stage a dict of (h_s, w_s)
-    maps: depth, confidence, interval (and hypotheses, probability where the backend gives them).
+    view, reference first, the quarter turns it is run at
+    (:func:`~ucsnet_deploy.runtime.turns.view_turns`; ``features`` must hold them), None: all as
+    stored. Returns per stage a dict of (h_s, w_s) maps in the reference's frame as stored (a
+    turned reference's maps are turned back): depth, confidence, interval (and hypotheses,
+    probability where the backend gives them).
     """
-    turns = [0, *([0] * (len(view_ids) - 1) if turns is None else turns)]
+    turns = [0] * len(view_ids) if turns is None else [int(k) % 4 for k in turns]
     cams = [turn_camera(cameras[v], k, features.sizes[v]) if k else cameras[v] for v, k in zip(view_ids, turns)]
     K = np.stack([c.intrinsic for c in cams])
     # Far from the world's origin, the origin moved to the reference camera (float64) first.
     E = recentred(np.stack([c.extrinsic for c in cams]), depth_range[1])
     stages = backend.infer_view(features.stages(view_ids, turns), K, E, depth_range[0], depth_range[1], ops,
                                 timer=timer, workspace=workspace, with_probability=with_probability)
+    if turns[0]:
+        full = np.shape(stages[-1]["depth"])
+        stages = [turned_back(stage, turns[0], full) for stage in stages]
     size = tuple(np.shape(stages[-1]["depth"]))
     backend.warm_up = size not in backend.sizes_run
     backend.sizes_run.add(size)
     return stages
+
+
+def turned_back(stage: dict, k: int, full_size) -> dict:
+    """A stage's maps (each (..., h, w)) computed for a reference turned ``k`` times, whose full
+    resolution (stage 3's) is ``full_size`` (height, width, turned), in the reference's frame as
+    stored: each stored sample takes the turned map's sample nearest its position. At full
+    resolution that is the exact permutation; at 1/s of it (stages 1 and 2, samples at s times
+    their index, ``UCSNET_SPEC.md``) the turned image's samples fall between the stored one's, so
+    a map is on the stored grid within one full-resolution pixel (stage 1's first row or column
+    on an axis the turn flips: three, the turned map having no sample nearer)."""
+    out = {}
+    for name, m in stage.items():
+        m = np.asarray(m)
+        rows, cols = _turned_samples(m.shape[-2], m.shape[-1], k, full_size)
+        out[name] = np.ascontiguousarray(m[..., rows, cols])
+    return out
+
+
+def _turned_samples(h_t, w_t, k, full_size):
+    """For a (h_t, w_t) map of an image turned ``k`` times (full size ``full_size``, turned):
+    per sample of the map turned back, the (row, column) of the turned map's nearest sample."""
+    H_t, W_t = (int(x) for x in full_size)
+    s_y, s_x = H_t / h_t, W_t / w_t
+    H, W = (W_t, H_t) if k % 2 else (H_t, W_t)  # the stored full size
+    h, w = (w_t, h_t) if k % 2 else (h_t, w_t)
+    scale_y, scale_x = (s_x, s_y) if k % 2 else (s_y, s_x)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    v, u = v * scale_y, u * scale_x  # stored pixel coordinates of the stored grid's samples
+    for _ in range(k % 4):  # a clockwise turn: pixel (u, v) of a W x H image to (H - 1 - v, u)
+        u, v = H - 1 - v, u
+        H, W = W, H
+    rows = np.clip(np.floor(v / s_y + 0.5), 0, h_t - 1).astype(np.intp)
+    cols = np.clip(np.floor(u / s_x + 0.5), 0, w_t - 1).astype(np.intp)
+    return rows, cols

@@ -41,13 +41,13 @@ from ucsnet_deploy.formats.ply import write_ply
 
 from .confidence import joint_confidence
 from .fusion import FusionSettings, ViewMaps, fuse_views
-from .pipeline import (ScanFeatures, Timer, Workspace, check_one_batch, get_ops, load_view_input,
-                       prepare_for_size, run_view)
+from .pipeline import (ScanFeatures, Timer, Workspace, check_one_batch, get_ops, load_view_input, prepare_for_size,
+                       resized_as_turned, run_view)
 from .preview import preview_image, preview_scale, render_scan_previews, write_jpg, write_png
 from .outdir import (PRODUCTS, PRODUCTS_OF, WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output,
                      claim_output, clean_leftovers, remove_products)
 from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
-from .turns import turned_size, turns_needed
+from .turns import TURN_RULE, turned_size, turns_needed
 
 
 @dataclasses.dataclass
@@ -74,7 +74,8 @@ class RunOptions:
         """The options a view's outputs depend on (a rerun with others redoes the view); ``--ops``
         is among them too, in :func:`run_identity` (the portable graph runs none of ours)."""
         return {"views": self.views, "max_size": [self.max_width, self.max_height],
-                "use_depth_max": self.use_depth_max, "turn_sources": self.turn_sources}
+                "use_depth_max": self.use_depth_max, "turn_sources": self.turn_sources,
+                "turn_rule": TURN_RULE if self.turn_sources == "auto" else None}
 
 
 def view_files(out: Path, vid: int) -> list[Path]:
@@ -251,48 +252,67 @@ class _ScanRun:
         each source at its own size. Only the portable graph, which takes a reference's views as
         one batch, needs one processed size.
 
-        Sources rolled against their reference are featurised turned as well (once per view and
-        turn, :mod:`~ucsnet_deploy.runtime.turns`), planned from the cameras before any image is
-        read; only half turns where the backend runs one batch of one size."""
+        Views rolled against their reference (or a reference against most of its sources) are
+        featurised turned, once per view and turn (:mod:`~ucsnet_deploy.runtime.turns`), planned
+        from the cameras before any image is read; a view that runs turned a quarter wherever it
+        is used fits ``--max-size`` turned, and one that runs at one turn wherever it is used is
+        resized as that turn (:func:`~.pipeline.resized_as_turned`), so that it is processed as its
+        upright self. Where
+        the backend runs one batch of one size the turns are planned again from the processed
+        sizes, each reference's batch checked turned."""
         needed = sorted({v for r, s in self.todo for v in [r, *s]})
-        self.turns, turns_of_view = turns_needed(self.todo, self._extrinsic_or_none, self.options.turn_sources,
-                                                 odd_turns=not self.backend.end_to_end)
-        turned = [k for per in self.turns.values() for k in per.values() if k]
-        if turned:
-            counts = ", ".join(f"{n} by {what}" for n, what in ((turned.count(k), what) for k, what in
-                               ((1, "a quarter turn"), (2, "a half turn"), (3, "three quarters"))) if n)
-            views = sum(1 for per in self.turns.values() if any(per.values()))
-            self.notes.append(f"{views} view{'s' * (views > 1)} ran sources rolled against them turned back to "
-                              f"their roll ({counts}; each record's source_turns says which; --turn-sources off "
-                              "runs them as stored)")
-        first = None
+        mode = self.options.turn_sources
+        self.turns, uses = turns_needed(self.todo, self._extrinsic_or_none, mode)
+        one_batch = self.backend.end_to_end
+        loaded = {}
         for vid in needed:
+            box = self.options.max_size
+            if all(k % 2 for k in uses.get(vid, {0})):
+                box = box[::-1]
             try:
                 # Its image's stat and its camera before and after it is read: the same, the
                 # fingerprint (hashed once) is what was read; not, the view changed meanwhile, and
                 # what was read is unknown (None: never "done").
                 before = _read_marker(self.scan, vid)
                 fingerprint = self._fingerprints.get(vid) or view_fingerprint(self.scan, vid)
-                view = load_view_input(self.scan, vid, self.options.max_size, self.backend.config,
-                                       self.options.max_pixels)
+                view = load_view_input(self.scan, vid, box, self.backend.config, self.options.max_pixels)
                 changed = before is None or _read_marker(self.scan, vid) != before
                 self.read_fingerprints[vid] = None if changed else fingerprint
                 if changed and before is not None:
                     self.notes.append(f"view {vid:08d}: its image or camera changed while it was read; "
                                       "the views made from it are redone by the next run")
-                if self.backend.end_to_end:
-                    first = first or view
-                    check_one_batch([first, view])
             except ScanError as exc:
                 self.fail(vid, exc)
                 continue
-            turns = sorted(turns_of_view.get(vid, {0}))
-            if workspace is not None:  # once per size (prepare_for_size returns at once after)
-                for k in turns:
-                    prepare_for_size(self.backend, self.ops, workspace, turned_size(view.image.shape[:2], k))
-            self.feature_ms[vid] = features.add(vid, view.image, turns)
+            if len(uses.get(vid, {0})) == 1:  # run at one turn wherever it is used: its camera as that turn's
+                view = resized_as_turned(view, next(iter(uses[vid])))
             self.cams[vid] = view.camera
             self.images[vid] = np.clip(np.rint(view.image * 255), 0, 255).astype(np.uint8)
+            if one_batch:
+                loaded[vid] = view
+            else:
+                self._featurise(features, workspace, vid, view.image, uses.get(vid, {0}))
+        if one_batch:
+            size_of = lambda v: loaded[v].image.shape[:2] if v in loaded else None  # noqa: E731
+            self.turns, uses = turns_needed(self.todo, self._extrinsic_or_none, mode, size_of)
+            for ref, srcs in self.todo:
+                for src in srcs:  # a source that fits its reference's batch with no turn is a bad input
+                    if ref in loaded and src in loaded and src not in self.bad_views:
+                        try:
+                            check_one_batch([loaded[ref], loaded[src]], turns=[self.turns[ref][ref],
+                                                                               self.turns[ref][src]])
+                        except ScanError as exc:
+                            self.fail(src, exc)
+            for vid, view in loaded.items():
+                if vid not in self.bad_views:
+                    self._featurise(features, workspace, vid, view.image, uses.get(vid, {0}))
+
+    def _featurise(self, features, workspace, vid, image, turns):
+        turns = sorted(turns)
+        if workspace is not None:  # once per size (prepare_for_size returns at once after)
+            for k in turns:
+                prepare_for_size(self.backend, self.ops, workspace, turned_size(image.shape[:2], k))
+        self.feature_ms[vid] = features.add(vid, image, turns)
 
     def _extrinsic_or_none(self, vid):
         try:
@@ -300,10 +320,10 @@ class _ScanRun:
         except UcsError:  # said where the view is loaded
             return None
 
-    def source_turns(self, ref, usable) -> list[int]:
-        """The quarter turns each of ``ref``'s sources ``usable`` runs at (as :meth:`load_inputs`
-        planned them)."""
-        return [self.turns.get(ref, {}).get(s, 0) for s in usable]
+    def view_turns(self, ref, usable) -> list[int]:
+        """The quarter turns view ``ref`` and each of its sources ``usable`` run at (as
+        :meth:`load_inputs` planned them)."""
+        return [self.turns.get(ref, {}).get(v, 0) for v in (ref, *usable)]
 
     def usable_sources(self, ref, srcs):
         """The sources of ``ref`` that could be read (noted where some could not); None: skip ``ref``."""
@@ -349,7 +369,8 @@ class _ScanRun:
         lat["features"] = None if whole else self.feature_ms[ref]
         lat["total"] = (lat["features"] or 0.0) + sum(timer.ms.values())
         img = self.images[ref]
-        entry = {"id": ref, "sources": usable, "source_turns": self.source_turns(ref, usable),
+        ref_turns, *turns = self.view_turns(ref, usable)
+        entry = {"id": ref, "sources": usable, "source_turns": turns, "reference_turns": ref_turns,
                  "size": [int(img.shape[1]), int(img.shape[0])],
                  "depth_range": [float(depth_range[0]), float(depth_range[1])], "latency_ms": lat,
                  "steps_ms": dict(timer.ms), "peak_rss_mb": peak_mb,
@@ -476,7 +497,7 @@ def _run_locked(scan, backend, out: Path, options: RunOptions, command_line) -> 
             timer = Timer()
             with RssSampler() as rss:
                 stages = _guarded_view(backend, run.ops, features, [ref, *usable], run.cams, depth_range, timer,
-                                       workspace, run.source_turns(ref, usable))
+                                       workspace, run.view_turns(ref, usable))
             run.write_view(ref, stages)
             # A warm-up: the backend's first view at its size, which compiles for its shapes.
             views_report.append(run.record(ref, usable, depth_range, timer, backend.warm_up, rss.peak_mb))
@@ -505,6 +526,9 @@ def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dic
         if rec:
             views_report.append({**rec["view"], "from_earlier_run": True})
     views_report.sort(key=lambda v: v["id"])
+    turn_note = turns_note([v for v in views_report if not v.get("from_earlier_run")])
+    if turn_note:
+        run.notes.append(turn_note)
     cfg = backend.config
     report = {
         "scan": scan.name, "path": str(scan.root), "output": str(out), "started": run.started, "identity": run.identity,
@@ -534,6 +558,24 @@ def finish_scan(run: _ScanRun, views_report: list, command_line=None, extra: dic
     report["wall_seconds"] = time.perf_counter() - run.t_start
     write_reports(out, report)
     return report
+
+
+def turns_note(views: list) -> str | None:
+    """The report's note on the turns the views run now (``views``: their report entries) ran
+    at; None where none was turned."""
+    turned = [k for v in views for k in v.get("source_turns", []) if k]
+    references = sum(1 for v in views if v.get("reference_turns"))
+    if not turned and not references:
+        return None
+    n = sum(1 for v in views if v.get("reference_turns") or any(v.get("source_turns", [])))
+    counts = ", ".join(f"{c} by {what}" for c, what in ((turned.count(k), what) for k, what in
+                       ((1, "a quarter turn"), (2, "a half turn"), (3, "three quarters"))) if c)
+    their = "their" if references > 1 else "its"
+    parts = ([f"sources turned back to their reference's roll: {counts}"] if turned else []) + (
+        [f"{references} reference{'s' * (references > 1)} turned to the roll of most of {their} views, "
+         f"{their} maps turned back"] if references else [])
+    return (f"{n} view{'s' * (n > 1)} ran views rolled against each other turned to one roll ({'; '.join(parts)}; "
+            "each record's source_turns and reference_turns say which; --turn-sources off runs every view as stored)")
 
 
 def _fuse(scan, out: Path, plan, bad_views, settings: FusionSettings) -> dict:

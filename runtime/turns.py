@@ -32,6 +32,12 @@ TURN_SOURCES = ("auto", "off")
 #: at 45), so the nearest turn is the better one on either side of 45.
 MIN_ROLL_DEG = 45.0
 
+#: The version of the rule ``--turn-sources auto`` turns views by (part of a view's identity: a
+#: view made under another rule is redone). 1: sources only, beyond 55 degrees (session 34's
+#: first commit; recorded without a version); 2: beyond 45 degrees, and a reference turned where
+#: most of its views are rolled against it.
+TURN_RULE = 2
+
 #: Below this (the norm of the fitted rotation, 2 for views that differ only by a roll), the
 #: reference's image axes hardly show in the source (one looks across the other): no roll is read.
 MIN_ROLL_FIT = 0.5
@@ -97,42 +103,106 @@ def relative_roll(reference_extrinsic, source_extrinsic) -> float | None:
     return math.degrees(math.atan2(s, c))
 
 
-def roll_turns(reference_extrinsic, source_extrinsic) -> int:
+def turn_extrinsic(extrinsic, k: int) -> np.ndarray:
+    """The extrinsic (4, 4) of a camera whose image is turned ``k`` times (the rotation's rows
+    turned: :func:`turn_matrices` without the intrinsic)."""
+    E = np.array(extrinsic, dtype=np.float64)
+    if E.shape == (3, 4):
+        E = np.vstack([E, [0.0, 0.0, 0.0, 1.0]])
+    E[:3] = np.linalg.matrix_power(_ROT, k % 4) @ E[:3]
+    return E
+
+
+def _residual(roll: float, k: int) -> float:
+    """How far (degrees, 0-180) a source rolled ``roll`` is from its reference's roll after ``k``
+    turns (each adds 90 degrees to it)."""
+    return abs((roll + 90.0 * k + 180.0) % 360.0 - 180.0)
+
+
+def roll_turns(reference_extrinsic, source_extrinsic, allowed=None) -> int:
     """The quarter turns (0-3) that bring the source nearest the reference's roll; 0 within
-    :data:`MIN_ROLL_DEG` of it (a tie stays as stored) or where no roll can be read."""
+    :data:`MIN_ROLL_DEG` of it (a tie stays as stored) or where no roll can be read.
+
+    ``allowed``: the turns a backend can run it at (None: all), those that keep a batch of one
+    size; the nearest of them, where a half turn or none is the nearest, and a quarter turn only
+    where it leaves the source within MIN_ROLL_DEG of the reference's roll (a source of the other
+    shape is not turned to fit a batch when its camera is not rolled that way)."""
+    allowed = (0, 1, 2, 3) if allowed is None else tuple(sorted({int(k) % 4 for k in allowed}))
     roll = relative_roll(reference_extrinsic, source_extrinsic)
-    if roll is None or abs(roll) <= MIN_ROLL_DEG:
+    if roll is None:
         return 0
-    # One turn adds 90 degrees to the roll (the axes turn with the image): undo it.
-    return int(round(-roll / 90.0)) % 4
+    candidates = [k for k in allowed if k % 2 == 0 or _residual(roll, k) <= MIN_ROLL_DEG]
+    if not candidates:
+        return 0
+    # The nearest; a tie goes to the source as stored, then to fewer turns.
+    return min(candidates, key=lambda k: (_residual(roll, k), k != 0, k))
 
 
-def source_turns(extrinsics, mode: str = "auto", odd_turns: bool = True) -> list[int]:
-    """Per source of ``extrinsics`` (reference first, world to camera) its turns by ``mode``
-    (:data:`TURN_SOURCES`); ``odd_turns`` False (a backend that runs a reference's views as one
-    batch of one size) keeps only half turns, which keep an image's shape."""
+def _fits(sizes, ref_turn):
+    """Per source (``sizes``: (height, width) per view, reference first; None: any size) the turns
+    that give it the reference's size turned ``ref_turn`` times (None: all)."""
+    if sizes is None:
+        return lambda i: None
+    target = turned_size(sizes[0], ref_turn)
+    return lambda i: [k for k in range(4) if turned_size(sizes[i], k) == target]
+
+
+def view_turns(extrinsics, mode: str = "auto", sizes=None) -> list[int]:
+    """Per view of ``extrinsics`` (reference first, world to camera) the quarter turns it runs at by
+    ``mode`` (:data:`TURN_SOURCES`).
+
+    Each source is turned to the reference's roll (:func:`roll_turns`). The reference itself is
+    turned where that lets more of its views run as stored, itself included (a photo stored
+    sideways among upright ones: it runs in their frame, its maps turned back to its own; a tie
+    keeps it as stored, so that a pair, or views rolled alike, run as they are).
+
+    ``sizes``: (height, width) per view where the backend runs a reference's views as one batch of
+    one size (then only turns that give every source the reference's turned size; a source that
+    fits with none is left as stored for the batch's own refusal); None: any size."""
     if mode not in TURN_SOURCES:
         raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
     ref, *sources = extrinsics
     if mode == "off":
-        return [0] * len(sources)
-    turns = [roll_turns(ref, src) for src in sources]
-    return [k if odd_turns or k % 2 == 0 else 0 for k in turns]
+        return [0] * len(extrinsics)
+    best = None
+    for ref_turn in range(4):
+        fits = _fits(sizes, ref_turn)
+        turned_ref = turn_extrinsic(ref, ref_turn)
+        turns = [ref_turn] + [roll_turns(turned_ref, src, fits(i)) for i, src in enumerate(sources, 1)]
+        key = (turns.count(0), ref_turn == 0)  # most views as stored; a tie keeps the reference
+        if best is None or key > best[0]:
+            best = (key, turns)
+    return best[1]
 
 
-def turns_needed(plan, extrinsic_of, mode: str = "auto", odd_turns: bool = True):
+def source_turns(extrinsics, mode: str = "auto", sizes=None) -> list[int]:
+    """Per source of ``extrinsics`` (reference first) its turns with the reference kept as stored
+    (:func:`view_turns` without the reference's turn)."""
+    if mode not in TURN_SOURCES:
+        raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
+    if mode == "off":
+        return [0] * (len(extrinsics) - 1)
+    fits = _fits(sizes, 0)
+    return [roll_turns(extrinsics[0], src, fits(i)) for i, src in enumerate(extrinsics[1:], 1)]
+
+
+def turns_needed(plan, extrinsic_of, mode: str = "auto", size_of=None):
     """For a scan's ``plan`` (``[(ref, sources)]``): ``(per_reference, per_view)``: per reference
-    ``{source: turns}``, and per view the set of turns its features are needed at (0 always).
-    ``extrinsic_of(view id)``: its extrinsic, or None where it cannot be read (then nothing of
-    that view is turned: its failure shows where it is loaded)."""
+    the turns of its views (:func:`view_turns`: ``{view: turns}``, the reference's own among
+    them), and per view the set of turns its features are needed at. ``extrinsic_of(view id)``:
+    its extrinsic, or None where it cannot be read (then that view runs as stored: its failure
+    shows where it is loaded); ``size_of(view id)``: its processed (height, width), given where
+    the backend runs a reference's views as one batch of one size (None where it is unknown)."""
     per_reference, per_view = {}, {}
     for ref, sources in plan:
-        ref_mat = extrinsic_of(ref)
-        per_view.setdefault(ref, {0})
-        per_reference[ref] = {}
-        for s in sources:
-            mat = None if ref_mat is None else extrinsic_of(s)
-            k = 0 if mat is None else source_turns([ref_mat, mat], mode, odd_turns)[0]
-            per_reference[ref][s] = k
-            per_view.setdefault(s, {0}).add(k)
+        ids = [ref, *sources]
+        mats = [extrinsic_of(v) for v in ids]
+        sizes = None if size_of is None else [size_of(v) for v in ids]
+        if any(m is None for m in mats) or (sizes is not None and any(z is None for z in sizes)):
+            turns = [0] * len(ids)
+        else:
+            turns = view_turns(mats, mode, sizes)
+        per_reference[ref] = dict(zip(ids, turns))
+        for v, k in zip(ids, turns):
+            per_view.setdefault(v, set()).add(k)
     return per_reference, per_view

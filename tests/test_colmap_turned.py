@@ -123,3 +123,18 @@ def test_upright_references_are_as_accurate_as_with_every_photo_upright(photos):
     assert m_up > 0.6, m_up
     assert m_auto > m_up - 0.05, (m_up, m_auto)
     assert m_auto > m_off + 0.03, (m_auto, m_off)
+
+
+def test_photos_held_upright_as_references_run_in_the_others_frame(photos):
+    """A photo held upright as a reference: most of its views are the landscape photos, so it runs
+    turned to their roll (its maps turned back to its stored frame) and beats itself run as stored."""
+    root, truth, depths, _ = photos
+    auto = _scores(root, "auto", "mixed-scan", truth, depths, HELD_UPRIGHT)
+    off = _scores(root, "off", "mixed-scan", truth, depths, HELD_UPRIGHT)
+    for v in HELD_UPRIGHT:
+        rec = json.loads((root / "auto" / "mixed-scan" / "records" / f"{v:08d}.json").read_text())["view"]
+        assert rec["reference_turns"] in (1, 3), rec
+        assert all(k == 0 for s, k in zip(rec["sources"], rec["source_turns"]) if s not in HELD_UPRIGHT), rec
+    print("within 2 %, references held upright: turned to the others", {v: round(auto[v], 3) for v in HELD_UPRIGHT},
+          "as stored", {v: round(off[v], 3) for v in HELD_UPRIGHT})
+    assert float(np.mean(list(auto.values()))) > float(np.mean(list(off.values()))) + 0.03, (auto, off)

@@ -324,3 +324,31 @@ def test_ucs_run_portable_refuses_a_modified_portable_graph(export_dir, scan, tm
 def test_ucs_run_portable_refuses_another_backend(export_dir, scan, tmp_path, capsys):
     assert ucs_run(scan, export_dir, tmp_path / "out", "--portable", "--backend", "openvino") == 2
     assert "--portable" in capsys.readouterr().err
+
+
+def test_ucs_run_portable_runs_a_view_stored_sideways_turned_into_its_references_batch(scan, export_dir,
+                                                                                      portable_run, tmp_path):
+    """A view stored a quarter turn has the other shape: turned back it fits the batch of every
+    reference it serves, and as a reference it is turned to its upright sources (its maps turned
+    back): the whole scan runs, with the upright scan's depth."""
+    turned = tmp_path / scan.name
+    shutil.copytree(scan, turned)
+    store_turned(turned, 2, 1)
+    assert ucs_run(turned, export_dir, tmp_path / "auto", "--portable") == 0
+    report = json.loads((tmp_path / "auto" / scan.name / "report.json").read_text())
+    assert report["failed"] == []
+    refs = [int(p.stem) for p in (portable_run["out"] / "records").glob("*.json")]
+    assert 2 in refs
+    for vid in refs:
+        rec = json.loads((tmp_path / "auto" / scan.name / "records" / f"{vid:08d}.json").read_text())["view"]
+        upright = read_pfm(portable_run["out"] / "depth" / f"{vid:08d}.pfm")
+        if vid == 2:
+            assert rec["reference_turns"] == 3 and set(rec["source_turns"]) == {0}
+            upright = np.rot90(upright, -1)  # as view 2 is stored
+        elif 2 in rec["sources"]:
+            assert dict(zip(rec["sources"], rec["source_turns"]))[2] == 3
+        got = read_pfm(tmp_path / "auto" / scan.name / "depth" / f"{vid:08d}.pfm")
+        assert got.shape == upright.shape
+        assert np.percentile(rel_diff(got, upright), 99) <= DEPTH_P99_RTOL, vid
+    # As stored, the other shape cannot join a batch: refused, naming the view and the option.
+    assert ucs_run(turned, export_dir, tmp_path / "off", "--portable", "--turn-sources", "off") == 2

@@ -21,7 +21,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from portable_support import rel_diff, ucs_run
@@ -122,7 +121,14 @@ def test_ray_local_on_two_scans_gives_the_depth_of_one_process_with_every_file_a
         assert all(r["node"] and r["seconds"] > 0 and r["peak_rss_mb"] > 50 for r in rows)
         assert all(v["worker"]["wrote_files"] and v["worker"]["object_store_bytes"] > 0 for v in rep["views"])
     turns = {v["id"]: dict(zip(v["sources"], v["source_turns"])) for v in reports["beta"]["views"]}
-    assert turns[0][1] == 2 and turns[2][1] == 2 and turns[1] == {0: 2, 2: 2}, turns
+    # View 1 stored upside down: turned back as a source; as a reference turned to its two upright
+    # sources, which then run as stored.
+    assert turns[0][1] == 2 and turns[2][1] == 2 and turns[1] == {0: 0, 2: 0}, turns
+    assert {v["id"]: v["reference_turns"] for v in reports["beta"]["views"]} == {0: 0, 1: 2, 2: 0}
+    # Each view fetches each of its views' features at the one turn it runs it at: as many bytes as
+    # the scan of the same sizes with nothing turned.
+    moved = {n: sorted(v["worker"]["object_store_bytes"] for v in rep["views"]) for n, rep in reports.items()}
+    assert moved["beta"] == moved["alpha"], moved
 
     # A rerun finds every view done (the records are a local run's), locally and on Ray.
     assert ucs_run(scans, exported, tmp_path, "--views", VIEWS) == 0

@@ -24,8 +24,9 @@ from ucsnet_deploy.formats.mvsnet import write_pair
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
+from ucsnet_deploy.runtime.pipeline import turned_back
 from ucsnet_deploy.runtime.turns import (MIN_ROLL_DEG, relative_roll, roll_turns, source_turns, turn_image,
-                                         turn_matrices, turned_size)
+                                         turn_matrices, turned_size, view_turns)
 from ucsnet_deploy.synth.scene import render_scene, view_pairs
 
 SEED, SIZE = 11, (320, 256)
@@ -143,9 +144,61 @@ def test_off_and_one_batch_backends_keep_what_they_cannot_turn():
     srcs = [_rolled(ref, a) for a in (0, 90, 180, -90)]
     assert source_turns([ref, *srcs]) == [0, 3, 2, 1]
     assert source_turns([ref, *srcs], "off") == [0, 0, 0, 0]
-    assert source_turns([ref, *srcs], odd_turns=False) == [0, 0, 2, 0]
+    # One batch of one size, every view stored 4 x 6: a quarter turn would change the shape.
+    assert source_turns([ref, *srcs], sizes=[(4, 6)] * 5) == [0, 0, 2, 0]
     with pytest.raises(ValueError, match="turn_sources"):
         source_turns([ref, *srcs], "sometimes")
+
+
+def test_one_batch_backends_take_the_quarter_turn_that_gives_a_sideways_source_the_reference_shape():
+    ref = np.eye(4)
+    # Stored 6 x 4 against the reference's 4 x 6: a quarter turn fits it where its camera is rolled so.
+    assert source_turns([ref, _rolled(ref, 90)], sizes=[(4, 6), (6, 4)]) == [3]
+    assert source_turns([ref, _rolled(ref, -80)], sizes=[(4, 6), (6, 4)]) == [1]
+    # Not rolled a quarter (a portrait crop of an upright camera): left as stored, for the batch's refusal.
+    assert source_turns([ref, _rolled(ref, 10)], sizes=[(4, 6), (6, 4)]) == [0]
+    # A square view turns freely; a half turn is the nearest a one-shape batch has to 134 degrees.
+    assert source_turns([ref, _rolled(ref, 90)], sizes=[(6, 6), (6, 6)]) == [3]
+    assert source_turns([ref, _rolled(ref, 134)], sizes=[(4, 6), (4, 6)]) == [2]
+
+
+def test_a_reference_rolled_against_most_of_its_views_is_turned_to_them():
+    up = np.eye(4)
+    sideways = _rolled(up, 90)
+    # A sideways reference among upright sources: turned (3 = back by a quarter), they run as stored.
+    turns = view_turns([sideways, up, up, up])
+    assert turns[0] != 0 and turns[1:] == [0, 0, 0]
+    # Turned, the reference's roll is the sources': its camera turned by turns[0] has no roll against them.
+    _, E = turn_matrices(np.eye(3), sideways, turns[0], (48, 64))
+    assert abs(relative_roll(E, up)) < 1e-9
+    # A tie (a pair; half the views each way) keeps the reference as stored and turns the others.
+    assert view_turns([sideways, up]) == [0, 1]
+    assert view_turns([sideways, up, sideways]) == [0, 1, 0]
+    # Most views rolled alike with the reference: nothing turned; off: nothing at all.
+    assert view_turns([up, up, up, sideways]) == [0, 0, 0, 3]
+    assert view_turns([sideways, up, up, up], "off") == [0, 0, 0, 0]
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_maps_of_a_turned_reference_turned_back_sit_on_the_stored_grid(k):
+    """Stage 3 (full resolution): exactly the stored pixels; stages 1 and 2 (a quarter and a half,
+    samples at 4 and 2 times their index): within one full-resolution pixel, three at stage 1's
+    first row or column where the turn flips that axis (the turned map has no nearer sample)."""
+    H, W = 64, 96
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    turned_u, turned_v = turn_image(u, k), turn_image(v, k)  # each turned pixel's stored coordinates
+    full = turned_u.shape
+    for s in (1, 2, 4):
+        stage = {"u": turned_u[::s, ::s], "v": turned_v[::s, ::s], "p": np.stack([turned_u[::s, ::s]] * 3)}
+        back = turned_back(stage, k, full)
+        grid_v, grid_u = np.mgrid[0:H:s, 0:W:s]
+        err = np.maximum(np.abs(back["u"] - grid_u), np.abs(back["v"] - grid_v))
+        assert back["u"].shape == (H // s, W // s) and back["p"].shape == (3, H // s, W // s)
+        assert np.array_equal(back["p"][1], back["u"])
+        if s == 1:
+            assert err.max() == 0
+        else:
+            assert err[1:, 1:].max() <= 1 and err.max() <= s - 1, (s, err.max())
 
 
 # --------------------------------------------------------------------------------------------
@@ -201,13 +254,15 @@ def test_turned_sources_are_turned_back_and_upright_references_get_the_upright_d
         assert float(np.percentile(rel, 99)) <= 1e-4, f"view {vid}: p99 {np.percentile(rel, 99):.3g}"
 
 
-def test_the_report_says_sources_were_turned_and_how(runs):
+def test_the_report_says_views_were_turned_and_how(runs):
     auto = json.loads((runs / "auto" / "turned" / "report.json").read_text())
-    said = [n for n in auto["notes"] if "turned back" in n]
-    # 5 references, 4 sources each: every pair but views 0 and 1 differs by (ref's turns - source's).
-    assert said == ["5 views ran sources rolled against them turned back to their roll (6 by a quarter turn, "
-                    "6 by a half turn, 6 by three quarters; each record's source_turns says which; "
-                    "--turn-sources off runs them as stored)"], auto["notes"]
+    said = [n for n in auto["notes"] if "turned" in n]
+    # Views 0 and 1 turn their three turned sources back; views 2, 3 and 4 are turned themselves
+    # (to views 0 and 1, as stored), and turn the other two turned views to that roll too.
+    assert said == ["5 views ran views rolled against each other turned to one roll (sources turned back to their "
+                    "reference's roll: 4 by a quarter turn, 4 by a half turn, 4 by three quarters; 3 references turned "
+                    "to the roll of most of their views, their maps turned back; each record's source_turns and "
+                    "reference_turns say which; --turn-sources off runs every view as stored)"], auto["notes"]
     for name in ("up/upright", "off/turned"):
         assert not [n for n in json.loads((runs / name / "report.json").read_text())["notes"] if "turn" in n]
 
@@ -225,18 +280,30 @@ def test_run_as_stored_the_turned_sources_match_worse(runs):
         assert off < up - 0.03, (vid, up, off)
 
 
-def test_a_turned_reference_is_matched_with_its_sources_turned_to_it(runs):
-    """View 2 stored a quarter turn: as a reference it keeps its frame (its maps are of the stored
-    image), and its upright sources are turned to its roll."""
-    rec = _record(runs / "auto" / "turned", 2)
+@pytest.mark.parametrize("vid", sorted(STORED_TURNS))
+def test_a_turned_reference_runs_in_its_upright_sources_frame_and_gets_the_upright_depth(runs, vid):
+    """Views 2, 3 and 4 stored turned: as references they run turned back to the roll of views 0
+    and 1 (most of their views), every view then upright, and their maps come back in the stored
+    frame: the upright scan's depth, turned as the view is stored, at stage 3 to 1e-4."""
+    rec = _record(runs / "auto" / "turned", vid)
+    assert rec["reference_turns"] == (-STORED_TURNS[vid]) % 4
     turns = dict(zip(rec["sources"], rec["source_turns"]))
-    assert turns == {s: (STORED_TURNS[2] - STORED_TURNS.get(s, 0)) % 4 for s in rec["sources"]}, turns
-    assert read_pfm(runs / "auto" / "turned" / "depth" / "00000002.pfm").shape == (320, 256)
-    up = _within_2pct(runs / "up" / "upright", runs / "upright", 2)
-    auto = _within_2pct(runs / "auto" / "turned", runs / "turned", 2)
-    off = _within_2pct(runs / "off" / "turned", runs / "turned", 2)
-    print(f"view 2 (stored turned): within 2 %: upright scan {up:.3f}, auto {auto:.3f}, off {off:.3f}")
-    assert auto > off + 0.03 and auto > up - 0.04, (up, auto, off)
+    assert turns == {s: (-STORED_TURNS.get(s, 0)) % 4 for s in rec["sources"]}, turns
+    auto = read_pfm(runs / "auto" / "turned" / "depth" / f"{vid:08d}.pfm")
+    upright = turn_image(read_pfm(runs / "up" / "upright" / "depth" / f"{vid:08d}.pfm"), STORED_TURNS[vid])
+    assert auto.shape == turned_size((256, 320), STORED_TURNS[vid])
+    rel = np.abs(auto - upright) / upright
+    assert float(np.percentile(rel, 99)) <= 1e-4, f"view {vid}: p99 {np.percentile(rel, 99):.3g}"
+    for kind in ("confidence", "interval"):  # the other maps turned back alike
+        got = read_pfm(runs / "auto" / "turned" / kind / f"{vid:08d}.pfm")
+        want = turn_image(read_pfm(runs / "up" / "upright" / kind / f"{vid:08d}.pfm"), STORED_TURNS[vid])
+        assert np.percentile(np.abs(got - want), 99) <= 1e-3 * max(1.0, float(np.abs(want).max())), kind
+    up = _within_2pct(runs / "up" / "upright", runs / "upright", vid)
+    got = _within_2pct(runs / "auto" / "turned", runs / "turned", vid)
+    off = _within_2pct(runs / "off" / "turned", runs / "turned", vid)
+    print(f"view {vid} (stored turned {STORED_TURNS[vid]}): within 2 %: upright scan {up:.3f}, auto {got:.3f}, "
+          f"off {off:.3f}")
+    assert abs(got - up) < 0.005 and got > off + 0.03, (up, got, off)
 
 
 def test_the_python_api_turns_sources_as_ucs_run_does(runs):
@@ -244,12 +311,20 @@ def test_the_python_api_turns_sources_as_ucs_run_does(runs):
     from ucsnet_deploy.formats.mvsnet import read_cam
 
     model = open_export(runs / "export", threads=2)
+    calls = []
+    features = model.backend.features
+    model.backend.features = lambda images: calls.append(images.shape) or features(images)
     for mode, out in (("auto", "auto"), ("off", "off")):
-        result = model.infer_view(runs / "turned", 0, max_size=(320, 320), turn_sources=mode)
-        expected = [(-STORED_TURNS.get(s, 0)) % 4 if mode == "auto" else 0 for s in result.view_ids[1:]]
-        assert result.source_turns == expected
-        rel = np.abs(result.depth - read_pfm(runs / out / "turned" / "depth" / "00000000.pfm"))
-        assert float(rel.max()) <= 1e-4 * float(result.depth.max()), mode
+        for ref in (0, 2):
+            calls.clear()
+            result = model.infer_view(runs / "turned", ref, max_size=(320, 320), turn_sources=mode)
+            assert len(calls) == len(result.view_ids), "a view featurised at a turn it does not run at"
+            expected = [(-STORED_TURNS.get(s, 0)) % 4 if mode == "auto" else 0 for s in result.view_ids[1:]]
+            assert result.source_turns == expected
+            assert result.reference_turns == ((-STORED_TURNS.get(ref, 0)) % 4 if mode == "auto" else 0)
+            rel = np.abs(result.depth - read_pfm(runs / out / "turned" / "depth" / f"{ref:08d}.pfm"))
+            assert float(rel.max()) <= 1e-4 * float(result.depth.max()), (mode, ref)
+    model.backend.features = features
     # Arrays in (one (N, H, W, 3) array: the views of one size, the half-turned source among them).
     ids = [v for v in model.infer_view(runs / "turned", 0, max_size=(320, 320)).view_ids
            if STORED_TURNS.get(v, 0) % 2 == 0]
@@ -268,6 +343,44 @@ def test_the_python_api_turns_sources_as_ucs_run_does(runs):
     assert scores[0] > scores[1] + 0.01, scores
     with pytest.raises(ArgumentError, match="turn_sources"):
         model.infer(images, K, E, d_range, turn_sources="yes")
+
+
+def test_a_view_stored_sideways_fits_max_size_turned_as_its_upright_self(runs, tmp_path):
+    """--max-size 160x128 (half the scene's size): views 2 and 3, stored 256 wide and 320 high and
+    run turned wherever they are used, fit the box turned (128x160), so that turned back they are
+    their upright selves at the upright views' scale; the references get the depth of the upright
+    scan run with the same box."""
+    common = ["--model", str(runs / "export"), "--no-progress", "--threads", "2", "--max-size", "160x128"]
+    for scan, out in (("upright", "up"), ("turned", "auto")):
+        assert run_cli.main([str(runs / scan), "--out", str(tmp_path / out), *common]) == 0
+    for vid in range(5):
+        rec = _record(tmp_path / "auto" / "turned", vid)
+        assert rec["size"] == ([128, 160] if STORED_TURNS.get(vid, 0) % 2 else [160, 128]), (vid, rec["size"])
+        upright = turn_image(read_pfm(tmp_path / "up" / "upright" / "depth" / f"{vid:08d}.pfm"),
+                             STORED_TURNS.get(vid, 0))
+        got = read_pfm(tmp_path / "auto" / "turned" / "depth" / f"{vid:08d}.pfm")
+        assert got.shape == upright.shape
+        assert float(np.percentile(np.abs(got - upright) / upright, 99)) <= 1e-4, vid
+
+
+def test_views_made_under_an_earlier_turn_rule_are_redone(runs, tmp_path):
+    """The rule --turn-sources auto turns by is part of a view's identity: records of an earlier
+    rule (session 34's recorded none) are not taken for done."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(runs / "auto", out)
+    for path in (out / "turned" / "records").glob("*.json"):
+        record = json.loads(path.read_text())
+        assert record["identity"]["turn_rule"] == 2
+        del record["identity"]["turn_rule"]
+        path.write_text(json.dumps(record))
+    argv = [str(runs / "turned"), "--out", str(out), "--model", str(runs / "export"), "--no-progress",
+            "--threads", "2", "--max-size", "320x320"]
+    assert run_cli.main(argv) == 0
+    assert json.loads((out / "turned" / "report.json").read_text())["skipped"] == []
+    assert run_cli.main(argv) == 0  # now made under this rule: done
+    assert json.loads((out / "turned" / "report.json").read_text())["skipped"] == list(range(5))
 
 
 def test_the_option_is_part_of_what_a_view_is_made_with(runs):

@@ -49,9 +49,9 @@ from ucsnet_deploy.common.errors import ArrayError, ScanError, UcsError
 from ucsnet_deploy.formats import Camera, Scan, open_scan, select_sources
 from ucsnet_deploy.formats.base import check_geometry, check_principal_point, check_view
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, max_size_refusal, resize_for_network
-from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, Workspace, check_one_batch, get_ops,
-                                            load_view_input, prepare_for_size, run_view)
-from ucsnet_deploy.runtime.turns import TURN_SOURCES, source_turns, turned_size
+from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, ViewInput, Workspace, check_one_batch, get_ops,
+                                            load_view_input, prepare_for_size, resized_as_turned, run_view)
+from ucsnet_deploy.runtime.turns import TURN_SOURCES, turned_size, view_turns
 
 __all__ = ["ArgumentError", "ArgumentTypeError", "ArrayError", "Model", "UcsError", "ViewResult", "open_export",
            "open_scan"]
@@ -80,6 +80,9 @@ class ViewResult:
     #: Per source (``view_ids[1:]``) the quarter turns it ran at (``turn_sources``); all 0 where
     #: none was turned.
     source_turns: list = dataclasses.field(default_factory=list)
+    #: The quarter turns the reference ran at (where most of its views are rolled against it);
+    #: the maps are in its frame as given either way.
+    reference_turns: int = 0
 
     @property
     def depth(self) -> np.ndarray:
@@ -306,17 +309,23 @@ class Model:
         """The export's configuration (planes, lambda, scales, depth rule), from its manifest."""
         return self.backend.config
 
-    def _infer(self, images: dict, cameras: dict, ids, depth_range, turn_sources: str) -> ViewResult:
+    def _infer(self, images: dict, cameras: dict, ids, depth_range, turn_sources: str, inputs=None) -> ViewResult:
         timer = Timer()
-        turns = source_turns([cameras[v].extrinsic for v in ids], turn_sources, odd_turns=not self.backend.end_to_end)
+        # The portable graph runs one batch of one size: only turns that keep it so.
+        sizes = [images[v].shape[:2] for v in ids] if self.backend.end_to_end else None
+        turns = view_turns([cameras[v].extrinsic for v in ids], turn_sources, sizes)
+        if sizes is not None and inputs is not None:  # one batch of one size (named as this API's keyword)
+            check_one_batch([inputs[vid] for vid in ids], turns=turns)
+        if inputs is not None:  # a view run turned: its camera as the published rule resizes it turned
+            cameras = {**cameras, **{v: resized_as_turned(inputs[v], k).camera for v, k in zip(ids, turns) if k}}
         with ScanFeatures(self.backend, self.ops) as features:
-            for vid, k in zip(ids, [0, *turns]):
+            for vid, k in zip(ids, turns):
                 # views may be of several sizes: each readied once
                 prepare_for_size(self.backend, self.ops, self._workspace, turned_size(images[vid].shape[:2], k))
                 features.add(vid, images[vid], (k,))
             stages = run_view(self.backend, self.ops, features, ids, cameras, depth_range, timer,
                               workspace=self._workspace, turns=turns)
-        return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms), turns)
+        return ViewResult(stages, cameras[ids[0]], list(ids), dict(timer.ms), turns[1:], turns[0])
 
     def infer(self, images, intrinsics, extrinsics, depth_range, max_size=DEFAULT_MAX_SIZE,
               turn_sources: str = "auto") -> ViewResult:
@@ -351,11 +360,13 @@ class Model:
         resized = {}
         for i, (img, cam) in enumerate(zip(images, cams)):
             try:
-                resized[i], cam.intrinsic = resize_for_network(img, cam.intrinsic, max_width, max_height,
-                                                               self.config.size_multiple)
+                image, K = resize_for_network(img, cam.intrinsic, max_width, max_height, self.config.size_multiple)
             except ScanError as e:
                 raise ArrayError(f"images[{i}]: {e}") from None
-        return self._infer(resized, dict(enumerate(cams)), list(range(n)), (d_min, d_max), turn_sources)
+            resized[i] = ViewInput(image, dataclasses.replace(cam, intrinsic=K), f"images[{i}]",
+                                   (images.shape[2], images.shape[1]))
+        return self._infer({i: v.image for i, v in resized.items()}, {i: v.camera for i, v in resized.items()},
+                           list(range(n)), (d_min, d_max), turn_sources, resized)
 
     @_in_keywords
     def infer_view(self, scan, ref: int, views: int = 5, max_size=DEFAULT_MAX_SIZE,
@@ -383,19 +394,24 @@ class Model:
                                 f"{listed or 'none: it lists no reference view'})")
         ref, sources = select_sources(entry, views)
         ids = [ref, *sources]
-        inputs = {vid: load_view_input(scan, vid, max_size, self.config, max_pixels) for vid in ids}
-        if self.backend.end_to_end:  # one batch of one size (named as this API's keyword)
-            check_one_batch([inputs[vid] for vid in ids])
+        boxes = {vid: max_size for vid in ids}
+        if not self.backend.end_to_end:  # a view run turned a quarter fits the box turned (as ucs-run)
+            try:
+                planned = view_turns([scan.camera(v).extrinsic for v in ids], turn_sources)
+            except UcsError:  # said as the view is loaded
+                planned = [0] * len(ids)
+            boxes.update({vid: max_size[::-1] for vid, k in zip(ids, planned) if k % 2})
+        inputs = {vid: load_view_input(scan, vid, boxes[vid], self.config, max_pixels) for vid in ids}
         cams = {vid: v.camera for vid, v in inputs.items()}
         return self._infer({vid: v.image for vid, v in inputs.items()}, cams, ids,
-                           self.config.depth_range(cams[ref], use_depth_max), turn_sources)
+                           self.config.depth_range(cams[ref], use_depth_max), turn_sources, inputs)
 
     @_in_keywords
     def run(self, path, out, **options) -> list[dict]:
         """``ucs-run PATH --out OUT`` with this model: ``path`` and ``out`` a str or os.PathLike;
         ``options`` are :class:`~ucsnet_deploy.runtime.run.RunOptions` fields (views, max_width,
         max_height, use_depth_max, overwrite, keep_going, fuse, fusion, ops, progress, max_pixels,
-        colmap_output), or ``max_size=(width, height)`` for max_width and max_height. ``ops``
+        colmap_output, turn_sources), or ``max_size=(width, height)`` for max_width and max_height. ``ops``
         defaults to this model's, ``progress`` (a bar on stderr) to False. Returns the reports.
         An option of the wrong type or value, or one ``RunOptions`` has not, is refused before
         anything is read or written; what ``ucs-run`` refuses before it starts (an output
