@@ -296,7 +296,7 @@ class _ScanRun:
             size_of = lambda v: loaded[v].image.shape[:2] if v in loaded else None  # noqa: E731
             self.turns, uses = turns_needed(self.todo, self._extrinsic_or_none, mode, size_of)
             for ref, srcs in self.todo:
-                for src in srcs:  # a source that fits its reference's batch with no turn is a bad input
+                for src in sorted(srcs):  # one that fits its reference's batch at no turn is a bad input
                     if ref in loaded and src in loaded and src not in self.bad_views:
                         try:
                             check_one_batch([loaded[ref], loaded[src]], turns=[self.turns[ref][ref],

@@ -219,8 +219,9 @@ def test_node_report_has_ucs_run_view_fields_and_its_own_backend(node_out, porta
         assert js["latency_ms"]["total"] > 0
         # The portable graph times features and stages only as a whole, as ucs-run --portable.
         assert all((js["latency_ms"][k] is None) == (pv["latency_ms"][k] is None) for k in LATENCY_KEYS)
-    # The same options, but for the turns: this runner runs every source as stored.
-    assert report["options"] == {**py["options"], "turn_sources": "off"} and py["options"]["turn_sources"] == "auto"
+    # The same options, but for the turns: this runner runs every view as stored.
+    assert report["options"] == {**py["options"], "turn_sources": "off", "turn_rule": None}
+    assert py["options"]["turn_sources"] == "auto" and py["options"]["turn_rule"] is not None
 
 
 # --------------------------------------------------------------------------------------------

@@ -261,8 +261,10 @@ async function runViews(pkg, session, plan, out, { opts, model, scan, manifestSh
       'jpeg-js': packageVersion('jpeg-js'), 'ucsnet-node-example': require('./package.json').version },
     command_line: process.argv, export: path.resolve(opts.exportDir), manifest_sha256: manifestSha256,
     model: { planes: model.planes, interval_scale: model.interval_scale, sampling: model.sampling },
-    // Sources run as stored: this runner does not turn a rolled source (ucs-run --turn-sources off).
-    options: { views: opts.views, max_size: opts.maxSize, use_depth_max: opts.useDepthMax, turn_sources: 'off' },
+    // Views run as stored: this runner does not turn a rolled view (ucs-run --turn-sources off).
+    options: {
+      views: opts.views, max_size: opts.maxSize, use_depth_max: opts.useDepthMax, turn_sources: 'off', turn_rule: null,
+    },
   };
   writeFileAtomic(path.join(out, 'report.json'), `${JSON.stringify(report, null, 2)}\n`);
 }
