@@ -542,3 +542,25 @@ def test_node_usage_errors_are_one_line_exit_2_without_stack(argv, names, tmp_pa
     assert proc.stdout == "" and len(proc.stderr.splitlines()) == 1, proc.stderr
     assert proc.stderr.startswith("error: ") and names in proc.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_node_runner_says_which_sources_are_rolled_against_their_reference(export_dir, small_scan, tmp_path):
+    """This runner runs every view as stored: a source stored upside down (camera turned to match)
+    is named in a note of the views that use it, as the roll ucs-run --turn-sources reads it."""
+    from turn_support import store_turned
+
+    from ucsnet_deploy.formats.mvsnet import read_pair
+
+    out = tmp_path / "out"
+    run_node(export_dir, small_scan, out, *FAST, "--all")  # control: upright, no note
+    assert not [n for n in json.loads((out / "myscan" / "report.json").read_text())["notes"] if "rolled" in n]
+    store_turned(small_scan, 2, 2)
+    proc = run_node(export_dir, small_scan, out, *FAST, "--all")
+    notes = json.loads((out / "myscan" / "report.json").read_text())["notes"]
+    users = [r for r, srcs in read_pair(small_scan / "pair.txt") if 2 in [s for s, _ in srcs[:2]]]
+    assert users
+    for r in users:
+        assert (f"view {r:08d}: source 2 rolled more than 45 degrees against it, run as stored (this runner does "
+                "not turn views; ucs-run --turn-sources auto does, and matches them far better)") in notes, notes
+    assert "view 00000002: sources" in " ".join(notes)  # as a reference, both its upright sources are rolled
+    assert "rolled more than 45 degrees" in proc.stderr

@@ -220,6 +220,17 @@ async function runViews(pkg, session, plan, out, { opts, model, scan, manifestSh
       notes.push(note);
       console.error(`note: ${note}`);
     }
+    const rolled = sources.filter((s, i) => {
+      const roll = pkg.relativeRoll(readCams[0].extrinsic, readCams[i + 1].extrinsic);
+      return roll !== null && Math.abs(roll) > pkg.ROLL_WARN_DEG;
+    });
+    if (rolled.length) {
+      const note = `view ${name}: source${rolled.length > 1 ? 's' : ''} ${rolled.join(', ')} rolled more than ` +
+        `${pkg.ROLL_WARN_DEG} degrees against it, run as stored (this runner does not turn views; ` +
+        'ucs-run --turn-sources auto does, and matches them far better)';
+      notes.push(note);
+      console.error(`note: ${note}`);
+    }
     const t0 = process.hrtime.bigint();
     const { images, cams, W, H, refImage } = prepareViews(pkg, scan.root, ids, readCams, opts, model);
     const cam = cams[0];

@@ -157,6 +157,20 @@ function checkBaseline(reference, source, depthMax, refId, sourceId, where) {
   }
 }
 
+// Rolls as ucs-run --turn-sources reads them (runtime/turns.py): the angle (degrees, -180 to 180) by
+// which the reference's image axes appear turned in the source, the rotation that best fits the
+// image-plane part of R_src R_ref^T; null where that part is too small to say (a source looking
+// across the reference). A source rolled more than ROLL_WARN_DEG is matched far worse as stored.
+const ROLL_WARN_DEG = 45;
+const MIN_ROLL_FIT = 0.5;
+
+function relativeRoll(referenceE, sourceE) {
+  const m = (i, j) => [0, 1, 2].reduce((acc, k) => acc + sourceE[i][k] * referenceE[j][k], 0);
+  const c = m(0, 0) + m(1, 1), s = m(1, 0) - m(0, 1);
+  if (!(Math.hypot(c, s) >= MIN_ROLL_FIT)) return null;
+  return (Math.atan2(s, c) * 180) / Math.PI;
+}
+
 function matmul(A, B) {
   const n = A.length, m = B[0].length, k = B.length;
   const C = [];
@@ -221,4 +235,4 @@ function relativeProjections(Ks, Es, scales) {
 
 module.exports = { matmul, inverse4, stageIntrinsics, projection, relativeProjections, fmtG, checkGeometry,
   checkPrincipalPoint,
-  checkDepthRange, checkBaseline, cameraCentre };
+  checkDepthRange, checkBaseline, cameraCentre, relativeRoll, ROLL_WARN_DEG };
