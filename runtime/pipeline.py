@@ -335,10 +335,16 @@ def turned_back(stage: dict, k: int, full_size) -> dict:
     their index, ``UCSNET_SPEC.md``) the turned image's samples fall between the stored one's, so
     a map is on the stored grid within one full-resolution pixel (stage 1's first row or column
     on an axis the turn flips: three, the turned map having no sample nearer)."""
-    out = {}
+    out, samples = {}, {}
     for name, m in stage.items():
         m = np.asarray(m)
-        rows, cols = _turned_samples(m.shape[-2], m.shape[-1], k, full_size)
+        shape = m.shape[-2:]
+        if shape == tuple(full_size):  # full resolution: the turn undone (a permutation)
+            out[name] = np.ascontiguousarray(np.rot90(m, k, axes=(-2, -1)))
+            continue
+        if shape not in samples:  # once per resolution, for all of the stage's maps
+            samples[shape] = _turned_samples(*shape, k, full_size)
+        rows, cols = samples[shape]
         out[name] = np.ascontiguousarray(m[..., rows, cols])
     return out
 

@@ -47,7 +47,7 @@ from .preview import preview_image, preview_scale, render_scan_previews, write_j
 from .outdir import (PRODUCTS, PRODUCTS_OF, WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output,
                      claim_output, clean_leftovers, remove_products)
 from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
-from .turns import TURN_RULE, turned_size, turns_needed
+from .turns import TURN_RULE, fitting_box, turned_size, turns_needed
 
 
 @dataclasses.dataclass
@@ -266,9 +266,7 @@ class _ScanRun:
         one_batch = self.backend.end_to_end
         loaded = {}
         for vid in needed:
-            box = self.options.max_size
-            if all(k % 2 for k in uses.get(vid, {0})):
-                box = box[::-1]
+            box = fitting_box(self.options.max_size, uses.get(vid, {0}))
             try:
                 # Its image's stat and its camera before and after it is read: the same, the
                 # fingerprint (hashed once) is what was read; not, the view changed meanwhile, and

@@ -6,8 +6,9 @@ writes it with an EXIF orientation; a top-down orbit whose roll turns with it) i
 worse than the same source upright. A quarter turn of an image is a permutation of its pixels, and
 for a pinhole camera it has an exact camera of its own (the same rays, the image axes swapped and
 one flipped), so turning such a source back before its features are computed loses nothing and
-gives the network the view it was trained on. Only sources are turned: a reference's maps stay in
-its own frame, as the outputs' layout says.
+gives the network the view it was trained on. A reference rolled against most of its views runs
+turned to their roll too, and its maps are turned back (``runtime.pipeline.turned_back``): the
+outputs stay in each view's frame as stored, as the outputs' layout says.
 
 Conventions: a turn is clockwise as the image is seen (rows down); ``k`` turns, ``k`` in 0-3.
 Pixel coordinates are the warp's (``UCSNET_SPEC.md``: pixel 0 at 0), so pixel ``(u, v)`` of an
@@ -65,17 +66,13 @@ def turn_matrices(intrinsic, extrinsic, k: int, size):
     saw. Exact: each turn moves entries, flips signs and subtracts a principal point from the
     side's last pixel."""
     K = np.array(intrinsic, dtype=np.float64)
-    E = np.array(extrinsic, dtype=np.float64)
-    if E.shape == (3, 4):
-        E = np.vstack([E, [0.0, 0.0, 0.0, 1.0]])
     h, _w = (int(x) for x in size)
     for _ in range(k % 4):
         # Pixel (u, v) goes to (h - 1 - v, u); camera axes (x, y, z) to (-y, x, z).
         to_turned = np.array([[0.0, -1.0, h - 1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
         K = to_turned @ K @ _ROT.T
-        E[:3] = _ROT @ E[:3]
         h, _w = _w, h
-    return K, E
+    return K, turn_extrinsic(extrinsic, k)
 
 
 def turn_camera(camera, k: int, size):
@@ -109,8 +106,17 @@ def turn_extrinsic(extrinsic, k: int) -> np.ndarray:
     E = np.array(extrinsic, dtype=np.float64)
     if E.shape == (3, 4):
         E = np.vstack([E, [0.0, 0.0, 0.0, 1.0]])
-    E[:3] = np.linalg.matrix_power(_ROT, k % 4) @ E[:3]
+    for _ in range(k % 4):
+        E[:3] = _ROT @ E[:3]
     return E
+
+
+def fitting_box(max_size, turns):
+    """The ``--max-size`` box (width, height) a view fits, given the ``turns`` it runs at wherever
+    it is used: turned where every one is a quarter (so that, turned, it is processed as its
+    upright self), as given otherwise."""
+    turns = list(turns)
+    return tuple(max_size)[::-1] if turns and all(k % 2 for k in turns) else tuple(max_size)
 
 
 def _residual(roll: float, k: int) -> float:
@@ -159,31 +165,27 @@ def view_turns(extrinsics, mode: str = "auto", sizes=None) -> list[int]:
     ``sizes``: (height, width) per view where the backend runs a reference's views as one batch of
     one size (then only turns that give every source the reference's turned size; a source that
     fits with none is left as stored for the batch's own refusal); None: any size."""
-    if mode not in TURN_SOURCES:
-        raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
-    ref, *sources = extrinsics
-    if mode == "off":
-        return [0] * len(extrinsics)
-    best = None
-    for ref_turn in range(4):
-        fits = _fits(sizes, ref_turn)
-        turned_ref = turn_extrinsic(ref, ref_turn)
-        turns = [ref_turn] + [roll_turns(turned_ref, src, fits(i)) for i, src in enumerate(sources, 1)]
-        key = (turns.count(0), ref_turn == 0)  # most views as stored; a tie keeps the reference
-        if best is None or key > best[0]:
-            best = (key, turns)
-    return best[1]
+    candidates = [_with_reference_turned(extrinsics, mode, sizes, ref_turn) for ref_turn in range(4)]
+    # Most views as stored; a tie keeps the reference as stored (max takes the first of equals).
+    return max(candidates, key=lambda turns: turns.count(0))
 
 
 def source_turns(extrinsics, mode: str = "auto", sizes=None) -> list[int]:
     """Per source of ``extrinsics`` (reference first) its turns with the reference kept as stored
     (:func:`view_turns` without the reference's turn)."""
+    return _with_reference_turned(extrinsics, mode, sizes, 0)[1:]
+
+
+def _with_reference_turned(extrinsics, mode, sizes, ref_turn) -> list[int]:
+    """Per view the turns with the reference turned ``ref_turn`` times and each source turned to
+    it (:func:`roll_turns`, among the turns :func:`_fits` allows)."""
     if mode not in TURN_SOURCES:
         raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
     if mode == "off":
-        return [0] * (len(extrinsics) - 1)
-    fits = _fits(sizes, 0)
-    return [roll_turns(extrinsics[0], src, fits(i)) for i, src in enumerate(extrinsics[1:], 1)]
+        return [0] * len(extrinsics)
+    fits = _fits(sizes, ref_turn)
+    turned_ref = turn_extrinsic(extrinsics[0], ref_turn)
+    return [ref_turn] + [roll_turns(turned_ref, src, fits(i)) for i, src in enumerate(extrinsics[1:], 1)]
 
 
 def turns_needed(plan, extrinsic_of, mode: str = "auto", size_of=None):

@@ -7,9 +7,17 @@ from pathlib import Path
 import cv2
 
 from ucsnet_deploy.formats.base import Camera
-from ucsnet_deploy.formats.mvsnet import write_cam
+from ucsnet_deploy.formats.mvsnet import write_cam, write_pair
 from ucsnet_deploy.formats.pfm import write_pfm
 from ucsnet_deploy.synth.scene import depth_range
+
+
+def new_scan(scan: Path, pairs) -> Path:
+    """An empty MVSNet scan at ``scan`` (images, cams, depth_gt) with ``pairs`` as its pair.txt."""
+    for sub in ("images", "cams", "depth_gt"):
+        (scan / sub).mkdir(parents=True)
+    write_pair(scan / "pair.txt", pairs)
+    return scan
 
 
 def write_rendered_view(scan: Path, vid: int, image, depth, K, E) -> None:

@@ -17,9 +17,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from render_support import write_rendered_view
+from render_support import new_scan, write_rendered_view
 
-from ucsnet_deploy.formats.mvsnet import read_cam, write_pair
+from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
@@ -42,10 +42,7 @@ def scans(tmp_path_factory):
     small_K = np.array([[0.8 * f, 0, (small[0] - 1) / 2], [0, 0.8 * f, (small[1] - 1) / 2], [0, 0, 1]])
     atlases = {}
     for name in ("uniform", "mixed"):
-        scan = root / name
-        for sub in ("images", "cams", "depth_gt"):
-            (scan / sub).mkdir(parents=True)
-        write_pair(scan / "pair.txt", pairs)
+        scan = new_scan(root / name, pairs)
         for vid in range(5):
             K, E = scene.intrinsics[vid], scene.extrinsics[vid]
             if name == "mixed" and vid == 1:

@@ -18,9 +18,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from render_support import write_rendered_view
+from render_support import new_scan, write_rendered_view
 
-from ucsnet_deploy.formats.mvsnet import write_pair
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
@@ -213,10 +212,7 @@ def runs(tmp_path_factory):
     scene = render_scene(SEED, views=5, width=SIZE[0], height=SIZE[1])
     pairs = view_pairs(scene)
     for name in ("upright", "turned"):
-        scan = root / name
-        for sub in ("images", "cams", "depth_gt"):
-            (scan / sub).mkdir(parents=True)
-        write_pair(scan / "pair.txt", pairs)
+        scan = new_scan(root / name, pairs)
         for vid in range(5):
             image, depth = scene.images[vid], scene.depths[vid]
             K, E = scene.intrinsics[vid], scene.extrinsics[vid]

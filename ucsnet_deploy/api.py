@@ -51,7 +51,7 @@ from ucsnet_deploy.formats.base import check_geometry, check_principal_point, ch
 from ucsnet_deploy.formats.images import DEFAULT_MAX_PIXELS, DEFAULT_MAX_SIZE, max_size_refusal, resize_for_network
 from ucsnet_deploy.runtime.pipeline import (OPS, ScanFeatures, Timer, ViewInput, Workspace, check_one_batch, get_ops,
                                             load_view_input, prepare_for_size, resized_as_turned, run_view)
-from ucsnet_deploy.runtime.turns import TURN_SOURCES, turned_size, view_turns
+from ucsnet_deploy.runtime.turns import TURN_SOURCES, fitting_box, turned_size, view_turns
 
 __all__ = ["ArgumentError", "ArgumentTypeError", "ArrayError", "Model", "UcsError", "ViewResult", "open_export",
            "open_scan"]
@@ -394,14 +394,14 @@ class Model:
                                 f"{listed or 'none: it lists no reference view'})")
         ref, sources = select_sources(entry, views)
         ids = [ref, *sources]
-        boxes = {vid: max_size for vid in ids}
+        planned = [0] * len(ids)
         if not self.backend.end_to_end:  # a view run turned a quarter fits the box turned (as ucs-run)
             try:
                 planned = view_turns([scan.camera(v).extrinsic for v in ids], turn_sources)
             except UcsError:  # said as the view is loaded
-                planned = [0] * len(ids)
-            boxes.update({vid: max_size[::-1] for vid, k in zip(ids, planned) if k % 2})
-        inputs = {vid: load_view_input(scan, vid, boxes[vid], self.config, max_pixels) for vid in ids}
+                pass
+        inputs = {vid: load_view_input(scan, vid, fitting_box(max_size, [k]), self.config, max_pixels)
+                  for vid, k in zip(ids, planned)}
         cams = {vid: v.camera for vid, v in inputs.items()}
         return self._infer({vid: v.image for vid, v in inputs.items()}, cams, ids,
                            self.config.depth_range(cams[ref], use_depth_max), turn_sources, inputs)
