@@ -239,9 +239,9 @@ class UCSNet(nn.Module):
         # Reduced precision, when set, covers the convolution networks only: the warp, the
         # variance and the regression stay fp32 (bf16 there moved depth by 2 % median).
         self.autocast_dtype = None
-        # Stages whose 3D U-Net stays fp32 under autocast. On this machine's AMX CPU, torch 2.13's
-        # bf16 backward of the stage-3 network segfaults at 320x256 (8 planes); training there
-        # keeps that one network in fp32.
+        # Stages whose 3D U-Net stays fp32 under autocast: training sets those whose bf16
+        # backward it finds wrong (training/bf16_check.py; torch 2.13's CPU Conv3d backward
+        # gives stage 3's conv4, 2 planes deep, garbage weight gradients).
         self.fp32_stages: set[int] = set()
 
     def _networks(self, stage: int | None = None):

@@ -94,8 +94,9 @@ def test_dtu_samples_scale_quarter_resolution_intrinsics_to_the_images(tmp_path)
     assert s["depth_max"] == pytest.approx(425.0 + 1.06 * 191.5 * 2.5)
 
 
-def _nan_gradient_net(monkeypatch, bad_calls):
-    """UCS-Net whose first convolution's gradient is NaN on the backward passes in ``bad_calls``."""
+def _nan_gradient_net(monkeypatch, bad_calls, bad=float("nan"), param=0):
+    """UCS-Net whose ``param``-th parameter's gradient is ``bad`` (NaN unless given) on the backward
+    passes in ``bad_calls``."""
     from ucsnet_deploy.training import train as train_mod
 
     calls = {"n": 0}
@@ -106,8 +107,8 @@ def _nan_gradient_net(monkeypatch, bad_calls):
 
             def hook(g):
                 calls["n"] += 1
-                return g * float("nan") if calls["n"] in bad_calls else g
-            next(self.parameters()).register_hook(hook)
+                return torch.full_like(g, bad) if calls["n"] in bad_calls else g
+            list(self.parameters())[param].register_hook(hook)
     monkeypatch.setattr(train_mod, "UCSNet", Flaky)
     return calls
 
@@ -121,8 +122,33 @@ def test_a_non_finite_gradient_skips_the_update_and_training_goes_on(tmp_path, m
     obj = torch.load(out / "last.ckpt", weights_only=True)
     assert obj["step"] == 3 and obj["history"][-1]["skipped_updates"] == 1
     assert all(torch.isfinite(v).all() for v in obj["model"].values() if v.is_floating_point())
-    assert "step 2: non-finite loss or gradient, update skipped" in capsys.readouterr().out
+    assert "step 2: non-finite loss or gradient (or one above 1e+06), update skipped" in capsys.readouterr().out
     load_model(out / "last.ckpt")
+
+
+@pytest.mark.parametrize("bad", [1e20, -3e8])
+def test_a_finite_but_absurd_gradient_skips_the_update_so_the_checkpoint_resumes(tmp_path, monkeypatch, capsys, bad):
+    """A finite gradient whose square overflows float32 (1e20: what garbage from a kernel looks like)
+    passes an isfinite check, yet Adam would make its exp_avg_sq infinite and every later checkpoint
+    one that --resume refuses; one beyond what a checkpoint's moments may hold (3e8: exp_avg_sq
+    1e-3 * 9e16) likewise. Such an update is skipped like a NaN one, and the run resumes from its
+    checkpoint. (A stage-3 U-Net weight, as in the CI run where this was seen.)"""
+    from ucsnet_deploy.models import UCSNet
+
+    names = [n for n, _ in UCSNet().named_parameters()]
+    param = names.index("cost_regularization.2.conv4.conv.weight")
+    calls = _nan_gradient_net(monkeypatch, bad_calls={1}, bad=bad, param=param)
+    out = tmp_path / "run"
+    args = ["--steps-per-epoch", "1", "--scenes", "2", "--size", "64x64", "--views", "3", "--threads", "1",
+            "--val-scenes", "0"]
+    assert train_cli.main([str(out), "--steps", "2", *args]) == 0
+    assert calls["n"] == 3  # two updates, the first retried
+    assert "step 1: non-finite loss or gradient (or one above 1e+06), update skipped" in capsys.readouterr().out
+    state = torch.load(out / "last.ckpt", weights_only=True)["optimizer"]["state"][param]
+    assert torch.isfinite(state["exp_avg_sq"]).all() and float(state["exp_avg_sq"].max()) < 1e12
+    assert train_cli.main([str(out), "--steps", "3", *args, "--resume", str(out / "last.ckpt")]) == 0, \
+        capsys.readouterr().err
+    assert torch.load(out / "last.ckpt", weights_only=True)["step"] == 3
 
 
 def test_training_that_keeps_failing_stops_with_a_message_and_no_nan_checkpoint(tmp_path, monkeypatch, capsys):
@@ -131,7 +157,7 @@ def test_training_that_keeps_failing_stops_with_a_message_and_no_nan_checkpoint(
     assert train_cli.main([str(out), "--steps", "3", "--steps-per-epoch", "1", "--scenes", "2", "--size", "64x64",
                            "--views", "3", "--threads", "1", "--val-scenes", "0"]) == 2
     err = capsys.readouterr().err
-    assert "step 1: 5 updates in a row had a non-finite loss or gradient" in err and "Traceback" not in err
+    assert "step 1: 5 updates in a row had a non-finite loss or gradient (or one above 1e+06)" in err and "Traceback" not in err
     assert "no checkpoint was written" in err
     assert not (out / "last.ckpt").exists()
 

@@ -106,8 +106,9 @@ def build_parser():
     p.add_argument("--loss-in-intervals", action="store_true",
                    help="measure each sample's loss in its DEPTH_INTERVAL, not in mm (scenes of any scale weigh alike)")
     p.add_argument("--fp32-stages", type=_stages, default=(), metavar="N[,N]",
-                   help="comma-separated stages (1-3) whose 3D U-Net stays fp32 under bf16 (default: none; a "
-                        "workaround: torch 2.13's bf16 backward of stage 3 crashes at 320x256 on AMX)")
+                   help="comma-separated stages (1-3) whose 3D U-Net stays fp32 under bf16 (default: those "
+                        "whose bf16 gradients ucs-train finds wrong in its check before training, as stage 3's "
+                        "are with torch 2.13 on the CPU)")
     return p
 
 

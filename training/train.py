@@ -20,7 +20,7 @@ import json
 import math
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -125,14 +125,17 @@ def validate(model, samples) -> dict:
     return {"median_rel": [float(np.median(x)) for x in r], "within_2pct_stage3": float((r[2] < 0.02).mean())}
 
 
-#: Consecutive non-finite updates after which training stops instead of skipping another.
+#: Consecutive unusable updates after which training stops instead of skipping another.
 MAX_SKIPPED_IN_A_ROW = 5
 
 
-def _finite_update(loss, model) -> bool:
-    """Whether the loss and every gradient are finite (one host synchronisation per step, not one a tensor)."""
-    checks = [torch.isfinite(loss).all()] + [torch.isfinite(p.grad).all() for p in model.parameters()
-                                             if p.grad is not None]
+def _usable_update(loss, model) -> bool:
+    """Whether the loss is finite and every gradient finite and at most :data:`MAX_GRADIENT` in
+    magnitude (one host synchronisation per step, not one a tensor). A finite gradient beyond that
+    (a kernel's garbage: above 1.8e19 its square overflows float32) would leave Adam's moments
+    infinite, or beyond what a checkpoint may hold, and the run's checkpoints unresumable."""
+    checks = [torch.isfinite(loss).all()] + [p.grad.abs().amax() <= MAX_GRADIENT for p in model.parameters()
+                                             if p.grad is not None and p.grad.numel()]  # NaN fails too
     return bool(torch.stack(checks).all())
 
 
@@ -188,6 +191,10 @@ def _shown(value) -> str:
 #: are far below float32's range (3e38), where the squares of the next gradients would overflow.
 MAX_EXP_AVG = 1e6
 MAX_EXP_AVG_SQ = 1e12
+#: The largest gradient an update may use: Adam's moments are moving averages of the gradients and
+#: their squares, so with every gradient within it they stay within MAX_EXP_AVG and MAX_EXP_AVG_SQ,
+#: and every checkpoint training writes can be resumed from.
+MAX_GRADIENT = min(MAX_EXP_AVG, math.sqrt(MAX_EXP_AVG_SQ))
 #: For any gradients, Adam's moments obey |exp_avg| <= k * sqrt(exp_avg_sq), with
 #: k = (1 - b1) / sqrt((1 - b2) (1 - b1^2 / b2)) (Cauchy-Schwarz over the two moving averages;
 #: 7.3 for ucs-train's betas (0.9, 0.999); its runs reach 2.5): an exp_avg beyond that, which
@@ -332,6 +339,24 @@ def check_resume(resume, settings: TrainSettings, config: UCSNetConfig | None = 
     load_resume(resume, *_model_and_optimizer(settings, config), settings.steps)
 
 
+def _sound_precision(model, settings: TrainSettings, log) -> TrainSettings:
+    """``settings`` with every stage whose 3D U-Net this torch does not train soundly under bf16
+    (:func:`bf16_check.stage_defects`) added to ``fp32_stages``, each said in a note; what the
+    checkpoints record is then what ran."""
+    if not settings.bf16:
+        return settings
+    from . import bf16_check
+
+    defects = bf16_check.stage_defects(model, [s for s in range(len(model.config.planes))
+                                               if s not in settings.fp32_stages])
+    for s, why in sorted(defects.items()):
+        log(f"note: torch {torch.__version__}'s bf16 backward of stage {s + 1}'s 3D U-Net is wrong on this "
+            f"machine ({why}); that network trains in fp32, as with --fp32-stages {s + 1}")
+    if not defects:
+        return settings
+    return replace(settings, fp32_stages=tuple(sorted(set(settings.fp32_stages) | set(defects))))
+
+
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
           resume=None, val_samples=(), log=print) -> Path:
     """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last checkpoint."""
@@ -350,6 +375,7 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
         step, history = load_resume(resume, model, opt, settings.steps)
         rng = np.random.default_rng([settings.seed, step])
         log(f"resumed from {resume} at step {step}")
+    settings = _sound_precision(model, settings, log)
     model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
     model.fp32_stages = set(settings.fp32_stages)
     model.train()
@@ -416,17 +442,20 @@ def _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, s
         loss, per_stage = stage_loss(outs, gt, dmin, dmax, unit)
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        if not _finite_update(loss, model):
+        if not _usable_update(loss, model):
             # A non-finite loss or gradient (a bf16 overflow) would make Adam write NaN into the
-            # weights and every later step fail: the update is skipped and the step retried with
-            # the next sample; a run that keeps failing stops, its last checkpoint untouched.
+            # weights and every later step fail, an absurd one its moments infinite: the update is
+            # skipped and the step retried with the next sample; a run that keeps failing stops,
+            # its last checkpoint untouched.
             opt.zero_grad(set_to_none=True)
             skipped += 1
             in_a_row += 1
-            bar.write(f"step {step + 1}: non-finite loss or gradient, update skipped ({in_a_row} in a row)")
+            bar.write(f"step {step + 1}: non-finite loss or gradient (or one above {MAX_GRADIENT:g}), update skipped "
+                      f"({in_a_row} in a row)")
             if in_a_row >= MAX_SKIPPED_IN_A_ROW:
                 kept = f"{last} holds the last completed epoch" if last.exists() else "no checkpoint was written"
-                raise UcsError(f"step {step + 1}: {in_a_row} updates in a row had a non-finite loss or gradient; "
+                raise UcsError(f"step {step + 1}: {in_a_row} updates in a row had a non-finite loss or gradient (or one "
+                              f"above {MAX_GRADIENT:g}); "
                                f"training stopped, {kept} (try --fp32-stages 1,2,3 or --no-bf16)")
             continue
         in_a_row = 0
