@@ -9,4 +9,6 @@ bash scripts/ensure_chromium.sh >/dev/null || echo "warning: chromium could not 
 if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
   bash scripts/node_setup.sh >/dev/null
 fi
-python -m pytest -q -rs "$@"
+# The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
+# at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
+python -m pytest -q -rs -n auto --dist loadfile "$@"

@@ -18,6 +18,29 @@ import pytest
 PEAK_FACTORS = (100.0, 40.0, 20.0)
 
 
+#: Most worker processes ``pytest -n auto`` starts (each holds torch, onnxruntime and OpenVINO:
+#: 1-3 GB), whatever the number of cores.
+MAX_WORKERS = 4
+
+
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: a worker per core this process may run on, at most :data:`MAX_WORKERS`."""
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
+
+
+#: The modules that take longest (minutes each on a 2-core machine: exports, kill fuzzing, COLMAP's
+#: structure from motion, runs at several sizes), longest first. They are collected first, so that
+#: ``--dist loadfile`` hands them out before the many short ones, which then fill the workers' ends.
+SLOW_MODULES = ("test_export", "test_kill_fuzz", "test_run_sizes", "test_colmap_sfm", "test_colmap_turned",
+                "test_colmap_sizes", "test_turned_sources", "test_stereo", "test_run_mixing", "test_api",
+                "test_ray", "test_runtime", "test_node", "test_trained", "test_bench")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOW_MODULES)}
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: each module's order kept
+
+
 def shared_dir() -> Path:
     """The project's ``shared/`` folder (beside the repository), or ``$UCSNET_SHARED``."""
     env = os.environ.get("UCSNET_SHARED")
@@ -71,11 +94,15 @@ def build_peaked_model(seed: int = 1234):
 @pytest.fixture(scope="session")
 def peaked_checkpoint(tmp_path_factory) -> Path:
     """Official-format checkpoint (``{"epoch", "model", "optimizer"}``) of :func:`build_peaked_model`."""
+    from shared_support import shared_folder
+
     from ucsnet_deploy.models import save_checkpoint
 
-    path = tmp_path_factory.mktemp("checkpoint") / "ucsnet_peaked.pth"
-    save_checkpoint(build_peaked_model(), path, epoch=16)
-    return path
+    def build(folder):
+        folder.mkdir()
+        save_checkpoint(build_peaked_model(), folder / "ucsnet_peaked.pth", epoch=16)
+
+    return shared_folder(tmp_path_factory, "peaked-checkpoint", build) / "ucsnet_peaked.pth"
 
 
 @pytest.fixture(scope="session")
@@ -84,8 +111,12 @@ def exported(peaked_checkpoint, tmp_path_factory) -> Path:
 
     Treat it as read-only: copy it before modifying anything inside.
     """
+    from shared_support import shared_folder
+
     from ucsnet_deploy.export import export_checkpoint
 
-    out = tmp_path_factory.mktemp("export") / "ucsnet"
-    export_checkpoint(peaked_checkpoint, out, log=lambda *a, **k: None)
-    return out
+    def build(folder):
+        folder.mkdir()
+        export_checkpoint(peaked_checkpoint, folder / "ucsnet", log=lambda *a, **k: None)
+
+    return shared_folder(tmp_path_factory, "peaked-export", build) / "ucsnet"

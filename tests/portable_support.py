@@ -26,14 +26,18 @@ def quiet(*args, **kwargs):
 
 def portable_export(checkpoint, tmp_path_factory) -> Path:
     """``export_checkpoint(checkpoint, portable=True)`` with verification; read-only for tests."""
-    key = ("export", str(checkpoint))
-    if key not in _cache:
-        from ucsnet_deploy.export import export_checkpoint
+    import hashlib
 
-        out = tmp_path_factory.mktemp("portable-export") / "ucsnet"
-        export_checkpoint(checkpoint, out, portable=True, threads=2, log=quiet)
-        _cache[key] = out
-    return _cache[key]
+    from shared_support import shared_folder
+
+    from ucsnet_deploy.export import export_checkpoint
+
+    def build(folder):
+        folder.mkdir()
+        export_checkpoint(checkpoint, folder / "ucsnet", portable=True, threads=2, log=quiet)
+
+    name = f"portable-export-{hashlib.sha256(str(checkpoint).encode()).hexdigest()[:12]}"
+    return shared_folder(tmp_path_factory, name, build) / "ucsnet"
 
 
 def png_scan(tmp_path_factory, width=WIDTH, height=HEIGHT, views=5, seed=SCAN_SEED) -> Path:

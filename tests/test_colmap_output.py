@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shared_support import bundled_export
 from ucsnet_deploy.formats.colmap_dense import depth_map_path, read_array, read_fusion_cfg
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.runtime.cli import main
@@ -76,12 +77,10 @@ def test_the_workspace_says_how_colmap_fuses_it_as_ucs_run_does(colmap_run):
 def trained_run(tmp_path_factory):
     """``colmap_run``'s scene through the bundled trained checkpoint: the shared ``exported``
     fixture's seeded weights give depth too inconsistent between views for fusion to keep much."""
-    from ucsnet_deploy.export.exporter import export_checkpoint
-    from ucsnet_deploy.models.bundled import bundled_checkpoint
 
     work = tmp_path_factory.mktemp("colmap-output-trained")
     synthesize(work / "scan", seed=41, views=3, width=160, height=128)
-    export_checkpoint(bundled_checkpoint(), work / "export", verify=False, log=lambda m: None)
+    (work / "export").symlink_to(bundled_export(tmp_path_factory))
     run = ["--model", str(work / "export"), "--out", str(work / "out"), "--no-progress", "--colmap-output"]
     assert main([str(work / "scan"), *run]) == 0
     return work, work / "out" / "scan", run

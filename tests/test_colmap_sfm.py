@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from shared_support import bundled_export
 from ucsnet_deploy.colmap.align import centres, pose_errors
 from ucsnet_deploy.colmap.cli import main as colmap_main
 from ucsnet_deploy.formats import open_scan
@@ -32,8 +33,6 @@ def sfm(tmp_path_factory):
     """The generated scene, its images through ``ucs-colmap``, and ``ucs-run`` on both scans with
     the bundled trained checkpoint (the shared ``exported`` fixture's random weights would make
     depth a function of the depth range alone)."""
-    from ucsnet_deploy.models.bundled import bundled_checkpoint
-    from ucsnet_deploy.export.exporter import export_checkpoint
 
     import shutil
 
@@ -46,7 +45,7 @@ def sfm(tmp_path_factory):
     noise = np.random.default_rng(0).integers(0, 256, (SIZE[1], SIZE[0], 3), dtype=np.uint8)
     cv2.imwrite(str(root / "photos" / NOISE), noise)
     assert colmap_main([str(root / "photos"), "--out", str(root / "scan"), "--threads", "2"]) == 0
-    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))
     for name in ("truth", "scan"):
         assert run_cli.main([str(root / name), "--model", str(root / "export"), "--out", str(root / "runs"),
                              *RUN]) == 0

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
+from shared_support import bundled_export
 from ucsnet_deploy.colmap import cli as colmap_cli
 from ucsnet_deploy.colmap.sfm import SfmOptions, registration_warning
 from ucsnet_deploy.formats.colmap_model import (ColmapCamera, ColmapImage, ColmapPoint, SparseModel, read_model,
@@ -138,20 +139,18 @@ def test_the_scan_s_sparse_model_gives_each_view_a_camera_of_its_image_s_size(sf
         assert (cam.width, cam.height) == photo_size(root / "scan" / "images" / im.name), im.name
 
 
-def test_ucs_run_takes_the_scan_of_two_sizes_and_colmap_fuses_its_workspace_onto_its_cloud(sfm):
+def test_ucs_run_takes_the_scan_of_two_sizes_and_colmap_fuses_its_workspace_onto_its_cloud(sfm, tmp_path_factory):
     """The scan of photos of two sizes through ``ucs-run --fuse --colmap-output`` (the bundled
     weights): every view is run at its own size, each has fused points, and COLMAP's own fusion
     of the written workspace (its cameras of two sizes) lies on ``ucs-run``'s cloud."""
-    from ucsnet_deploy.export.exporter import export_checkpoint
     from ucsnet_deploy.formats.pfm import read_pfm
     from ucsnet_deploy.formats.ply import read_ply
-    from ucsnet_deploy.models.bundled import bundled_checkpoint
     from ucsnet_deploy.runtime import cli as run_cli
 
     from test_colmap_sfm import fused_points, nearest_distances
 
     root, rec, _, _ = sfm
-    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))
     assert run_cli.main([str(root / "scan"), "--model", str(root / "export"), "--out", str(root / "runs"),
                          "--views", "3", "--fuse", "--colmap-output", "--no-progress", "--threads", "2"]) == 0
     out = root / "runs" / "scan"

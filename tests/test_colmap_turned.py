@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from exif_support import png_with_orientation
 
+from shared_support import bundled_export
 from ucsnet_deploy.colmap.align import pose_errors
 from ucsnet_deploy.colmap.cli import main as colmap_main
 from ucsnet_deploy.formats.mvsnet import read_cam
@@ -44,9 +45,6 @@ def _rolled_quarter(E):
 
 @pytest.fixture(scope="module")
 def photos(tmp_path_factory):
-    from ucsnet_deploy.export.exporter import export_checkpoint
-    from ucsnet_deploy.models.bundled import bundled_checkpoint
-
     root = tmp_path_factory.mktemp("colmap-turned")
     scene = render_scene(SEED, views=VIEWS, width=SIZE[0], height=SIZE[1])
     truth, depths = [], []
@@ -69,7 +67,7 @@ def photos(tmp_path_factory):
             if name == "mixed":
                 truth.append(E)
                 depths.append(depth)
-    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))
     for name in ("upright", "mixed"):
         assert colmap_main([str(root / name), "--out", str(root / f"{name}-scan"), "--threads", "2"]) == 0
     common = ["--model", str(root / "export"), "--no-progress", "--threads", "2", "--views", str(VIEWS)]

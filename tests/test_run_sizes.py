@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from render_support import new_scan, write_rendered_view
 
+from shared_support import bundled_export
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
-from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
 from ucsnet_deploy.synth.scene import render_scene, render_view, view_pairs
 
@@ -30,8 +30,6 @@ SEED, SIZE = 11, (320, 256)
 
 @pytest.fixture(scope="module")
 def scans(tmp_path_factory):
-    from ucsnet_deploy.export.exporter import export_checkpoint
-
     root = tmp_path_factory.mktemp("sizes")
     scene = render_scene(SEED, views=5, width=SIZE[0], height=SIZE[1])
     pairs = view_pairs(scene)
@@ -54,7 +52,7 @@ def scans(tmp_path_factory):
             else:
                 image, depth = scene.images[vid], scene.depths[vid]
             write_rendered_view(scan, vid, image, depth, K, E)
-    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))
     for name in ("uniform", "mixed"):
         assert run_cli.main([str(root / name), "--model", str(root / "export"), "--out", str(root / "out"),
                              "--fuse", "--no-progress", "--threads", "2"]) == 0
@@ -138,11 +136,7 @@ def test_fusion_keeps_the_points_of_views_of_every_size(scans):
 
 @pytest.fixture(scope="module")
 def portable_export(tmp_path_factory):
-    from ucsnet_deploy.export.exporter import export_checkpoint
-
-    out = tmp_path_factory.mktemp("portable") / "export"
-    export_checkpoint(bundled_checkpoint(), out, verify=False, portable=True, log=lambda m: None)
-    return out
+    return bundled_export(tmp_path_factory, portable=True)
 
 
 def test_the_portable_graph_refuses_views_of_several_sizes_naming_them(scans, portable_export, tmp_path, capsys):

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from render_support import new_scan, write_rendered_view
 
+from shared_support import bundled_export
 from ucsnet_deploy.formats.pfm import read_pfm
-from ucsnet_deploy.models.bundled import bundled_checkpoint
 from ucsnet_deploy.runtime import cli as run_cli
 from ucsnet_deploy.runtime.pipeline import turned_back
 from ucsnet_deploy.runtime.turns import (MIN_ROLL_DEG, relative_roll, roll_turns, source_turns, turn_image,
@@ -206,8 +206,6 @@ def test_maps_of_a_turned_reference_turned_back_sit_on_the_stored_grid(k):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from ucsnet_deploy.export.exporter import export_checkpoint
-
     root = tmp_path_factory.mktemp("turns")
     scene = render_scene(SEED, views=5, width=SIZE[0], height=SIZE[1])
     pairs = view_pairs(scene)
@@ -219,7 +217,7 @@ def runs(tmp_path_factory):
             k = STORED_TURNS.get(vid, 0) if name == "turned" else 0
             K, E = turn_matrices(K, E, k, depth.shape)
             write_rendered_view(scan, vid, turn_image(image, k), turn_image(depth, k), K, E)
-    export_checkpoint(bundled_checkpoint(), root / "export", verify=False, log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))
     # A square box: no view is scaled, so a turned view turned back is its upright self, pixel for pixel.
     common = ["--model", str(root / "export"), "--no-progress", "--threads", "2", "--max-size", "320x320"]
     for scan, out, mode in (("upright", "up", "auto"), ("turned", "auto", "auto"), ("turned", "off", "off")):
