@@ -31,7 +31,7 @@ def pytest_xdist_auto_num_workers(config):
 #: The modules that take longest (minutes each on a 2-core machine: exports, kill fuzzing, COLMAP's
 #: structure from motion, runs at several sizes), longest first. They are collected first, so that
 #: ``--dist loadfile`` hands them out before the many short ones, which then fill the workers' ends.
-SLOW_MODULES = ("test_export", "test_kill_fuzz", "test_run_sizes", "test_colmap_sfm", "test_colmap_turned",
+SLOW_MODULES = ("test_kill_fuzz", "test_export_reproducible", "test_export", "test_run_sizes", "test_colmap_sfm", "test_colmap_turned",
                 "test_colmap_sizes", "test_turned_sources", "test_stereo", "test_run_mixing", "test_api",
                 "test_ray", "test_runtime", "test_node", "test_trained", "test_bench")
 
