@@ -12,8 +12,8 @@ from ucsnet_deploy.training import train as train_mod
 from ucsnet_deploy.training.bf16_check import stage_defects
 
 
-class _WrongUnderAutocast(nn.Conv3d):
-    """A Conv3d with fp32's outputs everywhere, whose gradients are 4 times too large under
+class _WrongUnderAutocast:
+    """A convolution with fp32's outputs everywhere, whose gradients are 4 times too large under
     autocast only: what a defective reduced-precision backward looks like from outside."""
 
     def forward(self, x):
@@ -21,8 +21,16 @@ class _WrongUnderAutocast(nn.Conv3d):
         return y + 3 * (y - y.detach()) if torch.is_autocast_enabled(x.device.type) else y
 
 
+class _WrongConv3d(_WrongUnderAutocast, nn.Conv3d):
+    pass
+
+
+class _WrongConv2d(_WrongUnderAutocast, nn.Conv2d):
+    pass
+
+
 def _with_defect(model, stage, layer):
-    getattr(model.cost_regularization[stage], layer).conv.__class__ = _WrongUnderAutocast
+    getattr(model.cost_regularization[stage], layer).conv.__class__ = _WrongConv3d
     return model
 
 
@@ -71,11 +79,24 @@ def test_the_check_agrees_with_this_torchs_kernel_on_stage_3():
     assert not {0, 1} & set(found), found
 
 
-def _train(tmp_path, monkeypatch, *extra):
+def test_a_feature_network_whose_bf16_gradients_are_wrong_is_found_and_named():
+    from ucsnet_deploy.training.bf16_check import feature_defect
+
+    model = UCSNet()
+    assert feature_defect(model) is None  # this torch's 2D convolutions are sound
+    model.feature_extraction.conv1[0].conv.__class__ = _WrongConv2d
+    found = feature_defect(model)
+    assert found and re.fullmatch(r"conv1\.0\.conv's (weight|input) gradient off by (2\.9\d*|3(\.0\d*)?) of its "
+                                  r"largest value for an input of 8 channels, 64x32", found), found
+
+
+def _train(tmp_path, monkeypatch, *extra, feature=False):
     class Defective(train_mod.UCSNet):
         def __init__(self, *a, **k):
             super().__init__(*a, **k)
             _with_defect(self, 0, "conv0")
+            if feature:
+                self.feature_extraction.conv0[0].conv.__class__ = _WrongConv2d
 
     monkeypatch.setattr(train_mod, "UCSNet", Defective)
     out = tmp_path / "run"
@@ -98,3 +119,11 @@ def test_training_in_fp32_probes_nothing(tmp_path, monkeypatch, capsys):
     settings = _train(tmp_path, monkeypatch, "--no-bf16")
     assert "bf16 backward" not in capsys.readouterr().out
     assert not settings["bf16"] and list(settings["fp32_stages"]) == []
+
+
+def test_training_with_a_wrong_feature_network_turns_bf16_off_and_records_it(tmp_path, monkeypatch, capsys):
+    settings = _train(tmp_path, monkeypatch, feature=True)
+    out = capsys.readouterr().out
+    assert "bf16 backward of the feature network is wrong on this machine (conv0.0.conv's" in out
+    assert "the run trains in fp32, as with --no-bf16" in out and "3D U-Net" not in out
+    assert not settings["bf16"]

@@ -341,12 +341,17 @@ def check_resume(resume, settings: TrainSettings, config: UCSNetConfig | None = 
 
 def _sound_precision(model, settings: TrainSettings, log) -> TrainSettings:
     """``settings`` with every stage whose 3D U-Net this torch does not train soundly under bf16
-    (:func:`bf16_check.stage_defects`) added to ``fp32_stages``, each said in a note; what the
-    checkpoints record is then what ran."""
+    (:func:`bf16_check.stage_defects`) added to ``fp32_stages``, each said in a note, and bf16
+    off where the feature network is not sound; what the checkpoints record is then what ran."""
     if not settings.bf16:
         return settings
     from . import bf16_check
 
+    why = bf16_check.feature_defect(model)
+    if why is not None:
+        log(f"note: torch {torch.__version__}'s bf16 backward of the feature network is wrong on this machine "
+            f"({why}); the run trains in fp32, as with --no-bf16")
+        return replace(settings, bf16=False)
     defects = bf16_check.stage_defects(model, [s for s in range(len(model.config.planes))
                                                if s not in settings.fp32_stages])
     for s, why in sorted(defects.items()):
