@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 from ucsnet_deploy.common.config import UCSNetConfig
-from ucsnet_deploy.common.errors import ExportDirError
-from ucsnet_deploy.common.fsutil import sha256_file
+from ucsnet_deploy.common.errors import ExportDirError, UcsError
+from ucsnet_deploy.common.fsutil import sha256_file, write_bytes_atomic
 from ucsnet_deploy.common.manifest import GRAPH_NAMES, MANIFEST_NAME, manifest_config, read_manifest
 
 
@@ -77,9 +78,38 @@ def _static_dims(model, input_name):
     return None
 
 
+def _checked_marker(info: ExportInfo) -> Path | None:
+    """The per-user cache's record (``backends/cache.py``, kind ``checked``) that this manifest,
+    byte for byte, passed :func:`check_graph_shapes` under this module's code; None where caching
+    is off. The check's verdict depends on nothing else: the manifest names each graph by its
+    sha256, which :func:`read_export` has verified, so the same manifest means the same graphs.
+    Reading the graphs needs the onnx package, whose import alone takes 1.7-2.2 s of every run's
+    start on two cores (its ml_dtypes extension); with the record a later process skips both."""
+    from ucsnet_deploy.backends.cache import cache_dir
+
+    folder = cache_dir("checked")
+    if folder is None or info.manifest_sha256 is None:
+        return None
+    code = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    return folder / f"{info.manifest_sha256}-{code}"
+
+
 def check_graph_shapes(info: ExportInfo) -> None:
     """The manifest's files, opset, planes and channels must be the graphs': a manifest edited by
-    hand (or from another export) would otherwise fail inside the runtime, or silently mislead it."""
+    hand (or from another export) would otherwise fail inside the runtime, or silently mislead it.
+    A manifest that passed once (recorded in the per-user cache) is not checked again."""
+    marker = _checked_marker(info)
+    if marker is not None and marker.is_file():
+        return
+    _check_graph_shapes(info)
+    if marker is not None:
+        try:
+            write_bytes_atomic(marker, f"{info.export_dir / MANIFEST_NAME}\n".encode("utf-8", "surrogateescape"))
+        except (OSError, UcsError):  # a cache that cannot be written: the check runs again next time
+            pass
+
+
+def _check_graph_shapes(info: ExportInfo) -> None:
     cfg, path = info.config, info.export_dir / MANIFEST_NAME
     graphs = {name: _graph(info.graph_path(name)) for name in GRAPH_NAMES}
     opset = info.manifest.get("opset")

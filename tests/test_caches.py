@@ -6,6 +6,7 @@ cache: OpenVINO's blobs, numba's cache misses and index files); where the folder
 from __future__ import annotations
 
 import json
+import shutil
 import os
 import subprocess
 import sys
@@ -128,3 +129,70 @@ def test_a_cache_folder_whose_name_is_not_utf8_means_no_cache_not_an_error(monke
     from ucsnet_deploy.backends import open_backend
 
     assert open_backend("openvino", exported, threads=1).describe()["cache_dir"] is None
+
+
+#: One child process: read (and check) the export, say whether the onnx package was imported.
+CHECK_CHILD = r"""
+import sys
+from ucsnet_deploy.backends.export_dir import read_export
+
+read_export(sys.argv[1])
+print("onnx" in sys.modules)
+"""
+
+
+def _check_in_child(export_dir, cache) -> bool:
+    env = {**os.environ, ENV_VAR: str(cache)}
+    res = subprocess.run([sys.executable, "-c", CHECK_CHILD, str(export_dir)], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return res.stdout.strip().splitlines()[-1] == "True"
+
+
+def test_a_manifest_checked_once_is_not_read_with_onnx_again(exported, tmp_path):
+    cache = tmp_path / "user-cache"
+    assert _check_in_child(exported, cache), "the first process must read the graphs (with the onnx package)"
+    assert len(list((cache / "checked").iterdir())) == 1
+    assert not _check_in_child(exported, cache), "a second process imported onnx to check the same manifest again"
+
+
+@pytest.fixture
+def lying_copy(exported, tmp_path, monkeypatch):
+    """A copy of the export whose manifest says another number of planes for stage 1 than its
+    graph takes, the original export checked (and recorded) first."""
+    from hostile_support import edit_manifest
+
+    from ucsnet_deploy.backends.export_dir import read_export
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "user-cache"))
+    read_export(exported)
+    copy = Path(shutil.copytree(exported, tmp_path / "export"))
+    planes = list(read_export(copy).config.planes)
+    other = 32 if planes[0] != 32 else 48
+    edit_manifest(copy, lambda m: m["model"].__setitem__("planes", [other, *planes[1:]]))
+    return copy
+
+
+def test_a_manifest_edited_after_the_original_was_checked_is_still_refused(lying_copy):
+    from ucsnet_deploy.backends.export_dir import read_export
+    from ucsnet_deploy.common.errors import ExportDirError
+
+    for _ in range(2):  # a refusal is not recorded as a pass either
+        with pytest.raises(ExportDirError, match="'model.planes'"):
+            read_export(lying_copy)
+
+
+def test_a_record_made_by_other_code_is_not_taken(lying_copy, tmp_path):
+    """The record is keyed by the checking code too: a pass recorded by another version of it
+    (here forged for the lying manifest) does not excuse the check."""
+    from ucsnet_deploy.backends.export_dir import read_export
+    from ucsnet_deploy.common.errors import ExportDirError
+    from ucsnet_deploy.common.fsutil import sha256_file
+
+    forged = tmp_path / "user-cache" / "checked" / f"{sha256_file(lying_copy / 'manifest.json')}-{'0' * 16}"
+    forged.write_text("checked by another version\n")
+    with pytest.raises(ExportDirError, match="'model.planes'"):
+        read_export(lying_copy)
+
+
+def test_without_a_cache_every_process_checks_the_graphs(exported, tmp_path):
+    assert _check_in_child(exported, "") and _check_in_child(exported, "")
