@@ -9,6 +9,15 @@ bash scripts/ensure_chromium.sh >/dev/null || echo "warning: chromium could not 
 if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
   bash scripts/node_setup.sh >/dev/null
 fi
+# The package's modules compiled to bytecode once: where PYTHONDONTWRITEBYTECODE is set (as on the
+# machines this project is built on), each of the hundreds of processes the tests start would otherwise
+# compile them again from source (0.3-0.5 s of every ucs-run's start on two cores).
+python - <<'EOF'
+import compileall, tomllib
+folders = tomllib.load(open("pyproject.toml", "rb"))["tool"]["setuptools"]["package-dir"].values()
+for folder in [*folders, "tests"]:
+    compileall.compile_dir(folder, quiet=1, workers=0)
+EOF
 # The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
 # at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
 python -m pytest -q -rs -n auto --dist loadfile "$@"

@@ -31,9 +31,11 @@ def pytest_xdist_auto_num_workers(config):
 #: The modules that take longest (minutes each on a 2-core machine: exports, kill fuzzing, COLMAP's
 #: structure from motion, runs at several sizes), longest first. They are collected first, so that
 #: ``--dist loadfile`` hands them out before the many short ones, which then fill the workers' ends.
-SLOW_MODULES = ("test_kill_fuzz", "test_export_reproducible", "test_export", "test_run_sizes", "test_colmap_sfm", "test_colmap_turned",
-                "test_colmap_sizes", "test_turned_sources", "test_stereo", "test_run_mixing", "test_api",
-                "test_ray", "test_runtime", "test_node", "test_trained", "test_bench")
+#: The first two build the two exports everything else shares (the seeded weights', the bundled
+#: weights'), so that neither worker starts by waiting for the other's.
+SLOW_MODULES = ("test_kill_fuzz", "test_run_sizes", "test_export_reproducible", "test_export", "test_colmap_sfm",
+                "test_colmap_turned", "test_colmap_sizes", "test_turned_sources", "test_stereo", "test_run_mixing",
+                "test_api", "test_ray", "test_runtime", "test_node", "test_trained", "test_bench")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -111,12 +113,6 @@ def exported(peaked_checkpoint, tmp_path_factory) -> Path:
 
     Treat it as read-only: copy it before modifying anything inside.
     """
-    from shared_support import shared_folder
+    from shared_support import plain_export
 
-    from ucsnet_deploy.export import export_checkpoint
-
-    def build(folder):
-        folder.mkdir()
-        export_checkpoint(peaked_checkpoint, folder / "ucsnet", log=lambda *a, **k: None)
-
-    return shared_folder(tmp_path_factory, "peaked-export", build) / "ucsnet"
+    return plain_export(peaked_checkpoint, tmp_path_factory)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shared_support import portable_export  # noqa: F401  (the tests import it from here)
+
 from ucsnet_deploy.common.names import STAGE_SUFFIXES  # noqa: F401  (the tests import it from here)
 
 WIDTH, HEIGHT = 160, 128
@@ -22,22 +24,6 @@ _cache: dict = {}
 
 def quiet(*args, **kwargs):
     pass
-
-
-def portable_export(checkpoint, tmp_path_factory) -> Path:
-    """``export_checkpoint(checkpoint, portable=True)`` with verification; read-only for tests."""
-    import hashlib
-
-    from shared_support import shared_folder
-
-    from ucsnet_deploy.export import export_checkpoint
-
-    def build(folder):
-        folder.mkdir()
-        export_checkpoint(checkpoint, folder / "ucsnet", portable=True, threads=2, log=quiet)
-
-    name = f"portable-export-{hashlib.sha256(str(checkpoint).encode()).hexdigest()[:12]}"
-    return shared_folder(tmp_path_factory, name, build) / "ucsnet"
 
 
 def png_scan(tmp_path_factory, width=WIDTH, height=HEIGHT, views=5, seed=SCAN_SEED) -> Path:

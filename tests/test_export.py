@@ -479,7 +479,11 @@ def _with_recorded(checkpoint: Path, out: Path, inference) -> Path:
 
 
 def test_the_interval_scale_a_checkpoint_records_is_exported_unless_lambda_is_given(peaked_checkpoint, exported,
+                                                                                      onnx_graphs, monkeypatch,
                                                                                       tmp_path, capsys):
+    # The feature network does not take lambda: its graph is the session export's (not traced
+    # twice more); the stage graphs, which compute the intervals with it, are traced.
+    monkeypatch.setattr(exporter, "export_feature_graph", lambda *a, **k: onnx_graphs["feature.onnx"])
     ckpt = _with_recorded(peaked_checkpoint, tmp_path / "calibrated.pth", {"interval_scale": 2.0})
     assert cli.main([str(ckpt), "--out", str(tmp_path / "rec"), "--no-verify"]) == 0
     assert "interval_scale 2.0: recorded in the checkpoint" in capsys.readouterr().out

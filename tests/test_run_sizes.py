@@ -136,7 +136,7 @@ def test_fusion_keeps_the_points_of_views_of_every_size(scans):
 
 @pytest.fixture(scope="module")
 def portable_export(tmp_path_factory):
-    return bundled_export(tmp_path_factory, portable=True)
+    return bundled_export(tmp_path_factory)
 
 
 def test_the_portable_graph_refuses_views_of_several_sizes_naming_them(scans, portable_export, tmp_path, capsys):

@@ -13,6 +13,7 @@ from ucsnet_deploy.runtime import eval_cli
 from ucsnet_deploy.formats.ply import read_ply
 from ucsnet_deploy.synth.scene import render_scene, synthesize
 
+from shared_support import bundled_export
 from test_fusion import surface_error
 
 SEED = HELD_OUT_SEED + 1
@@ -21,12 +22,10 @@ SIZE = (320, 256)
 
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
-    from ucsnet_deploy.export.exporter import export_checkpoint
-
     ckpt = bundled_checkpoint()
     assert ckpt.is_file(), f"{ckpt}: the bundled checkpoint is missing"
     root = tmp_path_factory.mktemp("trained")
-    export_checkpoint(ckpt, root / "export", log=lambda m: None)
+    (root / "export").symlink_to(bundled_export(tmp_path_factory))  # ucs-export of it, verified
     synthesize(root / "scene", seed=SEED, views=5, width=SIZE[0], height=SIZE[1])
     assert run_cli.main([str(root / "scene"), "--model", str(root / "export"), "--out", str(root / "out"),
                          "--fuse", "--no-progress"]) == 0
