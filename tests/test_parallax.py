@@ -197,3 +197,36 @@ def test_parallax_is_counted_in_the_runs_pixels_where_the_run_is_smaller_than_th
     # run columns 0-4); run columns 5-9 unseen; 12 rows at half size.
     assert bins["0-0.25 px"]["pixels"] == 10 * 12 and bins["0.25-0.5 px"]["pixels"] == 5 * 12
     assert bins["unseen"]["pixels"] == 5 * 12 and bins["0.5-1 px"]["pixels"] == 0
+
+
+class _Counted(_Offset):
+    calls = 0
+
+    def forward(self, *args):
+        type(self).calls += 1
+        return super().forward(*args)
+
+
+def test_the_real_pair_is_run_once_and_scored_in_each_region_as_alone():
+    """validate_checkpoint runs the network once on the real pair (not once per region: 18 s
+    apiece at 736x480 on two cores) and each region's table is what scoring it alone gives."""
+    from ucsnet_deploy.training.validate import validate_checkpoint
+
+    gt = np.full((H, W), 1000.0, np.float32)
+    gt[:, W // 4: W // 2] = 1300.0  # another depth in part of the left half, so the regions differ
+    sample = {"images": np.full((2, 3, H, W), 0.5, np.float32), "intrinsics": np.stack([_K()] * 2).astype(np.float32),
+              "extrinsics": np.stack([_moved(c) for c in (0, 40)]).astype(np.float32), "depth_gt": gt,
+              "depth_min": 500.0, "depth_max": 2000.0}
+    cols = np.arange(W)[None, :] < W // 2
+    regions = {"left": np.broadcast_to(cols, (H, W)), "right": np.broadcast_to(~cols, (H, W)),
+               "all": np.ones((H, W), bool)}
+    model = _Counted(gt)
+    model.config = SimpleNamespace(planes=[64, 32, 8], interval_scale=1.5)
+    _Counted.calls = 0
+    result = validate_checkpoint("fake.ckpt", held=[sample], pair=(sample, {"regions": regions}), model=model)
+    assert _Counted.calls == 2, "once for the held-out sample, once for the pair"
+    for name, mask in regions.items():
+        assert result["real_pair"][name] == stage_table(_Offset(gt), [sample], [mask]), name
+    # The regions' tables are not one table: left is 1 % off everywhere, right 5 %.
+    assert result["real_pair"]["left"]["stage3"]["within_2pct"] == 1.0
+    assert result["real_pair"]["right"]["stage3"]["within_2pct"] == 0.0

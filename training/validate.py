@@ -108,9 +108,11 @@ def _at(gt, shape):
     return gt if gt.shape == shape else cv2.resize(gt, (shape[1], shape[0]), interpolation=cv2.INTER_NEAREST)
 
 
-def stage_table(model, samples, masks=None) -> dict:
+def stage_table(model, samples, masks=None, outputs=None) -> dict:
     """Scores per stage over ``samples`` (pixels with ground truth in the cams' range, and in
-    ``masks[i]`` where given), and at stage 3 the textureless pixels' unflagged error rate."""
+    ``masks[i]`` where given), and at stage 3 the textureless pixels' unflagged error rate.
+    ``outputs``: the model's outputs on each sample (:func:`run_model`), where they are at hand
+    (one sample scored under several masks); else the model is run on each."""
     from ucsnet_deploy.runtime.confidence import joint_confidence
 
     rel = [[], [], []]
@@ -122,7 +124,7 @@ def stage_table(model, samples, masks=None) -> dict:
         keep = (gt_full >= s["depth_min"]) & (gt_full <= s["depth_max"])
         if masks is not None:
             keep &= masks[i]
-        outs = run_model(model, s)
+        outs = outputs[i] if outputs is not None else run_model(model, s)
         for k, (d, conf) in enumerate(outs):
             gt = _at(gt_full, d.shape)
             m = _at(keep.astype(np.uint8), d.shape).astype(bool)
@@ -199,7 +201,9 @@ def validate_checkpoint(path, size=(320, 256), scenes: int = 6, pair_size=(736, 
            "held_out_protocol": {"size": [int(w), int(h)], "views": int(views_n), "scenes": len(held),
                                  "families": list(families or HELD_OUT_FAMILIES)}}
     sample, extra = pair if pair is not None else motorcycle_pair(pair_size)
-    out["real_pair"] = {name: stage_table(model, [sample], [m]) for name, m in extra["regions"].items()}
+    # One run of the network on the pair (18 s at 736x480 on two cores), scored in each region.
+    outs = [run_model(model, sample)]
+    out["real_pair"] = {name: stage_table(model, [sample], [m], outs) for name, m in extra["regions"].items()}
     if demo:
         out["demo_scene"] = stage_table(model, demo)
     if extra_pairs:
