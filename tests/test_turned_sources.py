@@ -149,6 +149,15 @@ def test_off_and_one_batch_backends_keep_what_they_cannot_turn():
         source_turns([ref, *srcs], "sometimes")
 
 
+def test_run_options_refuse_an_unknown_turn_rule_when_made():
+    from ucsnet_deploy.runtime.run import RunOptions
+
+    for bad in ("bogus", "Auto", None):
+        with pytest.raises(ValueError, match="turn_sources: expected one of auto, off"):
+            RunOptions(turn_sources=bad)
+    assert RunOptions(turn_sources="off").turn_sources == "off"
+
+
 def test_one_batch_backends_take_the_quarter_turn_that_gives_a_sideways_source_the_reference_shape():
     ref = np.eye(4)
     # Stored 6 x 4 against the reference's 4 x 6: a quarter turn fits it where its camera is rolled so.
