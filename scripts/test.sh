@@ -20,4 +20,6 @@ for folder in [*folders, "tests"]:
 EOF
 # The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
 # at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
-python -m pytest -q -rs -n auto --dist loadfile "$@"
+# They are handed out in the order tests/conftest.py collects them (the slowest first): by default
+# xdist reorders the files by their number of tests, which left a one-test module of minutes to the end.
+python -m pytest -q -rs -n auto --dist loadfile --no-loadscope-reorder "$@"
