@@ -1,4 +1,4 @@
-"""The per-user cache of compiled code: OpenVINO's compiled graphs and numba's kernels.
+"""The per-user cache of compiled code (OpenVINO's compiled graphs, numba's kernels) and of checks passed.
 
 A process that finds them there compiles nothing: at 640x480 with 5 views on two cores, the
 first view of a process took 2.4-3.4 s against 1.36 s for a later one, compiling them; with the
@@ -7,9 +7,11 @@ later one.
 
 Where: ``$UCSNET_CACHE_DIR`` if set (set but empty: no cache, everything compiled in every
 process), else ``$XDG_CACHE_HOME/ucsnet-deploy``, else ``~/.cache/ucsnet-deploy``; one
-sub-folder per kind (``openvino``, ``numba``). What is cached is keyed by its producers (the
-OpenVINO version, graph, shapes and properties; numba's source file and types), so a stale
-entry is never used, only left behind; deleting the folder is always safe.
+sub-folder per kind (``openvino``, ``numba``, and ``checked``: the manifests that passed
+``backends.export_dir.check_graph_shapes``). What is cached is keyed by its producers (the
+OpenVINO version, graph, shapes and properties; numba's source file and types; the manifest's
+sha256 and the checking code), so a stale entry is never used, only left behind; deleting the
+folder is always safe.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ def cache_root() -> Path | None:
 
 
 def cache_dir(kind: str) -> Path | None:
-    """The folder for ``kind`` (``"openvino"``, ``"numba"``), created; None where caching is off
+    """The folder for ``kind`` (``"openvino"``, ``"numba"``, ``"checked"``), created; None where caching is off
     or the folder cannot be made or named to the compilers (a path that is not UTF-8): then
     everything is compiled in each process, as without a cache."""
     root = cache_root()
