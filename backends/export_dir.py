@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,21 +30,31 @@ def read_export(export_dir, manifest: dict | None = None) -> ExportInfo:
     given: the exporter's own, before it is written (then no manifest sha256 and no checks)."""
     export_dir = Path(export_dir)
     if manifest is None:
+        before = sha256_file(export_dir / MANIFEST_NAME) if (export_dir / MANIFEST_NAME).is_file() else None
         manifest = read_manifest(export_dir)
         digest = sha256_file(export_dir / MANIFEST_NAME)
     else:
-        digest = None
+        before = digest = None
     info = ExportInfo(export_dir, manifest, digest, manifest_config(manifest))
     if digest is not None:
-        check_graph_shapes(info)
+        # Recorded only where the bytes read are the bytes hashed (not replaced while being read).
+        check_graph_shapes(info, record=before == digest)
     return info
 
 
-def _graph(path):
+def _graph(path, sha256: str | None = None):
+    """The graph at ``path``; with ``sha256``, parsed from the very bytes checked to have it."""
     import onnx
 
     try:
-        return onnx.load(str(path), load_external_data=False)
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ExportDirError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if sha256 is not None and hashlib.sha256(data).hexdigest() != sha256:
+        raise ExportDirError(f"{path}: does not match the manifest (sha256 {hashlib.sha256(data).hexdigest()[:12]}..., "
+                             f"it says {str(sha256)[:12]}...): truncated, modified or from another export")
+    try:
+        return onnx.load_model_from_string(data)
     except Exception as exc:  # protobuf's DecodeError and whatever else bytes that are no graph raise
         raise ExportDirError(f"{path}: not an ONNX graph ({type(exc).__name__}: {str(exc)[:120]}); truncated, "
                              "corrupt or not written by ucs-export") from None
@@ -78,31 +89,52 @@ def _static_dims(model, input_name):
     return None
 
 
+@functools.lru_cache(maxsize=None)
+def _code_digest() -> str | None:
+    """A digest of what the check's verdict is computed by: this module, the configuration and
+    manifest modules it reads the manifest with, and the onnx package's version (read from its
+    metadata, without importing it); None where a source cannot be read (then no record)."""
+    from importlib import metadata
+
+    from ucsnet_deploy.common import config, manifest
+
+    h = hashlib.sha256()
+    try:
+        for module_file in (__file__, config.__file__, manifest.__file__):
+            h.update(Path(module_file).read_bytes())
+        h.update(metadata.version("onnx").encode())
+    except (OSError, TypeError, metadata.PackageNotFoundError):
+        return None
+    return h.hexdigest()[:16]
+
+
 def _checked_marker(info: ExportInfo) -> Path | None:
     """The per-user cache's record (``backends/cache.py``, kind ``checked``) that this manifest,
-    byte for byte, passed :func:`check_graph_shapes` under this module's code; None where caching
-    is off. The check's verdict depends on nothing else: the manifest names each graph by its
-    sha256, which :func:`read_export` has verified, so the same manifest means the same graphs.
-    Reading the graphs needs the onnx package, whose import alone takes 1.7-2.2 s of every run's
-    start on two cores (its ml_dtypes extension); with the record a later process skips both."""
+    byte for byte, passed :func:`check_graph_shapes` under this code (:func:`_code_digest`);
+    None where caching is off. The verdict depends on nothing else: the manifest names each graph
+    by its sha256, and the check parses each graph from the bytes it found to have it, so the
+    same manifest means the same graphs. Reading the graphs needs the onnx package, whose import
+    alone takes 1.7-2.2 s of every run's start on two cores (its ml_dtypes extension); with the
+    record a later process skips both."""
     from ucsnet_deploy.backends.cache import cache_dir
 
-    folder = cache_dir("checked")
+    code = _code_digest()
+    folder = cache_dir("checked") if code is not None else None
     if folder is None or info.manifest_sha256 is None:
         return None
-    code = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
     return folder / f"{info.manifest_sha256}-{code}"
 
 
-def check_graph_shapes(info: ExportInfo) -> None:
+def check_graph_shapes(info: ExportInfo, record: bool = True) -> None:
     """The manifest's files, opset, planes and channels must be the graphs': a manifest edited by
     hand (or from another export) would otherwise fail inside the runtime, or silently mislead it.
-    A manifest that passed once (recorded in the per-user cache) is not checked again."""
+    A manifest that passed once (recorded in the per-user cache) is not checked again;
+    ``record=False``: a pass is not recorded."""
     marker = _checked_marker(info)
     if marker is not None and marker.is_file():
         return
     _check_graph_shapes(info)
-    if marker is not None:
+    if marker is not None and record:
         try:
             write_bytes_atomic(marker, f"{info.export_dir / MANIFEST_NAME}\n".encode("utf-8", "surrogateescape"))
         except (OSError, UcsError):  # a cache that cannot be written: the check runs again next time
@@ -111,7 +143,7 @@ def check_graph_shapes(info: ExportInfo) -> None:
 
 def _check_graph_shapes(info: ExportInfo) -> None:
     cfg, path = info.config, info.export_dir / MANIFEST_NAME
-    graphs = {name: _graph(info.graph_path(name)) for name in GRAPH_NAMES}
+    graphs = {name: _graph(info.graph_path(name), info.manifest["graphs"][name]["sha256"]) for name in GRAPH_NAMES}
     opset = info.manifest.get("opset")
     for name, graph in graphs.items():
         written = next((o.version for o in graph.opset_import if o.domain in ("", "ai.onnx")), None)

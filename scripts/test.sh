@@ -12,11 +12,11 @@ fi
 # The package's modules compiled to bytecode once: where PYTHONDONTWRITEBYTECODE is set (as on the
 # machines this project is built on), each of the hundreds of processes the tests start would otherwise
 # compile them again from source (0.3-0.5 s of every ucs-run's start on two cores).
-python - <<'EOF'
-import compileall, tomllib
-folders = tomllib.load(open("pyproject.toml", "rb"))["tool"]["setuptools"]["package-dir"].values()
-for folder in [*folders, "tests"]:
-    compileall.compile_dir(folder, quiet=1, workers=0)
+python - <<'EOF' || echo "warning: the package could not be compiled to bytecode beforehand" >&2
+import compileall, os
+packages = [d for d in sorted(os.listdir(".")) if os.path.isfile(os.path.join(d, "__init__.py"))]
+for folder in [*packages, "tests"]:
+    compileall.compile_dir(folder, quiet=1)
 EOF
 # The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
 # at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.

@@ -181,17 +181,22 @@ def test_a_manifest_edited_after_the_original_was_checked_is_still_refused(lying
             read_export(lying_copy)
 
 
-def test_a_record_made_by_other_code_is_not_taken(lying_copy, tmp_path):
-    """The record is keyed by the checking code too: a pass recorded by another version of it
-    (here forged for the lying manifest) does not excuse the check."""
-    from ucsnet_deploy.backends.export_dir import read_export
+def test_the_record_is_keyed_by_the_manifest_and_the_checking_code(lying_copy, monkeypatch):
+    """A record under this manifest's sha256 and this code's digest is taken (here one forged for
+    the lying manifest, to show it is that key the check consults); once the code is other (its
+    digest changed), the same record is not taken and the manifest is refused."""
+    from ucsnet_deploy.backends import export_dir
+    from ucsnet_deploy.backends.cache import cache_dir
     from ucsnet_deploy.common.errors import ExportDirError
     from ucsnet_deploy.common.fsutil import sha256_file
 
-    forged = tmp_path / "user-cache" / "checked" / f"{sha256_file(lying_copy / 'manifest.json')}-{'0' * 16}"
-    forged.write_text("checked by another version\n")
+    sha = sha256_file(lying_copy / "manifest.json")
+    forged = cache_dir("checked") / f"{sha}-{export_dir._code_digest()}"
+    forged.write_text("forged\n")
+    export_dir.read_export(lying_copy)  # taken: not checked
+    monkeypatch.setattr(export_dir, "_code_digest", lambda: "f" * 16)
     with pytest.raises(ExportDirError, match="'model.planes'"):
-        read_export(lying_copy)
+        export_dir.read_export(lying_copy)
 
 
 def test_without_a_cache_every_process_checks_the_graphs(exported, tmp_path):
