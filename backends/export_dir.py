@@ -10,7 +10,7 @@ from pathlib import Path
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import ExportDirError, UcsError
 from ucsnet_deploy.common.fsutil import sha256_file, write_bytes_atomic
-from ucsnet_deploy.common.manifest import GRAPH_NAMES, MANIFEST_NAME, manifest_config, read_manifest
+from ucsnet_deploy.common.manifest import GRAPH_NAMES, MANIFEST_NAME, check_digest, manifest_config, read_manifest
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,8 @@ def _graph(path, sha256: str | None = None):
         data = Path(path).read_bytes()
     except OSError as exc:
         raise ExportDirError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if sha256 is not None and hashlib.sha256(data).hexdigest() != sha256:
-        raise ExportDirError(f"{path}: does not match the manifest (sha256 {hashlib.sha256(data).hexdigest()[:12]}..., "
-                             f"it says {str(sha256)[:12]}...): truncated, modified or from another export")
+    if sha256 is not None:
+        check_digest(path, hashlib.sha256(data).hexdigest(), sha256, "the manifest")
     try:
         return onnx.load_model_from_string(data)
     except Exception as exc:  # protobuf's DecodeError and whatever else bytes that are no graph raise

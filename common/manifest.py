@@ -98,7 +98,11 @@ def check_file(f: Path, sha256, missing: str, named_by: str) -> None:
     """``f`` exists and has the sha256 the manifest gives for it."""
     if not f.is_file():
         raise ExportDirError(f"{f}: missing; {missing}")
-    digest = sha256_file(f)
+    check_digest(f, sha256_file(f), sha256, named_by)
+
+
+def check_digest(f: Path, digest: str, sha256, named_by: str) -> None:
+    """``digest`` (of ``f``'s bytes) is the sha256 ``named_by`` gives for ``f``."""
     if digest != sha256:
         raise ExportDirError(f"{f}: does not match {named_by} (sha256 {digest[:12]}..., it says "
                              f"{str(sha256)[:12]}...): truncated, modified or from another export")

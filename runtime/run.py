@@ -47,7 +47,7 @@ from .preview import preview_image, preview_scale, render_scan_previews, write_j
 from .outdir import (PRODUCTS, PRODUCTS_OF, WRITE_TEST_PREFIX, OutputLock, check_no_overlap, check_output,
                      claim_output, clean_leftovers, remove_products)
 from .report import REPORT_WRITERS, RssSampler, format_summary, peak_rss_mb, summarize, write_reports
-from .turns import TURN_RULE, TURN_SOURCES, fitting_box, turned_size, turns_needed
+from .turns import TURN_RULE, check_turn_sources, fitting_box, turned_size, turns_needed
 
 
 @dataclasses.dataclass
@@ -68,8 +68,7 @@ class RunOptions:
 
     def __post_init__(self):
         # Refused when made, not when the first view with a rolled source meets it.
-        if self.turn_sources not in TURN_SOURCES:
-            raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {self.turn_sources!r}")
+        check_turn_sources(self.turn_sources)
 
     @property
     def max_size(self) -> tuple[int, int]:

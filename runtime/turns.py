@@ -176,11 +176,16 @@ def source_turns(extrinsics, mode: str = "auto", sizes=None) -> list[int]:
     return _with_reference_turned(extrinsics, mode, sizes, 0)[1:]
 
 
+def check_turn_sources(mode) -> None:
+    """``mode`` is one of :data:`TURN_SOURCES`, else a ValueError naming it."""
+    if mode not in TURN_SOURCES:
+        raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
+
+
 def _with_reference_turned(extrinsics, mode, sizes, ref_turn) -> list[int]:
     """Per view the turns with the reference turned ``ref_turn`` times and each source turned to
     it (:func:`roll_turns`, among the turns :func:`_fits` allows)."""
-    if mode not in TURN_SOURCES:
-        raise ValueError(f"turn_sources: expected one of {', '.join(TURN_SOURCES)}, got {mode!r}")
+    check_turn_sources(mode)
     if mode == "off":
         return [0] * len(extrinsics)
     fits = _fits(sizes, ref_turn)
