@@ -28,6 +28,7 @@ import numpy as np
 
 from ucsnet_deploy.common.errors import ScanError, where
 from ucsnet_deploy.common.fsutil import write_bytes_atomic, write_text_atomic
+from ucsnet_deploy.common.numeric import stable_norm
 
 from .base import MAX_SCENE_COORDINATE
 from .textfile import parse_float, parse_int, read_bytes, read_lines
@@ -144,21 +145,11 @@ class SparseModel:
 # Rotations
 
 
-def quaternion_norm(q) -> float:
-    """``|q|`` without overflow or underflow: the largest component is divided out first (the
-    norm of ``(1e200, 1e200, 0, 0)`` squares past float range)."""
-    q = np.asarray(q, np.float64)
-    m = float(np.abs(q).max())
-    if not (0 < m < np.inf):
-        return m
-    return m * float(np.linalg.norm(q / m))
-
-
 def qvec_to_rotation(q) -> np.ndarray:
     """The rotation of the unit quaternion ``(w, x, y, z)`` (normalised first, safely: see
-    :func:`quaternion_norm`)."""
+    :func:`ucsnet_deploy.common.numeric.stable_norm`)."""
     q = np.asarray(q, np.float64)
-    w, x, y, z = q / quaternion_norm(q)
+    w, x, y, z = q / stable_norm(q)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -449,7 +440,7 @@ def _parse_id(token, path, line, what: str, limit: int = MAX_UINT32) -> int:
 
 def _check_pose(at: str, iid: int, q, t) -> None:
     """A quaternion that is not zero (any other is normalised) and a translation within a scene."""
-    if not quaternion_norm(q) >= 1e-12:
+    if not stable_norm(q) >= 1e-12:
         raise ScanError(f"{at}: image {iid}: QW QX QY QZ is zero, not a rotation")
     if not np.all(np.abs(np.asarray(t, np.float64)) < MAX_SCENE_COORDINATE):
         raise ScanError(f"{at}: image {iid}: translation TX TY TZ {' '.join(f'{v:g}' for v in t)} is beyond any "
@@ -561,7 +552,7 @@ def read_images_binary(path):
         first = f.pos
         rec = f.array(np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<u8")]), n, f"image {iid}'s {n} 2D points")
         q = np.array(pose[:4])
-        if not np.all(np.isfinite(pose)) or not quaternion_norm(q) >= 1e-12:
+        if not np.all(np.isfinite(pose)) or not stable_norm(q) >= 1e-12:
             raise ScanError(f"{f.at(start + 4)}: image {iid} ({name}): pose is not a finite rotation and "
                             f"translation: {pose}")
         _check_pose(f.at(start + 4), iid, q, pose[4:])

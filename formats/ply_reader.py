@@ -39,6 +39,7 @@ class _Element:
     def __init__(self, name: str, count: int, line: int):
         self.name, self.count, self.line = name, count, line
         self.properties: list[tuple[str, str | None]] = []  # (name, numpy code or None for a list)
+        self.list_types: dict[str, tuple[str, str]] = {}  # a list's (count, item) numpy codes
 
     @property
     def has_lists(self) -> bool:
@@ -107,6 +108,7 @@ def _read_header(f, path):
                 if tokens[2] not in SCALAR_TYPES or tokens[3] not in SCALAR_TYPES:
                     raise UcsError(f"{where(path, number)}: unknown list types in {' '.join(tokens)!r}")
                 el.properties.append((tokens[4], None))
+                el.list_types[tokens[4]] = (SCALAR_TYPES[tokens[2]], SCALAR_TYPES[tokens[3]])
             elif len(tokens) == 3 and tokens[1] in SCALAR_TYPES:
                 if any(name == tokens[2] for name, _ in el.properties):
                     raise UcsError(f"{where(path, number)}: property {tokens[2]!r} of element "
@@ -141,7 +143,7 @@ def read_ply_vertices(path) -> dict[str, np.ndarray]:
             raise UcsError(f"{where(path, vertex.line)}: the 'vertex' element has list properties; "
                            f"expected scalars only")
         if fmt == "ascii":
-            return _read_ascii(f, path, elements[:k], vertex, header_lines, last=k == len(elements) - 1)
+            return _read_ascii(f, path, elements[:k], vertex, header_lines, elements[k + 1:])
         return _read_binary(f, path, elements[:k], vertex, FORMATS[fmt], elements[k + 1:])
 
 
@@ -199,23 +201,25 @@ def _element_dtype(el: _Element, endian: str) -> np.dtype:
 def _read_binary(f, path, before, vertex, endian, after=()):
     offset = f.tell()
     for el in before:
-        if el.has_lists:
+        if el.has_lists and el.count:  # an element of no rows has no bytes, lists or not
             raise UcsError(f"{where(path, el.line)}: element {el.name!r} (with list properties) comes "
                            f"before 'vertex' in a binary PLY; expected 'vertex' first")
-        offset += el.count * _element_dtype(el, endian).itemsize
+        if el.count:
+            offset += el.count * _element_dtype(el, endian).itemsize
     dtype = _element_dtype(vertex, endian)
     needed = offset + vertex.count * dtype.itemsize
     size = os.fstat(f.fileno()).st_size
     if size < needed:
         raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices "
                        f"({needed} bytes up to their end), the file has {size} bytes")
-    if all(el.count == 0 or not el.has_lists for el in after):  # the file's whole size is known
-        whole = needed + sum(el.count * _element_dtype(el, endian).itemsize
-                             for el in after if el.count)
+    whole = _binary_end(f, path, needed, after, endian, size)
+    if whole is not None:  # the file's whole size is known
         extra = size - whole
-        # Whole vertices more than announced: a count lower than the data (other trailing bytes, a
-        # writer's padding or a final newline, are left alone as other readers do).
-        if extra > 0 and dtype.itemsize and extra % dtype.itemsize == 0:
+        # A vertex's bytes or more beyond the announced end: a count lower than the data (fewer
+        # trailing bytes, a writer's padding or a final newline, are left alone as other readers
+        # do). Where lists follow, their walk from a wrong offset ends anywhere, not only a whole
+        # number of vertices on.
+        if extra > 0 and dtype.itemsize and extra >= dtype.itemsize:
             raise UcsError(f"{where(path, vertex.line)}: the header announces {vertex.count} vertices "
                            f"({whole} bytes in all), the file has {size} bytes: {size - whole} more than "
                            "announced (a vertex count lower than the data?)")
@@ -224,7 +228,76 @@ def _read_binary(f, path, before, vertex, endian, after=()):
     return {n: rec[n].astype(c) for n, c in vertex.properties}  # native byte order
 
 
-def _read_ascii(f, path, before, vertex, header_lines, last=False):
+#: Runs of rows of one layout that :func:`_binary_end` walks before it gives up (a mesh whose
+#: polygons change size at almost every row): the file's end is then not checked.
+MAX_ROW_RUNS = 10_000
+
+
+def _binary_end(f, path, offset, after, endian, size) -> int | None:
+    """Where the elements ``after`` the vertices end, from ``offset`` (their lists' lengths
+    walked); None where that is not known (:data:`MAX_ROW_RUNS`). Rows that run past the file's
+    end are refused: a vertex count lower than the data starts the lists inside the vertices,
+    whose bytes, read as list lengths, almost never end where the file does."""
+    runs = [0]
+    for el in after:
+        if not el.count:
+            continue
+        if not el.has_lists:
+            offset += el.count * _element_dtype(el, endian).itemsize
+        else:
+            offset = _walk_rows(f, el, endian, offset, size, runs)
+            if offset is None:
+                return None
+        if offset > size:
+            raise UcsError(f"{where(path, el.line)}: the rows of element {el.name!r} after the vertices run past "
+                           f"the file's end ({size} bytes): a truncated file, or a vertex count lower than the data")
+    return offset
+
+
+def _walk_rows(f, el: _Element, endian: str, offset: int, size: int, runs: list) -> int | None:
+    """The offset after ``el``'s rows from ``offset`` (past ``size`` where they do not fit), or
+    None after :data:`MAX_ROW_RUNS` runs in all (``runs[0]`` counts them). A run: the rows whose
+    lists have the lengths of its first row's (a mesh of triangles is one), checked in one NumPy
+    pass."""
+    left, chunk = el.count, 1024
+    while left:
+        runs[0] += 1
+        if runs[0] > MAX_ROW_RUNS:
+            return None
+        fields, lengths, pos = [], {}, offset
+        for name, code in el.properties:  # the layout of the run's first row
+            if code is None:
+                count_code, item_code = el.list_types[name]
+                width = np.dtype(count_code).itemsize
+                f.seek(pos)
+                raw = f.read(width)
+                if len(raw) < width:
+                    return size + 1
+                n = int(np.frombuffer(raw, endian + count_code)[0])
+                if n < 0:
+                    return size + 1
+                lengths[name] = n
+                fields += [(name + "#n", endian + count_code), (name, endian + item_code, (n,))]
+                pos += width + n * np.dtype(item_code).itemsize
+            else:
+                fields.append((name, endian + code))
+                pos += np.dtype(code).itemsize
+        row = np.dtype(fields)
+        if offset + row.itemsize > size:
+            return size + 1
+        f.seek(offset)
+        rows = np.fromfile(f, dtype=row, count=min(left, chunk, (size - offset) // row.itemsize))
+        same = np.ones(len(rows), bool)
+        for name, n in lengths.items():
+            same &= rows[name + "#n"] == n
+        taken = len(rows) if same.all() else int(np.argmin(same))  # the first row is always of its layout
+        chunk = chunk * 2 if taken == len(rows) else max(16, 2 * taken)
+        offset += taken * row.itemsize
+        left -= taken
+    return offset
+
+
+def _read_ascii(f, path, before, vertex, header_lines, after=()):
     line_no = header_lines
     # Every vertex line holds at least one character and a separator per value: a count the
     # file's size cannot hold is refused before an array of that count is made.
@@ -258,20 +331,54 @@ def _read_ascii(f, path, before, vertex, header_lines, last=False):
             raise UcsError(f"{where(path, line_no)}: expected numbers, got {raw.strip()[:60]!r}") from None
     for j, (name, code) in enumerate(vertex.properties):
         _check_ascii_type(path, first, name, code, values[:, j])
-    if last:  # nothing may follow the last element but blank lines
-        for rest in iter(f.readline, b""):
-            line_no += 1
-            if rest.strip():
-                raise UcsError(f"{where(path, line_no)}: more data after the {vertex.count} vertices the header "
-                               f"announces (line {vertex.line}); expected the file to end (a vertex count "
-                               "lower than the data?)")
+    line_no = _check_ascii_rows(f, path, after, line_no, vertex)
+    for rest in iter(f.readline, b""):  # nothing may follow the last element but blank lines
+        line_no += 1
+        if rest.strip():
+            last = f"the {vertex.count} vertices" if not after else f"element {after[-1].name!r}"
+            raise UcsError(f"{where(path, line_no)}: more data after {last} the header announces; expected the "
+                           f"file to end (a vertex count lower than the data? line {vertex.line})")
     return {n: values[:, j].astype(c) for j, (n, c) in enumerate(vertex.properties)}
 
 
+def _check_ascii_rows(f, path, elements, line_no: int, vertex) -> int:
+    """Read past the rows of ``elements`` (those after the vertices), each checked to be one of
+    its element's (a list's length, then that many items): a vertex count lower than the data
+    would otherwise have its last vertices taken for the next element's rows. The last line read."""
+    for el in elements:
+        for _ in range(el.count):
+            raw = f.readline()
+            line_no += 1
+            if not raw:
+                raise UcsError(f"{path}: truncated: the file ends inside element {el.name!r}")
+            tokens, k = raw.split(), 0
+            for name, code in el.properties:
+                if code is None:
+                    n = tokens[k] if k < len(tokens) else b""
+                    if not n.isdigit():
+                        k = -1
+                        break
+                    k += 1 + int(n)
+                else:
+                    k += 1
+            if k != len(tokens):
+                shape = " ".join(n if c else f"{n}(list)" for n, c in el.properties)
+                raise UcsError(f"{where(path, line_no)}: expected a row of element {el.name!r} ({shape}), got "
+                               f"{raw.strip()[:60]!r} (a vertex count lower than the data? line {vertex.line})")
+    return line_no
+
+
 def _check_ascii_type(path, first: int, name, code, column) -> None:
-    """Refuse an ascii value its declared integer type cannot hold (300 in a uchar, 6.7 in an
-    int), naming its line, rather than wrap or truncate it."""
-    if code[0] not in "iu":
+    """Refuse an ascii value its declared type cannot hold (300 in a uchar, 6.7 in an int, 1e39 in
+    a float), naming its line, rather than wrap, truncate or overflow it (``inf`` and ``nan``
+    written as such are values a float holds)."""
+    if code[0] == "f":
+        top = float(np.finfo(code).max)
+        bad = np.flatnonzero(np.isfinite(column) & (np.abs(column) > top))
+        if bad.size:
+            i = int(bad[0])
+            raise UcsError(f"{where(path, first + i)}: vertex {i}'s {name} is {column[i]:g}, beyond what its "
+                           f"declared type ({np.dtype(code).name}) holds; expected a magnitude of at most {top:g}")
         return
     info = np.iinfo(code)
     bad = np.flatnonzero((column != np.floor(column)) | (column < info.min) | (column > info.max))

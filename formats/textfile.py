@@ -38,9 +38,17 @@ def read_lines(path) -> list[str]:
     return text.splitlines()
 
 
+def _plain_number(token: str) -> bool:
+    """Whether ``token`` could be a number in a C program's text: ASCII, no ``_`` (Python's
+    ``int``/``float`` also read ``1_000`` and other scripts' digits)."""
+    return token.isascii() and "_" not in token
+
+
 def parse_int(token: str, path, line: int, what: str) -> int:
-    """A non-negative integer."""
+    """A non-negative integer (in ASCII digits, without Python's ``1_000`` grouping)."""
     try:
+        if not _plain_number(token):
+            raise ValueError
         value = int(token)
     except ValueError:
         raise ScanError(f"{where(path, line)}: {what}: expected an integer, got {token!r}") from None
@@ -50,8 +58,10 @@ def parse_int(token: str, path, line: int, what: str) -> int:
 
 
 def parse_float(token: str, path, line: int, what: str) -> float:
-    """A finite number."""
+    """A finite number (as C's strtod reads it: Python's ``1_000`` grouping is not one)."""
     try:
+        if not _plain_number(token):
+            raise ValueError
         value = float(token)
     except ValueError:
         raise ScanError(f"{where(path, line)}: {what}: expected a number, got {token!r}") from None

@@ -14,8 +14,8 @@ from ucsnet_deploy.common.fsutil import check_apart, check_file_writable
 from ucsnet_deploy.formats import dtu_eval
 
 from . import points_eval
-from .evaluate import (check_ground_truth_dir, check_not_in_run, check_run_folder, evaluate_run, format_table,
-                       write_json)
+from .evaluate import (check_ground_truth_dir, check_not_in_other_run, check_not_in_run, check_run_folder, evaluate_run,
+                       format_table, write_json)
 
 OVERLAP = points_eval.OVERLAP_FRACTION
 EPILOG = f"""\
@@ -25,9 +25,10 @@ mean), each the mean distance over the distances below --max-dist, as the DTU be
 defines them; needs scipy (pip install 'ucsnet-deploy[eval]'). A ucs-synth scan has its
 ground-truth cloud in SCAN/gt_points.ply. A warning (also eval.json's points.warning) says
 where the clouds barely overlap, as clouds of two scenes, frames or units do: their bounding
-boxes apart, or the median accuracy distance over {OVERLAP:.0%} of the ground-truth cloud's
-bounding-box diagonal and over {points_eval.OVERLAP_SPACINGS:g} times its point spacing. Clouds of two scenes
-that share a frame and extent (two ucs-synth scenes of one family) may overlap that much.
+boxes apart, or the median accuracy distance over {OVERLAP:.0%} of the ground-truth cloud's box
+diagonal (its {points_eval.DIAGONAL_TRIM:.1%} outliers on each axis left out) and over
+{points_eval.OVERLAP_SPACINGS:g} times its point spacing. Clouds of two scenes that share a
+frame and extent (two ucs-synth scenes of one family) may overlap that much.
 
 DTU: --dtu DIR applies the benchmark's evaluation files for scan N (--scan-id N, default the
 number in a run folder named scanN); DIR is the benchmark's Points and SampleSet/MVS Data
@@ -127,6 +128,8 @@ def _main(args, clouds: bool, out: Path, own: bool):
         check_not_in_run(run, args.points, "--points")
     inputs = {"--gt": args.gt, "--points": args.points, "--dtu": args.dtu, **({} if own else {"RUN": run})}
     check_apart(out, inputs, "--json" if args.json else None)
+    if not own:
+        check_not_in_other_run(out)
     check_file_writable(out, f"--json {out}" if args.json else str(out), "the metrics")
     if own and (run / "report.json").is_file():  # the page redrawn at the end: its report must be readable
         from ucsnet_deploy.web.html_report import read_report

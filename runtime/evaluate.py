@@ -135,6 +135,19 @@ def check_run_folder(run_dir) -> None:
                        f"scan's output; expected one scan's folder in it (OUT/<scan>): {shown}{more}")
 
 
+def check_not_in_other_run(out) -> None:
+    """Refuse a ``--json`` inside another scan's ucs-run output (its ``eval.json`` or any file
+    there): that folder's report draws its ``eval.json`` as the figures of its own maps, and
+    ucs-run keeps it beside them, so one run's metrics would be shown as another's. (Inside
+    ``RUN`` itself, the refusal is :func:`ucsnet_deploy.common.fsutil.check_apart`'s.)"""
+    path = Path(os.path.abspath(out))
+    for folder in path.parents:  # ucs-run's own two folders, not any one of them (a 'depth' of the user's)
+        if (folder / RECORDS).is_dir() and (folder / "depth").is_dir():
+            raise UcsError(f"--json {out}: inside {folder}, another scan's ucs-run output, whose report would take "
+                           "these metrics for its own maps'; write them into RUN (its eval.json, the default) or "
+                           "apart from every run's folder")
+
+
 def check_ground_truth_dir(run_dir, gt) -> None:
     """:func:`check_not_in_run` of ``--gt`` as given and of the folder of ``<id>.pfm`` it means."""
     check_not_in_run(run_dir, gt, "--gt")

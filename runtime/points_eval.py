@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.numeric import stable_norm
 from ucsnet_deploy.common.tables import format_table
 from ucsnet_deploy.formats import dtu_eval
 from ucsnet_deploy.formats.ply_reader import read_ply_points
@@ -254,7 +255,7 @@ def distance_summary(d: np.ndarray, max_dist: float | None) -> dict:
 
 
 #: Clouds of one scene overlap: the median distance from a fused point to the ground truth stays
-#: within this fraction of the ground-truth cloud's bounding-box diagonal (measured on ucs-synth
+#: within this fraction of the ground-truth cloud's box diagonal (:func:`extent_diagonal`; measured on ucs-synth
 #: scenes of every family: at most 1 % with the bundled model; 2 to 7 % with the tests' random-
 #: weights model on planes and stereo scenes), or within :data:`OVERLAP_SPACINGS` times the
 #: ground truth's own point spacing, whichever is larger (a sparse ground truth: tens of points).
@@ -262,6 +263,17 @@ OVERLAP_FRACTION = 0.10
 OVERLAP_SPACINGS = 3.0
 #: Ground-truth points whose nearest neighbours give its point spacing.
 SPACING_SAMPLE = 10_000
+#: The diagonal the overlap is measured against is that of the box which leaves out this share
+#: of the ground truth's points at each end of each axis: a few stray points far away (a
+#: scanner's outliers) would otherwise make any cloud near enough.
+DIAGONAL_TRIM = 0.005
+
+
+def extent_diagonal(points: np.ndarray) -> float:
+    """The diagonal of ``points``' box without its :data:`DIAGONAL_TRIM` outliers on each side of
+    each axis (the whole box for a cloud too small to have any), computed without overflow."""
+    lo, hi = np.quantile(points, [DIAGONAL_TRIM, 1 - DIAGONAL_TRIM], axis=0)
+    return stable_norm(hi - lo)
 
 
 def _box(points: np.ndarray):
@@ -286,7 +298,8 @@ def cloud_overlap(fused: np.ndarray, gt: np.ndarray, acc_from: np.ndarray, d_acc
     """Whether the two (finite, non-empty) clouds overlap as two clouds of one scene do: their
     axis-aligned bounding boxes intersect, and the median accuracy distance (``d_acc``: those of
     the points ``acc_from`` to ``gt``, ``inf`` at or beyond ``max_dist``) is at most the
-    ``limit``: :data:`OVERLAP_FRACTION` of the ground truth's bounding-box diagonal or, where
+    ``limit``: :data:`OVERLAP_FRACTION` of the ground truth's (trimmed) box diagonal
+    (:func:`extent_diagonal`) or, where
     the median exceeds that, :data:`OVERLAP_SPACINGS` times its point spacing if that is larger.
 
     ``median_accuracy_distance`` is None where it is undefined (no point measured) or lies beyond
@@ -295,7 +308,7 @@ def cloud_overlap(fused: np.ndarray, gt: np.ndarray, acc_from: np.ndarray, d_acc
     ``warning: ``), None where the clouds overlap."""
     (flo, fhi), (glo, ghi) = _box(fused), _box(gt)
     boxes = bool(np.all(flo <= ghi) and np.all(glo <= fhi))
-    diagonal = float(np.linalg.norm(ghi - glo))
+    diagonal = extent_diagonal(gt)
     limit, spacing = OVERLAP_FRACTION * diagonal, None
     median, beyond = None, False
     if d_acc.size:
@@ -326,7 +339,8 @@ def cloud_overlap(fused: np.ndarray, gt: np.ndarray, acc_from: np.ndarray, d_acc
         spaced = f", and {OVERLAP_SPACINGS:g} times its point spacing ({spacing:.4g})" if spacing else ""
         out["warning"] = (f"the fused cloud barely overlaps the ground-truth cloud: the median distance from a "
                           f"fused point to the ground truth, {typical}, is over {OVERLAP_FRACTION:.0%} of the "
-                          f"ground-truth cloud's bounding-box diagonal ({diagonal:.4g}){spaced}")
+                          f"ground-truth cloud's box diagonal ({diagonal:.4g}, its {DIAGONAL_TRIM:.1%} outliers on "
+                          f"each axis left out){spaced}")
     if out["warning"]:
         out["warning"] += "; are both clouds of the same scene, in the same frame and unit?"
     return out

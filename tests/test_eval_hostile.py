@@ -18,6 +18,7 @@ import pytest
 
 from ucsnet_deploy.formats.pfm import write_pfm
 from ucsnet_deploy.formats.ply import write_ply
+from ucsnet_deploy.formats.ply_reader import read_ply_points
 
 from hostile_support import Untouched, assert_one_line_error, run_child, run_tool
 
@@ -307,6 +308,26 @@ def test_a_json_elsewhere_is_written(made, tmp_path, capsys):
     assert set(_strict_json(tmp_path / "new" / "m.json")["stages"]) == {"stage1", "stage2", "stage3"}
 
 
+@pytest.mark.parametrize("where_to", ["eval.json", "notes.json", "depth/m.json"])
+def test_a_json_inside_another_runs_folder_is_refused(made, tmp_path, capsys, where_to):
+    """Another run's page would draw these metrics as the figures of its own maps, and ucs-run,
+    rerunning that folder, keeps its eval.json."""
+    run, scan, _ = made
+    other, _, _ = make_run(tmp_path / "second")
+    (other / "records").mkdir()
+    before = Untouched(other)
+    target = other / where_to
+    rc, out, err = _eval(capsys, run, "--gt", scan, "--json", target)
+    assert_one_line_error(rc, err, "--json", target, f"inside {other}", "another scan's ucs-run output")
+    assert out == "" and not target.exists()
+    before.check()
+    # A folder of the user's with a 'depth' in it is not taken for a run's.
+    mine = tmp_path / "mine"
+    (mine / "depth").mkdir(parents=True)
+    rc, _, err = _eval(capsys, run, "--gt", scan, "--json", mine / "m.json")
+    assert rc == 0, err
+
+
 # --------------------------------------------------------------------------------------------
 # 5. the run's own maps are not ground truth
 
@@ -383,6 +404,59 @@ def test_a_ply_announcing_fewer_vertices_than_it_holds_is_refused(made, tmp_path
     assert _strict_json(tmp_path / "e.json")["points"]["ground_truth_points"] == 40
 
 
+def _mesh_ply(points, polygons, announced=None, ascii=False, before=b"") -> bytes:
+    """A cloud with a ``face`` element after its vertices (as meshing tools write it), its
+    polygons of any sizes; ``before``: header lines of elements ahead of the vertices."""
+    n = len(points) if announced is None else announced
+    fmt = "ascii" if ascii else "binary_little_endian"
+    head = (f"ply\nformat {fmt} 1.0\n".encode() + before
+            + f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+            f"element face {len(polygons)}\nproperty list uchar int vertex_indices\nend_header\n".encode())
+    if ascii:
+        return head + "".join(" ".join(f"{v:.6f}" for v in p) + "\n" for p in points).encode() + \
+            "".join(f"{len(f)} {' '.join(map(str, f))}\n" for f in polygons).encode()
+    faces = b"".join(np.uint8(len(f)).tobytes() + np.asarray(f, "<i4").tobytes() for f in polygons)
+    return head + np.asarray(points, "<f4").tobytes() + faces
+
+
+#: Triangles and quads in runs, as a mesh of both has them.
+POLYGONS = [[0, 1, 2]] * 3 + [[0, 1, 2, 3]] * 2 + [[4, 5, 6]] * 4 + [[1, 2, 3, 4]] + [[2, 3, 4]]
+
+
+@pytest.mark.parametrize("ascii", [False, True], ids=["binary", "ascii"])
+def test_a_ply_with_faces_after_fewer_vertices_than_it_holds_is_refused(made, tmp_path, capsys, ascii):
+    """The vertices left over after the count the header announces would be read as faces."""
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    pts = _cloud(50, 8)
+    path = tmp_path / "mesh.ply"
+    path.write_bytes(_mesh_ply(pts, POLYGONS, ascii=ascii))
+    rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
+    assert rc == 0, err  # the honest file: all 50 vertices, the faces walked to the file's end
+    assert _strict_json(tmp_path / "e.json")["points"]["ground_truth_points"] == 50
+    (tmp_path / "e.json").unlink()
+    for announced in (40, 49):
+        path.write_bytes(_mesh_ply(pts, POLYGONS, announced=announced, ascii=ascii))
+        rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
+        assert_one_line_error(rc, err, path, "vertex count lower than the data")
+        assert not (tmp_path / "e.json").exists()
+
+
+def test_a_binary_ply_with_an_empty_list_element_before_the_vertices_is_read(made, tmp_path, capsys):
+    """An element of no rows has no bytes: its lists do not keep the vertices' offset from being known."""
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    pts = _cloud(30, 9)
+    empty = b"element face 0\nproperty list uchar int vertex_indices\n"
+    path = tmp_path / "empty_first.ply"
+    path.write_bytes(_mesh_ply(pts, POLYGONS[:2], before=empty.replace(b"face", b"edge")))
+    assert np.array_equal(read_ply_points(path), pts.astype(np.float32).astype(np.float64))
+    one = b"element edge 1\nproperty list uchar int vertex_indices\n"
+    path.write_bytes(_mesh_ply(pts, POLYGONS[:2], before=one))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    assert_one_line_error(rc, err, path, "'edge'", "before 'vertex'")
+
+
 def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
     pytest.importorskip("scipy.spatial")
     run, _, _ = made
@@ -393,7 +467,8 @@ def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
     assert_one_line_error(rc, err, f"{path}:7", "'vertex' appears twice")
 
 
-@pytest.mark.parametrize("value, type_name", [("300", "uchar"), ("-1", "uchar"), ("6.7", "int"), ("1_0", "float")])
+@pytest.mark.parametrize("value, type_name", [("300", "uchar"), ("-1", "uchar"), ("6.7", "int"), ("1_0", "float"),
+                                              ("1e39", "float"), ("-4e38", "float32")])
 def test_an_ascii_value_its_declared_type_cannot_hold_is_refused_naming_its_line(made, tmp_path, capsys,
                                                                                  value, type_name):
     pytest.importorskip("scipy.spatial")

@@ -168,6 +168,32 @@ def test_clouds_whose_boxes_meet_but_whose_points_lie_apart_get_a_warning(tmp_pa
         assert p["overlap"]["median_accuracy_distance"] is None
 
 
+def _double_ply(path: Path, points: np.ndarray) -> Path:
+    """Binary little-endian, double x y z (as Open3D writes a float64 cloud)."""
+    head = f"ply\nformat binary_little_endian 1.0\nelement vertex {len(points)}\n" \
+        "property double x\nproperty double y\nproperty double z\nend_header\n"
+    path.write_bytes(head.encode() + np.asarray(points, "<f8").tobytes())
+    return path
+
+
+@pytest.mark.parametrize("far", [1e30, 1e300])
+def test_a_few_far_stray_ground_truth_points_do_not_hide_clouds_apart(tmp_path, capsys, far):
+    """The case above with 20 ground-truth points (0.1 %) thrown far away, as a scanner's strays
+    are: the ground truth's extent is that of its points, not of its strays, so the warning stands
+    (and their squares, past float range at 1e300, print no NumPy warning)."""
+    pytest.importorskip("scipy.spatial")
+    run = tmp_path / "out" / "scan"
+    _write(run / "fused.ply", _sphere(2000, 5.0, 1))
+    stray = np.random.default_rng(3).choice([-far, far], size=(20, 3))
+    gt = _double_ply(tmp_path / "gt.ply", np.concatenate([_sphere(20000, 100.0, 2), stray]))
+    rc, _, err = _eval(capsys, run, "--points", gt)
+    assert rc == 0, err
+    lines = _warnings(err)
+    assert len(lines) == 1 and "barely overlaps" in lines[0] and len(err.strip().splitlines()) == 1, err
+    o = _points(run)["overlap"]
+    assert o["ground_truth_diagonal"] == pytest.approx(2 * 100 * np.sqrt(3), rel=0.1)
+
+
 def test_the_same_fused_cloud_inside_a_near_ground_truth_gets_no_warning(tmp_path, capsys):
     """The counterpart of the case above: fused points on the ground truth's sphere (1 off)."""
     pytest.importorskip("scipy.spatial")

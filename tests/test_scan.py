@@ -124,6 +124,9 @@ def test_read_cam_parses_four_value_depth_line(tmp_path):
     (0, "extrinsics", "expected 'extrinsic'"),
     (2, "-0.0147429 0.999493 0.0282234", "expected 4 numbers"),
     (8, "0 2883.18 abc", "expected a number"),
+    (8, "0 2_883.18 619.072", "expected a number"),  # Python's float() reads 2_883.18; C's strtod does not
+    (11, "4_25 2.5", "expected a number"),
+    (11, "425 2.5 1_92", "DEPTH_NUM: expected a number"),
     (1, "nan 0.00747983 0.241939 -191.02", "finite"),
     (3, "-0.241605 -0.030951 inf 22.5401", "finite"),
     (4, "0 0 1 1", "not rigid"),
