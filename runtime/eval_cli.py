@@ -14,8 +14,8 @@ from ucsnet_deploy.common.fsutil import check_apart, check_file_writable
 from ucsnet_deploy.formats import dtu_eval
 
 from . import points_eval
-from .evaluate import (check_ground_truth_dir, check_not_in_other_run, check_not_in_run, check_run_folder, evaluate_run,
-                       format_table, write_json)
+from .evaluate import (check_ground_truth_dir, check_not_in_other_run, check_not_in_run, check_replaces_metrics,
+                       check_run_folder, evaluate_run, format_table, write_json)
 
 OVERLAP = points_eval.OVERLAP_FRACTION
 EPILOG = f"""\
@@ -130,6 +130,7 @@ def _main(args, clouds: bool, out: Path, own: bool):
     check_apart(out, inputs, "--json" if args.json else None)
     if not own:
         check_not_in_other_run(out)
+        check_replaces_metrics(out)
     check_file_writable(out, f"--json {out}" if args.json else str(out), "the metrics")
     if own and (run / "report.json").is_file():  # the page redrawn at the end: its report must be readable
         from ucsnet_deploy.web.html_report import read_report

@@ -148,6 +148,28 @@ def check_not_in_other_run(out) -> None:
                            "apart from every run's folder")
 
 
+#: Larger than any metrics file ucs-eval writes (a few kB per view).
+MAX_METRICS_BYTES = 64 << 20
+
+
+def check_replaces_metrics(out) -> None:
+    """Refuse a ``--json`` that is a file other than a metrics file ucs-eval wrote (a JSON object
+    with ``run`` and ``stages`` or ``points``): replacing it would lose someone's file, such as
+    an export's manifest.json given by a slip of the hand. (A link there is replaced, not what it
+    points at.)"""
+    path = Path(out)
+    if path.is_symlink() or not path.is_file():
+        return
+    try:  # a metrics file is small: a large one is not read to find that out
+        found = json.loads(path.read_bytes()) if path.stat().st_size <= MAX_METRICS_BYTES else None
+    except (OSError, ValueError):
+        found = None
+    if not (isinstance(found, dict) and "run" in found and ("stages" in found or "points" in found)):
+        raise UcsError(f"--json {out}: exists and is not a metrics file ucs-eval wrote (a JSON object with 'run' "
+                       "and 'stages' or 'points'); ucs-eval replaces only its own: give a new path, or remove "
+                       "the file first")
+
+
 def check_ground_truth_dir(run_dir, gt) -> None:
     """:func:`check_not_in_run` of ``--gt`` as given and of the folder of ``<id>.pfm`` it means."""
     check_not_in_run(run_dir, gt, "--gt")

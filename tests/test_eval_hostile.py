@@ -308,6 +308,25 @@ def test_a_json_elsewhere_is_written(made, tmp_path, capsys):
     assert set(_strict_json(tmp_path / "new" / "m.json")["stages"]) == {"stage1", "stage2", "stage3"}
 
 
+@pytest.mark.parametrize("content", [b'{"format": "ucsnet-deploy/export", "graphs": {}}', b"my notes\n", b"[1, 2]"])
+def test_a_json_that_is_someone_elses_file_is_not_replaced(made, tmp_path, capsys, content):
+    """An export's manifest.json given as --json by a slip of the hand stays as it was; an
+    earlier metrics file there is replaced."""
+    run, scan, gt_ply = made
+    target = tmp_path / "export" / "manifest.json"
+    target.parent.mkdir()
+    target.write_bytes(content)
+    rc, out, err = _eval(capsys, run, "--gt", scan, "--json", target)
+    assert_one_line_error(rc, err, "--json", target, "not a metrics file ucs-eval wrote")
+    assert target.read_bytes() == content and out == ""
+    mine = tmp_path / "m.json"
+    assert _eval(capsys, run, "--gt", scan, "--json", mine)[0] == 0
+    first = mine.read_bytes()
+    rc, _, err = _eval(capsys, run, "--points", gt_ply, "--json", mine)
+    assert rc == 0, err  # its own earlier file: replaced
+    assert mine.read_bytes() != first and "points" in _strict_json(mine)
+
+
 @pytest.mark.parametrize("where_to", ["eval.json", "notes.json", "depth/m.json"])
 def test_a_json_inside_another_runs_folder_is_refused(made, tmp_path, capsys, where_to):
     """Another run's page would draw these metrics as the figures of its own maps, and ucs-run,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 
 from ucsnet_deploy.common.cliargs import make_parser, number_type, size_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
@@ -36,6 +37,7 @@ POSITIVE = number_type(int, minimum=1)
 COUNT = number_type(int, minimum=0)
 
 
+DEFAULT_STEPS_PER_EPOCH = 250
 #: The most views a sample can have with any source of scenes: DTU's 49 cameras (a generated
 #: scene has 5: :func:`ucsnet_deploy.training.data.check_scene_views` holds them to that).
 MAX_VIEWS = 49
@@ -71,7 +73,9 @@ def build_parser():
     p.add_argument("--dtu", default=None, help="DTU training tree (Cameras/, Rectified/, Depths/) instead of generated scenes")
     p.add_argument("--steps", type=POSITIVE, default=6000, help="optimizer steps in all")
     p.add_argument("--batch", type=POSITIVE, default=2, help="samples per step")
-    p.add_argument("--steps-per-epoch", type=POSITIVE, default=250, help="steps between validation and checkpoints")
+    p.add_argument("--steps-per-epoch", type=POSITIVE, default=None,
+                   help=f"steps between validation and checkpoints (default: {DEFAULT_STEPS_PER_EPOCH}; with --resume, the "
+                        "checkpoint's)")
     p.add_argument("--scenes", type=POSITIVE, default=400, help="generated training scenes")
     p.add_argument("--val-scenes", type=COUNT, default=8, help="generated validation scenes")
     p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size")
@@ -165,6 +169,32 @@ def _check_options_apply(parser, args) -> None:
                        f"does); it reads {reads}")
 
 
+#: Options of one source of scenes (dest -> the option as written), refused with the others,
+#: which would pass over them without a word.
+PLANES_ONLY = {"scenes": "--scenes"}
+WORLD_ONLY = {"families": "--families", "val_families": "--val-families", "pool": "--pool", "reuse": "--reuse",
+              "legacy_fraction": "--legacy-fraction"}
+
+
+def _check_source_options(parser, args) -> None:
+    """Refuse, in training, an option of another source of scenes than the one trained on
+    (``--families ring`` without ``--generator world`` would train on the planes)."""
+    if args.validate or args.average:
+        return  # their options are _check_options_apply's
+    source = "--dtu" if args.dtu else f"--generator {args.generator}"
+    if args.dtu and args.generator != "planes":
+        raise UcsError(f"--dtu and --generator {args.generator}: give one source of training scenes")
+    foreign = {**({} if args.generator == "world" and not args.dtu else WORLD_ONLY),
+               **({} if args.generator == "planes" and not args.dtu else PLANES_ONLY),
+               **({"val_scenes": "--val-scenes"} if args.dtu else {})}
+    given = [flag for dest, flag in foreign.items() if getattr(args, dest) != parser.get_default(dest)]
+    if given:
+        why = {**{flag: "an option of --generator world" for flag in WORLD_ONLY.values()},
+               "--scenes": "an option of the planes generator (the default)",
+               "--val-scenes": "a DTU run validates on nothing while it trains"}
+        raise UcsError(f"training with {source} does not read " + "; ".join(f"{flag} ({why[flag]})" for flag in given))
+
+
 def _main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -176,6 +206,14 @@ def _main(argv=None):
         raise UcsError(f"--device {args.device}: applies to training; --validate and --average run on the CPU")
     if (args.pair or args.pair_downscale != 1) and not args.validate:
         raise UcsError("--pair: applies to --validate (a real pair scored beside the held-out family)")
+    if args.pair_downscale != 1 and not args.pair:
+        raise UcsError(f"--pair-downscale {args.pair_downscale}: applies to the pairs of --pair DIR; give one")
+    if args.validate and not args.out and len(args.validate) > 1 and not os.path.lexists(args.validate[-1]):
+        # --validate takes every path after it: OUT written last is taken for a checkpoint
+        *ckpts, last = args.validate
+        raise UcsError(f"{last}: no such checkpoint file; --validate takes every path after it as a checkpoint: "
+                       f"to write validation.json into {last}, give it first (ucs-train {last} --validate "
+                       f"{' '.join(ckpts)})")
     if args.render_workers and (args.generator != "world" or args.validate or args.average or args.dtu):
         raise UcsError("--render-workers: applies to training with --generator world (its rendered pool)")
     if args.average:
@@ -220,11 +258,15 @@ def _main(argv=None):
         from .data import check_scene_views
 
         check_scene_views(args.views)  # before any scene is rendered
+    _check_source_options(parser, args)
+    from dataclasses import replace
+
     from .train import TrainSettings, check_resume, check_training_out
 
     check_training_out(args.out, args.resume)  # before the scenes are rendered
 
-    settings = TrainSettings(steps=args.steps, batch=args.batch, steps_per_epoch=args.steps_per_epoch,
+    settings = TrainSettings(steps=args.steps, batch=args.batch,
+                             steps_per_epoch=args.steps_per_epoch or DEFAULT_STEPS_PER_EPOCH,
                              bf16=not args.no_bf16, seed=args.seed, threads=args.threads,
                              loss_in_intervals=args.loss_in_intervals, keep_checkpoints=args.keep_checkpoints,
                              warmup=args.warmup,
@@ -233,7 +275,12 @@ def _main(argv=None):
 
     check_device(args.device)  # before the scenes are rendered
     if args.resume:
-        check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
+        record = check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
+        recorded = (record.get("settings") or {}).get("steps_per_epoch") if isinstance(record.get("settings"), dict) \
+            else None
+        if args.steps_per_epoch is None and isinstance(recorded, int) and not isinstance(recorded, bool) \
+                and recorded >= 1:
+            settings = replace(settings, steps_per_epoch=recorded)  # the run's epochs go on as they were
     return _train_locked(args, settings)
 
 
@@ -264,9 +311,11 @@ def _train(args, settings) -> int:
     from .train import train
 
     w, h = args.size
+    data = {"views": args.views}
     if args.dtu:
         source = DtuSource(args.dtu, views=args.views)
         val = []
+        data.update(source="dtu", dtu=str(args.dtu))
     elif args.generator == "world":
         from ucsnet_deploy.synth.world import HELD_OUT_FAMILIES, TRAIN_FAMILIES
 
@@ -278,14 +327,18 @@ def _train(args, settings) -> int:
                              workers=args.render_workers)
         val = world_validation_samples(args.val_families or HELD_OUT_FAMILIES,
                                        range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), w, h, args.views)
+        data.update(source="world", size=[w, h], families=list(args.families or TRAIN_FAMILIES), pool=args.pool,
+                    reuse=args.reuse, legacy_fraction=args.legacy_fraction,
+                    val_families=list(args.val_families or HELD_OUT_FAMILIES), val_scenes=args.val_scenes)
     else:
         print(f"generating {args.scenes} training scenes at {w}x{h} ...")
         source = SyntheticSource(range(TRAIN_SEED_BASE + args.seed * 100_000, TRAIN_SEED_BASE + args.seed * 100_000 + args.scenes),
                                  width=w, height=h, views=args.views, log=print)
         val = SyntheticSource(range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), width=w, height=h,
                               views=args.views).fixed_samples()
+        data.update(source="planes", size=[w, h], scenes=args.scenes, val_scenes=args.val_scenes)
     try:
-        last = train(source, args.out, settings, resume=args.resume, val_samples=val)
+        last = train(source, args.out, settings, resume=args.resume, val_samples=val, data=data)
     finally:
         if hasattr(source, "close"):
             source.close()  # the render workers, where there are any

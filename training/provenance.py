@@ -35,13 +35,17 @@ def _write_json(info: dict, json_path: Path) -> None:
 
 
 def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=None,
-            inference: dict | None = None) -> dict:
+            inference: dict | None = None, validation=None) -> dict:
     """Copy ``ckpt`` to ``dest`` (whole, or only the weights) and write its provenance JSON;
     ``inference``: the settings the weights are to be run with, recorded in the file
-    (:data:`~ucsnet_deploy.models.checkpoint.INFERENCE_KEY`) and the JSON."""
+    (:data:`~ucsnet_deploy.models.checkpoint.INFERENCE_KEY`) and the JSON. ``validation``: the
+    file ``provenance["validation"]`` was read from, which neither output may replace."""
     json_path = Path(json_path) if json_path else Path(dest).with_suffix(".json")
     check_apart(dest, {"CKPT": ckpt}, "DEST")  # a copy over its own source would lose what it drops
-    check_apart(json_path, {"CKPT": ckpt, "DEST": dest}, "--json")
+    check_apart(json_path, {"CKPT": ckpt, "DEST": dest, **({"--validation": validation} if validation else {})},
+                "--json")
+    if validation:
+        check_apart(dest, {"--validation": validation}, "DEST")
     obj = read_checkpoint(ckpt)
     if not isinstance(obj, dict) or "model" not in obj:
         raise UcsError(f"{ckpt}: expected a checkpoint written by ucs-train (a dict with 'model')")
@@ -56,7 +60,7 @@ def publish(ckpt, dest, provenance: dict, weights_only: bool = False, json_path=
     _save(out, dest)
     history = obj.get("history", [])
     info = {**provenance, "file": dest.name, "source": str(ckpt), "step": int(obj.get("step", 0)),
-            "settings": obj.get("settings"), "history": history,
+            "settings": obj.get("settings"), "phases": obj.get("phases"), "history": history,
             "training_seconds_last_phase": history[-1]["seconds"] if history else None,
             "bytes": dest.stat().st_size, "sha256": sha256_file(dest)}
     if obj.get("averaged_from"):  # ucs-train --average: the checkpoints it is the mean of
@@ -103,7 +107,8 @@ def main(argv=None):
         except (OSError, ValueError) as exc:
             raise UcsError(f"--validation {args.validation}: cannot be read as JSON ({exc})") from None
     info = publish(args.ckpt, args.dest, prov, args.weights_only, args.json,
-                   {"interval_scale": args.interval_scale} if args.interval_scale is not None else None)
+                   {"interval_scale": args.interval_scale} if args.interval_scale is not None else None,
+                   validation=args.validation)
     print(f"wrote {args.dest} ({info['bytes'] / 2**20:.1f} MiB, step {info['step']}) and its provenance")
     return 0
 

@@ -299,8 +299,9 @@ def _load_optimizer(opt, state, path, names=None) -> None:
                        "moments cannot be otherwise)")
 
 
-def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
-    """Load the checkpoint ``resume`` into ``model`` and ``opt``; its ``(step, history)``. Refused,
+def load_resume(resume, model, opt, steps: int) -> tuple[int, list, dict]:
+    """Load the checkpoint ``resume`` into ``model`` and ``opt``; its ``(step, history, record)``,
+    ``record`` the run's own keys (``settings``, ``phases``, ``partial_epoch``) as found. Refused,
     naming the file and key: weights that are not finite or not UCS-Net's, a ``step`` that is not
     a count, a ``history`` that is not a list of epoch records, an optimizer state that does not
     fit, and a ``step`` at or past ``steps`` (nothing would be trained, nor written)."""
@@ -309,8 +310,9 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
     check_weights(state, resume)
     match_state_dict(model, state, resume)
     recorded_settings(obj, resume)  # an inference record ucs-export would refuse, refused here too
-    step, history = 0, []
+    step, history, record = 0, [], {}
     if isinstance(obj, dict):
+        record = {k: obj[k] for k in ("settings", "phases", "partial_epoch") if k in obj}
         step = obj.get("step", 0)
         if isinstance(step, bool) or not isinstance(step, int) or step < 0:
             raise CheckpointError(f"{resume}: key 'step' is {_shown(step)}, expected a whole number >= 0 "
@@ -324,7 +326,7 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list]:
             _load_optimizer(opt, obj["optimizer"], resume, [n for n, _ in model.named_parameters()])
     if step >= steps:
         raise UcsError(f"{resume} is at step {step}, --steps {steps} leaves nothing to train: give a larger --steps")
-    return step, list(history)
+    return step, list(history), record
 
 
 def _model_and_optimizer(settings: TrainSettings, config: UCSNetConfig | None = None, device="cpu"):
@@ -333,10 +335,11 @@ def _model_and_optimizer(settings: TrainSettings, config: UCSNetConfig | None = 
     return model, torch.optim.Adam(model.parameters(), lr=settings.lr, betas=(0.9, 0.999))
 
 
-def check_resume(resume, settings: TrainSettings, config: UCSNetConfig | None = None) -> None:
+def check_resume(resume, settings: TrainSettings, config: UCSNetConfig | None = None) -> dict:
     """Refuse, before any scene is generated, a checkpoint :func:`train` could not continue
-    (:func:`load_resume`); it is loaded into a network of its own."""
-    load_resume(resume, *_model_and_optimizer(settings, config), settings.steps)
+    (:func:`load_resume`); it is loaded into a network of its own. Its run keys (``settings``,
+    ``phases``, ``partial_epoch``)."""
+    return load_resume(resume, *_model_and_optimizer(settings, config), settings.steps)[2]
 
 
 def _sound_precision(model, settings: TrainSettings, log) -> TrainSettings:
@@ -362,25 +365,62 @@ def _sound_precision(model, settings: TrainSettings, log) -> TrainSettings:
     return replace(settings, fp32_stages=tuple(sorted(set(settings.fp32_stages) | set(defects))))
 
 
+def sample_rng(seed: int, step: int, attempt: int = 0) -> np.random.Generator:
+    """The generator a step's samples are drawn with: a function of the run's seed, the step and
+    the attempt at it (a skipped update retries with other samples), so that a resumed run draws
+    what the uninterrupted run drew (with sources whose draws depend on nothing else: the planes
+    and DTU; the world generator's pool of rendered scenes is not saved, and starts afresh)."""
+    return np.random.default_rng([seed, step, attempt])
+
+
+#: The settings of a phase that a resume with other values notes (the rest: where to write, how
+#: many threads).
+NOTED_SETTINGS = ("batch", "lr_batch16", "warmup", "steps_per_epoch", "bf16", "seed", "fp32_stages",
+                  "loss_in_intervals", "device")
+
+
+def _phase_changes(record: dict, settings: TrainSettings, data: dict | None) -> list[str]:
+    """What this phase changes against the checkpoint's last one (``record``: its run keys), as
+    ``name: before -> now``; nothing where the checkpoint records no phase (an older file)."""
+    phases = record.get("phases")
+    last = phases[-1] if isinstance(phases, list) and phases and isinstance(phases[-1], dict) else None
+    if last is None:
+        return []
+    before = {**(last.get("settings") or {}), **(last.get("data") or {})}
+    now = {**asdict(settings), **(data or {})}
+    keys = [k for k in NOTED_SETTINGS if k in before] + [k for k in (data or {}) if k in before]
+    return [f"{k} {_listed(before[k])} -> {_listed(now[k])}" for k in keys if _listed(before[k]) != _listed(now[k])]
+
+
+def _listed(value):
+    return list(value) if isinstance(value, (list, tuple)) else value
+
+
 def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None = None,
-          resume=None, val_samples=(), log=print) -> Path:
-    """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last checkpoint."""
+          resume=None, val_samples=(), log=print, data: dict | None = None) -> Path:
+    """Train on ``source`` (an object with ``sample(rng, batch) -> list[dict]``); returns the last
+    checkpoint. ``data``: what the samples are (generator, size, views, ...), recorded with the
+    settings in the checkpoint's ``phases``, one entry per run that trained it."""
     out_dir = Path(out_dir)
     check_training_out(out_dir, resume)
     out_dir.mkdir(parents=True, exist_ok=True)
     if settings.threads:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
-    rng = np.random.default_rng(settings.seed)
     check_device(settings.device)
     model, opt = _model_and_optimizer(settings, config, settings.device)
-    step = 0
-    history = []
+    step, history, record = 0, [], {}
     if resume:
-        step, history = load_resume(resume, model, opt, settings.steps)
-        rng = np.random.default_rng([settings.seed, step])
+        step, history, record = load_resume(resume, model, opt, settings.steps)
         log(f"resumed from {resume} at step {step}")
     settings = _sound_precision(model, settings, log)
+    changes = _phase_changes(record, settings, data)
+    if changes:
+        log(f"note: this phase changes {'; '.join(changes)} (the checkpoint's phases keep each one's)")
+    phases = list(record.get("phases") or []) if isinstance(record.get("phases"), list) else []
+    phases.append({"from_step": step, "settings": asdict(settings), "data": dict(data or {}),
+                   **({"resumed_from": str(resume)} if resume else {})})
+    partial = _partial_epoch(record.get("partial_epoch"), step)
     model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
     model.fp32_stages = set(settings.fp32_stages)
     model.train()
@@ -391,7 +431,8 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
     bar = tqdm(total=settings.steps, initial=step, unit="step", disable=None)
     try:
         with _stop_requests() as stop:
-            _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, step, history, t0, stop)
+            _train_steps(model, opt, source, settings, val_samples, out_dir, bar, step, history, t0, stop,
+                         phases, partial)
     finally:
         bar.close()
         model.autocast_dtype = None
@@ -425,22 +466,35 @@ def _stop_requests():
             signal.signal(sig, handler)
 
 
-def _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, step, history, t0, stop=()):
+def _train_steps(model, opt, source, settings, val_samples, out_dir, bar, step, history, t0, stop=(),
+                 phases=(), partial=None):
     """The training loop of :func:`train`. Where ``stop`` has been asked (:func:`_stop_requests`),
     the steps since the last epoch are saved (``last.ckpt``, and ``step{N}.ckpt`` with
-    ``keep_checkpoints``) and KeyboardInterrupt is raised."""
+    ``keep_checkpoints``), with the epoch's losses so far (``partial_epoch``, which a resume
+    at that step takes up, so that the epoch's record covers all its steps), and
+    KeyboardInterrupt is raised."""
     last = out_dir / "last.ckpt"
-    losses = []
-    skipped = in_a_row = 0  # updates skipped this epoch, and in a row
+    losses = list(partial["losses"]) if partial else []
+    skipped = partial["skipped_updates"] if partial else 0  # updates skipped this epoch
+    in_a_row = 0  # and in a row
     saved = step
+    phases = list(phases)
+
+    def save():
+        if phases:
+            phases[-1]["to_step"] = step
+        _save(model, opt, out_dir, settings, step, history, phases,
+              {"step": step, "losses": losses, "skipped_updates": skipped} if losses or skipped else None)
+
     while step < settings.steps:
         if stop:
             if step > saved:
-                _save(model, opt, out_dir, settings, step, history)
+                save()
                 bar.write(f"stopped ({stop[0]}) at step {step}: wrote {last}")
             raise KeyboardInterrupt
         for g in opt.param_groups:
             g["lr"] = learning_rate(step, settings)
+        rng = sample_rng(settings.seed, step, in_a_row)
         imgs, K, E, gt, dmin, dmax = _batch_tensors(source.sample(rng, settings.batch), settings.device)
         outs = model(imgs, K, E, dmin, dmax)
         unit = (dmax - dmin) / model.config.depth_interval_factor if settings.loss_in_intervals else None
@@ -469,7 +523,7 @@ def _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, s
         losses.append(float(loss.detach()))
         bar.update(1)
         if step % settings.steps_per_epoch == 0 or step == settings.steps:
-            epoch = math.ceil(step / settings.steps_per_epoch)
+            epoch = _last_epoch(history) + 1  # numbered on across phases, whatever their epoch lengths
             rec = {"epoch": epoch, "step": step, "loss": float(np.mean(losses)),
                    "lr": learning_rate(step - 1, settings), "seconds": time.perf_counter() - t0}
             if skipped:
@@ -481,7 +535,7 @@ def _train_steps(model, opt, source, settings, rng, val_samples, out_dir, bar, s
                 model.autocast_dtype = torch.bfloat16 if settings.bf16 else None
             history.append(rec)
             bar.write(json.dumps(rec))
-            _save(model, opt, out_dir, settings, step, history)
+            save()
             saved = step
 
 
@@ -501,11 +555,36 @@ def check_trained_weights(model, step: int, last: Path) -> None:
                        "rate, or check the optimizer state it was resumed from)")
 
 
-def _save(model, opt, out_dir: Path, settings: TrainSettings, step: int, history) -> None:
+def _partial_epoch(partial, step: int) -> dict | None:
+    """A checkpoint's ``partial_epoch`` where it is of its ``step`` and well formed (losses: finite
+    numbers), else None: a record the run cannot take up is left out, the epoch then counts the
+    steps from here."""
+    if not isinstance(partial, dict) or partial.get("step") != step:
+        return None
+    losses, skipped = partial.get("losses"), partial.get("skipped_updates", 0)
+    if not isinstance(losses, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                               and math.isfinite(x) for x in losses):
+        return None
+    if isinstance(skipped, bool) or not isinstance(skipped, int) or skipped < 0:
+        return None
+    return {"step": step, "losses": [float(x) for x in losses], "skipped_updates": skipped}
+
+
+def _last_epoch(history) -> int:
+    """The number of the last epoch ``history`` records (0 for none)."""
+    numbers = [h["epoch"] for h in history if isinstance(h.get("epoch"), int) and not isinstance(h["epoch"], bool)]
+    return max(numbers, default=0)
+
+
+def _save(model, opt, out_dir: Path, settings: TrainSettings, step: int, history, phases=(), partial=None) -> None:
+    """``last.ckpt``: the official keys (``epoch``: the last completed epoch's number), the step,
+    the history, this phase's settings, every phase's (``phases``) and, saved mid-epoch, the
+    epoch's losses so far (``partial_epoch``)."""
     last = out_dir / "last.ckpt"
     check_trained_weights(model, step, last)  # never a checkpoint that no loader would take
-    save_checkpoint(model, last, epoch=math.ceil(step / settings.steps_per_epoch), optimizer=opt, step=step,
-                    history=history, settings=asdict(settings))
+    extra = {"partial_epoch": partial} if partial else {}
+    save_checkpoint(model, last, epoch=_last_epoch(history), optimizer=opt, step=step,
+                    history=history, settings=asdict(settings), phases=list(phases), **extra)
     if settings.keep_checkpoints:
         with atomic_path(out_dir / f"step{step}.ckpt") as tmp:  # never half-written, never through a link
             shutil.copyfile(last, tmp)

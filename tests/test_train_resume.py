@@ -1,0 +1,154 @@
+"""A run stopped and resumed is the run that was not stopped: the same samples, weights, history
+(its epochs numbered on, an interrupted epoch's loss over all its steps) and a record of each
+phase's settings; options of another source of scenes are refused, not passed over."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+
+import pytest
+import torch
+
+from ucsnet_deploy.training import cli as train_cli
+from ucsnet_deploy.training import train as train_mod
+from ucsnet_deploy.training.data import SyntheticSource
+from ucsnet_deploy.training.train import TrainSettings, train
+
+from hostile_support import assert_one_line_error, run_tool
+
+SETTINGS = dict(steps=4, batch=1, steps_per_epoch=2, bf16=False, seed=3, threads=1, warmup=2)
+DATA = {"source": "planes", "size": [64, 64], "views": 3}
+
+
+def _source():
+    return SyntheticSource(range(3), width=64, height=64, views=3)
+
+
+class _StopAfter:
+    """A source that asks the run to stop once ``n`` samples have been drawn (as Ctrl-C would
+    between two steps), recording what each step drew."""
+
+    def __init__(self, source, n, stop):
+        self.source, self.n, self.stop, self.drawn = source, n, stop, []
+
+    def sample(self, rng, batch):
+        out = self.source.sample(rng, batch)
+        self.drawn.append([(s["images"][0, 0, 0, 0].item(), s["depth_min"]) for s in out])
+        if self.n is not None and len(self.drawn) >= self.n:
+            self.stop.append("SIGINT")
+        return out
+
+
+def _run(tmp_path, name, stop_after=None, resume=None, log=print, **kw):
+    stop = []
+
+    @contextlib.contextmanager
+    def requests():
+        yield stop
+
+    source = _StopAfter(_source(), stop_after, stop)
+    settings = TrainSettings(**{**SETTINGS, **kw})
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(train_mod, "_stop_requests", requests)
+        try:
+            train(source, tmp_path / name, settings, resume=resume, data=DATA, log=log)
+        except KeyboardInterrupt:
+            pass
+    return torch.load(tmp_path / name / "last.ckpt", weights_only=True), source.drawn
+
+
+def _call(main, argv, capsys):
+    capsys.readouterr()
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _without_times(history):
+    return [{k: v for k, v in h.items() if k != "seconds"} for h in history]
+
+
+def test_a_run_stopped_mid_epoch_and_resumed_is_the_run_that_was_not_stopped(tmp_path):
+    straight, drawn = _run(tmp_path, "straight")
+    first, drawn_a = _run(tmp_path, "stopped", stop_after=3)
+    assert first["step"] == 3 and len(first["history"]) == 1  # stopped inside epoch 2
+    assert first["partial_epoch"]["step"] == 3 and len(first["partial_epoch"]["losses"]) == 1
+    resumed, drawn_b = _run(tmp_path, "stopped", resume=tmp_path / "stopped" / "last.ckpt")
+    assert drawn_a + drawn_b == drawn  # the same samples, step by step
+    assert resumed["step"] == 4 and "partial_epoch" not in resumed
+    for k, v in straight["model"].items():
+        assert torch.equal(v, resumed["model"][k]), k
+    # Epoch 2's loss is the mean over its two steps, one before the stop and one after.
+    assert _without_times(resumed["history"]) == _without_times(straight["history"])
+    assert resumed["epoch"] == straight["epoch"] == 2
+    phases = resumed["phases"]
+    assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 3), (3, 4)]
+    assert all(p["data"] == DATA for p in phases) and phases[1]["resumed_from"].endswith("last.ckpt")
+
+
+def test_epochs_are_numbered_on_when_a_phase_changes_their_length_and_changes_are_noted(tmp_path):
+    first, _ = _run(tmp_path, "run")
+    said = []
+    again, _ = _run(tmp_path, "run", resume=tmp_path / "run" / "last.ckpt", log=said.append, steps=7,
+                    steps_per_epoch=3, batch=2)
+    assert [h["epoch"] for h in again["history"]] == [1, 2, 3, 4]  # epochs at steps 2, 4, then 6 and 7
+    assert [h["step"] for h in again["history"]] == [2, 4, 6, 7] and again["epoch"] == 4
+    note = next(line for line in said if line.startswith("note:"))
+    assert "batch 1 -> 2" in note and "steps_per_epoch 2 -> 3" in note and "seed" not in note
+    assert [p["settings"]["batch"] for p in again["phases"]] == [1, 2]  # each phase keeps its own
+
+
+def test_the_cli_takes_the_checkpoints_epoch_length_on_resume(tmp_path, capsys):
+    out = tmp_path / "run"
+    base = [str(out), "--scenes", "2", "--val-scenes", "0", "--size", "64x64", "--batch", "1", "--threads", "1",
+            "--no-bf16", "--warmup", "2"]
+    assert train_cli.main([*base, "--steps", "2", "--steps-per-epoch", "1"]) == 0
+    assert train_cli.main([*base, "--steps", "4", "--resume", str(out / "last.ckpt")]) == 0
+    obj = torch.load(out / "last.ckpt", weights_only=True)
+    assert [h["epoch"] for h in obj["history"]] == [1, 2, 3, 4] and obj["settings"]["steps_per_epoch"] == 1
+    assert obj["phases"][0]["data"] == {"views": 3, "source": "planes", "size": [64, 64], "scenes": 2,
+                                        "val_scenes": 0}
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["--families", "ring"], ["--families", "--generator world"]),
+    (["--pool", "4"], ["--pool", "--generator world"]),
+    (["--val-families", "garden"], ["--val-families"]),
+    (["--generator", "world", "--scenes", "10"], ["--scenes", "planes generator"]),
+    (["--dtu", "DTU", "--generator", "world"], ["--dtu", "--generator world", "one source"]),
+    (["--dtu", "DTU", "--val-scenes", "3"], ["--val-scenes", "DTU"]),
+])
+def test_an_option_of_another_source_of_scenes_is_refused(tmp_path, capsys, argv, needles):
+    argv = [a.replace("DTU", str(tmp_path / "dtu")) for a in argv]
+    rc, _, err = run_tool("ucs-train", [str(tmp_path / "out"), "--steps", "1", *argv], capsys)
+    assert_one_line_error(rc, err, *needles)
+    assert not (tmp_path / "out").exists()
+
+
+def test_validate_with_out_written_last_says_to_give_it_first(tmp_path, capsys):
+    ckpt = tmp_path / "a.ckpt"
+    ckpt.write_bytes(b"")
+    rc, _, err = run_tool("ucs-train", ["--validate", str(ckpt), str(tmp_path / "vout")], capsys)
+    assert_one_line_error(rc, err, "vout", "give it first", f"ucs-train {tmp_path / 'vout'} --validate {ckpt}")
+    rc, _, err = run_tool("ucs-train", ["--validate", str(ckpt), "--pair-downscale", "2"], capsys)
+    assert_one_line_error(rc, err, "--pair-downscale 2", "--pair DIR")
+
+
+def test_publishing_refuses_to_write_over_the_validation_it_reads(tmp_path, capsys):
+    from ucsnet_deploy.training import provenance
+
+    first, _ = _run(tmp_path, "run")
+    val = tmp_path / "validation.json"
+    val.write_text(json.dumps({"tables": {}}))
+    ckpt = tmp_path / "run" / "last.ckpt"
+    for argv in ([ckpt, tmp_path / "pub.ckpt", "--json", val],  # the provenance over it
+                 [ckpt, val, "--json", tmp_path / "p.json"]):  # the weights over it
+        rc, _, err = _call(provenance.main, [*argv, "--validation", val], capsys)
+        assert_one_line_error(rc, err, str(val), "--validation")
+        assert json.loads(val.read_text()) == {"tables": {}}
+    rc, _, err = _call(provenance.main, [str(tmp_path / "run" / "last.ckpt"), str(tmp_path / "pub.ckpt"),
+                                            "--validation", str(val)], capsys)
+    assert rc == 0, err
+    info = json.loads((tmp_path / "pub.json").read_text())
+    assert info["validation"] == {"tables": {}} and info["phases"][0]["data"] == DATA
