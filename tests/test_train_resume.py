@@ -152,3 +152,38 @@ def test_publishing_refuses_to_write_over_the_validation_it_reads(tmp_path, caps
     assert rc == 0, err
     info = json.loads((tmp_path / "pub.json").read_text())
     assert info["validation"] == {"tables": {}} and info["phases"][0]["data"] == DATA
+
+
+@pytest.mark.parametrize("mode", ["--average", "--validate"])
+def test_average_and_validate_refuse_a_folder_of_someone_elses(tmp_path, capsys, mode):
+    first, _ = _run(tmp_path, "run")
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    ckpt = tmp_path / "run" / "last.ckpt"
+    rc, _, err = run_tool("ucs-train", [out, mode, ckpt, ckpt], capsys)
+    assert_one_line_error(rc, err, str(out), "notes.txt", "ucs-train does not write")
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_a_resume_whose_optimizer_lost_its_moments_is_refused(tmp_path, capsys):
+    first, _ = _run(tmp_path, "run")
+    first["optimizer"]["state"] = {}
+    torch.save(first, tmp_path / "emptied.ckpt")
+    base = ["--scenes", "2", "--val-scenes", "0", "--size", "64x64", "--batch", "1", "--threads", "1", "--no-bf16"]
+    rc, _, err = run_tool("ucs-train", [tmp_path / "again", "--steps", "6", *base, "--resume", tmp_path / "emptied.ckpt"],
+                          capsys)
+    assert_one_line_error(rc, err, "emptied.ckpt", "'optimizer'", "empty at step 4")
+    assert not (tmp_path / "again").exists()
+
+
+def test_fine_tuning_weights_that_record_inference_settings_says_the_new_ones_do_not(tmp_path):
+    from ucsnet_deploy.models.checkpoint import INFERENCE_KEY
+
+    first, _ = _run(tmp_path, "run")
+    first[INFERENCE_KEY] = {"interval_scale": 1.75}
+    torch.save(first, tmp_path / "tuned.ckpt")
+    said = []
+    again, _ = _run(tmp_path, "next", resume=tmp_path / "tuned.ckpt", log=said.append, steps=5)
+    assert any("interval_scale 1.75" in line and "do not" in line for line in said), said
+    assert INFERENCE_KEY not in again

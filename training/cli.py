@@ -74,8 +74,8 @@ def build_parser():
     p.add_argument("--steps", type=POSITIVE, default=6000, help="optimizer steps in all")
     p.add_argument("--batch", type=POSITIVE, default=2, help="samples per step")
     p.add_argument("--steps-per-epoch", type=POSITIVE, default=None,
-                   help=f"steps between validation and checkpoints (default: {DEFAULT_STEPS_PER_EPOCH}; with --resume, the "
-                        "checkpoint's)")
+                   help=f"steps between validation and checkpoints (default: {DEFAULT_STEPS_PER_EPOCH}; with "
+                        "--resume, the checkpoint's)")
     p.add_argument("--scenes", type=POSITIVE, default=400, help="generated training scenes")
     p.add_argument("--val-scenes", type=COUNT, default=8, help="generated validation scenes")
     p.add_argument("--size", type=size_type(32), default=(160, 128), help="training image size")
@@ -225,7 +225,11 @@ def _main(argv=None):
             import torch
 
             torch.set_num_threads(args.threads)
+        from .train import check_folder_of_ucs_train
+
+        check_folder_of_ucs_train(args.out, "average")  # before it is locked (its lock: a file in it)
         with _folder_lock(args.out, "average"):
+            check_folder_of_ucs_train(args.out, "average")
             written = average_checkpoints(args.average, args.out)
         print(f"wrote {written} (mean of {len(args.average)} checkpoints)")
         return 0
@@ -247,6 +251,10 @@ def _main(argv=None):
             import torch
 
             torch.set_num_threads(args.threads)
+        from .train import check_folder_of_ucs_train
+
+        if args.out:
+            check_folder_of_ucs_train(args.out, "validate")
         with _folder_lock(args.out, "validation") if args.out else contextlib.nullcontext():
             main_validate(args.validate, (w, h), args.val_scenes, views=args.views, pairs=args.pair,
                           pair_downscale=args.pair_downscale, families=args.val_families,

@@ -31,8 +31,8 @@ from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import CheckpointError, UcsError
 from ucsnet_deploy.common.fsutil import atomic_path
 from ucsnet_deploy.models import UCSNet, save_checkpoint
-from ucsnet_deploy.models.checkpoint import (ABSURD_WEIGHT, check_weights, extract_state_dict, match_state_dict,
-                                             read_checkpoint, recorded_settings, tensor_kind_problem)
+from ucsnet_deploy.models.checkpoint import (ABSURD_WEIGHT, INFERENCE_KEY, check_weights, extract_state_dict,
+                                             match_state_dict, read_checkpoint, recorded_settings, tensor_kind_problem)
 
 STAGE_WEIGHTS = (0.5, 1.0, 2.0)
 
@@ -144,6 +144,25 @@ def _usable_update(loss, model) -> bool:
 TRAINING_OUT_FILES = ("last.ckpt", "average.ckpt", "validation.json")
 
 
+def check_folder_of_ucs_train(out_dir, mode: str = "train") -> bool:
+    """Refuse an ``OUT`` that is not a folder or holds what ucs-train does not write (hidden
+    names aside: its lock files and temporaries): anything else is someone's, and ``mode``
+    ("train", "average", "validate") would add its files among them. Whether OUT exists."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UcsError(f"{out_dir}: exists and is not a directory; OUT is the folder ucs-train writes to")
+    if not out_dir.is_dir():
+        return False
+    foreign = sorted(p.name for p in out_dir.iterdir()
+                     if not (p.name.startswith(".") or p.name in TRAINING_OUT_FILES
+                             or (p.name.startswith("step") and p.name.endswith(".ckpt"))))
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise UcsError(f"{out_dir}: holds {len(foreign)} entr{'y' if len(foreign) == 1 else 'ies'} ucs-train does "
+                       f"not write ({shown}); {mode} into an empty folder, or a folder of ucs-train's")
+    return True
+
+
 def check_training_out(out_dir, resume=None) -> None:
     """Refuse an ``OUT`` that holds another run's checkpoints: training would write its own
     ``last.ckpt`` over them and mix its ``step{N}.ckpt`` among theirs. Continuing the run in it
@@ -158,19 +177,8 @@ def check_training_out(out_dir, resume=None) -> None:
             raise UcsError(f"--resume {resume}: is {non_file_kind(os.stat(resume).st_mode)}, not a regular file; "
                            "expected a checkpoint file")
         raise UcsError(f"--resume {resume}: no such checkpoint file" + (" (a directory)" if Path(resume).is_dir() else ""))
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UcsError(f"{out_dir}: exists and is not a directory; OUT is the folder the checkpoints are written to")
-    if not out_dir.is_dir():
+    if not check_folder_of_ucs_train(out_dir, "train"):
         return
-    # What ucs-train writes there (hidden names: its lock files and temporaries); anything else
-    # is someone's, and a run would add its checkpoints among them.
-    foreign = sorted(p.name for p in out_dir.iterdir()
-                     if not (p.name.startswith(".") or p.name in TRAINING_OUT_FILES
-                             or (p.name.startswith("step") and p.name.endswith(".ckpt"))))
-    if foreign:
-        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
-        raise UcsError(f"{out_dir}: holds {len(foreign)} entr{'y' if len(foreign) == 1 else 'ies'} ucs-train does "
-                       f"not write ({shown}); train into an empty folder, or a folder of ucs-train's")
     held = sorted(p.name for p in out_dir.glob("*.ckpt") if p.name == "last.ckpt" or p.name.startswith("step"))
     if held and not (resume is not None and Path(resume).resolve().parent == out_dir.resolve()):
         shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
@@ -312,7 +320,7 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list, dict]:
     recorded_settings(obj, resume)  # an inference record ucs-export would refuse, refused here too
     step, history, record = 0, [], {}
     if isinstance(obj, dict):
-        record = {k: obj[k] for k in ("settings", "phases", "partial_epoch") if k in obj}
+        record = {k: obj[k] for k in ("settings", "phases", "partial_epoch", INFERENCE_KEY) if k in obj}
         step = obj.get("step", 0)
         if isinstance(step, bool) or not isinstance(step, int) or step < 0:
             raise CheckpointError(f"{resume}: key 'step' is {_shown(step)}, expected a whole number >= 0 "
@@ -322,8 +330,13 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list, dict]:
         if not isinstance(history, list) or not all(isinstance(h, dict) for h in history):
             raise CheckpointError(f"{resume}: key 'history' is {_shown(history)}, expected a list of epoch "
                                   "records (dicts)")
-        if obj.get("optimizer") is not None:
-            _load_optimizer(opt, obj["optimizer"], resume, [n for n, _ in model.named_parameters()])
+        optimizer = obj.get("optimizer")
+        if isinstance(optimizer, dict) and optimizer.get("state") == {} and step > 0:
+            raise CheckpointError(f"{resume}: key 'optimizer': its 'state' is empty at step {step} (Adam's moments of "
+                                  "the steps done are missing, and would restart from zero); expected the optimizer "
+                                  "state ucs-train saves, or 'optimizer': None to resume with fresh moments")
+        if optimizer is not None:
+            _load_optimizer(opt, optimizer, resume, [n for n, _ in model.named_parameters()])
     if step >= steps:
         raise UcsError(f"{resume} is at step {step}, --steps {steps} leaves nothing to train: give a larger --steps")
     return step, list(history), record
@@ -413,6 +426,11 @@ def train(source, out_dir, settings: TrainSettings, config: UCSNetConfig | None 
     if resume:
         step, history, record = load_resume(resume, model, opt, settings.steps)
         log(f"resumed from {resume} at step {step}")
+        if isinstance(record.get(INFERENCE_KEY), dict):
+            shown = ", ".join(f"{k} {v}" for k, v in record[INFERENCE_KEY].items())
+            log(f"note: {resume} records the settings its weights are run with ({shown}); the checkpoints of "
+                "this run do not (they were chosen for the weights as they were): validate them (ucs-train "
+                "--validate) and record settings with the provenance helper's --interval-scale")
     settings = _sound_precision(model, settings, log)
     changes = _phase_changes(record, settings, data)
     if changes:
