@@ -335,3 +335,15 @@ def test_a_folder_holding_the_current_folder_is_not_replaced(tmp_path, monkeypat
     with atomic_directory(here / "new") as tmp:
         (tmp / "a").write_text("x")
     assert (here / "new" / "a").read_text() == "x"
+
+
+def test_a_folder_that_is_no_previous_output_is_refused_naming_what_it_holds(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("notes.txt", "photo.jpg"):
+        (out / name).write_text("mine\n")
+    with pytest.raises(UcsError) as err:
+        check_replaceable(out, is_replaceable=lambda p: False)
+    msg = str(err.value)
+    assert "not a previous output" in msg and "notes.txt" in msg and "photo.jpg" in msg
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "photo.jpg"]

@@ -228,7 +228,7 @@ def sgbm_table(pair) -> dict:
 def format_tables(result: dict, sgbm: dict) -> str:
     run_with = (f", planes {','.join(map(str, result['planes']))}, lambda {result['interval_scale']:g}"
                 if "interval_scale" in result else "")
-    lines = [f"checkpoint {result['checkpoint']} ({result['seconds']:.0f} s{run_with})"]
+    lines = [f"checkpoint {result['checkpoint']} (scored in {result['seconds']:.0f} s{run_with})"]
     head = f"  {'set':<22}{'stage':<8}{'median rel':>11}{'<1%':>8}{'<2%':>8}{'<5%':>8}"
     lines.append(head)
 
