@@ -3,8 +3,10 @@
 :mod:`.ply` reads back what this toolkit writes; this module reads the clouds others write, such
 as the DTU benchmark's STL reference clouds (binary little-endian, float ``x y z`` and more
 properties, sometimes a ``face`` element after the vertices). Only the ``vertex`` element is
-read; elements after it are ignored, elements before it are skipped (in a binary file only
-where their properties are scalars, so that their size is known).
+read; elements before it are skipped (in a binary file only where they have no rows with
+lists, so that their size is known); those after it are read past to the file's end (ascii rows
+checked to be theirs, binary lists walked), so that a header announcing fewer vertices than the
+data is refused rather than measuring part of the cloud.
 
 Convention: points are returned in the file's own frame and unit, float64 ``(N, 3)``, in file
 order. Header lines in messages are 1-based.
@@ -104,16 +106,19 @@ def _read_header(f, path):
             if not elements:
                 raise UcsError(f"{where(path, number)}: a property before any 'element' line")
             el = elements[-1]
+            name = tokens[-1] if len(tokens) in (3, 5) else None
+            if name is not None and any(n == name for n, _ in el.properties):
+                raise UcsError(f"{where(path, number)}: property {name!r} of element {el.name!r} appears twice")
             if len(tokens) == 5 and tokens[1] == "list":
                 if tokens[2] not in SCALAR_TYPES or tokens[3] not in SCALAR_TYPES:
                     raise UcsError(f"{where(path, number)}: unknown list types in {' '.join(tokens)!r}")
-                el.properties.append((tokens[4], None))
-                el.list_types[tokens[4]] = (SCALAR_TYPES[tokens[2]], SCALAR_TYPES[tokens[3]])
+                if SCALAR_TYPES[tokens[2]][0] not in "iu":
+                    raise UcsError(f"{where(path, number)}: a list's count type is {tokens[2]!r}; expected an integer "
+                                   "type (uchar, int, ...)")
+                el.properties.append((name, None))
+                el.list_types[name] = (SCALAR_TYPES[tokens[2]], SCALAR_TYPES[tokens[3]])
             elif len(tokens) == 3 and tokens[1] in SCALAR_TYPES:
-                if any(name == tokens[2] for name, _ in el.properties):
-                    raise UcsError(f"{where(path, number)}: property {tokens[2]!r} of element "
-                                   f"{el.name!r} appears twice")
-                el.properties.append((tokens[2], SCALAR_TYPES[tokens[1]]))
+                el.properties.append((name, SCALAR_TYPES[tokens[1]]))
             else:
                 raise UcsError(f"{where(path, number)}: expected 'property TYPE NAME' with TYPE one of "
                                f"{', '.join(sorted(set(SCALAR_TYPES)))}, or 'property list COUNT_TYPE "
@@ -213,13 +218,14 @@ def _read_binary(f, path, before, vertex, endian, after=()):
         raise UcsError(f"{path}: truncated: the header announces {vertex.count} vertices "
                        f"({needed} bytes up to their end), the file has {size} bytes")
     whole = _binary_end(f, path, needed, after, endian, size)
+    walked = any(el.count and el.has_lists for el in after)
     if whole is not None:  # the file's whole size is known
         extra = size - whole
         # A vertex's bytes or more beyond the announced end: a count lower than the data (fewer
         # trailing bytes, a writer's padding or a final newline, are left alone as other readers
         # do). Where lists follow, their walk from a wrong offset ends anywhere, not only a whole
         # number of vertices on.
-        if extra > 0 and dtype.itemsize and extra >= dtype.itemsize:
+        if extra > 0 and dtype.itemsize and (extra >= dtype.itemsize if walked else extra % dtype.itemsize == 0):
             raise UcsError(f"{where(path, vertex.line)}: the header announces {vertex.count} vertices "
                            f"({whole} bytes in all), the file has {size} bytes: {size - whole} more than "
                            "announced (a vertex count lower than the data?)")
@@ -231,6 +237,8 @@ def _read_binary(f, path, before, vertex, endian, after=()):
 #: Runs of rows of one layout that :func:`_binary_end` walks before it gives up (a mesh whose
 #: polygons change size at almost every row): the file's end is then not checked.
 MAX_ROW_RUNS = 10_000
+#: Rows :func:`_walk_rows` reads at a time (memory stays flat on a mesh of millions of faces).
+MAX_CHUNK_ROWS = 1 << 20
 
 
 def _binary_end(f, path, offset, after, endian, size) -> int | None:
@@ -274,13 +282,14 @@ def _walk_rows(f, el: _Element, endian: str, offset: int, size: int, runs: list)
                 if len(raw) < width:
                     return size + 1
                 n = int(np.frombuffer(raw, endian + count_code)[0])
-                if n < 0:
+                pos += width + n * np.dtype(item_code).itemsize
+                if n < 0 or pos > size:  # before a row of that size is laid out
                     return size + 1
                 lengths[name] = n
-                fields += [(name + "#n", endian + count_code), (name, endian + item_code, (n,))]
-                pos += width + n * np.dtype(item_code).itemsize
+                k = len(lengths)  # fields named by position: a property's name may be anything
+                fields += [(f"count{k}", endian + count_code), (f"items{k}", endian + item_code, (n,))]
             else:
-                fields.append((name, endian + code))
+                fields.append((f"scalar{len(fields)}", endian + code))
                 pos += np.dtype(code).itemsize
         row = np.dtype(fields)
         if offset + row.itemsize > size:
@@ -288,10 +297,10 @@ def _walk_rows(f, el: _Element, endian: str, offset: int, size: int, runs: list)
         f.seek(offset)
         rows = np.fromfile(f, dtype=row, count=min(left, chunk, (size - offset) // row.itemsize))
         same = np.ones(len(rows), bool)
-        for name, n in lengths.items():
-            same &= rows[name + "#n"] == n
+        for k, n in enumerate(lengths.values()):
+            same &= rows[f"count{k + 1}"] == n
         taken = len(rows) if same.all() else int(np.argmin(same))  # the first row is always of its layout
-        chunk = chunk * 2 if taken == len(rows) else max(16, 2 * taken)
+        chunk = min(chunk * 2, MAX_CHUNK_ROWS) if taken == len(rows) else max(16, 2 * taken)
         offset += taken * row.itemsize
         left -= taken
     return offset
@@ -374,7 +383,8 @@ def _check_ascii_type(path, first: int, name, code, column) -> None:
     written as such are values a float holds)."""
     if code[0] == "f":
         top = float(np.finfo(code).max)
-        bad = np.flatnonzero(np.isfinite(column) & (np.abs(column) > top))
+        with np.errstate(over="ignore"):
+            bad = np.flatnonzero(np.isfinite(column) & ~np.isfinite(column.astype(code)))
         if bad.size:
             i = int(bad[0])
             raise UcsError(f"{where(path, first + i)}: vertex {i}'s {name} is {column[i]:g}, beyond what its "

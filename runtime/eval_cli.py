@@ -65,7 +65,8 @@ def build_parser():
     p.add_argument("--units", default=None,
                    help="the scene's unit of depth, for the printed columns (e.g. mm; default unknown, "
                         f"{dtu_eval.UNITS} with --dtu)")
-    p.add_argument("--json", default=None, help="where to write the metrics (default RUN/eval.json, replaced as a whole)")
+    p.add_argument("--json", default=None, help="where to write the metrics (default RUN/eval.json, replaced as a whole); an existing file there "
+                        "must be empty or an earlier metrics file, and not inside another scan's ucs-run output")
     return p
 
 

@@ -154,11 +154,11 @@ MAX_METRICS_BYTES = 64 << 20
 
 def check_replaces_metrics(out) -> None:
     """Refuse a ``--json`` that is a file other than a metrics file ucs-eval wrote (a JSON object
-    with ``run`` and ``stages`` or ``points``): replacing it would lose someone's file, such as
-    an export's manifest.json given by a slip of the hand. (A link there is replaced, not what it
-    points at.)"""
+    with ``run`` and ``stages`` or ``points``) or an empty one (as ``mktemp`` makes): replacing it
+    would lose someone's file, such as an export's manifest.json given by a slip of the hand. (A
+    link there is replaced, not what it points at.)"""
     path = Path(out)
-    if path.is_symlink() or not path.is_file():
+    if path.is_symlink() or not path.is_file() or path.stat().st_size == 0:  # an empty one: mktemp's
         return
     try:  # a metrics file is small: a large one is not read to find that out
         found = json.loads(path.read_bytes()) if path.stat().st_size <= MAX_METRICS_BYTES else None

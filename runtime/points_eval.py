@@ -271,7 +271,9 @@ DIAGONAL_TRIM = 0.005
 
 def extent_diagonal(points: np.ndarray) -> float:
     """The diagonal of ``points``' box without its :data:`DIAGONAL_TRIM` outliers on each side of
-    each axis (the whole box for a cloud too small to have any), computed without overflow."""
+    each axis (quantiles, interpolated: a little inside the whole box even for a small cloud),
+    its length taken without overflow (inf only where the box's sides themselves exceed float
+    range)."""
     lo, hi = np.quantile(points, [DIAGONAL_TRIM, 1 - DIAGONAL_TRIM], axis=0)
     return stable_norm(hi - lo)
 

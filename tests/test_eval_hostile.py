@@ -320,6 +320,7 @@ def test_a_json_that_is_someone_elses_file_is_not_replaced(made, tmp_path, capsy
     assert_one_line_error(rc, err, "--json", target, "not a metrics file ucs-eval wrote")
     assert target.read_bytes() == content and out == ""
     mine = tmp_path / "m.json"
+    mine.write_bytes(b"")  # an empty file (mktemp's) is taken
     assert _eval(capsys, run, "--gt", scan, "--json", mine)[0] == 0
     first = mine.read_bytes()
     rc, _, err = _eval(capsys, run, "--points", gt_ply, "--json", mine)
@@ -423,18 +424,19 @@ def test_a_ply_announcing_fewer_vertices_than_it_holds_is_refused(made, tmp_path
     assert _strict_json(tmp_path / "e.json")["points"]["ground_truth_points"] == 40
 
 
-def _mesh_ply(points, polygons, announced=None, ascii=False, before=b"") -> bytes:
+def _mesh_ply(points, polygons, announced=None, ascii=False, before=b"", count="uchar") -> bytes:
     """A cloud with a ``face`` element after its vertices (as meshing tools write it), its
     polygons of any sizes; ``before``: header lines of elements ahead of the vertices."""
     n = len(points) if announced is None else announced
     fmt = "ascii" if ascii else "binary_little_endian"
     head = (f"ply\nformat {fmt} 1.0\n".encode() + before
             + f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
-            f"element face {len(polygons)}\nproperty list uchar int vertex_indices\nend_header\n".encode())
+            f"element face {len(polygons)}\nproperty list {count} int vertex_indices\nend_header\n".encode())
     if ascii:
         return head + "".join(" ".join(f"{v:.6f}" for v in p) + "\n" for p in points).encode() + \
             "".join(f"{len(f)} {' '.join(map(str, f))}\n" for f in polygons).encode()
-    faces = b"".join(np.uint8(len(f)).tobytes() + np.asarray(f, "<i4").tobytes() for f in polygons)
+    code = {"uchar": "<u1", "uint": "<u4", "int": "<i4"}[count]
+    faces = b"".join(np.asarray(len(f), code).tobytes() + np.asarray(f, "<i4").tobytes() for f in polygons)
     return head + np.asarray(points, "<f4").tobytes() + faces
 
 
@@ -442,20 +444,22 @@ def _mesh_ply(points, polygons, announced=None, ascii=False, before=b"") -> byte
 POLYGONS = [[0, 1, 2]] * 3 + [[0, 1, 2, 3]] * 2 + [[4, 5, 6]] * 4 + [[1, 2, 3, 4]] + [[2, 3, 4]]
 
 
-@pytest.mark.parametrize("ascii", [False, True], ids=["binary", "ascii"])
-def test_a_ply_with_faces_after_fewer_vertices_than_it_holds_is_refused(made, tmp_path, capsys, ascii):
-    """The vertices left over after the count the header announces would be read as faces."""
+@pytest.mark.parametrize("ascii, count", [(False, "uchar"), (False, "uint"), (False, "int"), (True, "uchar")],
+                         ids=["binary", "binary-uint-counts", "binary-int-counts", "ascii"])
+def test_a_ply_with_faces_after_fewer_vertices_than_it_holds_is_refused(made, tmp_path, capsys, ascii, count):
+    """The vertices left over after the count the header announces would be read as faces (their
+    bytes read as list lengths: up to 4e9 with 4-byte counts)."""
     pytest.importorskip("scipy.spatial")
     run, _, _ = made
     pts = _cloud(50, 8)
     path = tmp_path / "mesh.ply"
-    path.write_bytes(_mesh_ply(pts, POLYGONS, ascii=ascii))
+    path.write_bytes(_mesh_ply(pts, POLYGONS, ascii=ascii, count=count))
     rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
     assert rc == 0, err  # the honest file: all 50 vertices, the faces walked to the file's end
     assert _strict_json(tmp_path / "e.json")["points"]["ground_truth_points"] == 50
     (tmp_path / "e.json").unlink()
     for announced in (40, 49):
-        path.write_bytes(_mesh_ply(pts, POLYGONS, announced=announced, ascii=ascii))
+        path.write_bytes(_mesh_ply(pts, POLYGONS, announced=announced, ascii=ascii, count=count))
         rc, _, err = _eval(capsys, run, "--points", path, "--json", tmp_path / "e.json")
         assert_one_line_error(rc, err, path, "vertex count lower than the data")
         assert not (tmp_path / "e.json").exists()
@@ -476,6 +480,18 @@ def test_a_binary_ply_with_an_empty_list_element_before_the_vertices_is_read(mad
     assert_one_line_error(rc, err, path, "'edge'", "before 'vertex'")
 
 
+def test_float32s_largest_value_as_printed_is_read_and_a_list_named_twice_is_refused(made, tmp_path, capsys):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    path = tmp_path / "big.ply"
+    path.write_bytes(_ply_bytes(None, ascii_rows=["3.4028235e+38 1 2", "1 2 3"]))  # float32's max, 8 digits
+    assert read_ply_points(path)[0, 0] == float(np.finfo(np.float32).max)
+    twice = b"element face 0\nproperty list uchar int vertex_indices\nproperty list uchar int vertex_indices\n"
+    path.write_bytes(_ply_bytes(_cloud(10, 4), extra_element=twice))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    assert_one_line_error(rc, err, f"{path}:9", "'vertex_indices'", "appears twice")
+
+
 def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
     pytest.importorskip("scipy.spatial")
     run, _, _ = made
@@ -487,7 +503,7 @@ def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("value, type_name", [("300", "uchar"), ("-1", "uchar"), ("6.7", "int"), ("1_0", "float"),
-                                              ("1e39", "float"), ("-4e38", "float32")])
+                                              ("1e39", "float"), ("-3.41e38", "float32")])
 def test_an_ascii_value_its_declared_type_cannot_hold_is_refused_naming_its_line(made, tmp_path, capsys,
                                                                                  value, type_name):
     pytest.importorskip("scipy.spatial")

@@ -99,6 +99,16 @@ def test_epochs_are_numbered_on_when_a_phase_changes_their_length_and_changes_ar
     assert [p["settings"]["batch"] for p in again["phases"]] == [1, 2]  # each phase keeps its own
 
 
+def test_a_checkpoint_from_before_phases_were_kept_is_compared_by_its_settings(tmp_path):
+    first, _ = _run(tmp_path, "run")
+    del first["phases"]
+    torch.save(first, tmp_path / "old.ckpt")
+    said = []
+    again, _ = _run(tmp_path, "next", resume=tmp_path / "old.ckpt", log=said.append, steps=5, warmup=5)
+    assert any(line.startswith("note:") and "warmup 2 -> 5" in line for line in said), said
+    assert len(again["phases"]) == 1 and again["phases"][0]["from_step"] == 4
+
+
 def test_the_cli_takes_the_checkpoints_epoch_length_on_resume(tmp_path, capsys):
     out = tmp_path / "run"
     base = [str(out), "--scenes", "2", "--val-scenes", "0", "--size", "64x64", "--batch", "1", "--threads", "1",
@@ -118,6 +128,7 @@ def test_the_cli_takes_the_checkpoints_epoch_length_on_resume(tmp_path, capsys):
     (["--generator", "world", "--scenes", "10"], ["--scenes", "planes generator"]),
     (["--dtu", "DTU", "--generator", "world"], ["--dtu", "--generator world", "one source"]),
     (["--dtu", "DTU", "--val-scenes", "3"], ["--val-scenes", "DTU"]),
+    (["--dtu", "DTU", "--size", "640x480"], ["--size", "DTU"]),
 ])
 def test_an_option_of_another_source_of_scenes_is_refused(tmp_path, capsys, argv, needles):
     argv = [a.replace("DTU", str(tmp_path / "dtu")) for a in argv]

@@ -186,12 +186,13 @@ def _check_source_options(parser, args) -> None:
         raise UcsError(f"--dtu and --generator {args.generator}: give one source of training scenes")
     foreign = {**({} if args.generator == "world" and not args.dtu else WORLD_ONLY),
                **({} if args.generator == "planes" and not args.dtu else PLANES_ONLY),
-               **({"val_scenes": "--val-scenes"} if args.dtu else {})}
+               **({"val_scenes": "--val-scenes", "size": "--size"} if args.dtu else {})}
     given = [flag for dest, flag in foreign.items() if getattr(args, dest) != parser.get_default(dest)]
     if given:
         why = {**{flag: "an option of --generator world" for flag in WORLD_ONLY.values()},
                "--scenes": "an option of the planes generator (the default)",
-               "--val-scenes": "a DTU run validates on nothing while it trains"}
+               "--val-scenes": "a DTU run validates on nothing while it trains",
+               "--size": "DTU's images are trained at their own size"}
         raise UcsError(f"training with {source} does not read " + "; ".join(f"{flag} ({why[flag]})" for flag in given))
 
 
@@ -211,8 +212,8 @@ def _main(argv=None):
     if args.validate and not args.out and len(args.validate) > 1 and not os.path.lexists(args.validate[-1]):
         # --validate takes every path after it: OUT written last is taken for a checkpoint
         *ckpts, last = args.validate
-        raise UcsError(f"{last}: no such checkpoint file; --validate takes every path after it as a checkpoint: "
-                       f"to write validation.json into {last}, give it first (ucs-train {last} --validate "
+        raise UcsError(f"{last}: no such checkpoint file; --validate takes every path after it as a checkpoint "
+                       f"(if {last} is where validation.json is to go, give it first: ucs-train {last} --validate "
                        f"{' '.join(ckpts)})")
     if args.render_workers and (args.generator != "world" or args.validate or args.average or args.dtu):
         raise UcsError("--render-workers: applies to training with --generator world (its rendered pool)")

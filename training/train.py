@@ -394,15 +394,20 @@ NOTED_SETTINGS = ("batch", "lr_batch16", "warmup", "steps_per_epoch", "bf16", "s
 
 def _phase_changes(record: dict, settings: TrainSettings, data: dict | None) -> list[str]:
     """What this phase changes against the checkpoint's last one (``record``: its run keys), as
-    ``name: before -> now``; nothing where the checkpoint records no phase (an older file)."""
+    ``name before -> now``; against its ``settings`` where it records no phases (an older file),
+    nothing where it records neither."""
     phases = record.get("phases")
     last = phases[-1] if isinstance(phases, list) and phases and isinstance(phases[-1], dict) else None
-    if last is None:
-        return []
-    before = {**(last.get("settings") or {}), **(last.get("data") or {})}
+    if last is None:  # a checkpoint from before phases were kept: its settings are the last phase's
+        last = {"settings": record.get("settings")}
+    before = {**_as_dict(last.get("settings")), **_as_dict(last.get("data"))}
     now = {**asdict(settings), **(data or {})}
     keys = [k for k in NOTED_SETTINGS if k in before] + [k for k in (data or {}) if k in before]
     return [f"{k} {_listed(before[k])} -> {_listed(now[k])}" for k in keys if _listed(before[k]) != _listed(now[k])]
+
+
+def _as_dict(value) -> dict:
+    return value if isinstance(value, dict) else {}
 
 
 def _listed(value):
