@@ -58,7 +58,7 @@ def main(argv=None):
                      sgbm=args.sgbm, log=lambda line: print(line, file=sys.stderr), nonoccluded=args.nonoccluded)
     w, h = s["size"]
     print(f"wrote {args.out}: 2 views {w}x{h}, depths {s['depth_bounds'][0]:.6g}-{s['depth_bounds'][1]:.6g} "
-          f"(from {s['disparity_bounds_from']})")
+          f"in the baseline's unit (mm in Middlebury; from {s['disparity_bounds_from']})")
     if s.get("ground_truth_pixels"):
         print(f"ground truth: {s['ground_truth_pixels']} pixels of view 0 (depth_gt/00000000.pfm, gt_points.ply)")
     if "sgbm" in s:

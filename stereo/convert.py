@@ -407,8 +407,9 @@ def load_pair(folder, downscale: int = 1, disparity_range=None, nonoccluded: boo
             inside = float(((depth[known] >= d_min) & (depth[known] <= d_max)).mean())
             summary["ground_truth_in_range"] = inside
             if inside < 0.99:
-                log(f"warning: {1 - inside:.1%} of the ground truth lies outside the depth range "
-                    f"{d_min:.6g}-{d_max:.6g} ({source}); the network cannot reach those depths")
+                log(f"warning: {1 - inside:.1%} of the ground truth lies outside the depths the network searches, "
+                    f"{d_min:.6g}-{d_max:.6g} (the cams' DEPTH_MIN and the published rule's depth max, from "
+                    f"{source}); it cannot reach those depths")
     return Pair(images, [K0, K1], [E0, E1], d_min, interval, depth, summary)
 
 

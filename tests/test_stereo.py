@@ -429,7 +429,7 @@ def test_a_range_that_leaves_ground_truth_out_is_warned_about(good_pair, tmp_pat
     lo = float(np.quantile(s_depth[np.isfinite(s_depth)], 0.5))  # the farther half falls outside
     rc, _, err = run_tool("ucs-stereo", [good_pair, "--out", tmp_path / "scan", f"--disparity-range={lo},{lo + 30}"],
                           capsys)
-    assert rc == 0 and "warning:" in err and "outside the depth range" in err, err
+    assert rc == 0 and "warning:" in err and "outside the depths the network searches" in err, err
     summary = json.loads((tmp_path / "scan" / "stereo.json").read_text())
     assert summary["ground_truth_in_range"] < 0.99
 

@@ -499,7 +499,7 @@ def _train_steps(model, opt, source, settings, val_samples, out_dir, bar, step, 
     last = out_dir / "last.ckpt"
     losses = list(partial["losses"]) if partial else []
     skipped = partial["skipped_updates"] if partial else 0  # updates skipped this epoch
-    in_a_row = 0  # and in a row
+    in_a_row = partial["attempt"] if partial else 0  # and in a row: the attempt at this step
     saved = step
     phases = list(phases)
 
@@ -507,7 +507,8 @@ def _train_steps(model, opt, source, settings, val_samples, out_dir, bar, step, 
         if phases:
             phases[-1]["to_step"] = step
         _save(model, opt, out_dir, settings, step, history, phases,
-              {"step": step, "losses": losses, "skipped_updates": skipped} if losses or skipped else None)
+              {"step": step, "losses": losses, "skipped_updates": skipped, "attempt": in_a_row}
+              if losses or skipped else None)
 
     while step < settings.steps:
         if stop:
@@ -584,13 +585,14 @@ def _partial_epoch(partial, step: int) -> dict | None:
     steps from here."""
     if not isinstance(partial, dict) or partial.get("step") != step:
         return None
-    losses, skipped = partial.get("losses"), partial.get("skipped_updates", 0)
+    losses = partial.get("losses")
     if not isinstance(losses, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                                and math.isfinite(x) for x in losses):
         return None
-    if isinstance(skipped, bool) or not isinstance(skipped, int) or skipped < 0:
+    counts = {k: partial.get(k, 0) for k in ("skipped_updates", "attempt")}
+    if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in counts.values()):
         return None
-    return {"step": step, "losses": [float(x) for x in losses], "skipped_updates": skipped}
+    return {"step": step, "losses": [float(x) for x in losses], **counts}
 
 
 def _last_epoch(history) -> int:
