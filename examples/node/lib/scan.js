@@ -41,24 +41,23 @@ function pyStr(token) {
   return `${quote}${body}${quote}`;
 }
 
-// What Python's float() reads (formats/textfile.py parse_float): an optional sign, then decimal
-// digits with an optional point and an optional exponent, '_' allowed between two digits
-// ('1_000.5'), or inf, infinity, nan in any case (read, then refused as not finite, as
-// parse_float does). Not read: '0x1', '0b1', '1e', '.', '1__0', ''. (Python also reads digits of
-// other scripts, such as '\u0663'; this reads ASCII digits only.)
-const PY_DIGITS = '\\d(?:_?\\d)*';
+// What formats/textfile.py parse_float reads (Python's float() on ASCII without '_', as C's
+// strtod reads numbers): an optional sign, then decimal digits with an optional point and an
+// optional exponent, or inf, infinity, nan in any case (read, then refused as not finite, as
+// parse_float does). Not read: '1_000.5', '0x1', '0b1', '1e', '.', '', digits of other scripts.
+const PY_DIGITS = '[0-9]+';
 const PY_FLOAT = new RegExp(`^[+-]?(?:(?:${PY_DIGITS}(?:\\.(?:${PY_DIGITS})?)?|\\.${PY_DIGITS})(?:[eE][+-]?${PY_DIGITS})?` +
   '|inf|infinity|nan)$', 'i');
-// What Python's int() reads (formats/textfile.py parse_int): an optional sign, digits, '_' between two.
+// What formats/textfile.py parse_int reads: an optional sign, ASCII digits.
 const PY_INT = new RegExp(`^[+-]?${PY_DIGITS}$`);
 
-// A finite number, read with Python's float() grammar (the same value: both round the decimal
+// A finite number, read with parse_float's grammar (the same value: both round the decimal
 // correctly to float64); messages as parse_float's.
 function number(token, file, line, what) {
   if (token === undefined || !PY_FLOAT.test(token)) {
     throw new ScanError(`${file}:${line}: ${what}: expected a number, got ${token === undefined ? 'nothing' : pyStr(token)}`);
   }
-  const v = Number(token.replace(/_/g, ''));
+  const v = Number(token);
   if (!Number.isFinite(v)) throw new ScanError(`${file}:${line}: ${what}: expected a finite number, got ${pyStr(token)}`);
   return v;
 }
@@ -68,7 +67,7 @@ function integer(token, file, line, what) {
   if (token === undefined || !PY_INT.test(token)) {
     throw new ScanError(`${file}:${line}: ${what}: expected an integer, got ${token === undefined ? 'nothing' : pyStr(token)}`);
   }
-  const v = Number(token.replace(/_/g, ''));
+  const v = Number(token);
   if (v < 0) throw new ScanError(`${file}:${line}: ${what}: expected a non-negative integer, got ${token}`);
   if (!Number.isSafeInteger(v)) {
     throw new ScanError(`${file}:${line}: ${what}: expected an integer below 2**53 (a view id), got ${token}`);
