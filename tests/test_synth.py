@@ -302,8 +302,9 @@ def _check_tall_cam_files(family, tmp_path):
                     assert tokens == [repr(float(d_min)), repr(float(interval))], at
                 else:
                     assert len(tokens) == 4 and tokens[2] == str(PUBLISHED_PLANES), at
-    assert forms[2] > 0, forms
-    if family in ("ring", "street", "garden"):  # a third to three quarters of their views
+    if family != "street":  # street's tall views all see the ground under the camera (drawn since
+        assert forms[2] > 0, forms  # triangles are clipped at the near plane): all wide
+    if family in ("ring", "street", "garden"):  # a third to three quarters of their views, all of street's
         assert forms[4] > 0, forms
 
 

@@ -80,6 +80,34 @@ def test_every_depth_back_projects_onto_the_triangle_the_pixel_sees(family):
     assert np.percentile(off / depth.reshape(-1)[hit], 99.9) < 1e-6
 
 
+@pytest.mark.parametrize("size", [(64, 512), (160, 128)])
+def test_ground_reaching_under_the_camera_covers_every_pixel_that_looks_down_on_it(size):
+    """A ground of two triangles from behind the camera to far ahead, seen from 1.5 above it:
+    every pixel whose ray meets the ground beyond the near plane sees it at the ray's depth, and
+    the perspective-correct weights give that very point (a tall view's bottom rows look almost
+    straight down, at ground triangles whose corners lie behind the camera)."""
+    w, h = size
+    K = np.array([[0.6 * w, 0, (w - 1) / 2], [0, 0.6 * w, (h - 1) / 2], [0, 0, 1.0]])
+    # camera frame: y down, the ground the plane y = 1.5, from z = -50 (behind) to z = 400
+    verts = np.array([[-300, 1.5, -50], [300, 1.5, -50], [300, 1.5, 400], [-300, 1.5, 400.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]], np.int32)
+    near = 0.05
+    depth, tri, bary = rasterize(verts, faces, K, w, h, near)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    ray_y = (ys - K[1, 2]) / K[1, 1]  # the ray (x, y, 1) meets y = 1.5 at z = 1.5 / ray_y
+    with np.errstate(divide="ignore"):
+        z = np.where(ray_y > 0, 1.5 / ray_y, np.inf)
+    x = (xs - K[0, 2]) / K[0, 0] * z
+    sees = (z >= near) & (z <= 400) & (np.abs(x) < 300 * (1 - 1e-9))
+    assert sees.mean() > 0.3 and (~sees).any()
+    assert np.isfinite(depth[sees]).all() and (tri[sees] >= 0).all(), f"{(~np.isfinite(depth[sees])).mean():.1%} missing"
+    assert np.allclose(depth[sees], z[sees], rtol=1e-9)
+    assert not np.isfinite(depth[(z < near * 0.99) | (ray_y <= 0)]).any()  # nothing nearer than near, no sky
+    v = verts[faces[tri[sees]]]
+    point = (1 - bary[sees].sum(1))[:, None] * v[:, 0] + bary[sees][:, :1] * v[:, 1] + bary[sees][:, 1:] * v[:, 2]
+    assert np.allclose(point, np.stack([x[sees], np.full(sees.sum(), 1.5), z[sees]], 1), rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize("family", FAMILIES)
 def test_a_point_reprojects_into_another_view_at_that_views_depth(family, scenes):
     s = scenes[family]
