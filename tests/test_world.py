@@ -100,7 +100,8 @@ def test_ground_reaching_under_the_camera_covers_every_pixel_that_looks_down_on_
     x = (xs - K[0, 2]) / K[0, 0] * z
     sees = (z >= near) & (z <= 400) & (np.abs(x) < 300 * (1 - 1e-9))
     assert sees.mean() > 0.3 and (~sees).any()
-    assert np.isfinite(depth[sees]).all() and (tri[sees] >= 0).all(), f"{(~np.isfinite(depth[sees])).mean():.1%} missing"
+    missing = ~np.isfinite(depth[sees]) | (tri[sees] < 0)
+    assert not missing.any(), f"{missing.mean():.1%} of the pixels that see the ground have no depth"
     assert np.allclose(depth[sees], z[sees], rtol=1e-9)
     assert not np.isfinite(depth[(z < near * 0.99) | (ray_y <= 0)]).any()  # nothing nearer than near, no sky
     v = verts[faces[tri[sees]]]
