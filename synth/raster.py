@@ -66,7 +66,8 @@ def _raster_triangle(P, Wt, f, fx, fy, cx, cy, width, height, depth, tri, bary):
 @numba.njit(cache=True, nogil=True)
 def _rasterize(verts, faces, fx, fy, cx, cy, width, height, near, depth, tri, bary):
     P = np.empty((3, 3))
-    Wt = np.empty((3, 3))
+    Wt = np.empty((3, 3))  # a clipped piece's corner weights
+    whole = np.eye(3)  # a whole triangle's: its corners are the mesh vertices
     poly = np.empty((4, 3))  # a triangle clipped by the plane z = near: at most 4 corners
     polyw = np.empty((4, 3))
     for f in range(faces.shape[0]):
@@ -80,8 +81,7 @@ def _rasterize(verts, faces, fx, fy, cx, cy, width, height, near, depth, tri, ba
             for k in range(3):
                 for j in range(3):
                     P[k, j] = verts[faces[f, k], j]
-                    Wt[k, j] = 1.0 if j == k else 0.0
-            _raster_triangle(P, Wt, f, fx, fy, cx, cy, width, height, depth, tri, bary)
+            _raster_triangle(P, whole, f, fx, fy, cx, cy, width, height, depth, tri, bary)
             continue
         # Sutherland-Hodgman against z >= near: each edge keeps its near-side start and adds
         # its crossing; corners carry their weights of the three mesh vertices.

@@ -169,11 +169,17 @@ def _check_options_apply(parser, args) -> None:
                        f"does); it reads {reads}")
 
 
-#: Options of one source of scenes (dest -> the option as written), refused with the others,
-#: which would pass over them without a word.
-PLANES_ONLY = {"scenes": "--scenes"}
-WORLD_ONLY = {"families": "--families", "val_families": "--val-families", "pool": "--pool", "reuse": "--reuse",
-              "legacy_fraction": "--legacy-fraction"}
+#: Options that only some sources of training scenes read: dest -> (the option as written, the
+#: sources that read it, what it is). Given with another source, each is refused: it would be
+#: passed over without a word.
+SOURCE_OPTIONS = {
+    **{dest: (flag, {"world"}, "an option of --generator world") for dest, flag in (
+        ("families", "--families"), ("val_families", "--val-families"), ("pool", "--pool"), ("reuse", "--reuse"),
+        ("legacy_fraction", "--legacy-fraction"))},
+    "scenes": ("--scenes", {"planes"}, "an option of the planes generator (the default)"),
+    "val_scenes": ("--val-scenes", {"planes", "world"}, "a DTU run validates on nothing while it trains"),
+    "size": ("--size", {"planes", "world"}, "DTU's images are trained at their own size"),
+}
 
 
 def _check_source_options(parser, args) -> None:
@@ -181,19 +187,14 @@ def _check_source_options(parser, args) -> None:
     (``--families ring`` without ``--generator world`` would train on the planes)."""
     if args.validate or args.average:
         return  # their options are _check_options_apply's
-    source = "--dtu" if args.dtu else f"--generator {args.generator}"
     if args.dtu and args.generator != "planes":
         raise UcsError(f"--dtu and --generator {args.generator}: give one source of training scenes")
-    foreign = {**({} if args.generator == "world" and not args.dtu else WORLD_ONLY),
-               **({} if args.generator == "planes" and not args.dtu else PLANES_ONLY),
-               **({"val_scenes": "--val-scenes", "size": "--size"} if args.dtu else {})}
-    given = [flag for dest, flag in foreign.items() if getattr(args, dest) != parser.get_default(dest)]
+    source = "dtu" if args.dtu else args.generator
+    given = [(flag, why) for dest, (flag, readers, why) in SOURCE_OPTIONS.items()
+             if source not in readers and getattr(args, dest) != parser.get_default(dest)]
     if given:
-        why = {**{flag: "an option of --generator world" for flag in WORLD_ONLY.values()},
-               "--scenes": "an option of the planes generator (the default)",
-               "--val-scenes": "a DTU run validates on nothing while it trains",
-               "--size": "DTU's images are trained at their own size"}
-        raise UcsError(f"training with {source} does not read " + "; ".join(f"{flag} ({why[flag]})" for flag in given))
+        shown = "--dtu" if args.dtu else f"--generator {args.generator}"
+        raise UcsError(f"training with {shown} does not read " + "; ".join(f"{flag} ({why})" for flag, why in given))
 
 
 def _main(argv=None):
