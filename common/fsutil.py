@@ -248,7 +248,7 @@ def remove_empty_folders(folders) -> None:
             return
 
 
-def _shown_names(names, most: int = 5) -> str:
+def shown_names(names, most: int = 5) -> str:
     """Entry names for a message: the first ``most``, unprintable ones as ``ascii()`` writes them."""
     names = [n if n.isprintable() else ascii(n) for n in names]
     return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
@@ -276,12 +276,12 @@ def check_replaceable(path, is_replaceable=lambda p: True, own_entries=None) -> 
     if not path.exists() or all(_is_litter(p) for p in path.iterdir()):
         return
     if not is_replaceable(path):
-        shown = _shown_names(sorted(p.name for p in path.iterdir() if not _is_litter(p)))
+        shown = shown_names(sorted(p.name for p in path.iterdir() if not _is_litter(p)))
         raise UcsError(f"{path}: exists, is not empty ({shown}) and is not a previous output; refusing to replace "
                        "it (choose a new folder, or empty this one)")
     foreign = foreign_entries(path, own_entries) if own_entries is not None else []
     if foreign:
-        shown = _shown_names(foreign)
+        shown = shown_names(foreign)
         raise UcsError(f"{path}: holds {shown}, which this tool does not write, so it is not a previous output "
                        "to replace; refusing to replace it (move those out, or choose another folder)")
 

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 
 from ucsnet_deploy.common.config import UCSNetConfig
 from ucsnet_deploy.common.errors import CheckpointError, UcsError
-from ucsnet_deploy.common.fsutil import atomic_path
+from ucsnet_deploy.common.fsutil import atomic_path, shown_names
 from ucsnet_deploy.models import UCSNet, save_checkpoint
 from ucsnet_deploy.models.checkpoint import (ABSURD_WEIGHT, INFERENCE_KEY, check_weights, extract_state_dict,
                                              match_state_dict, read_checkpoint, recorded_settings, tensor_kind_problem)
@@ -157,7 +157,7 @@ def check_folder_of_ucs_train(out_dir, mode: str = "train") -> bool:
                      if not (p.name.startswith(".") or p.name in TRAINING_OUT_FILES
                              or (p.name.startswith("step") and p.name.endswith(".ckpt"))))
     if foreign:
-        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        shown = shown_names(foreign, 3)
         raise UcsError(f"{out_dir}: holds {len(foreign)} entr{'y' if len(foreign) == 1 else 'ies'} ucs-train does "
                        f"not write ({shown}); {mode} into an empty folder, or a folder of ucs-train's")
     return True
@@ -181,7 +181,7 @@ def check_training_out(out_dir, resume=None) -> None:
         return
     held = sorted(p.name for p in out_dir.glob("*.ckpt") if p.name == "last.ckpt" or p.name.startswith("step"))
     if held and not (resume is not None and Path(resume).resolve().parent == out_dir.resolve()):
-        shown = ", ".join(held[:3]) + (", ..." if len(held) > 3 else "")
+        shown = shown_names(held, 3)
         raise UcsError(f"{out_dir}: holds the checkpoints of a run ({shown}); continue it with --resume "
                        f"{out_dir / 'last.ckpt'}, or train into an empty folder")
 
