@@ -12,7 +12,7 @@ import torch
 
 from ucsnet_deploy.training import cli as train_cli
 from ucsnet_deploy.training import train as train_mod
-from ucsnet_deploy.training.data import SyntheticSource
+from ucsnet_deploy.training.data import SyntheticSource, WorldSource, restorable_pool
 from ucsnet_deploy.training.train import TrainSettings, train
 
 from hostile_support import assert_one_line_error, run_tool
@@ -32,6 +32,9 @@ class _StopAfter:
     def __init__(self, source, n, stop):
         self.source, self.n, self.stop, self.drawn = source, n, stop, []
 
+    def __getattr__(self, name):  # what else the source offers (the world generator's state)
+        return getattr(self.source, name)
+
     def sample(self, rng, batch):
         out = self.source.sample(rng, batch)
         self.drawn.append([(s["images"][0, 0, 0, 0].item(), s["depth_min"]) for s in out])
@@ -40,19 +43,19 @@ class _StopAfter:
         return out
 
 
-def _run(tmp_path, name, stop_after=None, resume=None, log=print, **kw):
+def _run(tmp_path, name, stop_after=None, resume=None, log=print, source=None, data=DATA, **kw):
     stop = []
 
     @contextlib.contextmanager
     def requests():
         yield stop
 
-    source = _StopAfter(_source(), stop_after, stop)
+    source = _StopAfter(source or _source(), stop_after, stop)
     settings = TrainSettings(**{**SETTINGS, **kw})
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(train_mod, "_stop_requests", requests)
         try:
-            train(source, tmp_path / name, settings, resume=resume, data=DATA, log=log)
+            train(source, tmp_path / name, settings, resume=resume, data=data, log=log)
         except KeyboardInterrupt:
             pass
     return torch.load(tmp_path / name / "last.ckpt", weights_only=True), source.drawn
@@ -85,6 +88,75 @@ def test_a_run_stopped_mid_epoch_and_resumed_is_the_run_that_was_not_stopped(tmp
     phases = resumed["phases"]
     assert [(p["from_step"], p["to_step"]) for p in phases] == [(0, 3), (3, 4)]
     assert all(p["data"] == DATA for p in phases) and phases[1]["resumed_from"].endswith("last.ckpt")
+
+
+#: A world generator small enough to render in a second or two: two families and rings of planes,
+#: each sample replacing a scene of the pool with probability 2/3.
+WORLD = dict(families=("ring", "stereo"), width=64, height=64, views=3, pool=3, reuse=1.5, seed=5,
+             legacy_fraction=0.3)
+WORLD_DATA = {"source": "world", "size": [64, 64], "views": 3}
+
+
+def _world(restore=None):
+    return WorldSource(**WORLD, restore=restore)
+
+
+def test_a_world_run_resumed_renders_the_pool_it_was_stopped_with_and_ends_as_the_run_not_stopped(tmp_path):
+    world = _world()
+    first_pool = world.state()["pool"]
+    straight, drawn = _run(tmp_path, "straight", source=world, data=WORLD_DATA)
+    first, drawn_a = _run(tmp_path, "stopped", stop_after=3, source=_world(), data=WORLD_DATA)
+    state = first["data_state"]
+    assert state["size"] == [64, 64] and state["scene_views"] == 5 and len(state["pool"]) == 3
+    # Scenes were replaced before the stop: the pool a resume would draw afresh is not this one.
+    assert state["pool"] != first_pool
+    keys, why = restorable_pool(state, WORLD["families"], 64, 64, 3, WORLD["legacy_fraction"])
+    assert why is None and [list(k) for k in keys] == state["pool"]
+    resumed, drawn_b = _run(tmp_path, "stopped", resume=tmp_path / "stopped" / "last.ckpt", source=_world(keys),
+                            data=WORLD_DATA)
+    assert drawn_a + drawn_b == drawn  # the same samples, step by step
+    for k, v in straight["model"].items():
+        assert torch.equal(v, resumed["model"][k]), k
+    assert _without_times(resumed["history"]) == _without_times(straight["history"])
+    assert resumed["data_state"] == straight["data_state"]
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"width": 96}, "rendered at 64x64"),
+    ({"pool": 4}, "holds 3 scenes, --pool 4"),
+    ({"families": ("ring",)}, "scenes of stereo"),
+    ({"legacy_fraction": 0.0}, "--legacy-fraction 0"),
+])
+def test_a_pool_this_run_would_not_draw_is_not_restored_and_says_why(change, needle):
+    state = {"pool": [["ring", 100_000_001], ["stereo", 100_000_002], [None, 100_000_003]], "size": [64, 64],
+             "scene_views": 5}
+    same = {"families": ("ring", "stereo"), "width": 64, "height": 64, "pool": 3, "legacy_fraction": 0.1}
+    assert restorable_pool(state, **same) == ([("ring", 100_000_001), ("stereo", 100_000_002), (None, 100_000_003)],
+                                              None)
+    keys, why = restorable_pool(state, **{**same, **change})
+    assert keys is None and needle in why
+
+
+@pytest.mark.parametrize("state", [None, {"pool": "x"}, {"pool": [["ring", 5]], "size": [64, 64], "scene_views": 5},
+                                   {"pool": [["ring", True]], "size": [64, 64], "scene_views": 5}, {"pool": []}])
+def test_a_missing_or_damaged_pool_record_starts_afresh(state):
+    keys, why = restorable_pool(state, ("ring",), 64, 64, 1, 0.1)
+    assert keys is None and why
+
+
+def test_the_cli_renders_the_checkpoints_pool_again_or_says_it_starts_afresh(tmp_path, capsys):
+    out = tmp_path / "run"
+    base = [str(out), "--generator", "world", "--families", "ring", "--legacy-fraction", "0", "--size", "64x64",
+            "--val-scenes", "0", "--batch", "1", "--threads", "1", "--no-bf16", "--warmup", "1", "--seed", "2",
+            "--steps-per-epoch", "1"]
+    assert train_cli.main([*base, "--pool", "2", "--steps", "1"]) == 0
+    capsys.readouterr()
+    assert train_cli.main([*base, "--pool", "2", "--steps", "2", "--resume", str(out / "last.ckpt")]) == 0
+    said = capsys.readouterr().out
+    assert "the pool of 2 scenes" in said and "rendered again" in said and "afresh" not in said
+    assert train_cli.main([*base, "--pool", "1", "--steps", "3", "--resume", str(out / "last.ckpt")]) == 0
+    said = capsys.readouterr().out
+    assert "note:" in said and "holds 2 scenes, --pool 1" in said and "starts afresh" in said
 
 
 def test_epochs_are_numbered_on_when_a_phase_changes_their_length_and_changes_are_noted(tmp_path):

@@ -286,6 +286,7 @@ def _main(argv=None):
     check_device(args.device)  # before the scenes are rendered
     if args.resume:
         record = check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
+        args.resume_record = record
         recorded = (record.get("settings") or {}).get("steps_per_epoch") if isinstance(record.get("settings"), dict) \
             else None
         if args.steps_per_epoch is None and isinstance(recorded, int) and not isinstance(recorded, bool) \
@@ -316,6 +317,25 @@ def _train_locked(args, settings) -> int:
         return _train(args, settings)
 
 
+def _restored_pool(args, families, w: int, h: int):
+    """On a resume with ``--generator world``: the checkpoint's pool of scenes where this run can
+    render it again (so that it samples what the run that was not stopped sampled), else None,
+    saying why the pool starts afresh."""
+    if not args.resume:
+        return None
+    from .data import restorable_pool
+    from .train import DATA_STATE_KEY
+
+    state = getattr(args, "resume_record", {}).get(DATA_STATE_KEY)
+    keys, why = restorable_pool(state, families, w, h, args.pool, args.legacy_fraction)
+    if keys is None:
+        print(f"note: {args.resume}: {why}; the pool of scenes starts afresh, so the samples differ from those "
+              "the run that was not stopped would have drawn")
+    else:
+        print(f"the pool of {len(keys)} scenes {args.resume} was trained with is rendered again")
+    return keys
+
+
 def _train(args, settings) -> int:
     from .data import DtuSource, SyntheticSource
     from .train import train
@@ -331,10 +351,12 @@ def _train(args, settings) -> int:
 
         from .data import WorldSource, world_validation_samples
 
+        families = args.families or TRAIN_FAMILIES
+        restore = _restored_pool(args, families, w, h)
         print(f"rendering a pool of {args.pool} scenes at {w}x{h} ...")
-        source = WorldSource(args.families or TRAIN_FAMILIES, width=w, height=h, views=args.views, pool=args.pool,
+        source = WorldSource(families, width=w, height=h, views=args.views, pool=args.pool,
                              reuse=args.reuse, seed=args.seed, legacy_fraction=args.legacy_fraction, log=print,
-                             workers=args.render_workers)
+                             workers=args.render_workers, restore=restore)
         val = world_validation_samples(args.val_families or HELD_OUT_FAMILIES,
                                        range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), w, h, args.views)
         data.update(source="world", size=[w, h], families=list(args.families or TRAIN_FAMILIES), pool=args.pool,

@@ -122,17 +122,22 @@ class WorldSource:
     the first pool is the same scenes as without them; a replacement due while the workers are
     busy is not drawn, and one drawn enters the pool when it is ready (the training never waits
     for it), so the order of samples then depends on timing.
+
+    :meth:`state` names the scenes in the pool (family and seed: each renders the same again), and
+    ``restore`` (such names, :func:`restorable_pool`) renders that pool instead of drawing a new
+    one, so that a resumed run samples what the run that was not stopped sampled.
     """
 
     def __init__(self, families, width=160, height=128, views=3, pool=48, reuse=4, seed=0,
-                 legacy_fraction=0.1, scene_views=SCENE_VIEWS, log=None, workers=0):
+                 legacy_fraction=0.1, scene_views=SCENE_VIEWS, log=None, workers=0, restore=None):
         check_scene_views(views, scene_views=scene_views)  # before the first scene is rendered
         self.families, self.width, self.height, self.views = tuple(families), width, height, views
         self.reuse, self.legacy_fraction, self.scene_views = reuse, legacy_fraction, scene_views
         self.rendered = 0
         self._executor, self._pending, self._workers = None, [], workers
         rng = np.random.default_rng([seed, 7])
-        self.pool = []
+        self.pool, self.keys = [], []  # the scenes, and what each was drawn as: (family or None, seed)
+        restore = [(f, int(n)) for f, n in restore or ()][:pool]
         if workers:
             import concurrent.futures
             import multiprocessing
@@ -140,12 +145,12 @@ class WorldSource:
             self._executor = concurrent.futures.ProcessPoolExecutor(
                 workers, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_start)
             try:
+                todo = restore
                 while len(self.pool) < pool:  # the same draws, in the same order, as one process makes
-                    drawn = [self._draw(rng) for _ in range(pool - len(self.pool))]
-                    for scene in self._executor.map(_render_drawn, drawn, *self._args(len(drawn))):
-                        if scene is not None:
-                            self.rendered += 1
-                            self.pool.append(scene)
+                    drawn = todo or [self._draw(rng) for _ in range(pool - len(self.pool))]
+                    todo = []
+                    for key, scene in zip(drawn, self._executor.map(_render_drawn, drawn, *self._args(len(drawn)))):
+                        self._add(key, scene)
                     if log:
                         log(f"rendered {len(self.pool)}/{pool} scenes of the pool")
                 return
@@ -156,11 +161,27 @@ class WorldSource:
                       file=sys.stderr)
                 self.close()
                 rng = np.random.default_rng([seed, 7])  # the same pool, drawn again from the start
-                self.pool, self.rendered = [], 0
-        for i in range(pool):
-            self.pool.append(self._render(rng))
-            if log and (i + 1) % 16 == 0:
-                log(f"rendered {i + 1}/{pool} scenes of the pool")
+                self.pool, self.keys, self.rendered = [], [], 0
+        # A restored scene that no longer renders (a view sees nothing: the generator changed) is
+        # left out, and a new one drawn in its place.
+        for key in restore:
+            self._add(key, _render_drawn(key, self.scene_views, self.width, self.height))
+        while len(self.pool) < pool:
+            self._add(*self._render(rng), counted=True)
+            if log and len(self.pool) % 16 == 0:
+                log(f"rendered {len(self.pool)}/{pool} scenes of the pool")
+
+    def _add(self, key, scene, counted=False) -> None:
+        if scene is not None:
+            self.rendered += 0 if counted else 1
+            self.keys.append(key)
+            self.pool.append(scene)
+
+    def state(self) -> dict:
+        """What :func:`restorable_pool` needs to render this pool again: each scene's family
+        (None: a ring of planes) and seed, and the size and views they were rendered with."""
+        return {"pool": [[family, seed] for family, seed in self.keys], "size": [self.width, self.height],
+                "scene_views": self.scene_views}
 
     def _args(self, n):
         return [self.scene_views] * n, [self.width] * n, [self.height] * n
@@ -173,19 +194,25 @@ class WorldSource:
         return self.families[int(rng.integers(len(self.families)))], seed
 
     def _render(self, rng):
+        """``(key, scene)`` of the next drawn scene that renders."""
         while True:
-            scene = _render_drawn(self._draw(rng), self.scene_views, self.width, self.height)
+            key = self._draw(rng)
+            scene = _render_drawn(key, self.scene_views, self.width, self.height)
             if scene is not None:  # else a view sees nothing: draw another scene
                 self.rendered += 1
-                return scene
+                return key, scene
+
+    def _put(self, rng, key, scene) -> None:
+        i = int(rng.integers(len(self.pool)))
+        self.keys[i], self.pool[i] = key, scene
 
     def _replace(self, rng):
         """One pool entry replaced by a new scene (in a worker: the next one ready, if any)."""
         if self._executor is None:
-            self.pool[int(rng.integers(len(self.pool)))] = self._render(rng)
+            self._put(rng, *self._render(rng))
             return
-        for f in [f for f in self._pending if f.done()]:
-            self._pending.remove(f)
+        for f, key in [(f, key) for f, key in self._pending if f.done()]:
+            self._pending.remove((f, key))
             try:
                 scene = f.result()
             except Exception as exc:  # a worker died (killed, out of memory): render here from now on
@@ -194,16 +221,17 @@ class WorldSource:
                 print(f"warning: a scene-rendering worker failed ({type(exc).__name__}: {exc}); "
                       "rendering in the training process from now on", file=sys.stderr)
                 self.close()
-                self.pool[int(rng.integers(len(self.pool)))] = self._render(rng)
+                self._put(rng, *self._render(rng))
                 return
             if scene is not None:
                 self.rendered += 1
-                self.pool[int(rng.integers(len(self.pool)))] = scene
+                self._put(rng, key, scene)
         # A draw is queued only while the workers have room (two each): otherwise the pool keeps
         # its scenes a little longer rather than the queue growing without end.
         if len(self._pending) < 2 * self._workers:
-            self._pending.append(self._executor.submit(_render_drawn, self._draw(rng), self.scene_views,
-                                                       self.width, self.height))
+            key = self._draw(rng)
+            self._pending.append((self._executor.submit(_render_drawn, key, self.scene_views, self.width,
+                                                        self.height), key))
 
     def close(self) -> None:
         """Stop the render workers (where there are any; a scene in hand is dropped); later
@@ -234,6 +262,39 @@ class WorldSource:
                     break
             out.append(s)
         return out
+
+
+def restorable_pool(state, families, width: int, height: int, pool: int, legacy_fraction: float,
+                    scene_views: int = SCENE_VIEWS):
+    """``(keys, None)``: the scenes of a checkpoint's pool record (:meth:`WorldSource.state`) that a
+    run with these settings can render again and train on as the run that saved them did; or
+    ``(None, why)`` where it cannot (no record, another size, families it does not train on, ...),
+    the pool then drawn afresh."""
+    if state is None:
+        return None, "it keeps no pool of scenes (written before ucs-train saved one, or not by --generator world)"
+    keys = state.get("pool") if isinstance(state, dict) else None
+    lo, hi = WORLD_SEEDS
+    if not isinstance(keys, list) or not keys or not all(
+            isinstance(k, (list, tuple)) and len(k) == 2 and (k[0] is None or isinstance(k[0], str))
+            and isinstance(k[1], int) and not isinstance(k[1], bool) and lo <= k[1] < hi for k in keys):
+        return None, "its pool record is not a list of [family or null, seed] entries"
+    if state.get("size") != [width, height] or state.get("scene_views") != scene_views:
+        return None, (f"its pool was rendered at {_shown_size(state.get('size'))} with {state.get('scene_views')} views "
+                      f"a scene, this run renders {width}x{height} with {scene_views}")
+    if len(keys) != pool:
+        return None, f"its pool holds {len(keys)} scenes, --pool {pool}"
+    other = sorted({k[0] for k in keys if k[0] is not None and k[0] not in families})
+    if other:
+        return None, f"its pool holds scenes of {', '.join(other)}, which this run does not train on (--families)"
+    if legacy_fraction == 0 and any(k[0] is None for k in keys):
+        return None, "its pool holds ring scenes of planes, which --legacy-fraction 0 leaves out"
+    return [(k[0], k[1]) for k in keys], None
+
+
+def _shown_size(size) -> str:
+    if isinstance(size, list) and len(size) == 2:
+        return f"{size[0]}x{size[1]}"
+    return repr(size)
 
 
 def world_validation_samples(families, seeds, width, height, views=3, parallax=False):

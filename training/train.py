@@ -309,7 +309,8 @@ def _load_optimizer(opt, state, path, names=None) -> None:
 
 def load_resume(resume, model, opt, steps: int) -> tuple[int, list, dict]:
     """Load the checkpoint ``resume`` into ``model`` and ``opt``; its ``(step, history, record)``,
-    ``record`` the run's own keys (``settings``, ``phases``, ``partial_epoch``) as found. Refused,
+    ``record`` the run's own keys (``settings``, ``phases``, ``partial_epoch``, ``data_state``) as
+    found. Refused,
     naming the file and key: weights that are not finite or not UCS-Net's, a ``step`` that is not
     a count, a ``history`` that is not a list of epoch records, an optimizer state that does not
     fit, and a ``step`` at or past ``steps`` (nothing would be trained, nor written)."""
@@ -320,7 +321,7 @@ def load_resume(resume, model, opt, steps: int) -> tuple[int, list, dict]:
     recorded_settings(obj, resume)  # an inference record ucs-export would refuse, refused here too
     step, history, record = 0, [], {}
     if isinstance(obj, dict):
-        record = {k: obj[k] for k in ("settings", "phases", "partial_epoch", INFERENCE_KEY) if k in obj}
+        record = {k: obj[k] for k in ("settings", "phases", "partial_epoch", DATA_STATE_KEY, INFERENCE_KEY) if k in obj}
         step = obj.get("step", 0)
         if isinstance(step, bool) or not isinstance(step, int) or step < 0:
             raise CheckpointError(f"{resume}: key 'step' is {_shown(step)}, expected a whole number >= 0 "
@@ -378,11 +379,16 @@ def _sound_precision(model, settings: TrainSettings, log) -> TrainSettings:
     return replace(settings, fp32_stages=tuple(sorted(set(settings.fp32_stages) | set(defects))))
 
 
+#: The checkpoint key of what the source of samples needs to go on as it was (the world
+#: generator's pool of scenes).
+DATA_STATE_KEY = "data_state"
+
+
 def sample_rng(seed: int, step: int, attempt: int = 0) -> np.random.Generator:
     """The generator a step's samples are drawn with: a function of the run's seed, the step and
     the attempt at it (a skipped update retries with other samples), so that a resumed run draws
-    what the uninterrupted run drew (with sources whose draws depend on nothing else: the planes
-    and DTU; the world generator's pool of rendered scenes is not saved, and starts afresh)."""
+    what the uninterrupted run drew (the world generator's pool of scenes is kept in the
+    checkpoint, :data:`DATA_STATE_KEY`, and rendered again on a resume)."""
     return np.random.default_rng([seed, step, attempt])
 
 
@@ -508,7 +514,7 @@ def _train_steps(model, opt, source, settings, val_samples, out_dir, bar, step, 
             phases[-1]["to_step"] = step
         _save(model, opt, out_dir, settings, step, history, phases,
               {"step": step, "losses": losses, "skipped_updates": skipped, "attempt": in_a_row}
-              if losses or skipped else None)
+              if losses or skipped else None, source.state() if hasattr(source, "state") else None)
 
     while step < settings.steps:
         if stop:
@@ -601,13 +607,17 @@ def _last_epoch(history) -> int:
     return max(numbers, default=0)
 
 
-def _save(model, opt, out_dir: Path, settings: TrainSettings, step: int, history, phases=(), partial=None) -> None:
+def _save(model, opt, out_dir: Path, settings: TrainSettings, step: int, history, phases=(), partial=None,
+          data_state=None) -> None:
     """``last.ckpt``: the official keys (``epoch``: the last completed epoch's number), the step,
-    the history, this phase's settings, every phase's (``phases``) and, saved mid-epoch, the
-    epoch's losses so far (``partial_epoch``)."""
+    the history, this phase's settings, every phase's (``phases``), saved mid-epoch the epoch's
+    losses so far (``partial_epoch``), and what the source of samples needs to go on as it was
+    (``data_state``: the world generator's pool, :meth:`~.data.WorldSource.state`)."""
     last = out_dir / "last.ckpt"
     check_trained_weights(model, step, last)  # never a checkpoint that no loader would take
     extra = {"partial_epoch": partial} if partial else {}
+    if data_state is not None:
+        extra[DATA_STATE_KEY] = data_state
     save_checkpoint(model, last, epoch=_last_epoch(history), optimizer=opt, step=step,
                     history=history, settings=asdict(settings), phases=list(phases), **extra)
     if settings.keep_checkpoints:
