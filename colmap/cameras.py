@@ -104,21 +104,38 @@ def is_uniform_resize(camera_size, image_size) -> bool:
     return low <= high and (low <= 1 - MIN_RESIZE_CHANGE or high >= 1 + MIN_RESIZE_CHANGE)
 
 
+#: The model with two focal lengths and the same distortion as each with one, and how many zero
+#: parameters its distortion takes beyond the single-focal one's (``OPENCV``'s k2, p1, p2 for
+#: ``SIMPLE_RADIAL``'s k): what a resize by other factors across and down makes of the camera.
+TWO_FOCAL_TWIN = {"SIMPLE_PINHOLE": ("PINHOLE", 0), "SIMPLE_RADIAL": ("OPENCV", 3), "RADIAL": ("OPENCV", 2),
+                  "SIMPLE_RADIAL_FISHEYE": ("OPENCV_FISHEYE", 3), "RADIAL_FISHEYE": ("OPENCV_FISHEYE", 2),
+                  "SIMPLE_DIVISION": ("DIVISION", 0), "SIMPLE_FISHEYE": ("FISHEYE", 0)}
+
+
 def rescaled(camera: ColmapCamera, width: int, height: int) -> ColmapCamera:
-    """``camera`` for its image resized to ``width`` x ``height``, as COLMAP's ``Camera::Rescale``
-    makes it (pycolmap's ``Camera.rescale``; the tests hold the two together): with
-    ``sx = width / W`` and ``sy = height / H``, ``fx`` and ``cx`` times ``sx``, ``fy`` and ``cy``
-    times ``sy`` (COLMAP pixels: the corner stays at 0), a model's single ``f`` times
-    ``(sx + sy) / 2``; the distortion, a function of the normalised plane, unchanged."""
+    """``camera`` for its image resized to ``width`` x ``height``: with ``sx = width / W`` and
+    ``sy = height / H``, ``fx`` and ``cx`` times ``sx``, ``fy`` and ``cy`` times ``sy`` (COLMAP
+    pixels: the corner stays at 0), the distortion, a function of the normalised plane, unchanged;
+    as COLMAP's ``Camera::Rescale`` makes it (pycolmap's ``Camera.rescale``; the tests hold the two
+    together), except for a model with a single ``f`` resized by other factors across and down
+    (an odd size halved: 161x121 to 80x60), which COLMAP gives the mean factor (0.04 px off at that
+    image's corners, 0.19 px on a 4000x2667 photo halved): it becomes its two-focal twin
+    (:data:`TWO_FOCAL_TWIN`: ``SIMPLE_RADIAL`` an ``OPENCV`` with k2 = p1 = p2 = 0) with
+    ``fx = f sx``, ``fy = f sy``, exactly the resized image's camera."""
     names = MODELS_BY_NAME[camera.model].params
     focal_and_centre(camera)  # names the models without a focal length and a principal point
     sx, sy = width / camera.width, height / camera.height
     p = np.array(camera.params, np.float64)
-    if names[0] == "f":
-        p[:3] *= [(sx + sy) / 2, sx, sy]
-    else:
+    if names[0] != "f":
         p[:4] *= [sx, sy, sx, sy]
-    return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
+        return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
+    if sx == sy or camera.model not in TWO_FOCAL_TWIN:
+        p[:3] *= [(sx + sy) / 2, sx, sy]
+        return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
+    twin, zeros = TWO_FOCAL_TWIN[camera.model]
+    f, cx, cy = p[:3]
+    params = np.concatenate([[f * sx, f * sy, cx * sx, cy * sy], p[3:], np.zeros(zeros)])
+    return ColmapCamera(camera.camera_id, twin, int(width), int(height), params)
 
 
 def normalised_points(camera: ColmapCamera, u, v, iterations: int = 20):

@@ -12,7 +12,8 @@ source model that scans written before it kept there (:data:`SCAN_SPARSE_VERSION
 Views may be of several sizes (cameras of two sizes, portrait and landscape photos): each view
 keeps its own camera and size, in its image, its cam file and the scan's model. An image resized
 after the reconstruction by one factor (COLMAP's ``images_2``, nerfstudio's downscaled copies)
-takes its camera rescaled as COLMAP rescales one (:func:`.cameras.rescaled`), with a warning;
+takes its camera rescaled (:func:`.cameras.rescaled`: as COLMAP rescales one, exact where the
+factors across and down differ), with a warning;
 an image of any other size than its camera's (a crop) is refused, as are the images of one
 camera size at two sizes, and a mix of resized and unresized images (of different camera
 sizes: almost certainly a mistake) (:func:`_image_cameras`).
@@ -592,7 +593,7 @@ def _image_cameras(model: SparseModel, ordered: list[ColmapImage], images_dir: P
         which = f"the images of the {own[0]}x{own[1]} cameras" if several else "the images"
         warnings.append(f"{images_dir}: {which} are {size[0]}x{size[1]}, their cameras in the model {own[0]}x"
                         f"{own[1]}: resized after the reconstruction (by {factor}); the cameras are scaled to "
-                        "match (focal lengths and principal points, as COLMAP rescales a camera), the poses and "
+                        "match (focal lengths and principal points, each times its side's factor), the poses and "
                         "depth ranges are the model's")
     return cameras, resized_from, warnings
 

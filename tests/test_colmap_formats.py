@@ -142,12 +142,45 @@ PERSPECTIVE = [m for m in CAMERA_MODELS.values() if m.name != "EQUIRECTANGULAR"]
 @pytest.mark.parametrize("model", PERSPECTIVE, ids=lambda m: m.name)
 @pytest.mark.parametrize("size", [(320, 240), (321, 241), (1280, 960)])
 def test_a_camera_rescaled_to_its_resized_image_is_pycolmaps_rescale(model, size):
+    """As COLMAP rescales, except a single-focal camera resized by other factors across and down
+    (640x480 to 321x241), which COLMAP gives their mean: that one is the next test's."""
     params = _camera_params(model)
     theirs = pycolmap.Camera(model=model.name, width=640, height=480, params=params)
     theirs.rescale(*size)
     ours = rescaled(ColmapCamera(1, model.name, 640, 480, params), *size)
     assert (ours.width, ours.height) == (theirs.width, theirs.height) == size
+    if model.params[0] == "f" and size[0] / 640 != size[1] / 480:
+        assert ours.model != model.name
+        return
+    assert ours.model == model.name
     np.testing.assert_allclose(ours.params, theirs.params, rtol=1e-15)
+
+
+@pytest.mark.parametrize("model", PERSPECTIVE, ids=lambda m: m.name)
+@pytest.mark.parametrize("own, size", [((640, 480), (321, 241)), ((161, 121), (80, 60)), ((4000, 2667), (2000, 1334)),
+                                       ((640, 480), (320, 240))])
+def test_a_rescaled_camera_puts_every_ray_where_the_resize_moved_its_pixel(model, own, size):
+    """Resizing an image moves the pixel a ray hits from (u, v) to (u sx, v sy) in COLMAP's pixels
+    (corner at 0): the rescaled camera must project there, for one focal length or two, checked
+    with pycolmap's own projection of the camera it is (a single-focal one resized by other factors
+    becomes its two-focal twin, which COLMAP's rescale, taking the mean factor, is not)."""
+    params = _camera_params(model) * np.r_[np.full(3 if model.params[0] == "f" else 4, own[0] / 640),
+                                          np.ones(len(model.params) - (3 if model.params[0] == "f" else 4))]
+    cam = ColmapCamera(1, model.name, *own, params)
+    rng = np.random.default_rng(7)
+    rays = np.column_stack([rng.uniform(-0.5, 0.5, 300), rng.uniform(-0.4, 0.4, 300)])
+    u, v = project(cam, rays[:, 0], rays[:, 1])
+    sx, sy = size[0] / own[0], size[1] / own[1]
+    ours = rescaled(cam, *size)
+    theirs = pycolmap.Camera(model=ours.model, width=ours.width, height=ours.height, params=ours.params)
+    moved = theirs.img_from_cam(np.column_stack([rays, np.ones(len(rays))]))
+    np.testing.assert_allclose(moved, np.column_stack([u * sx, v * sy]), atol=1e-9, rtol=0)
+    np.testing.assert_allclose(np.column_stack(project(ours, rays[:, 0], rays[:, 1])), moved, atol=1e-9, rtol=0)
+    if model.params[0] == "f" and sx != sy:
+        colmaps = pycolmap.Camera(model=model.name, width=own[0], height=own[1], params=params)
+        colmaps.rescale(*size)  # the mean factor: off the moved pixels (what this toolkit does not do)
+        off = colmaps.img_from_cam(np.column_stack([rays, np.ones(len(rays))])) - moved
+        assert np.abs(off).max() > 1e-3
 
 
 @pytest.mark.parametrize("model", PERSPECTIVE, ids=lambda m: m.name)
