@@ -11,7 +11,9 @@ sub-folder per kind (``openvino``, ``numba``, and ``checked``: the manifests tha
 ``backends.export_dir.check_graph_shapes``). What is cached is keyed by its producers (the
 OpenVINO version, graph, shapes and properties; numba's source file and types; the manifest's
 sha256 and the checking code), so a stale entry is never used, only left behind; deleting the
-folder is always safe.
+folder is always safe. OpenVINO's folder, which grows by a blob (about 1 MB) per graph and image
+size, is kept under ``$UCSNET_CACHE_MAX_MB`` (default :data:`DEFAULT_MAX_MB`) by :func:`prune`:
+the blobs used least recently go first, and are compiled again where needed.
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ import os
 from pathlib import Path
 
 ENV_VAR = "UCSNET_CACHE_DIR"
+#: The variable that bounds OpenVINO's cache folder, in megabytes (10^6 bytes).
+MAX_ENV_VAR = "UCSNET_CACHE_MAX_MB"
+#: Its default: two thousand blobs, a few hundred image sizes of four graphs at two precisions.
+DEFAULT_MAX_MB = 2000
 
 
 def cache_root() -> Path | None:
@@ -70,3 +76,55 @@ def cached_njit(fn=None, **options):
             numba.config.CACHE_DIR = before
 
     return decorate(fn) if fn is not None else decorate
+
+
+def max_bytes() -> int:
+    """The bound ``$UCSNET_CACHE_MAX_MB`` sets (default :data:`DEFAULT_MAX_MB`), in bytes; a value
+    that is not a number of megabytes above 0 is refused, naming the variable."""
+    import math
+
+    from ucsnet_deploy.common.errors import UcsError
+
+    raw = os.environ.get(MAX_ENV_VAR)
+    if raw is None or not raw.strip():
+        return DEFAULT_MAX_MB * 10**6
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise UcsError(f"{MAX_ENV_VAR}={raw!r}: expected the most megabytes the cache of compiled graphs may hold, "
+                       f"a number above 0 (default {DEFAULT_MAX_MB}); unset it for the default, or set "
+                       f"{ENV_VAR}= (empty) to turn the cache off")
+    return int(value * 10**6)
+
+
+def prune(folder: Path, limit: int) -> list[str]:
+    """Remove the files of ``folder`` used least recently (the later of their access and
+    modification times) until the rest hold at most ``limit`` bytes; the names removed. A file
+    another process removes or is writing meanwhile is passed over: the cache is never needed for
+    a right answer, only for speed."""
+    entries = []
+    try:
+        with os.scandir(folder) as it:
+            for e in it:
+                try:
+                    if e.is_file(follow_symlinks=False):
+                        st = e.stat(follow_symlinks=False)
+                        entries.append((max(st.st_atime_ns, st.st_mtime_ns), st.st_size, e.name))
+                except OSError:
+                    continue
+    except OSError:
+        return []
+    total = sum(size for _, size, _ in entries)
+    removed = []
+    for _, size, name in sorted(entries):
+        if total <= limit:
+            break
+        try:
+            os.unlink(folder / name)
+        except OSError:
+            continue
+        total -= size
+        removed.append(name)
+    return removed

@@ -17,7 +17,7 @@ from ucsnet_deploy.common.options import Option
 from ucsnet_deploy.common.manifest import GRAPH_NAMES
 
 from .base import Backend, BackendOptions, ChannelsLastOps, ChannelsLastVolume
-from .cache import cache_dir
+from .cache import cache_dir, max_bytes, prune
 from .export_dir import read_export
 from .onnxruntime import STAGES
 
@@ -115,6 +115,8 @@ class OpenVinoGraphs(Backend):
         self._core = ov.Core()
         self.cache_dir = cache_dir("openvino")
         if self.cache_dir is not None:
+            # Bounded before this process adds its own: what it compiles now is never what goes.
+            prune(self.cache_dir, max_bytes())
             self._core.set_property({"CACHE_DIR": str(self.cache_dir)})
         self.compile_ms, self.compiled, self.from_cache = 0.0, 0, 0
         check_precision(precision, capabilities=cpu_capabilities())

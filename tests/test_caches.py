@@ -201,3 +201,59 @@ def test_the_record_is_keyed_by_the_manifest_and_the_checking_code(lying_copy, m
 
 def test_without_a_cache_every_process_checks_the_graphs(exported, tmp_path):
     assert _check_in_child(exported, "") and _check_in_child(exported, "")
+
+
+def _aged(folder: Path, name: str, size: int, used: float, modified: float | None = None) -> Path:
+    path = folder / name
+    path.write_bytes(b"\0" * size)
+    os.utime(path, (used, used if modified is None else modified))
+    return path
+
+
+def test_pruning_removes_the_files_used_least_recently_until_the_rest_fit(tmp_path):
+    from ucsnet_deploy.backends.cache import prune
+
+    now = 1_800_000_000.0
+    _aged(tmp_path, "old.blob", 1000, now - 300)
+    _aged(tmp_path, "mid.blob", 1000, now - 200)
+    # Written long ago but read (imported) a moment ago: used recently, so kept over "mid".
+    _aged(tmp_path, "read.blob", 1000, now - 10, modified=now - 900)
+    _aged(tmp_path, "new.blob", 1000, now - 100)
+    (tmp_path / "sub").mkdir()  # not a file of the cache: left alone
+    assert prune(tmp_path, 5000) == []
+    assert prune(tmp_path, 2500) == ["old.blob", "mid.blob"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new.blob", "read.blob", "sub"]
+    assert prune(tmp_path, 0) == ["new.blob", "read.blob"] and [p.name for p in tmp_path.iterdir()] == ["sub"]
+    assert prune(tmp_path / "missing", 0) == []
+
+
+@pytest.mark.parametrize("raw", ["abc", "0", "-5", "nan", "inf", "1e400"])
+def test_a_cache_bound_that_is_not_a_number_of_megabytes_is_refused_naming_the_variable(monkeypatch, raw):
+    from ucsnet_deploy.backends.cache import MAX_ENV_VAR, max_bytes
+    from ucsnet_deploy.common.errors import UcsError
+
+    monkeypatch.setenv(MAX_ENV_VAR, raw)
+    with pytest.raises(UcsError, match=f"{MAX_ENV_VAR}='{raw}': expected"):
+        max_bytes()
+    monkeypatch.setenv(MAX_ENV_VAR, "2.5")
+    assert max_bytes() == 2_500_000
+    monkeypatch.delenv(MAX_ENV_VAR)
+    assert max_bytes() == 2000 * 10**6
+
+
+def test_opening_openvino_bounds_its_cache_before_compiling(monkeypatch, tmp_path, exported):
+    pytest.importorskip("openvino", reason="OpenVINO (a dependency of the package) cannot be imported here")
+    import numpy as np
+
+    from ucsnet_deploy.backends import open_backend
+    from ucsnet_deploy.backends.cache import MAX_ENV_VAR
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "cache"))
+    monkeypatch.setenv(MAX_ENV_VAR, "1")
+    (tmp_path / "cache" / "openvino").mkdir(parents=True)
+    stale = _aged(tmp_path / "cache" / "openvino", "stale.blob", 2_000_000, 1_000_000_000.0)
+    backend = open_backend("openvino", exported, threads=1)
+    assert not stale.exists(), "a cache over its bound kept its least recently used blob"
+    backend.features(np.zeros((1, 3, 64, 96), np.float32))
+    backend.wait_compiled()
+    assert any(p.suffix == ".blob" for p in (tmp_path / "cache" / "openvino").iterdir())  # its own were added
