@@ -591,10 +591,18 @@ def _image_cameras(model: SparseModel, ordered: list[ColmapImage], images_dir: P
         sx, sy = size[0] / own[0], size[1] / own[1]
         factor = f"{sx:.6g}" if sx == sy else f"{sx:.6g} across and {sy:.6g} down"
         which = f"the images of the {own[0]}x{own[1]} cameras" if several else "the images"
+        # A single-focal camera resized by two factors is written as its two-focal twin: said here.
+        twins = sorted({(m.camera_id, m.model, c.model) for m, c in
+                        ((model.cameras[im.camera_id], c) for im, c in zip(ordered, cameras))
+                        if (m.width, m.height) == own and m.model != c.model})
+        became = "".join(f"; camera {cid} ({was}) becomes {now}, its distortion the same, so that each side keeps "
+                         "its own factor" for cid, was, now in twins[:3])
+        if len(twins) > 3:
+            became += f" (and {len(twins) - 3} more cameras alike)"
         warnings.append(f"{images_dir}: {which} are {size[0]}x{size[1]}, their cameras in the model {own[0]}x"
                         f"{own[1]}: resized after the reconstruction (by {factor}); the cameras are scaled to "
                         "match (focal lengths and principal points, each times its side's factor), the poses and "
-                        "depth ranges are the model's")
+                        f"depth ranges are the model's{became}")
     return cameras, resized_from, warnings
 
 

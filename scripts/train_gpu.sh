@@ -10,7 +10,9 @@
 #
 # e.g. bash scripts/train_gpu.sh 8 checkpoints/ucsnet_world640_resume.ckpt --seed 31 --steps 20000 \
 #        --batch 4 --size 640x480 --views 5 --generator world --loss-in-intervals --warmup 30 --pool 48 --reuse 3
-# Give each session its own --seed: the first pool of scenes is drawn from it.
+# Give each session its own --seed: the steps' samples are drawn from it (a resume renders the
+# checkpoint's pool of scenes again where it keeps one; the resume file above keeps none, so its
+# first pool is drawn from the seed).
 # The working tree that travels to the machine must stay under 64 MiB (it is about 50 MB since the
 # old resume files left it; check with `git ls-files -z | xargs -0 du -cb | tail -1`); past it,
 # hold aside what the run does not need first (mkdir -p .hold && echo /.hold/ >> .git/info/exclude

@@ -370,6 +370,38 @@ def test_resized_images_are_warned_about_once_naming_the_factor(tmp_path, capsys
     assert any("resized after the reconstruction" in n for n in meta["notes"])
 
 
+def test_a_single_focal_camera_resized_by_unequal_factors_becomes_its_two_focal_twin_and_says_so(tmp_path, capsys):
+    """160x120 images taken to 81x61 (one resize: 0.50625 across, 0.50833 down): the SIMPLE_RADIAL
+    camera, whose one focal length cannot take both factors, is written as an OPENCV camera with
+    each focal length times its side's factor, every point landing where the resize moved it;
+    the warning says so."""
+    ws = write_workspace(tmp_path / "ws")
+    cameras = ws / "sparse" / "0" / "cameras.txt"
+    f, cx, cy = 151.0, 80.5, 60.5
+    cameras.write_text(cameras.read_text().replace(f"1 PINHOLE {W} {H} {' '.join(map(str, PINHOLE))}",
+                                                   f"1 SIMPLE_RADIAL {W} {H} {f} {cx} {cy} 0.0"))
+    halve_images(ws, size=(81, 61))
+    capsys.readouterr()
+    assert run_cli(ws, "--out", tmp_path / "scan") == 0
+    warned = [s for s in capsys.readouterr().err.splitlines() if "resized after the reconstruction" in s]
+    assert len(warned) == 1 and "camera 1 (SIMPLE_RADIAL) becomes OPENCV" in warned[0], warned
+    assert "camera 2" not in warned[0]  # OPENCV already has two focal lengths
+    sx, sy = 81 / W, 61 / H
+    meta = json.loads((tmp_path / "scan" / "views.json").read_text())
+    for r in meta["views"]:
+        if r["camera_id"] != 1:
+            continue
+        assert r["camera_model"] == "OPENCV" and r["size"] == [81, 61], r
+        cam = read_cam(tmp_path / "scan" / "cams" / f"{r['id']:08d}_cam.txt")
+        np.testing.assert_allclose(cam.intrinsic[[0, 1], [0, 1]], [f * sx, f * sy], rtol=1e-12)
+        # The full-size camera (pixel centres at integers) and where the resize moves its pixels.
+        full = np.array([[f, 0, cx - 0.5], [0, f, cy - 0.5], [0, 0, 1]])
+        xc = POINTS @ cam.extrinsic[:3, :3].T + cam.extrinsic[:3, 3]
+        uv = xc @ full.T
+        moved = (uv[:, :2] / uv[:, 2:] + 0.5) * [sx, sy] - 0.5
+        np.testing.assert_allclose(project_points(cam, POINTS), moved, atol=1e-9)
+
+
 def test_images_resized_by_two_factors_are_refused(tmp_path, capsys):
     ws = write_workspace(tmp_path / "ws")
     halve_images(ws, (W // 2, H // 3))

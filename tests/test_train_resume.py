@@ -111,7 +111,7 @@ def test_a_world_run_resumed_renders_the_pool_it_was_stopped_with_and_ends_as_th
     # Scenes were replaced before the stop: the pool a resume would draw afresh is not this one.
     assert state["pool"] != first_pool
     keys, why = restorable_pool(state, WORLD["families"], 64, 64, 3, WORLD["legacy_fraction"])
-    assert why is None and [list(k) for k in keys] == state["pool"]
+    assert why is None and [[f, n] for f, n, _ in keys] == state["pool"] and [d for *_, d in keys] == state["digests"]
     resumed, drawn_b = _run(tmp_path, "stopped", resume=tmp_path / "stopped" / "last.ckpt", source=_world(keys),
                             data=WORLD_DATA)
     assert drawn_a + drawn_b == drawn  # the same samples, step by step
@@ -131,17 +131,36 @@ def test_a_pool_this_run_would_not_draw_is_not_restored_and_says_why(change, nee
     state = {"pool": [["ring", 100_000_001], ["stereo", 100_000_002], [None, 100_000_003]], "size": [64, 64],
              "scene_views": 5}
     same = {"families": ("ring", "stereo"), "width": 64, "height": 64, "pool": 3, "legacy_fraction": 0.1}
-    assert restorable_pool(state, **same) == ([("ring", 100_000_001), ("stereo", 100_000_002), (None, 100_000_003)],
-                                              None)
+    assert restorable_pool(state, **same) == ([("ring", 100_000_001, None), ("stereo", 100_000_002, None),
+                                               (None, 100_000_003, None)], None)
     keys, why = restorable_pool(state, **{**same, **change})
     assert keys is None and needle in why
 
 
-@pytest.mark.parametrize("state", [None, {"pool": "x"}, {"pool": [["ring", 5]], "size": [64, 64], "scene_views": 5},
-                                   {"pool": [["ring", True]], "size": [64, 64], "scene_views": 5}, {"pool": []}])
-def test_a_missing_or_damaged_pool_record_starts_afresh(state):
+GOOD = {"pool": [["ring", 100_000_001]], "size": [64, 64], "scene_views": 5}
+
+
+@pytest.mark.parametrize("state", [
+    None, {"pool": "x"}, {**GOOD, "pool": [["ring", 5]]}, {**GOOD, "pool": [["ring", True]]}, {"pool": []},
+    {**GOOD, "scene_views": torch.tensor([5, 5])}, {**GOOD, "scene_views": "5\nTraceback (most recent call last):"},
+    {**GOOD, "size": [torch.tensor(64), 64]}, {**GOOD, "size": ["64\nerror: forged", 64]},
+    {**GOOD, "pool": [["ring\nerror: the disk is on fire", 100_000_001]]}, {**GOOD, "digests": ["a", "b"]}])
+def test_a_missing_or_damaged_pool_record_starts_afresh_saying_why_in_one_line(state):
     keys, why = restorable_pool(state, ("ring",), 64, 64, 1, 0.1)
-    assert keys is None and why
+    assert keys is None and why and why.isprintable(), why
+    assert restorable_pool(GOOD, ("ring",), 64, 64, 1, 0.1)[1] is None  # the record it was damaged from
+
+
+def test_a_restored_scene_that_renders_otherwise_is_counted_so_the_resume_can_say_so():
+    key = ("ring", 100_000_001)
+    good = WorldSource(("ring",), width=64, height=64, views=3, pool=1, legacy_fraction=0, restore=[key])
+    assert (good.restored, good.changed) == (1, 0) and good.keys == [key]
+    again = WorldSource(("ring",), width=64, height=64, views=3, pool=1, legacy_fraction=0,
+                        restore=[(*key, good.digests[0])])
+    assert (again.restored, again.changed) == (1, 0)
+    other = WorldSource(("ring",), width=64, height=64, views=3, pool=1, legacy_fraction=0,
+                        restore=[(*key, "0" * 16)])  # the digest of a scene the generator made before
+    assert (other.restored, other.changed) == (1, 1)
 
 
 def test_the_cli_renders_the_checkpoints_pool_again_or_says_it_starts_afresh(tmp_path, capsys):
@@ -153,7 +172,7 @@ def test_the_cli_renders_the_checkpoints_pool_again_or_says_it_starts_afresh(tmp
     capsys.readouterr()
     assert train_cli.main([*base, "--pool", "2", "--steps", "2", "--resume", str(out / "last.ckpt")]) == 0
     said = capsys.readouterr().out
-    assert "the pool of 2 scenes" in said and "rendered again" in said and "afresh" not in said
+    assert "rendering again the pool of 2 scenes" in said and "afresh" not in said and "note:" not in said
     assert train_cli.main([*base, "--pool", "1", "--steps", "3", "--resume", str(out / "last.ckpt")]) == 0
     said = capsys.readouterr().out
     assert "note:" in said and "holds 2 scenes, --pool 1" in said and "starts afresh" in said

@@ -332,8 +332,21 @@ def _restored_pool(args, families, w: int, h: int):
         print(f"note: {args.resume}: {why}; the pool of scenes starts afresh, so the samples differ from those "
               "the run that was not stopped would have drawn")
     else:
-        print(f"the pool of {len(keys)} scenes {args.resume} was trained with is rendered again")
+        print(f"rendering again the pool of {len(keys)} scenes {args.resume} was trained with")
     return keys
+
+
+def _say_restored(source, keys) -> None:
+    """After the pool is rendered: how much of the checkpoint's came back as it was (a scene that
+    no longer renders, or renders otherwise, the generator having changed since)."""
+    if not keys:
+        return
+    gone, changed = len(keys) - source.restored, source.changed
+    if gone or changed:
+        said = [f"{gone} no longer render (new ones took their places)"] if gone else []
+        said += [f"{changed} render otherwise than they did"] if changed else []
+        print(f"note: of the {len(keys)} scenes of the checkpoint's pool, {' and '.join(said)}: the generator changed "
+              "since, so the samples differ from those the run that was not stopped would have drawn")
 
 
 def _train(args, settings) -> int:
@@ -357,6 +370,7 @@ def _train(args, settings) -> int:
         source = WorldSource(families, width=w, height=h, views=args.views, pool=args.pool,
                              reuse=args.reuse, seed=args.seed, legacy_fraction=args.legacy_fraction, log=print,
                              workers=args.render_workers, restore=restore)
+        _say_restored(source, restore)
         val = world_validation_samples(args.val_families or HELD_OUT_FAMILIES,
                                        range(VAL_SEED_BASE, VAL_SEED_BASE + args.val_scenes), w, h, args.views)
         data.update(source="world", size=[w, h], families=list(args.families or TRAIN_FAMILIES), pool=args.pool,

@@ -136,8 +136,12 @@ class WorldSource:
         self.rendered = 0
         self._executor, self._pending, self._workers = None, [], workers
         rng = np.random.default_rng([seed, 7])
-        self.pool, self.keys = [], []  # the scenes, and what each was drawn as: (family or None, seed)
-        restore = [(f, int(n)) for f, n in restore or ()][:pool]
+        # The scenes, what each was drawn as ((family or None, seed)) and its digest (scene_digest).
+        self.pool, self.keys, self.digests = [], [], []
+        expected = [tuple(r)[2] if len(r) > 2 else None for r in restore or ()][:pool]
+        restore = [(r[0], int(r[1])) for r in restore or ()][:pool]
+        # How many of them rendered again, and how many of those not as they were (their digest).
+        self.restored, self.changed = 0, 0
         if workers:
             import concurrent.futures
             import multiprocessing
@@ -148,9 +152,11 @@ class WorldSource:
                 todo = restore
                 while len(self.pool) < pool:  # the same draws, in the same order, as one process makes
                     drawn = todo or [self._draw(rng) for _ in range(pool - len(self.pool))]
-                    todo = []
                     for key, scene in zip(drawn, self._executor.map(_render_drawn, drawn, *self._args(len(drawn)))):
                         self._add(key, scene)
+                    if todo:
+                        self._count_restored(restore, expected)
+                        todo = []
                     if log:
                         log(f"rendered {len(self.pool)}/{pool} scenes of the pool")
                 return
@@ -161,27 +167,37 @@ class WorldSource:
                       file=sys.stderr)
                 self.close()
                 rng = np.random.default_rng([seed, 7])  # the same pool, drawn again from the start
-                self.pool, self.keys, self.rendered = [], [], 0
+                self.pool, self.keys, self.digests, self.rendered = [], [], [], 0
         # A restored scene that no longer renders (a view sees nothing: the generator changed) is
         # left out, and a new one drawn in its place.
-        for key in restore:
+        for i, key in enumerate(restore):
             self._add(key, _render_drawn(key, self.scene_views, self.width, self.height))
+            if log and (i + 1) % 16 == 0:
+                log(f"rendered {i + 1}/{len(restore)} scenes of the checkpoint's pool")
+        self._count_restored(restore, expected)
         while len(self.pool) < pool:
             self._add(*self._render(rng), counted=True)
             if log and len(self.pool) % 16 == 0:
                 log(f"rendered {len(self.pool)}/{pool} scenes of the pool")
+
+    def _count_restored(self, restore, expected) -> None:
+        got = dict(zip(self.keys, self.digests))
+        self.restored = sum(key in got for key in restore)
+        self.changed = sum(key in got and d is not None and got[key] != d for key, d in zip(restore, expected))
 
     def _add(self, key, scene, counted=False) -> None:
         if scene is not None:
             self.rendered += 0 if counted else 1
             self.keys.append(key)
             self.pool.append(scene)
+            self.digests.append(scene_digest(scene[0]))
 
     def state(self) -> dict:
         """What :func:`restorable_pool` needs to render this pool again: each scene's family
-        (None: a ring of planes) and seed, and the size and views they were rendered with."""
+        (None: a ring of planes) and seed, the size and views they were rendered with, and each
+        one's :func:`scene_digest` (which tells a scene that renders otherwise since)."""
         return {"pool": [[family, seed] for family, seed in self.keys], "size": [self.width, self.height],
-                "scene_views": self.scene_views}
+                "scene_views": self.scene_views, "digests": list(self.digests)}
 
     def _args(self, n):
         return [self.scene_views] * n, [self.width] * n, [self.height] * n
@@ -204,7 +220,7 @@ class WorldSource:
 
     def _put(self, rng, key, scene) -> None:
         i = int(rng.integers(len(self.pool)))
-        self.keys[i], self.pool[i] = key, scene
+        self.keys[i], self.pool[i], self.digests[i] = key, scene, scene_digest(scene[0])
 
     def _replace(self, rng):
         """One pool entry replaced by a new scene (in a worker: the next one ready, if any)."""
@@ -264,37 +280,54 @@ class WorldSource:
         return out
 
 
+def scene_digest(scene) -> str:
+    """A short digest of a rendered scene's images and depth maps: a pool record names each scene
+    by its family and seed, and this says whether it rendered the same again."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (scene.images, scene.depths):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
 def restorable_pool(state, families, width: int, height: int, pool: int, legacy_fraction: float,
                     scene_views: int = SCENE_VIEWS):
-    """``(keys, None)``: the scenes of a checkpoint's pool record (:meth:`WorldSource.state`) that a
-    run with these settings can render again and train on as the run that saved them did; or
-    ``(None, why)`` where it cannot (no record, another size, families it does not train on, ...),
-    the pool then drawn afresh."""
+    """``(keys, None)``: the scenes of a checkpoint's pool record (:meth:`WorldSource.state`),
+    ``(family or None, seed, digest or None)``, that a run with these settings can render again
+    and train on as the run that saved them did; or
+    ``(None, why)`` where it cannot (no record, another size or views per scene, another pool
+    count, scenes of families this run leaves out, ...), the pool then drawn afresh. ``why`` is
+    one printable line whatever the record holds."""
+    from ucsnet_deploy.common.fsutil import shown_names
+
     if state is None:
         return None, "it keeps no pool of scenes (written before ucs-train saved one, or not by --generator world)"
     keys = state.get("pool") if isinstance(state, dict) else None
     lo, hi = WORLD_SEEDS
     if not isinstance(keys, list) or not keys or not all(
-            isinstance(k, (list, tuple)) and len(k) == 2 and (k[0] is None or isinstance(k[0], str))
-            and isinstance(k[1], int) and not isinstance(k[1], bool) and lo <= k[1] < hi for k in keys):
+            isinstance(k, (list, tuple)) and len(k) == 2 and (k[0] is None or type(k[0]) is str)
+            and type(k[1]) is int and lo <= k[1] < hi for k in keys):
         return None, "its pool record is not a list of [family or null, seed] entries"
-    if state.get("size") != [width, height] or state.get("scene_views") != scene_views:
-        return None, (f"its pool was rendered at {_shown_size(state.get('size'))} with {state.get('scene_views')} views "
-                      f"a scene, this run renders {width}x{height} with {scene_views}")
+    size, views = state.get("size"), state.get("scene_views")
+    if not (isinstance(size, list) and len(size) == 2 and all(type(x) is int for x in size) and type(views) is int):
+        return None, "its pool record's size or views per scene are not whole numbers"
+    if size != [width, height] or views != scene_views:
+        return None, (f"its pool was rendered at {size[0]}x{size[1]} with {views} views a scene, this run "
+                      f"renders {width}x{height} with {scene_views}")
     if len(keys) != pool:
         return None, f"its pool holds {len(keys)} scenes, --pool {pool}"
     other = sorted({k[0] for k in keys if k[0] is not None and k[0] not in families})
     if other:
-        return None, f"its pool holds scenes of {', '.join(other)}, which this run does not train on (--families)"
+        return None, f"its pool holds scenes of {shown_names(other)}, which this run does not train on (--families)"
     if legacy_fraction == 0 and any(k[0] is None for k in keys):
         return None, "its pool holds ring scenes of planes, which --legacy-fraction 0 leaves out"
-    return [(k[0], k[1]) for k in keys], None
-
-
-def _shown_size(size) -> str:
-    if isinstance(size, list) and len(size) == 2:
-        return f"{size[0]}x{size[1]}"
-    return repr(size)
+    digests = state.get("digests")
+    if digests is None:
+        digests = [None] * len(keys)
+    elif not (isinstance(digests, list) and len(digests) == len(keys) and all(type(d) is str for d in digests)):
+        return None, "its pool record's digests are not one string per scene"
+    return [(k[0], k[1], d) for k, d in zip(keys, digests)], None
 
 
 def world_validation_samples(families, seeds, width, height, views=3, parallax=False):
