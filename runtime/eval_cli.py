@@ -62,6 +62,10 @@ def build_parser():
     p.add_argument("--downsample", type=float, default=None, metavar="V",
                    help="first keep one point per voxel of size V in both clouds (default: no reduction; "
                         f"with --dtu, the official {dtu_eval.REDUCE_DST:g} mm reduction of the fused cloud)")
+    p.add_argument("--align", action="store_true",
+                   help="first fit the run's world frame to the ground truth's by the cameras of both (a similarity: "
+                        "rotation, translation, scale; the run's frame may be a reconstruction's from photos): "
+                        "needs --gt SCAN with cams/; its depths are scaled and its fused cloud moved by it")
     p.add_argument("--units", default=None,
                    help="the scene's unit of depth, for the printed columns (e.g. mm; default unknown, "
                         f"{dtu_eval.UNITS} with --dtu)")
@@ -116,6 +120,9 @@ def _main(args, clouds: bool, out: Path, own: bool):
         if value is not None and not clouds:
             raise UcsError(f"{flag}: applies to the point-cloud evaluation; give --points or --dtu too")
         _positive(flag, value)
+    if args.align and args.gt is None:
+        raise UcsError("--align: fits the run's frame to the ground truth's by the cameras; give --gt SCAN (a scan "
+                       "with cams/ and depth_gt/, as ucs-synth writes) too")
     if args.scan_id is not None and args.dtu is None:
         raise UcsError("--scan-id: applies to --dtu")
     if args.scan_id is not None and args.scan_id < 1:
@@ -139,14 +146,14 @@ def _main(args, clouds: bool, out: Path, own: bool):
         read_report(run)
     units = args.units or (dtu_eval.UNITS if args.dtu else None)
     if args.gt is not None:
-        result = evaluate_run(args.run, args.gt, units=units)
+        result = evaluate_run(args.run, args.gt, units=units, align=args.align)
     else:
         result = {"run": str(args.run), "units": units}
     if clouds:
         from .points_eval import evaluate_points, format_points_table
 
         result["points"] = evaluate_points(args.run, args.points, args.dtu, args.scan_id,
-                                           args.max_dist, args.downsample)
+                                           args.max_dist, args.downsample, alignment=result.get("alignment"))
     if "stages" in result:
         print(format_table(result))
     if clouds:

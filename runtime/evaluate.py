@@ -427,11 +427,31 @@ def _cameras_differ(run_dir: Path, ids: list[int], gt_camera) -> list[int]:
     return differ
 
 
-def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
+def _alignment(run_dir: Path, gt, ids: list[int], parallax) -> dict:
+    """:func:`.align.camera_similarity` of the run's cams and the ``--gt`` scan's, over ``ids``."""
+    from ucsnet_deploy.formats.mvsnet import cam_path, read_cam
+
+    from .align import camera_similarity
+
+    if not (Path(gt) / "cams").is_dir():
+        raise UcsError(f"--align: {gt} has no cams/; the run's frame is fitted to the ground truth's by the cameras of "
+                       "both, so --gt must be a scan (cams/ and depth_gt/), as ucs-synth writes")
+    run_cams, gt_cams = {}, {}
+    for vid in ids:
+        path = cam_path(run_dir, vid)
+        gt_cam = parallax.gt_camera(vid)
+        if path.is_file() and gt_cam is not None:
+            run_cams[vid], gt_cams[vid] = read_cam(path).extrinsic, gt_cam.extrinsic
+    return camera_similarity(run_cams, gt_cams, f"--gt {gt}")
+
+
+def evaluate_run(run_dir, gt, units: str | None = None, align: bool = False) -> dict:
     """Metrics per stage over the views of ``run_dir`` (``OUT/<scan>``) that have ground truth.
 
     ``gt``: a folder of ``<id>.pfm`` or a scan holding ``depth_gt/``. ``units``: the depth unit,
-    recorded for the printed table (None: unknown).
+    recorded for the printed table (None: unknown). ``align``: the run's frame is first fitted to
+    the ``gt`` scan's by its cameras (:func:`.align.camera_similarity`) and its depths scaled into
+    the ground truth's unit (``alignment`` in the result).
     """
     run_dir, gt_dir = Path(run_dir), _gt_dir(gt)
     depth_dir = run_dir / "depth"
@@ -447,6 +467,8 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
     no_depth = dict.fromkeys(STAGE_SUFFIX, 0)  # ground-truth pixels where the run has no depth
     per_view, without = [], []
     parallax = _Parallax(run_dir, gt)
+    alignment = _alignment(run_dir, gt, ids, parallax) if align else None
+    scale = alignment["scale"] if alignment else None
     for vid in ids:
         gt_path = gt_dir / f"{vid:08d}.pfm"
         if not os.path.lexists(gt_path):
@@ -459,6 +481,8 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
                     _scan_image_size(gt, vid))
         entry = {"id": vid}
         for stage, (depth, interval) in maps.items():
+            if scale is not None:  # into the ground truth's unit (float64: a float32 product may overflow)
+                depth, interval = depth.astype(np.float64) * scale, interval.astype(np.float64) * scale
             g = _to_size(gt_full, *depth.shape)
             known = has_ground_truth(g)
             valid = known & np.isfinite(depth)
@@ -486,9 +510,12 @@ def evaluate_run(run_dir, gt, units: str | None = None) -> dict:
         m["pixels_without_depth"] = no_depth[s]
     out = {"run": str(run_dir), "ground_truth": str(gt_dir), "units": units, "views": per_view,
            "views_without_ground_truth": without, "stages": stages}
-    differ = _cameras_differ(run_dir, [e["id"] for e in per_view], parallax.gt_camera)
-    if differ:
-        out["ground_truth_cameras_differ"] = differ
+    if alignment is not None:
+        out["alignment"] = alignment
+    else:  # aligned, the fit's residuals stand for this check
+        differ = _cameras_differ(run_dir, [e["id"] for e in per_view], parallax.gt_camera)
+        if differ:
+            out["ground_truth_cameras_differ"] = differ
     table = parallax.table()
     if table is not None:
         out["stage3_by_parallax"] = table
@@ -518,6 +545,10 @@ def format_table(result: dict) -> str:
             rows.append((stage, ["-" if m.get(k) is None else fmt(m[k]) for k, _, _, fmt in cols]))
     lines = [format_table_text([name for _, name, _, _ in cols], rows, label_width=8,
                                units=[unit for _, _, unit, _ in cols])]
+    if result.get("alignment"):
+        from .align import describe
+
+        lines.append(describe(result["alignment"]))
     if result.get("stage3_by_parallax"):
         from .depth_scores import format_parallax_line
 
@@ -539,7 +570,8 @@ def format_table(result: dict) -> str:
         lines.append(f"note: the cameras of --gt place {len(ids)} view(s) otherwise than the run's cams do "
                      f"(relative to view {result['views'][0]['id']:08d}): "
                      + ", ".join(f"{v:08d}" for v in ids[:8]) + (" ..." if len(ids) > 8 else "")
-                     + "; is it the ground truth of another scan, or at another scale?")
+                     + "; is it the ground truth of another scan, or in another frame and scale (a reconstruction "
+                     "from photos: give --align to fit the run's frame to the ground truth's by the cameras)?")
     without = result.get("views_without_ground_truth") or []
     if without:
         total = len(without) + len(result["views"])

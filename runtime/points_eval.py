@@ -428,7 +428,7 @@ def _read_fused(path: Path) -> np.ndarray:
 
 def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = None,
                     max_dist: float | None = None, downsample: float | None = None, workers: int = 1,
-                    reduce_dst: float | None = None) -> dict:
+                    reduce_dst: float | None = None, alignment: dict | None = None) -> dict:
     """Accuracy and completeness of ``run_dir/fused.ply`` (for ``eval.json``'s ``points``).
 
     ``points``: the ground-truth cloud (any PLY with x, y, z). ``dtu_dir``: a DTU evaluation
@@ -436,7 +436,9 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
     plane for scan ``scan_id`` (default: the number in a run folder named ``scanN``) restrict
     the measured points, its reference cloud is the ground truth unless ``points`` is given,
     ``max_dist`` defaults to the official threshold and ``reduce_dst`` to the official 0.2 mm
-    unless ``downsample`` is given (which then replaces the official reduction).
+    unless ``downsample`` is given (which then replaces the official reduction). ``alignment``
+    (:func:`.align.camera_similarity`): the fused points are first taken into the ground truth's
+    frame by it.
     """
     require_scipy("--points" if dtu_dir is None else "--dtu")
     run_dir = Path(run_dir)
@@ -478,6 +480,10 @@ def evaluate_points(run_dir, points=None, dtu_dir=None, scan_id: int | None = No
             reduce_dst = dtu_eval.REDUCE_DST
     fused_path = run_dir / "fused.ply"
     fused = _read_fused(fused_path)
+    if alignment is not None:
+        from .align import apply
+
+        fused = apply(alignment, fused)
     gt_path = Path(points)
     gt = read_ply_points(gt_path)
     if not np.isfinite(gt).all(axis=1).any():
