@@ -23,6 +23,9 @@ from ucsnet_deploy.common.errors import UcsError
 #: far better than that; cameras of another scene, or of other views, do not.
 MAX_ROTATION_DEG = 2.0
 MAX_CENTRE_RESIDUAL = 0.05
+#: The least spread of the ground truth's camera centres, as a fraction of the scene's depth, that
+#: fixes the scale: cameras turned about one point (a panorama) have none, whatever noise moves them.
+MIN_BASELINE = 1e-3
 
 
 def _centre(extrinsic: np.ndarray) -> np.ndarray:
@@ -33,12 +36,14 @@ def _rotation_deg(R: np.ndarray) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(R)) - 1) / 2))))
 
 
-def camera_similarity(run_cams: dict, gt_cams: dict, where: str = "--gt") -> dict:
+def camera_similarity(run_cams: dict, gt_cams: dict, where: str = "--gt", depth: float | None = None) -> dict:
     """``{"scale", "rotation", "translation", "views", "rotation_residual_deg", "centre_residual"}``
     of the similarity taking the world frame of ``run_cams`` (view id: 4x4 world-to-camera) to
     that of ``gt_cams``, fitted over the views both have. Refused, saying why, with fewer than two
     such views, centres all at one place, or cameras that no similarity takes onto the ground
-    truth's (beyond :data:`MAX_ROTATION_DEG` or :data:`MAX_CENTRE_RESIDUAL`)."""
+    truth's (beyond :data:`MAX_ROTATION_DEG` or :data:`MAX_CENTRE_RESIDUAL`). ``depth``: the
+    scene's depth in the ground truth's unit, where known (its cams' depth_min), against which a
+    spread of the centres below :data:`MIN_BASELINE` counts as none."""
     ids = sorted(set(run_cams) & set(gt_cams))
     if len(ids) < 2:
         raise UcsError(f"--align: {where} has the cameras of {len(ids)} of the run's views; fitting the run's frame to "
@@ -55,9 +60,11 @@ def camera_similarity(run_cams: dict, gt_cams: dict, where: str = "--gt") -> dic
     a = (c_run - c_run.mean(0)) @ R.T
     b = c_gt - c_gt.mean(0)
     spread_run, spread_gt = float(np.sqrt((a * a).sum(1).mean())), float(np.sqrt((b * b).sum(1).mean()))
-    if spread_run <= 1e-12 * max(1.0, float(np.abs(c_run).max())) or spread_gt == 0:
-        raise UcsError(f"--align: the camera centres of the run's views {ids} (or of {where}'s) are all at one place, "
-                       "so the scale between the frames is unknown; give views with a baseline")
+    least = MIN_BASELINE * depth if depth else 0.0
+    if spread_run <= 1e-12 * max(1.0, float(np.abs(c_run).max())) or spread_gt <= least:
+        said = f" (within {spread_gt:.3g}, under {MIN_BASELINE:g} of the scene's depth {depth:.4g})" if depth else ""
+        raise UcsError(f"--align: the camera centres of views {_listed(ids)} are all at one place{said}, so the scale "
+                       "between the frames is unknown (cameras turned about one point); give views with a baseline")
     s = float((a * b).sum() / (a * a).sum())
     residual = float(np.sqrt(((b - s * a) ** 2).sum(1).mean())) / spread_gt
     if not (s > 0) or turn > MAX_ROTATION_DEG or residual > MAX_CENTRE_RESIDUAL:

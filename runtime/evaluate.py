@@ -436,13 +436,21 @@ def _alignment(run_dir: Path, gt, ids: list[int], parallax) -> dict:
     if not (Path(gt) / "cams").is_dir():
         raise UcsError(f"--align: {gt} has no cams/; the run's frame is fitted to the ground truth's by the cameras of "
                        "both, so --gt must be a scan (cams/ and depth_gt/), as ucs-synth writes")
-    run_cams, gt_cams = {}, {}
+    run_cams, gt_cams, depths = {}, {}, []
     for vid in ids:
         path = cam_path(run_dir, vid)
+        if path.is_file():
+            run_cams[vid] = read_cam(path).extrinsic
         gt_cam = parallax.gt_camera(vid)
-        if path.is_file() and gt_cam is not None:
-            run_cams[vid], gt_cams[vid] = read_cam(path).extrinsic, gt_cam.extrinsic
-    return camera_similarity(run_cams, gt_cams, f"--gt {gt}")
+        if gt_cam is not None:
+            gt_cams[vid] = gt_cam.extrinsic
+            depths.append(float(gt_cam.depth_min))
+    for where, cams in ((f"the run ({run_dir / 'cams'})", run_cams), (f"--gt {gt}", gt_cams)):
+        if len(cams) < 2:
+            raise UcsError(f"--align: {where} has the cameras of {len(cams)} of the run's {len(ids)} views; fitting the "
+                           "run's frame to the ground truth's needs two or more views with cameras in both")
+    positive = [d for d in depths if math.isfinite(d) and d > 0]
+    return camera_similarity(run_cams, gt_cams, f"--gt {gt}", float(np.median(positive)) if positive else None)
 
 
 def evaluate_run(run_dir, gt, units: str | None = None, align: bool = False) -> dict:

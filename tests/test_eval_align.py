@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hostile_support import assert_one_line_error, run_tool
+from ucsnet_deploy.common.errors import UcsError
 from ucsnet_deploy.formats.base import Camera
 from ucsnet_deploy.formats.mvsnet import cam_path, read_cam, write_cam
 from ucsnet_deploy.formats.pfm import read_pfm, write_pfm
@@ -49,7 +50,7 @@ def scan(tmp_path_factory):
     return root / "gt"
 
 
-def _write_run(scan, run, extrinsic=_in_run_frame, error=1.0):
+def _write_run(scan, run, extrinsic=_in_run_frame, error=1.0, report=False):
     """The run a perfect reconstruction in the run's frame would write: each view's depth the
     ground truth's in the run's unit (times ``error``), its cameras moved, the cloud moved."""
     for vid in range(VIEWS):
@@ -58,12 +59,17 @@ def _write_run(scan, run, extrinsic=_in_run_frame, error=1.0):
         for suffix, k in (("_stage1", 4), ("_stage2", 2), ("", 1)):
             write_pfm(run / "depth" / f"{vid:08d}{suffix}.pfm", np.ascontiguousarray(depth[::k, ::k], np.float32))
             write_pfm(run / "interval" / f"{vid:08d}{suffix}.pfm", np.full(depth[::k, ::k].shape, 0.05 / S, np.float32))
+            write_pfm(run / "confidence" / f"{vid:08d}{suffix}.pfm", np.full(depth[::k, ::k].shape, 0.9, np.float32))
         moved = Camera(extrinsic(np.asarray(cam.extrinsic, np.float64)), cam.intrinsic, cam.depth_min / S,
                        cam.depth_interval / S)
         write_cam(cam_path(run, vid), moved)
     gt = read_ply_points(scan / "gt_points.ply")
     in_run = (gt - T) @ R / S  # R^T (X - T) / S, row-wise
     write_ply(run / "fused.ply", in_run.astype(np.float32), np.zeros((len(gt), 3), np.uint8))
+    if report:  # what the page (report.html, redrawn by ucs-eval) reads of a run
+        views = [{"id": v, "size": [160, 128], "depth_range": [1.0, 100.0], "sources": [u for u in range(VIEWS) if u != v][:2]}
+                 for v in range(VIEWS)]
+        (run / "report.json").write_text(json.dumps({"scan": run.name, "views": views}))
     return run
 
 
@@ -132,3 +138,44 @@ def test_align_needs_a_ground_truth_scan_with_cameras(scan, tmp_path, capsys):
     assert_one_line_error(rc, err, "--align", "--gt SCAN")
     rc, _, err = run_tool("ucs-eval", [str(run), "--gt", str(scan / "depth_gt"), "--align"], capsys)
     assert_one_line_error(rc, err, "--align", "no cams/")
+
+
+def test_the_page_compares_the_aligned_depths_as_the_table_does(scan, tmp_path, capsys):
+    """ucs-eval redraws RUN/report.html with the metrics: its error maps must be those of the
+    aligned depths (the table's), and it says the run was aligned."""
+    from ucsnet_deploy.web import html_report
+
+    run = _write_run(scan, tmp_path / "out" / "gt", report=True)
+    rc, out, err = run_tool("ucs-eval", [str(run), "--gt", str(scan), "--align"], capsys)
+    assert rc == 0 and "report.html" in out, err
+    page = (run / "report.html").read_text()
+    assert 'id="eval-aligned"' in page and "times 0.37" in page
+    evaluation = json.loads((run / "eval.json").read_text())
+    report = json.loads((run / "report.json").read_text())
+    errors = html_report._scan_scales(run, report, evaluation)["error"]
+    assert errors[1] < 1e-4, errors  # unaligned, 1 / 0.37 - 1 = 170 %
+
+
+def test_a_run_without_cameras_is_named_as_the_side_that_lacks_them(scan, tmp_path, capsys):
+    run = _write_run(scan, tmp_path / "out" / "gt")
+    for path in (run / "cams").iterdir():
+        if path.name != "00000000_cam.txt":
+            path.unlink()
+    rc, _, err = run_tool("ucs-eval", [str(run), "--gt", str(scan), "--align"], capsys)
+    assert_one_line_error(rc, err, "--align", "the run (", "1 of the run's 4 views")
+
+
+def test_cameras_turned_about_one_point_are_refused_for_want_of_a_baseline(scan):
+    """A panorama: every centre at one place up to noise (1e-4 of the scene's depth, as a
+    reconstruction gives): the scale is unknown, and the message says so, not that the views differ."""
+    rng = np.random.default_rng(3)
+    gt, run = {}, {}
+    for v in range(4):
+        e = np.eye(4)
+        e[:3, :3] = _rotation(rng)
+        e[:3, 3] = -e[:3, :3] @ (np.array([1.0, 2.0, 3.0]) + rng.normal(scale=0.1, size=3))  # depth about 1000
+        gt[v] = e
+        run[v] = _in_run_frame(e)
+        run[v][:3, 3] += rng.normal(scale=1e-4 * 1000 / S, size=3)  # the run's own noise, in its unit
+    with pytest.raises(UcsError, match="all at one place"):
+        camera_similarity(run, gt, depth=1000.0)

@@ -177,6 +177,13 @@ def _relative_error(depth: np.ndarray, gt: np.ndarray) -> np.ndarray:
         return np.where(valid, np.abs(depth - gt) / np.where(valid, gt, 1.0), np.nan).astype(np.float32)
 
 
+def alignment_scale(evaluation: dict | None) -> float:
+    """The factor ``ucs-eval --align`` found from the run's depth unit to the ground truth's (1
+    without an alignment): the error maps compare the run's depths times it, as the table does."""
+    a = (evaluation or {}).get("alignment")
+    return float(a["scale"]) if a else 1.0
+
+
 def _ground_truth(evaluation: dict | None, vid: int):
     """The ground-truth depth ``ucs-eval`` used for view ``vid``, or None where it is not at hand."""
     if not evaluation or not evaluation.get("ground_truth"):
@@ -394,7 +401,7 @@ def _eval_section(evaluation: dict | None) -> str:
         rows.append(f'<tr data-stage="{_esc(stage)}"><th>{_esc(stage)}</th>{cells}</tr>')
     return (f'<section id="evaluation"><h2>Evaluation against ground truth</h2>'
             f'<p class="muted">{_esc(evaluation.get("ground_truth", ""))}; absolute errors and lengths in '
-            f'<span id="eval-units">{_esc(depth_unit(evaluation))}</span></p>'
+            f'<span id="eval-units">{_esc(depth_unit(evaluation))}</span>{_aligned_note(evaluation)}</p>'
             f'<div class="scroll"><table class="grid" id="eval-table"><thead><tr><th>stage</th>{head}</tr></thead>'
             f'<tbody>{"".join(rows)}</tbody></table></div></section>')
 
@@ -433,7 +440,7 @@ def _scan_scales(out: Path, report: dict, evaluation: dict | None) -> dict:
         for stage, _ in STAGES:
             samples["interval"].append(_sample(maps["interval"][stage]))
             if gt is not None:
-                samples["error"].append(_sample(_relative_error(maps["depth"][stage], gt)))
+                samples["error"].append(_sample(_relative_error(maps["depth"][stage] * alignment_scale(evaluation), gt)))
     scales = {"depth": _depth_scale(report, samples["depth"], samples["confidence"]), "confidence": (0.0, 1.0),
               "interval": robust_range(samples["interval"])}
     if samples["error"]:
@@ -458,7 +465,7 @@ def _view_block(out: Path, v: dict, scales: dict, evaluation: dict | None) -> tu
     for stage, _ in STAGES:
         shown = {kind: maps[kind][stage] for kind in ("depth", "confidence", "interval")}
         if gt is not None:
-            shown["error"] = _relative_error(maps["depth"][stage], gt)
+            shown["error"] = _relative_error(maps["depth"][stage] * alignment_scale(evaluation), gt)
         cells = [_figure(kind, stage, _map_uri(_shrink(colourise(values, *scales[kind], kind))), stage != "stage3")
                  for kind, values in shown.items()]
         rows.append(f'<div class="stage" data-stage="{stage}"><h4>{stage}</h4><div class="maps">'
@@ -561,6 +568,14 @@ def read_report(out_scan_dir) -> dict:
     return report
 
 
+def _aligned_note(evaluation: dict) -> str:
+    if not evaluation.get("alignment"):
+        return ""
+    return (f'; <span id="eval-aligned">aligned to the ground truth\'s frame (ucs-eval --align): the run\'s depths '
+            f'times {_esc(f"{alignment_scale(evaluation):.6g}")} are compared, here and in the error maps; the depth and '
+            "interval maps and the cloud are in the run's own unit</span>")
+
+
 def render_html(out_scan_dir) -> str:
     """The page of :func:`write_html_report`, as text."""
     out = Path(out_scan_dir)
@@ -572,6 +587,12 @@ def render_html(out_scan_dir) -> str:
                                        and isinstance(evaluation.get("ground_truth", ""), (str, type(None)))):
         raise UcsError(f"{out / 'eval.json'}: not the metrics file ucs-eval writes (an object whose 'stages' "
                        "holds one object per stage)")
+    scale = (evaluation or {}).get("alignment", {}).get("scale") if isinstance((evaluation or {}).get("alignment"),
+                                                                               dict) else None
+    if evaluation is not None and evaluation.get("alignment") is not None and not (
+            isinstance(scale, (int, float)) and not isinstance(scale, bool) and math.isfinite(scale) and scale > 0):
+        raise UcsError(f"{out / 'eval.json'}: key 'alignment': expected ucs-eval --align's record, whose 'scale' is a "
+                       f"positive number, got {json.dumps(evaluation['alignment'])[:80]}")
     if evaluation is not None and not isinstance(evaluation.get("units"), (str, type(None))):
         raise UcsError(f"{out / 'eval.json'}: key 'units': expected the depth unit as a string (such as \"mm\") "
                        f"or null, got {json.dumps(evaluation['units'])[:80]}")
