@@ -338,6 +338,8 @@ def _read_ascii(f, path, before, vertex, header_lines, after=()):
             values[i] = [float(t) for t in tokens]
         except ValueError:
             raise UcsError(f"{where(path, line_no)}: expected numbers, got {raw.strip()[:60]!r}") from None
+        if np.isinf(values[i]).any():  # "inf" spelled out is a value; 1e400 is beyond any float
+            _check_spelled_infinity(path, line_no, i, vertex, tokens, values[i])
     for j, (name, code) in enumerate(vertex.properties):
         _check_ascii_type(path, first, name, code, values[:, j])
     line_no = _check_ascii_rows(f, path, after, line_no, vertex)
@@ -375,6 +377,16 @@ def _check_ascii_rows(f, path, elements, line_no: int, vertex) -> int:
                 raise UcsError(f"{where(path, line_no)}: expected a row of element {el.name!r} ({shape}), got "
                                f"{raw.strip()[:60]!r} (a vertex count lower than the data? line {vertex.line})")
     return line_no
+
+
+def _check_spelled_infinity(path, line_no: int, i: int, vertex, tokens, row) -> None:
+    """Refuse a value read as infinite that is not written as one (``1e400``: beyond what any
+    float holds, as ``1e39`` is beyond a float32), naming its line."""
+    for (name, code), token, value in zip(vertex.properties, tokens, row):
+        if np.isinf(value) and token.lower().lstrip(b"+-") not in (b"inf", b"infinity"):
+            raise UcsError(f"{where(path, line_no)}: vertex {i}'s {name} is {token.decode('ascii', 'replace')[:40]}, "
+                           f"beyond what its declared type ({np.dtype(code).name}) holds; expected a magnitude of at "
+                           f"most {float(np.finfo(code).max) if code[0] == 'f' else np.iinfo(code).max:g}")
 
 
 def _check_ascii_type(path, first: int, name, code, column) -> None:

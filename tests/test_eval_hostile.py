@@ -503,7 +503,8 @@ def test_a_ply_declaring_an_element_twice_is_refused(made, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("value, type_name", [("300", "uchar"), ("-1", "uchar"), ("6.7", "int"), ("1_0", "float"),
-                                              ("1e39", "float"), ("-3.41e38", "float32")])
+                                              ("1e39", "float"), ("-3.41e38", "float32"), ("1e400", "float"),
+                                              ("-1e400", "double"), ("1e400", "int")])
 def test_an_ascii_value_its_declared_type_cannot_hold_is_refused_naming_its_line(made, tmp_path, capsys,
                                                                                  value, type_name):
     pytest.importorskip("scipy.spatial")
@@ -513,6 +514,19 @@ def test_an_ascii_value_its_declared_type_cannot_hold_is_refused_naming_its_line
     path.write_bytes(_ply_bytes(None, ascii_rows=rows, types=type_name))
     rc, _, err = _eval(capsys, run, "--points", path)
     assert_one_line_error(rc, err, f"{path}:10")  # header of 7 lines, the third vertex
+
+
+@pytest.mark.parametrize("value", ["inf", "-Infinity", "nan"])
+def test_an_ascii_infinity_or_nan_spelled_out_is_a_value_left_out_and_counted(made, tmp_path, capsys, value):
+    pytest.importorskip("scipy.spatial")
+    run, _, _ = made
+    rows = ["1 2 3", "4 5 6", f"7 {value} 9"]
+    path = tmp_path / "spelled.ply"
+    path.write_bytes(_ply_bytes(None, ascii_rows=rows, types="double"))
+    rc, _, err = _eval(capsys, run, "--points", path)
+    assert rc == 0, err
+    points = json.loads((run / "eval.json").read_text())["points"]
+    assert points["ground_truth_points_not_finite"] == 1, points
 
 
 def test_points_with_a_non_finite_coordinate_are_counted_where_they_are_left_out(made, tmp_path, capsys):
