@@ -41,8 +41,14 @@ def pose_errors(estimated: np.ndarray, truth: np.ndarray):
     c_est, c_true = centres(estimated), centres(truth)
     s, R, t = umeyama(c_est, c_true)
     centre_err = np.linalg.norm((s * c_est @ R.T + t) - c_true, axis=1)
+    return s, centre_err, rotation_errors_deg(estimated, truth, R)
+
+
+def rotation_errors_deg(estimated: np.ndarray, truth: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(V,) angles in degrees between each estimated camera's rotation, its world turned by ``R``
+    (the similarity's rotation from the estimated frame to the true one), and the true camera's."""
     # A world rotation R turns each camera's world-to-camera rotation into R_cam @ R^T.
-    rel = np.einsum("vij,kj->vik", estimated[:, :3, :3], R) @ np.transpose(truth[:, :3, :3], (0, 2, 1))
+    rel = np.einsum("vij,kj->vik", np.asarray(estimated)[:, :3, :3], R) @ np.transpose(
+        np.asarray(truth)[:, :3, :3], (0, 2, 1))
     cos = (np.trace(rel, axis1=1, axis2=2) - 1) / 2
-    rot_err = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return s, centre_err, rot_err
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))

@@ -129,8 +129,8 @@ def rescaled(camera: ColmapCamera, width: int, height: int) -> ColmapCamera:
     if names[0] != "f":
         p[:4] *= [sx, sy, sx, sy]
         return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
-    if sx == sy or camera.model not in TWO_FOCAL_TWIN:
-        p[:3] *= [(sx + sy) / 2, sx, sy]
+    if sx == sy:
+        p[:3] *= sx
         return ColmapCamera(camera.camera_id, camera.model, int(width), int(height), p)
     twin, zeros = TWO_FOCAL_TWIN[camera.model]
     f, cx, cy = p[:3]

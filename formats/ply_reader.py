@@ -384,9 +384,15 @@ def _check_spelled_infinity(path, line_no: int, i: int, vertex, tokens, row) -> 
     float holds, as ``1e39`` is beyond a float32), naming its line."""
     for (name, code), token, value in zip(vertex.properties, tokens, row):
         if np.isinf(value) and token.lower().lstrip(b"+-") not in (b"inf", b"infinity"):
-            raise UcsError(f"{where(path, line_no)}: vertex {i}'s {name} is {token.decode('ascii', 'replace')[:40]}, "
-                           f"beyond what its declared type ({np.dtype(code).name}) holds; expected a magnitude of at "
-                           f"most {float(np.finfo(code).max) if code[0] == 'f' else np.iinfo(code).max:g}")
+            raise _beyond_type(path, line_no, i, name, code, token.decode("ascii", "replace")[:40])
+
+
+def _beyond_type(path, line_no: int, i: int, name, code, shown: str) -> UcsError:
+    """The refusal of vertex ``i``'s ``name`` written as ``shown``, beyond what its float or
+    integer type ``code`` holds."""
+    top = float(np.finfo(code).max) if code[0] == "f" else np.iinfo(code).max
+    return UcsError(f"{where(path, line_no)}: vertex {i}'s {name} is {shown}, beyond what its declared type "
+                    f"({np.dtype(code).name}) holds; expected a magnitude of at most {top:g}")
 
 
 def _check_ascii_type(path, first: int, name, code, column) -> None:
@@ -394,13 +400,11 @@ def _check_ascii_type(path, first: int, name, code, column) -> None:
     a float), naming its line, rather than wrap, truncate or overflow it (``inf`` and ``nan``
     written as such are values a float holds)."""
     if code[0] == "f":
-        top = float(np.finfo(code).max)
         with np.errstate(over="ignore"):
             bad = np.flatnonzero(np.isfinite(column) & ~np.isfinite(column.astype(code)))
         if bad.size:
             i = int(bad[0])
-            raise UcsError(f"{where(path, first + i)}: vertex {i}'s {name} is {column[i]:g}, beyond what its "
-                           f"declared type ({np.dtype(code).name}) holds; expected a magnitude of at most {top:g}")
+            raise _beyond_type(path, first + i, i, name, code, f"{column[i]:g}")
         return
     info = np.iinfo(code)
     bad = np.flatnonzero((column != np.floor(column)) | (column < info.min) | (column > info.max))

@@ -11,10 +11,9 @@ baseline suffice). Depth in the run's unit times ``s`` is depth in the ground tr
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ucsnet_deploy.colmap.align import centres, rotation_errors_deg
 from ucsnet_deploy.common.errors import UcsError
 
 #: The most a view's rotation may differ from the fitted one, and the most the camera centres may
@@ -26,14 +25,6 @@ MAX_CENTRE_RESIDUAL = 0.05
 #: The least spread of the ground truth's camera centres, as a fraction of the scene's depth, that
 #: fixes the scale: cameras turned about one point (a panorama) have none, whatever noise moves them.
 MIN_BASELINE = 1e-3
-
-
-def _centre(extrinsic: np.ndarray) -> np.ndarray:
-    return -extrinsic[:3, :3].T @ extrinsic[:3, 3]
-
-
-def _rotation_deg(R: np.ndarray) -> float:
-    return math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(R)) - 1) / 2))))
 
 
 def camera_similarity(run_cams: dict, gt_cams: dict, where: str = "--gt", depth: float | None = None) -> dict:
@@ -48,15 +39,13 @@ def camera_similarity(run_cams: dict, gt_cams: dict, where: str = "--gt", depth:
     if len(ids) < 2:
         raise UcsError(f"--align: {where} has the cameras of {len(ids)} of the run's views; fitting the run's frame to "
                        "the ground truth's needs two or more views with cameras in both")
-    run = [np.asarray(run_cams[i], np.float64) for i in ids]
-    gt = [np.asarray(gt_cams[i], np.float64) for i in ids]
+    run = np.array([run_cams[i] for i in ids], np.float64)
+    gt = np.array([gt_cams[i] for i in ids], np.float64)
     # The camera frames agree up to the scale: R_gt_i R = R_run_i for each view.
-    each = [g[:3, :3].T @ r[:3, :3] for r, g in zip(run, gt)]
-    u, _, vt = np.linalg.svd(sum(each))
+    u, _, vt = np.linalg.svd(np.einsum("vji,vjk->ik", gt[:, :3, :3], run[:, :3, :3]))
     R = u @ np.diag([1.0, 1.0, float(np.sign(np.linalg.det(u @ vt)) or 1.0)]) @ vt
-    turn = max(_rotation_deg(Ri @ R.T) for Ri in each)
-    c_run = np.array([_centre(e) for e in run])
-    c_gt = np.array([_centre(e) for e in gt])
+    turn = float(rotation_errors_deg(run, gt, R).max())
+    c_run, c_gt = centres(run), centres(gt)
     a = (c_run - c_run.mean(0)) @ R.T
     b = c_gt - c_gt.mean(0)
     spread_run, spread_gt = float(np.sqrt((a * a).sum(1).mean())), float(np.sqrt((b * b).sum(1).mean()))

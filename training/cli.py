@@ -284,15 +284,15 @@ def _main(argv=None):
     from .train import check_device
 
     check_device(args.device)  # before the scenes are rendered
+    record = {}  # the resumed checkpoint's run keys (train.load_resume)
     if args.resume:
         record = check_resume(args.resume, settings)  # a checkpoint that cannot be continued, before the scenes
-        args.resume_record = record
         recorded = (record.get("settings") or {}).get("steps_per_epoch") if isinstance(record.get("settings"), dict) \
             else None
         if args.steps_per_epoch is None and isinstance(recorded, int) and not isinstance(recorded, bool) \
                 and recorded >= 1:
             settings = replace(settings, steps_per_epoch=recorded)  # the run's epochs go on as they were
-    return _train_locked(args, settings)
+    return _train_locked(args, settings, record)
 
 
 def _folder_lock(out, mode: str):
@@ -304,7 +304,7 @@ def _folder_lock(out, mode: str):
     return lock_in_folder(out, OutputLock(out, tool=f"ucs-train-{mode}", what=f"{mode} folder"))
 
 
-def _train_locked(args, settings) -> int:
+def _train_locked(args, settings, record: dict) -> int:
     """Train into ``args.out`` holding its lock for the run's life (scenes included), so that a
     second run into the same folder is refused instead of mixing its checkpoints with this one's;
     a folder this run made and left empty (refused, failed) is removed."""
@@ -314,10 +314,10 @@ def _train_locked(args, settings) -> int:
 
     with lock_in_folder(args.out, OutputLock(args.out, tool="ucs-train", what="training output folder")):
         check_training_out(args.out, args.resume)  # again, holding the lock: a run may have finished meanwhile
-        return _train(args, settings)
+        return _train(args, settings, record)
 
 
-def _restored_pool(args, families, w: int, h: int):
+def _restored_pool(args, record: dict, families, w: int, h: int):
     """On a resume with ``--generator world``: the checkpoint's pool of scenes where this run can
     render it again (so that it samples what the run that was not stopped sampled), else None,
     saying why the pool starts afresh."""
@@ -326,7 +326,7 @@ def _restored_pool(args, families, w: int, h: int):
     from .data import restorable_pool
     from .train import DATA_STATE_KEY
 
-    state = getattr(args, "resume_record", {}).get(DATA_STATE_KEY)
+    state = record.get(DATA_STATE_KEY)
     keys, why = restorable_pool(state, families, w, h, args.pool, args.legacy_fraction)
     if keys is None:
         print(f"note: {args.resume}: {why}; the pool of scenes starts afresh, so the samples differ from those "
@@ -349,7 +349,7 @@ def _say_restored(source, keys) -> None:
               "since, so the samples differ from those the run that was not stopped would have drawn")
 
 
-def _train(args, settings) -> int:
+def _train(args, settings, record: dict) -> int:
     from .data import DtuSource, SyntheticSource
     from .train import train
 
@@ -365,7 +365,7 @@ def _train(args, settings) -> int:
         from .data import WorldSource, world_validation_samples
 
         families = args.families or TRAIN_FAMILIES
-        restore = _restored_pool(args, families, w, h)
+        restore = _restored_pool(args, record, families, w, h)
         print(f"rendering a pool of {args.pool} scenes at {w}x{h} ...")
         source = WorldSource(families, width=w, height=h, views=args.views, pool=args.pool,
                              reuse=args.reuse, seed=args.seed, legacy_fraction=args.legacy_fraction, log=print,

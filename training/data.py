@@ -89,9 +89,10 @@ def _worker_start() -> None:
 
 
 def _render_drawn(drawn, views: int, width: int, height: int):
-    """``(scene, {ref: ranked sources})`` of a drawn scene ``(family or None, seed)`` (None: a
-    synth.scene ring of planes), or None where a view sees nothing. Top level: worker processes
-    run it."""
+    """``((scene, {ref: ranked sources}), digest)`` of a drawn scene ``(family or None, seed)``
+    (None: a synth.scene ring of planes; the digest :func:`scene_digest`'s), or None where a view
+    sees nothing. Top level: worker processes run it (the digest too, 65 ms at 640x480, off the
+    training process where there are workers)."""
     from ucsnet_deploy.synth.scene import render_scene, view_pairs
     from ucsnet_deploy.synth.world import render_world
 
@@ -103,7 +104,7 @@ def _render_drawn(drawn, views: int, width: int, height: int):
             scene = render_world(family, seed, views, width, height)
     except ValueError:  # a view that sees nothing
         return None
-    return scene, {ref: [s for s, _ in srcs] for ref, srcs in view_pairs(scene)}
+    return (scene, {ref: [s for s, _ in srcs] for ref, srcs in view_pairs(scene)}), scene_digest(scene)
 
 
 class WorldSource:
@@ -176,7 +177,7 @@ class WorldSource:
                 log(f"rendered {i + 1}/{len(restore)} scenes of the checkpoint's pool")
         self._count_restored(restore, expected)
         while len(self.pool) < pool:
-            self._add(*self._render(rng), counted=True)
+            self._add(*self._render(rng))
             if log and len(self.pool) % 16 == 0:
                 log(f"rendered {len(self.pool)}/{pool} scenes of the pool")
 
@@ -185,12 +186,13 @@ class WorldSource:
         self.restored = sum(key in got for key in restore)
         self.changed = sum(key in got and d is not None and got[key] != d for key, d in zip(restore, expected))
 
-    def _add(self, key, scene, counted=False) -> None:
-        if scene is not None:
-            self.rendered += 0 if counted else 1
+    def _add(self, key, rendered) -> None:
+        """A scene of :func:`_render_drawn` (None: none) added to the pool."""
+        if rendered is not None:
+            self.rendered += 1
             self.keys.append(key)
-            self.pool.append(scene)
-            self.digests.append(scene_digest(scene[0]))
+            self.pool.append(rendered[0])
+            self.digests.append(rendered[1])
 
     def state(self) -> dict:
         """What :func:`restorable_pool` needs to render this pool again: each scene's family
@@ -210,17 +212,18 @@ class WorldSource:
         return self.families[int(rng.integers(len(self.families)))], seed
 
     def _render(self, rng):
-        """``(key, scene)`` of the next drawn scene that renders."""
+        """``(key, rendered)`` of the next drawn scene that renders (:func:`_render_drawn`)."""
         while True:
             key = self._draw(rng)
-            scene = _render_drawn(key, self.scene_views, self.width, self.height)
-            if scene is not None:  # else a view sees nothing: draw another scene
-                self.rendered += 1
-                return key, scene
+            rendered = _render_drawn(key, self.scene_views, self.width, self.height)
+            if rendered is not None:  # else a view sees nothing: draw another scene
+                return key, rendered
 
-    def _put(self, rng, key, scene) -> None:
+    def _put(self, rng, key, rendered) -> None:
+        """A scene of :func:`_render_drawn` in place of a random pool entry."""
         i = int(rng.integers(len(self.pool)))
-        self.keys[i], self.pool[i], self.digests[i] = key, scene, scene_digest(scene[0])
+        self.rendered += 1
+        self.keys[i], (self.pool[i], self.digests[i]) = key, rendered
 
     def _replace(self, rng):
         """One pool entry replaced by a new scene (in a worker: the next one ready, if any)."""
@@ -240,7 +243,6 @@ class WorldSource:
                 self._put(rng, *self._render(rng))
                 return
             if scene is not None:
-                self.rendered += 1
                 self._put(rng, key, scene)
         # A draw is queued only while the workers have room (two each): otherwise the pool keeps
         # its scenes a little longer rather than the queue growing without end.

@@ -587,10 +587,10 @@ def render_html(out_scan_dir) -> str:
                                        and isinstance(evaluation.get("ground_truth", ""), (str, type(None)))):
         raise UcsError(f"{out / 'eval.json'}: not the metrics file ucs-eval writes (an object whose 'stages' "
                        "holds one object per stage)")
-    scale = (evaluation or {}).get("alignment", {}).get("scale") if isinstance((evaluation or {}).get("alignment"),
-                                                                               dict) else None
-    if evaluation is not None and evaluation.get("alignment") is not None and not (
-            isinstance(scale, (int, float)) and not isinstance(scale, bool) and math.isfinite(scale) and scale > 0):
+    aligned = (evaluation or {}).get("alignment")
+    scale = aligned.get("scale") if isinstance(aligned, dict) else None
+    if aligned is not None and not (isinstance(scale, (int, float)) and not isinstance(scale, bool)
+                                    and math.isfinite(scale) and scale > 0):
         raise UcsError(f"{out / 'eval.json'}: key 'alignment': expected ucs-eval --align's record, whose 'scale' is a "
                        f"positive number, got {json.dumps(evaluation['alignment'])[:80]}")
     if evaluation is not None and not isinstance(evaluation.get("units"), (str, type(None))):
