@@ -18,6 +18,11 @@ packages = [d for d in sorted(os.listdir(".")) if os.path.isfile(os.path.join(d,
 for folder in [*packages, "tests"]:
     compileall.compile_dir(folder, quiet=1)
 EOF
+# Threads that have no work sleep at once instead of spinning first (OpenMP's passive wait: PyTorch's
+# threads and numba's): the suite runs a worker process per core, each with its own thread pools, and a
+# spinning idle thread takes its core from the other worker's work (measured here: test_train*.py 7 %
+# sooner, two ucs-run side by side 5 %). A value already set is kept.
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 # The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
 # at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
 # They are handed out in the order tests/conftest.py collects them (the slowest first): by default

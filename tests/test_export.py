@@ -481,28 +481,32 @@ def _with_recorded(checkpoint: Path, out: Path, inference) -> Path:
 def test_the_interval_scale_a_checkpoint_records_is_exported_unless_lambda_is_given(peaked_checkpoint, exported,
                                                                                       onnx_graphs, monkeypatch,
                                                                                       tmp_path, capsys):
-    # The feature network does not take lambda: its graph is the session export's (not traced
-    # twice more); the stage graphs, which compute the intervals with it, are traced.
+    """The networks handed to the tracer carry the recorded lambda, or the one --lambda gives; the
+    manifest says which. That the traced graphs compute with the lambda of the network they were
+    traced from is shown on the bundled weights, whose checkpoint records one
+    (test_trained.py: their stage-1 interval is 1.75 / 1.5 times that of the published lambda),
+    so the graphs here are the session export's, not traced six times more (a minute and a half)."""
+    traced = []
+
+    def stage(model, config, stage, opset):
+        head = model.stage_head(stage)  # what export_stage_graph traces
+        traced.append((stage, head.interval_scale, config.interval_scale))
+        return onnx_graphs[f"stage{stage + 1}.onnx"]
+
     monkeypatch.setattr(exporter, "export_feature_graph", lambda *a, **k: onnx_graphs["feature.onnx"])
+    monkeypatch.setattr(exporter, "export_stage_graph", stage)
     ckpt = _with_recorded(peaked_checkpoint, tmp_path / "calibrated.pth", {"interval_scale": 2.0})
     assert cli.main([str(ckpt), "--out", str(tmp_path / "rec"), "--no-verify"]) == 0
     assert "interval_scale 2.0: recorded in the checkpoint" in capsys.readouterr().out
+    assert traced == [(s, 2.0, 2.0) for s in range(3)], traced
+    traced.clear()
     assert cli.main([str(ckpt), "--out", str(tmp_path / "given"), "--no-verify", "--lambda", "1.25"]) == 0
+    assert "recorded in the checkpoint" not in capsys.readouterr().out
+    assert traced == [(s, 1.25, 1.25) for s in range(3)], traced
     rec, given = manifest_of(tmp_path / "rec"), manifest_of(tmp_path / "given")
     assert rec["model"]["interval_scale"] == 2.0 and rec["checkpoint"]["inference"] == {"interval_scale": 2.0}
     assert given["model"]["interval_scale"] == 1.25
     assert manifest_of(exported)["model"]["interval_scale"] == 1.5 and "inference" not in manifest_of(exported)["checkpoint"]
-    # The graphs compute with it: stage 1's interval is lambda * sigma, and sigma does not depend on lambda.
-    images, K, E, dmin, dmax = scene(64, 96, 3, seed=4)
-    out = {}
-    for name, path in (("published", exported), ("recorded", tmp_path / "rec"), ("given", tmp_path / "given")):
-        g = OnnxRuntimeGraphs(path)
-        out[name] = infer_view(g, REFERENCE_OPS, g.features(images), range(3), K, E, dmin, dmax)
-    base = out["published"][0]["interval"]
-    assert base.std() > 1e-3 * base.mean(), "flat intervals: the comparison is vacuous"
-    np.testing.assert_allclose(out["recorded"][0]["interval"], base * (2.0 / 1.5), rtol=1e-5)
-    np.testing.assert_allclose(out["given"][0]["interval"], base * (1.25 / 1.5), rtol=1e-5)
-    assert not np.allclose(out["recorded"][2]["depth"], out["published"][2]["depth"])  # stages 2-3 sample wider
     # ucs-train --validate and the other PyTorch paths load it the same way; an explicit config wins.
     assert load_model(ckpt).config.interval_scale == 2.0
     assert load_model(ckpt, UCSNetConfig()).config.interval_scale == 1.5

@@ -50,6 +50,37 @@ def test_the_export_runs_the_bundled_weights_with_the_settings_their_provenance_
         assert manifest["model"][key] == value, key
 
 
+def test_the_exported_graphs_compute_with_the_interval_scale_the_checkpoint_records(trained_run):
+    """The bundled checkpoint records lambda 1.75 (not the published 1.5): its exported graphs'
+    stage-1 interval is lambda * sigma with that lambda, 1.75 / 1.5 times what PyTorch gives with the
+    published one (stage 1's planes, and so sigma, do not depend on lambda), and the later stages,
+    which sample within those intervals, differ from it."""
+    import dataclasses
+
+    import torch
+
+    from test_export import scene
+    from ucsnet_deploy.backends.onnxruntime import OnnxRuntimeGraphs
+    from ucsnet_deploy.models import load_model
+    from ucsnet_deploy.runtime.pipeline import REFERENCE_OPS, infer_view
+
+    manifest = json.loads((trained_run / "export" / "manifest.json").read_text())
+    recorded = manifest["model"]["interval_scale"]
+    assert recorded == 1.75 and manifest["checkpoint"]["inference"]["interval_scale"] == recorded
+    images, K, E, dmin, dmax = scene(64, 96, 3, seed=4)
+    graphs = OnnxRuntimeGraphs(trained_run / "export")
+    got = infer_view(graphs, REFERENCE_OPS, graphs.features(images), range(3), K, E, dmin, dmax)
+    model = load_model(bundled_checkpoint())
+    published = load_model(bundled_checkpoint(), dataclasses.replace(model.config, interval_scale=1.5))
+    with torch.no_grad():
+        ref = published(torch.from_numpy(images)[None], torch.from_numpy(K)[None], torch.from_numpy(E)[None],
+                        torch.tensor([dmin]), torch.tensor([dmax]))
+    base = ref[0]["interval"][0].numpy()
+    assert base.std() > 1e-3 * base.mean(), "flat intervals: the comparison is vacuous"
+    np.testing.assert_allclose(got[0]["interval"], base * (recorded / 1.5), rtol=1e-4)
+    assert not np.allclose(got[2]["depth"], ref[2]["depth"][0].numpy(), rtol=1e-3)
+
+
 def test_held_out_depth_is_accurate_and_refines_stage_by_stage(trained_run):
     stages = json.loads((trained_run / "out" / "scene" / "eval.json").read_text())["stages"]
     med = [stages[s]["median_rel"] for s in ("stage1", "stage2", "stage3")]
