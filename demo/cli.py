@@ -58,7 +58,8 @@ def main(argv=None):
     synthesize(scene_dir, seed=args.seed, views=args.views, width=w, height=h, cloud=True)
     export_dir = out / "export"
     print(f"[2/4] exporting {ckpt.name} -> {export_dir}")
-    export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m), read=read)
+    export_checkpoint(ckpt, export_dir, threads=args.threads, log=lambda m: print("      " + m), read=read,
+                      jobs=None)  # the graphs traced side by side, one process per core
     del read
     run_dir = out / "run"
     print(f"[3/4] ucs-run with fusion -> {run_dir}")

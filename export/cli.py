@@ -42,6 +42,9 @@ def build_parser():
                    help="allow a checkpoint that needs code execution to load (only for files you trust)")
     p.add_argument("--threads", type=number_type(int, minimum=1, maximum=MAX_THREADS), default=None, help="threads for verification, onnxruntime's and the PyTorch reference's (default: "
                         "their own choice)")
+    p.add_argument("--jobs", type=number_type(int, minimum=1, maximum=64), default=None,
+                   help="graphs traced at once, each in a process of its own (default: one per core, at most "
+                        "5; 1: one after the other in this process); the files written are the same")
     p.add_argument("--portable", action="store_true",
                    help="also write ucsnet.onnx: the whole network, warp, variance and hypotheses "
                         "included, in standard ONNX operators for any runtime (inputs: images, per-stage "
@@ -63,7 +66,7 @@ def main(argv=None):
 
     manifest = export_checkpoint(args.checkpoint, args.out, settings=given, opset=args.opset,
                                  verify=not args.no_verify, trust_checkpoint=args.trust_checkpoint,
-                                 threads=args.threads, portable=args.portable)
+                                 threads=args.threads, portable=args.portable, jobs=args.jobs)
     files = [g["file"] for g in manifest["graphs"].values()]
     if manifest.get("portable"):
         files += [manifest["portable"]["file"], manifest["portable"]["functions"]["file"]]

@@ -88,7 +88,7 @@ REPLACE_RULE = {"is_replaceable": _is_previous_export, "own_entries": _is_export
 def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, opset: int = DEFAULT_OPSET,
                       verify: bool = True, trust_checkpoint: bool = False, cases=DEFAULT_CASES,
                       threads: int | None = None, portable: bool = False, log=print, settings: dict | None = None,
-                      read=None) -> dict:
+                      read=None, jobs: int | None = 1) -> dict:
     """Export ``checkpoint`` to ``out_dir`` and return the manifest.
 
     ``read``: the checkpoint object already read from ``checkpoint``
@@ -107,6 +107,10 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
     operators as ONNX functions; recorded in the manifest's ``portable`` section
     (:mod:`.portable`). The split graphs and the format version are the same either way.
 
+    ``jobs``: graphs traced at once, each in a process of its own (:mod:`.parallel`; ``None``: one
+    per core, at most five); 1 traces them one after the other in this process. The files are the
+    same either way.
+
     ``out_dir`` is replaced as a whole, and only once every graph is written and verified: a
     failed or interrupted export leaves the previous export (or nothing).
     """
@@ -115,6 +119,8 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
 
     if config is not None:
         config.validate()
+    if jobs is not None and (isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1):
+        raise UcsError(f"jobs {jobs!r}: expected a whole number, 1 or more")
     if int(opset) < MIN_OPSET:
         raise UcsError(f"--opset {opset}: too old; the graphs need opset {MIN_OPSET} or newer")
     if int(opset) > onnx.defs.onnx_opset_version():
@@ -161,16 +167,22 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         "tools": tool_versions(),
         "graphs": {},
     }
-    with atomic_directory(out_dir, **REPLACE_RULE) as tmp:
-        for i, name in enumerate(GRAPH_NAMES):
+    tasks = [("feature", None), *(("stage", s) for s in range(len(GRAPH_NAMES) - 1))]
+    with _interrupts_win(), atomic_directory(out_dir, **REPLACE_RULE) as tmp, \
+            _tracer(model, config, opset, tasks, portable, jobs, specs, log) as tracer:
+        for i, (name, task) in enumerate(zip(GRAPH_NAMES, tasks)):
             t = time.perf_counter()
-            graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)
+            if tracer is None:
+                graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)
+                seconds = time.perf_counter() - t
+            else:
+                graph, seconds = tracer.get(task)
             check_opset(graph, opset, specs[name]["file"])
             path = tmp / specs[name]["file"]
             onnx.save_model(graph, path)
             manifest["graphs"][name] = {**specs[name], "sha256": sha256_file(path),
                                         "bytes": path.stat().st_size}
-            log(f"exported {specs[name]['file']} in {time.perf_counter() - t:.1f} s")
+            log(f"exported {specs[name]['file']} in {seconds:.1f} s")
         if verify:
             t = time.perf_counter()
             graphs = open_backend("onnxruntime", tmp, BackendOptions(threads=threads), manifest=manifest)
@@ -189,7 +201,62 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
 
             with torch_threads(threads):
                 manifest["portable"] = write_portable(model, config, opset, tmp, manifest, verify=verify,
-                                                      cases=cases, threads=threads, log=log)
+                                                      cases=cases, threads=threads, log=log,
+                                                      traced=None if tracer is None else tracer.get(("portable", None)))
         (tmp / MANIFEST_NAME).write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     log(f"exported {checkpoint} to {out_dir} in {time.perf_counter() - t0:.1f} s")
     return manifest
+
+
+@contextlib.contextmanager
+def _tracer(model, config, opset, tasks, portable: bool, jobs, specs, log):
+    """A :class:`.parallel.ParallelTracer` of the graphs (the portable one first: it takes longest),
+    or None where they are traced here, one after the other (``jobs`` 1, or one core)."""
+    from .parallel import ParallelTracer, default_jobs
+
+    jobs = default_jobs() if jobs is None else int(jobs)
+    names = {task: specs[name]["file"] for name, task in zip(GRAPH_NAMES, tasks)}
+    if portable:
+        from .portable import PORTABLE_FILE
+
+        tasks = [("portable", None), *tasks]
+        names[("portable", None)] = PORTABLE_FILE
+    if jobs == 1:
+        yield None
+        return
+    jobs = min(jobs, len(tasks))
+    log(f"tracing {len(tasks)} graphs, {jobs} at once (this process and {jobs - 1} more)")
+    with ParallelTracer(model, config, opset, tasks, jobs, names) as tracer:
+        yield tracer
+
+
+@contextlib.contextmanager
+def _interrupts_win():
+    """An error raised after a Ctrl-C (SIGINT) arrived is the interrupt, raised as such.
+
+    PyTorch's exporter imports modules lazily and wraps what goes wrong in its own errors, so a
+    KeyboardInterrupt that lands in one of those imports surfaces as an internal "failed to
+    export" (a half-imported module's missing attribute); the user pressed Ctrl-C, and is told so.
+    Only where this process takes SIGINT as Python's KeyboardInterrupt (in the main thread)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    seen = []
+
+    def interrupted(signum, frame):
+        seen.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupted)
+    try:
+        yield
+    except Exception:
+        if seen:
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)

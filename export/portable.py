@@ -225,23 +225,30 @@ def _value_spec(vi) -> dict:
 
 
 def write_portable(model, config: UCSNetConfig, opset: int, out_dir, manifest: dict, verify: bool = True,
-                   cases=DEFAULT_CASES, threads: int | None = None, log=print) -> dict:
+                   cases=DEFAULT_CASES, threads: int | None = None, log=print, traced=None) -> dict:
     """Write ``ucsnet.onnx`` and ``ucsnet_functions.onnx`` into ``out_dir``; return the manifest's
-    ``portable`` section (``manifest`` is the rest of it, for the runtime's session)."""
+    ``portable`` section (``manifest`` is the rest of it, for the runtime's session).
+
+    ``traced``: ``(graph, seconds)`` where the graph was traced elsewhere (:mod:`.parallel`);
+    otherwise it is traced here."""
     from ucsnet_deploy.common.errors import UcsError
     from ucsnet_deploy.custom_ops.onnx_functions import DOMAIN, functions_model
 
     out_dir = Path(out_dir)
     t = time.perf_counter()
     spec = portable_spec(config)
-    graph = export_portable_graph(model, config, opset)
+    if traced is None:
+        graph = export_portable_graph(model, config, opset)
+        seconds = time.perf_counter() - t
+    else:
+        graph, seconds = traced
     from .exporter import check_opset
 
     check_opset(graph, opset, spec["file"])
     path = out_dir / spec["file"]
     onnx.save_model(graph, path)
     section = {**spec, "sha256": sha256_file(path), "bytes": path.stat().st_size, "opset": int(opset)}
-    log(f"exported {spec['file']} in {time.perf_counter() - t:.1f} s")
+    log(f"exported {spec['file']} in {seconds:.1f} s")
 
     fpath = out_dir / FUNCTIONS_FILE
     fmodel = functions_model(config)

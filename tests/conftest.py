@@ -35,7 +35,7 @@ def pytest_xdist_auto_num_workers(config):
 #: weights'), so that neither worker starts by waiting for the other's.
 SLOW_MODULES = ("test_kill_fuzz", "test_run_sizes", "test_export_reproducible", "test_export", "test_colmap_sfm",
                 "test_colmap_turned", "test_colmap_sizes", "test_turned_sources", "test_stereo", "test_run_mixing",
-                "test_api", "test_ray", "test_runtime", "test_node", "test_trained", "test_bench")
+                "test_api", "test_ray", "test_runtime", "test_node", "test_trained", "test_bench", "test_export_parallel")
 
 
 def pytest_collection_modifyitems(config, items):

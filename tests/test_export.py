@@ -377,7 +377,7 @@ def test_cli_interrupted_export_exits_nonzero_and_leaves_nothing(
     out = tmp_path / "ucsnet"
     monkeypatch.setattr(exporter, "export_feature_graph", lambda *a, **k: onnx_graphs["feature.onnx"])
     monkeypatch.setattr(exporter, "export_stage_graph", _fail_after_feature_graph(out, KeyboardInterrupt()))
-    rc = cli.main([str(peaked_checkpoint), "--out", str(out)])
+    rc = cli.main([str(peaked_checkpoint), "--out", str(out), "--jobs", "1"])  # traced here: the stand-in is used
     err = capsys.readouterr().err
     assert rc != 0 and "Traceback" not in err
     assert list(tmp_path.iterdir()) == [], "leftovers of the interrupted export"
@@ -496,11 +496,12 @@ def test_the_interval_scale_a_checkpoint_records_is_exported_unless_lambda_is_gi
     monkeypatch.setattr(exporter, "export_feature_graph", lambda *a, **k: onnx_graphs["feature.onnx"])
     monkeypatch.setattr(exporter, "export_stage_graph", stage)
     ckpt = _with_recorded(peaked_checkpoint, tmp_path / "calibrated.pth", {"interval_scale": 2.0})
-    assert cli.main([str(ckpt), "--out", str(tmp_path / "rec"), "--no-verify"]) == 0
+    # --jobs 1: traced in this process, where the stand-in tracer is (a child would trace for real).
+    assert cli.main([str(ckpt), "--out", str(tmp_path / "rec"), "--no-verify", "--jobs", "1"]) == 0
     assert "interval_scale 2.0: recorded in the checkpoint" in capsys.readouterr().out
     assert traced == [(s, 2.0, 2.0) for s in range(3)], traced
     traced.clear()
-    assert cli.main([str(ckpt), "--out", str(tmp_path / "given"), "--no-verify", "--lambda", "1.25"]) == 0
+    assert cli.main([str(ckpt), "--out", str(tmp_path / "given"), "--no-verify", "--lambda", "1.25", "--jobs", "1"]) == 0
     assert "recorded in the checkpoint" not in capsys.readouterr().out
     assert traced == [(s, 1.25, 1.25) for s in range(3)], traced
     rec, given = manifest_of(tmp_path / "rec"), manifest_of(tmp_path / "given")

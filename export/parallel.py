@@ -1,0 +1,218 @@
+"""Tracing the graphs in processes of their own, several at once (``ucs-export --jobs``).
+
+Tracing a graph (``torch.onnx.export``'s capture, decomposition and optimisation) is a Python
+computation of 6-12 s on one core for each of the four split graphs and 40-50 s for the portable
+one; in one process they run one after the other. Here each graph is traced in a child process
+(started fresh, ``spawn``: PyTorch's thread pools do not survive ``fork``) or in the exporting
+process itself, ``jobs`` at once, from the very network the parent verifies (the module is sent to the child, not read again
+from the checkpoint, which may have changed since). A graph traced in a child is byte for byte the
+one traced in the parent (``tests/test_export_reproducible.py`` compares the two), so ``--jobs``
+changes the time an export takes, not what it writes.
+
+Children ignore SIGINT (Ctrl-C interrupts the parent, which stops them) and, on Linux, die with
+the parent; a child that ends without a graph (killed, out of memory) is an error naming the
+graph, and no partial export is left (the exporter writes into a temporary folder).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import queue
+import signal
+import threading
+import time
+
+from ucsnet_deploy.common.errors import UcsError
+
+#: The most graphs traced at once by default: five graphs at most, and each child process holds a
+#: PyTorch of its own (about 0.5-1 GB while it traces).
+MAX_DEFAULT_JOBS = 5
+
+
+def default_jobs() -> int:
+    """The cores this process may run on (at most :data:`MAX_DEFAULT_JOBS`)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_DEFAULT_JOBS))
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: the kernel sends this process SIGTERM when its parent ends (PR_SET_PDEATHSIG), so a
+    parent killed outright leaves no child tracing on; a parent gone already ends it now."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError, TypeError):
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def trace(task, model, config, opset):
+    """The ONNX graph of ``task``: ``("feature", None)``, ``("stage", s)`` or ``("portable", None)``."""
+    kind, stage = task
+    if kind == "portable":
+        from .portable import export_portable_graph
+
+        return export_portable_graph(model, config, opset)
+    from . import graphs
+
+    if kind == "feature":
+        return graphs.export_feature_graph(model, config, opset)
+    return graphs.export_stage_graph(model, config, stage, opset)
+
+
+def _take(counter, count: int):
+    """The index of the next task not yet taken by any process (``None`` when all are)."""
+    with counter.get_lock():
+        index = counter.value
+        if index >= count:
+            return None
+        counter.value = index + 1
+        return index
+
+
+def _child(conn, parent, tasks, counter, model, config, opset) -> None:
+    """A child's lane: the next task not yet taken, until none is left; each graph sent back."""
+    _die_with_parent(parent)
+    import torch
+
+    torch.set_num_threads(1)  # tracing computes next to nothing; the other lanes have the other cores
+    try:
+        while (index := _take(counter, len(tasks))) is not None:
+            conn.send(("start", index, None, 0.0))
+            t = time.perf_counter()
+            data = trace(tasks[index], model, config, opset).SerializeToString()
+            conn.send(("graph", index, data, time.perf_counter() - t))
+    except BaseException as exc:  # sent to the parent, which raises it as a serial export would
+        try:
+            conn.send(("error", None, exc, 0.0))
+        except Exception:
+            conn.send(("error", None, RuntimeError(f"{type(exc).__name__}: {exc}"), 0.0))
+    finally:
+        conn.close()
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the block runs (in the main thread; elsewhere Python cannot set it).
+
+    A child started meanwhile keeps ignoring it (an ignored signal stays ignored across exec, and
+    Python installs its KeyboardInterrupt handler only where SIGINT is not ignored): Ctrl-C, which
+    the terminal sends to every process of the group, interrupts the parent alone, which stops the
+    children, instead of each child printing a traceback of its own."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+class ParallelTracer:
+    """``tasks`` traced in ``jobs`` lanes: this process and ``jobs - 1`` child processes, each
+    taking the next task not yet taken (put the longest first). :meth:`get` returns a task's
+    ``(onnx.ModelProto, seconds)``, tracing here the next task not yet taken while the one asked
+    for is not back.
+
+    This process is one of the lanes because a child first spends about 9 s of its own (PyTorch's
+    and the exporter's imports, the first trace's set-up) that this one has spent already. Use as
+    a context manager: leaving it (an error, an interrupt) stops every child still running.
+    """
+
+    def __init__(self, model, config, opset, tasks, jobs: int, names: dict):
+        self._model, self._config, self._opset = model, config, opset
+        self._tasks = list(tasks)
+        self._children = max(0, min(int(jobs), len(self._tasks)) - 1)
+        self._names = names  # task: the file it makes, for messages
+        self._context = multiprocessing.get_context("spawn")
+        self._counter = self._context.Value("i", 0)
+        self._processes = []
+        self._inbox = queue.Queue()  # (kind, child, task index, payload, seconds) from the reader threads
+        self._working = {}  # child: the task index it traces
+        self._done = {}
+
+    def __enter__(self):
+        for child in range(self._children):
+            receive, send = self._context.Pipe(duplex=False)
+            process = self._context.Process(
+                target=_child, args=(send, os.getpid(), self._tasks, self._counter, self._model, self._config,
+                                     self._opset), daemon=True, name=f"ucs-export tracer {child + 1}")
+            with _sigint_ignored():  # inherited through exec, so from the child's first instruction
+                process.start()
+            send.close()
+            self._processes.append((process, receive))
+            threading.Thread(target=self._read, args=(child, receive), daemon=True).start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+    def stop(self) -> None:
+        for process, _ in self._processes:
+            if process.is_alive():
+                process.terminate()
+        for process, conn in self._processes:
+            process.join(10)
+            if process.is_alive():
+                process.kill()
+                process.join()
+        self._processes.clear()
+
+    def _read(self, child: int, conn) -> None:
+        """A reader thread: the child's messages into the inbox as they come, so that a child is
+        never held up waiting for this process to listen; ``died`` when its pipe closes."""
+        try:
+            while True:
+                kind, index, payload, seconds = conn.recv()
+                self._inbox.put((kind, child, index, payload, seconds))
+        except (EOFError, OSError):
+            self._inbox.put(("died", child, None, None, 0.0))
+        finally:
+            conn.close()
+
+    def _handle(self, message) -> None:
+        kind, child, index, payload, seconds = message
+        if kind == "start":
+            self._working[child] = index
+        elif kind == "graph":
+            import onnx
+
+            self._working.pop(child, None)
+            self._done[self._tasks[index]] = (onnx.load_from_string(payload), seconds)
+        elif kind == "error":
+            raise payload
+        elif child in self._working:  # died with a task: killed, out of memory
+            process = self._processes[child][0]
+            process.join(10)
+            task = self._tasks[self._working.pop(child)]
+            raise UcsError(f"tracing {self._names[task]}: its process ended without a graph (exit code "
+                           f"{process.exitcode}; out of memory?); run again with --jobs 1 to trace in one process")
+
+    def get(self, task):
+        while task not in self._done:
+            while not self._inbox.empty():
+                self._handle(self._inbox.get())
+            if task in self._done:
+                break
+            index = _take(self._counter, len(self._tasks))
+            if index is not None:  # this lane's next task
+                t = time.perf_counter()
+                graph = trace(self._tasks[index], self._model, self._config, self._opset)
+                self._done[self._tasks[index]] = (graph, time.perf_counter() - t)
+            else:  # every task is taken: the one asked for is being traced by a child
+                try:
+                    self._handle(self._inbox.get(timeout=1.0))
+                except queue.Empty:
+                    if self._inbox.empty() and not any(p.is_alive() for p, _ in self._processes):
+                        raise UcsError(f"tracing {self._names[task]}: the processes tracing the graphs ended "
+                                       "without it; run again with --jobs 1 to trace in one process") from None
+        return self._done.pop(task)
