@@ -24,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ucsnet_deploy.common.cliargs import number_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import write_text_atomic
 
@@ -35,8 +36,8 @@ def _jobs_list(text: str) -> list[int]:
         values = [int(v) for v in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected values of 1 or more, got {text!r}")
+    if not values or min(values) < 1 or len(set(values)) != len(values):
+        raise argparse.ArgumentTypeError(f"expected different values of 1 or more, got {text!r}")
     return values
 
 
@@ -49,7 +50,7 @@ def build_parser():
                    help="--jobs values to compare, the first the baseline (default: 1 and this machine's default)")
     p.add_argument("--portable", action="store_true", help="export the portable graph too")
     p.add_argument("--threads", type=int, default=None, help="ucs-export --threads (verification)")
-    p.add_argument("--repeats", type=int, default=3, help="repetitions (default %(default)s)")
+    p.add_argument("--repeats", type=number_type(int, minimum=1), default=3, help="repetitions (default %(default)s)")
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
     return p
 

@@ -168,12 +168,15 @@ def export_checkpoint(checkpoint, out_dir, config: UCSNetConfig | None = None, o
         "graphs": {},
     }
     tasks = [("feature", None), *(("stage", s) for s in range(len(GRAPH_NAMES) - 1))]
-    with _interrupts_win(), atomic_directory(out_dir, **REPLACE_RULE) as tmp, \
+    from .parallel import interrupts_win, raise_if_interrupted
+
+    with interrupts_win(), atomic_directory(out_dir, **REPLACE_RULE) as tmp, \
             _tracer(model, config, opset, tasks, portable, jobs, specs, log) as tracer:
         for i, (name, task) in enumerate(zip(GRAPH_NAMES, tasks)):
             t = time.perf_counter()
             if tracer is None:
                 graph = export_feature_graph(model, config, opset) if i == 0 else export_stage_graph(model, config, i - 1, opset)
+                raise_if_interrupted()
                 seconds = time.perf_counter() - t
             else:
                 graph, seconds = tracer.get(task)
@@ -225,38 +228,16 @@ def _tracer(model, config, opset, tasks, portable: bool, jobs, specs, log):
         yield None
         return
     jobs = min(jobs, len(tasks))
-    log(f"tracing {len(tasks)} graphs, {jobs} at once (this process and {jobs - 1} more)")
-    with ParallelTracer(model, config, opset, tasks, jobs, names) as tracer:
-        yield tracer
-
-
-@contextlib.contextmanager
-def _interrupts_win():
-    """An error raised after a Ctrl-C (SIGINT) arrived is the interrupt, raised as such.
-
-    PyTorch's exporter imports modules lazily and wraps what goes wrong in its own errors, so a
-    KeyboardInterrupt that lands in one of those imports surfaces as an internal "failed to
-    export" (a half-imported module's missing attribute); the user pressed Ctrl-C, and is told so.
-    Only where this process takes SIGINT as Python's KeyboardInterrupt (in the main thread)."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield
-        return
-    seen = []
-
-    def interrupted(signum, frame):
-        seen.append(signum)
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, interrupted)
     try:
-        yield
-    except Exception:
-        if seen:
-            raise KeyboardInterrupt from None
-        raise
+        tracer = ParallelTracer(model, config, opset, tasks, jobs, names).__enter__()
+    except OSError as exc:  # no semaphores or shared memory here (some sandboxes)
+        log(f"tracing the graphs in this process, one after the other: no process of its own could be "
+            f"started ({exc})")
+        yield None
+        return
+    log(f"tracing {len(tasks)} graphs, {jobs} at once (this process and {jobs - 1} more)")
+    try:
+        yield tracer
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        tracer.stop()
+

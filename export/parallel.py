@@ -79,6 +79,7 @@ def _take(counter, count: int):
 
 def _child(conn, parent, tasks, counter, model, config, opset) -> None:
     """A child's lane: the next task not yet taken, until none is left; each graph sent back."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # it came blocked (_sigint_held); the parent stops it
     _die_with_parent(parent)
     import torch
 
@@ -93,27 +94,73 @@ def _child(conn, parent, tasks, counter, model, config, opset) -> None:
         try:
             conn.send(("error", None, exc, 0.0))
         except Exception:
-            conn.send(("error", None, RuntimeError(f"{type(exc).__name__}: {exc}"), 0.0))
+            try:
+                conn.send(("error", None, RuntimeError(f"{type(exc).__name__}: {exc}"), 0.0))
+            except Exception:
+                pass  # the parent is gone
     finally:
         conn.close()
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored while the block runs (in the main thread; elsewhere Python cannot set it).
+def _sigint_held():
+    """SIGINT blocked while the block runs: one that arrives meanwhile waits, and is taken (as
+    KeyboardInterrupt) when the block ends.
 
-    A child started meanwhile keeps ignoring it (an ignored signal stays ignored across exec, and
-    Python installs its KeyboardInterrupt handler only where SIGINT is not ignored): Ctrl-C, which
-    the terminal sends to every process of the group, interrupts the parent alone, which stops the
-    children, instead of each child printing a traceback of its own."""
-    if threading.current_thread() is not threading.main_thread():
+    A child started meanwhile inherits the blocked signal (the signal mask survives fork and exec)
+    and so never takes it, from its first instruction on: Ctrl-C, which the terminal sends to every
+    process of the group, interrupts the parent alone, which stops the children, instead of each
+    child printing a traceback of its own. Where signal masks are not offered, nothing is held."""
+    if not hasattr(signal, "pthread_sigmask"):
         yield
         return
-    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, before)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+#: Set by :func:`interrupts_win`'s handler when SIGINT arrives.
+_INTERRUPTED = threading.Event()
+
+
+@contextlib.contextmanager
+def interrupts_win():
+    """An error raised after a Ctrl-C (SIGINT) arrived is the interrupt, raised as such; and
+    :func:`raise_if_interrupted` raises it where code that swallowed it returned.
+
+    PyTorch's exporter imports modules lazily and wraps what goes wrong in its own errors, so a
+    KeyboardInterrupt that lands in one of those imports surfaces as an internal "failed to
+    export" (a half-imported module's missing attribute), or not at all; the user pressed Ctrl-C,
+    and is told so. Only where this process takes SIGINT as Python's KeyboardInterrupt (in the
+    main thread)."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    _INTERRUPTED.clear()
+
+    def interrupted(signum, frame):
+        _INTERRUPTED.set()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupted)
+    try:
+        yield
+    except Exception:
+        if _INTERRUPTED.is_set():
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        _INTERRUPTED.clear()
+
+
+def raise_if_interrupted() -> None:
+    """KeyboardInterrupt where a Ctrl-C arrived and the code it landed in swallowed it."""
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 class ParallelTracer:
@@ -140,16 +187,20 @@ class ParallelTracer:
         self._done = {}
 
     def __enter__(self):
-        for child in range(self._children):
-            receive, send = self._context.Pipe(duplex=False)
-            process = self._context.Process(
-                target=_child, args=(send, os.getpid(), self._tasks, self._counter, self._model, self._config,
-                                     self._opset), daemon=True, name=f"ucs-export tracer {child + 1}")
-            with _sigint_ignored():  # inherited through exec, so from the child's first instruction
-                process.start()
-            send.close()
-            self._processes.append((process, receive))
-            threading.Thread(target=self._read, args=(child, receive), daemon=True).start()
+        try:
+            for child in range(self._children):
+                receive, send = self._context.Pipe(duplex=False)
+                process = self._context.Process(
+                    target=_child, args=(send, os.getpid(), self._tasks, self._counter, self._model, self._config,
+                                         self._opset), daemon=True, name=f"ucs-export tracer {child + 1}")
+                with _sigint_held():
+                    process.start()
+                    self._processes.append((process, receive))
+                send.close()
+                threading.Thread(target=self._read, args=(child, receive), daemon=True).start()
+        except BaseException:  # a child that could not start, or Ctrl-C: none is left running
+            self.stop()
+            raise
         return self
 
     def __exit__(self, *exc):
@@ -176,6 +227,8 @@ class ParallelTracer:
                 self._inbox.put((kind, child, index, payload, seconds))
         except (EOFError, OSError):
             self._inbox.put(("died", child, None, None, 0.0))
+        except Exception as exc:  # a message that does not unpickle here (an exception class of its own)
+            self._inbox.put(("error", child, None, RuntimeError(f"a tracing process's message: {exc!r}"), 0.0))
         finally:
             conn.close()
 
@@ -207,6 +260,7 @@ class ParallelTracer:
             if index is not None:  # this lane's next task
                 t = time.perf_counter()
                 graph = trace(self._tasks[index], self._model, self._config, self._opset)
+                raise_if_interrupted()
                 self._done[self._tasks[index]] = (graph, time.perf_counter() - t)
             else:  # every task is taken: the one asked for is being traced by a child
                 try:

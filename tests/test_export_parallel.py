@@ -17,6 +17,9 @@ import pytest
 
 EXPORT = "import sys; from ucsnet_deploy.export.cli import main; sys.exit(main())"
 
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="the children are found and watched through Linux's /proc")
+
 
 def children(pid: int) -> list[int]:
     """The tracing children of ``pid`` (multiprocessing's spawned processes, not its resource tracker)."""
@@ -93,17 +96,24 @@ def assert_nothing_left(tmp_path: Path):
     assert not out.exists() or not any(out.iterdir()), sorted(p.name for p in out.iterdir())
 
 
+@linux_only
 @pytest.mark.parametrize("cpu", [0.0, 4.0], ids=["as-they-start", "tracing"])
 def test_ctrl_c_stops_every_tracing_process_and_leaves_nothing(exporting, tmp_path, cpu):
     proc, kids = exporting(cpu)
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole foreground group
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail(f"the interrupted export was still running 120 s later:\n{out}\n{err}")
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "interrupted" and "Traceback" not in err, err
     assert not [k for k in kids if alive(k)], "tracing processes outlived the interrupted export"
     assert_nothing_left(tmp_path)
 
 
+@linux_only
 def test_a_tracing_process_that_dies_is_an_error_naming_its_graph(exporting, tmp_path):
     proc, kids = exporting()
     os.kill(kids[0], signal.SIGKILL)  # as the kernel's out-of-memory killer would
@@ -117,9 +127,9 @@ def test_a_tracing_process_that_dies_is_an_error_naming_its_graph(exporting, tmp
     assert_nothing_left(tmp_path)
 
 
+@linux_only
 def test_tracing_processes_end_with_an_export_killed_outright(exporting):
-    if not sys.platform.startswith("linux"):
-        pytest.skip("children die with their parent through Linux's PR_SET_PDEATHSIG")
+    """(PR_SET_PDEATHSIG, Linux's.)"""
     proc, kids = exporting()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)  # not communicate(): the children hold its pipes open while they live
