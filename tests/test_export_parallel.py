@@ -65,6 +65,14 @@ def wait_for(predicate, timeout: float, what: str):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+def _as_from_a_terminal():
+    """The export takes SIGINT as a shell's foreground command does: pytest-xdist's workers ignore
+    it, and an ignored SIGINT is inherited (a command started that way, like ``nohup``'s, is not
+    interrupted by Ctrl-C)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())
+
+
 @pytest.fixture
 def exporting(peaked_checkpoint, tmp_path):
     """``start()``: an ``ucs-export --jobs 3`` in a session of its own (it traces too), once its
@@ -75,7 +83,7 @@ def exporting(peaked_checkpoint, tmp_path):
         proc = subprocess.Popen([sys.executable, "-c", EXPORT, str(peaked_checkpoint), "--out",
                                  str(tmp_path / "out" / "export"), "--jobs", "3"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True, cwd=tmp_path)
+                                start_new_session=True, cwd=tmp_path, preexec_fn=_as_from_a_terminal)
         started.append(proc)
         kids = wait_for(lambda: len(children(proc.pid)) == 2 and children(proc.pid), 120,
                         "the export's two tracing processes")
