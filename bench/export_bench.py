@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from pathlib import Path
 from ucsnet_deploy.common.cliargs import number_type
 from ucsnet_deploy.common.errors import UcsError, cli_entry
 from ucsnet_deploy.common.fsutil import write_text_atomic
+from ucsnet_deploy.common.versions import usable_cores
 
 EXPORT = "import sys; from ucsnet_deploy.export.cli import main; sys.exit(main())"
 
@@ -94,7 +94,7 @@ def main(argv=None):
                 print(f"repeat {r + 1}/{args.repeats}: --jobs {j}: {seconds:.1f} s", flush=True)
     base = statistics.median(times[args.jobs[0]])
     result = {"checkpoint": str(checkpoint), "portable": args.portable, "threads": args.threads,
-              "repeats": args.repeats, "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+              "repeats": args.repeats, "cores": usable_cores(),
               "jobs": {str(j): {"median_s": statistics.median(t), "runs_s": t,
                                 "ratio_to_first": statistics.median(t) / base} for j, t in times.items()}}
     for j, row in result["jobs"].items():

@@ -21,6 +21,14 @@ def package_versions(packages=RUNTIME_PACKAGES) -> dict:
     return {"python": platform.python_version(), **{p: package_version(p) for p in packages}}
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def cpu_description() -> dict:
     """The processor's model name, core count and the instruction-set extensions that decide speed."""
     model, flags = platform.processor() or None, set()

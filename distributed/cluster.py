@@ -17,6 +17,7 @@ import socket
 import threading
 
 from ucsnet_deploy.common.errors import UcsError
+from ucsnet_deploy.common.versions import usable_cores
 
 #: The extra that brings Ray (pyproject ``[project.optional-dependencies]``).
 EXTRA = "distributed"
@@ -61,14 +62,6 @@ class RayOptions:
     #: ``--ray local`` only: the object store's size in bytes (None: Ray's default, 30 % of memory).
     object_store_bytes: int | None = None
     connect_timeout_s: float = CONNECT_TIMEOUT_S
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its affinity, not the machine's count)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
 
 
 def worker_threads(options: RayOptions, cores: int) -> int:

@@ -34,7 +34,9 @@ from ucsnet_deploy.runtime.report import format_summary
 from ucsnet_deploy.runtime.run import (RunOptions, _check_writable, _progress, check_max_size, finish_scan, open_scans,
                                        remove_view, scan_output, skipped_scan_report, start_scan)
 
-from .cluster import DEFAULT_THREADS, WORKER_START_TIMEOUT_S, RayOptions, ray_session, require_ray, usable_cores, worker_slots, worker_threads
+from ucsnet_deploy.common.versions import usable_cores
+
+from .cluster import DEFAULT_THREADS, WORKER_START_TIMEOUT_S, RayOptions, ray_session, require_ray, worker_slots, worker_threads
 from .worker import ViewJob, ViewWorker, WorkerSetup, pack_export, remove_marker, write_marker
 
 

@@ -33,11 +33,9 @@ MAX_DEFAULT_JOBS = 5
 
 def default_jobs() -> int:
     """The cores this process may run on (at most :data:`MAX_DEFAULT_JOBS`)."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_DEFAULT_JOBS))
+    from ucsnet_deploy.common.versions import usable_cores
+
+    return max(1, min(usable_cores(), MAX_DEFAULT_JOBS))
 
 
 def _die_with_parent(parent: int) -> None:
