@@ -230,7 +230,7 @@ def _tracer(model, config, opset, tasks, portable: bool, jobs, specs, log):
     jobs = min(jobs, len(tasks))
     try:
         tracer = ParallelTracer(model, config, opset, tasks, jobs, names).__enter__()
-    except OSError as exc:  # no semaphores or shared memory here (some sandboxes)
+    except OSError as exc:  # no process may be started here (some sandboxes, a process limit reached)
         log(f"tracing the graphs in this process, one after the other: no process of its own could be "
             f"started ({exc})")
         yield None

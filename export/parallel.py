@@ -65,26 +65,30 @@ def trace(task, model, config, opset):
     return graphs.export_stage_graph(model, config, stage, opset)
 
 
-def _take(counter, count: int):
-    """The index of the next task not yet taken by any process (``None`` when all are)."""
-    with counter.get_lock():
-        index = counter.value
-        if index >= count:
-            return None
-        counter.value = index + 1
-        return index
+def _ask(conn):
+    """The index of the child's next task from the parent; None when none is left or the parent is
+    gone (or stopped listening)."""
+    try:
+        conn.send(("want", None, None, 0.0))
+        return conn.recv()
+    except (EOFError, OSError):
+        return None
 
 
-def _child(conn, parent, tasks, counter, model, config, opset) -> None:
-    """A child's lane: the next task not yet taken, until none is left; each graph sent back."""
+def _child(conn, parent, tasks, model, config, opset) -> None:
+    """A child's lane: asks the parent for the next task not yet taken (an index, or None when every
+    task is taken), traces it and sends the graph back, until none is left.
+
+    The tasks are handed out by the parent over each child's own pipe rather than taken from a
+    counter the processes share: a child killed while it held a shared lock would leave the
+    parent waiting on that lock for ever, and the lock's semaphore to be reported as leaked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # it came blocked (_sigint_held); the parent stops it
     _die_with_parent(parent)
     import torch
 
     torch.set_num_threads(1)  # tracing computes next to nothing; the other lanes have the other cores
     try:
-        while (index := _take(counter, len(tasks))) is not None:
-            conn.send(("start", index, None, 0.0))
+        while (index := _ask(conn)) is not None:
             t = time.perf_counter()
             data = trace(tasks[index], model, config, opset).SerializeToString()
             conn.send(("graph", index, data, time.perf_counter() - t))
@@ -117,6 +121,20 @@ def _sigint_held():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def _start_resource_tracker() -> None:
+    """multiprocessing's resource tracker (POSIX: the process that ``spawn`` children report to)
+    started now, before any child, where it would otherwise start within the first child's start.
+
+    It blocks SIGINT for its own start and unblocks it afterwards (Python 3.11), which inside
+    :func:`_sigint_held` would let the first child start with SIGINT no longer blocked: a Ctrl-C
+    then printed that child's traceback of an interrupted import."""
+    if os.name != "posix":
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
 
 
 #: Set by :func:`interrupts_win`'s handler when SIGINT arrives.
@@ -178,7 +196,7 @@ class ParallelTracer:
         self._children = max(0, min(int(jobs), len(self._tasks)) - 1)
         self._names = names  # task: the file it makes, for messages
         self._context = multiprocessing.get_context("spawn")
-        self._counter = self._context.Value("i", 0)
+        self._next, self._lock = 0, threading.Lock()  # the next task not yet taken by any lane
         self._processes = []
         self._inbox = queue.Queue()  # (kind, child, task index, payload, seconds) from the reader threads
         self._working = {}  # child: the task index it traces
@@ -186,16 +204,18 @@ class ParallelTracer:
 
     def __enter__(self):
         try:
+            if self._children:
+                _start_resource_tracker()
             for child in range(self._children):
-                receive, send = self._context.Pipe(duplex=False)
+                here, there = self._context.Pipe(duplex=True)
                 process = self._context.Process(
-                    target=_child, args=(send, os.getpid(), self._tasks, self._counter, self._model, self._config,
-                                         self._opset), daemon=True, name=f"ucs-export tracer {child + 1}")
+                    target=_child, args=(there, os.getpid(), self._tasks, self._model, self._config, self._opset),
+                    daemon=True, name=f"ucs-export tracer {child + 1}")
                 with _sigint_held():
                     process.start()
-                    self._processes.append((process, receive))
-                send.close()
-                threading.Thread(target=self._read, args=(child, receive), daemon=True).start()
+                    self._processes.append((process, here))
+                there.close()
+                threading.Thread(target=self._read, args=(child, here), daemon=True).start()
         except BaseException:  # a child that could not start, or Ctrl-C: none is left running
             self.stop()
             raise
@@ -216,12 +236,27 @@ class ParallelTracer:
                 process.join()
         self._processes.clear()
 
+    def _take(self):
+        """The index of the next task not yet taken by any lane (``None`` when all are)."""
+        with self._lock:
+            if self._next >= len(self._tasks):
+                return None
+            self._next += 1
+            return self._next - 1
+
     def _read(self, child: int, conn) -> None:
-        """A reader thread: the child's messages into the inbox as they come, so that a child is
-        never held up waiting for this process to listen; ``died`` when its pipe closes."""
+        """A reader thread: answers the child's asking for a task and puts its messages into the
+        inbox as they come, so that a child is never held up waiting for this process's main thread
+        (which traces too); ``died`` when its pipe closes."""
         try:
             while True:
                 kind, index, payload, seconds = conn.recv()
+                if kind == "want":
+                    index = self._take()
+                    if index is not None:  # recorded before the child can die with it
+                        self._inbox.put(("start", child, index, None, 0.0))
+                    conn.send(index)
+                    continue
                 self._inbox.put((kind, child, index, payload, seconds))
         except (EOFError, OSError):
             self._inbox.put(("died", child, None, None, 0.0))
@@ -254,7 +289,7 @@ class ParallelTracer:
                 self._handle(self._inbox.get())
             if task in self._done:
                 break
-            index = _take(self._counter, len(self._tasks))
+            index = self._take()
             if index is not None:  # this lane's next task
                 t = time.perf_counter()
                 graph = trace(self._tasks[index], self._model, self._config, self._opset)
