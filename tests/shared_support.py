@@ -105,12 +105,14 @@ def _key(checkpoint: Path) -> str:
 
 
 def bundled_export(tmp_path_factory) -> Path:
-    """``ucs-export --portable`` of the bundled weights, verified: what the tests of ucs-run on
-    trained weights take (the split graphs, which ucs-run runs by default, and the portable one)."""
+    """``ucs-export`` of the bundled weights, verified: what the tests of ucs-run on trained
+    weights take (the split graphs, which ucs-run runs by default). Without the portable graph,
+    which no test needs trained weights for (tracing it is a minute of the suite's time here): the
+    tests of the portable backend run :func:`portable_export` of the seeded weights."""
     def build(out):
         from ucsnet_deploy.export.exporter import export_checkpoint
         from ucsnet_deploy.models.bundled import bundled_checkpoint
 
-        export_checkpoint(bundled_checkpoint(), out, portable=True, threads=2, log=lambda m: None)
+        export_checkpoint(bundled_checkpoint(), out, threads=2, log=lambda m: None)
 
-    return shared_folder(tmp_path_factory, "bundled-portable", build)
+    return shared_folder(tmp_path_factory, "bundled", build)

@@ -191,10 +191,14 @@ def _kill_once(rng, victim, scan, exports, out, logs, n_renames) -> str:
 
 
 def test_twenty_seeded_kills_across_two_exports_and_two_option_sets_end_identical_to_an_uninterrupted_run(
-        scan, exports, fresh, tmp_path, inputs_untouched):
+        scan, exports, fresh, tmp_path, inputs_untouched, capsys):
     """20 SIGKILLs at drawn moments into one OUT, each followed by a rerun (cycling through the
     four configurations) that must end identical to an uninterrupted run of its configuration;
-    then a final run of A3, identical to A3 run once into an empty OUT."""
+    then a final run of A3, identical to A3 run once into an empty OUT.
+
+    The killed runs are child processes; the reruns run in this process (what they find is on
+    disk: they start no sooner for being children, and a child's start, the libraries' imports
+    and kernels' loading, was most of the time a rerun took here)."""
     rng = random.Random(SEED)
     names = list(CONFIGS)
     renames = {n: len(comparable_outputs(fresh(n))) for n in names}  # every file of a run is one rename
@@ -204,13 +208,13 @@ def test_twenty_seeded_kills_across_two_exports_and_two_option_sets_end_identica
         victim = rng.choice(names)
         history.append(_kill_once(rng, victim, scan, exports, out, logs, renames[victim]))
         rerun = names[i % len(names)]
-        result = run_child("ucs-run", config_argv(rerun, scan, exports, out), logs)
-        history.append(f"rerun {rerun}: exited {result.rc}")
+        rc, _, err = run_tool("ucs-run", config_argv(rerun, scan, exports, out), capsys)
+        history.append(f"rerun {rerun}: exited {rc}")
         schedule = f"seed {SEED}, schedule so far: " + "; ".join(history) + "\n"
-        assert result.rc == 0, schedule + result.stderr
+        assert rc == 0, schedule + err
         assert_same_outputs(out / scan.name, fresh(rerun), schedule)
-    final = run_child("ucs-run", config_argv("A3", scan, exports, out), logs)
-    assert final.rc == 0, final.stderr
+    rc, _, err = run_tool("ucs-run", config_argv("A3", scan, exports, out), capsys)
+    assert rc == 0, err
     assert_same_outputs(out / scan.name, fresh("A3"), f"seed {SEED}, after " + "; ".join(history) + "\n")
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from render_support import new_scan, write_rendered_view
 
-from shared_support import bundled_export
+from shared_support import bundled_export, portable_export
 from ucsnet_deploy.formats.mvsnet import read_cam
 from ucsnet_deploy.formats.pfm import read_pfm
 from ucsnet_deploy.runtime import cli as run_cli
@@ -135,12 +135,13 @@ def test_fusion_keeps_the_points_of_views_of_every_size(scans):
 
 
 @pytest.fixture(scope="module")
-def portable_export(tmp_path_factory):
-    return bundled_export(tmp_path_factory)
+def portable(peaked_checkpoint, tmp_path_factory):
+    """A portable export (the seeded weights': what is refused here does not depend on them)."""
+    return portable_export(peaked_checkpoint, tmp_path_factory)
 
 
-def test_the_portable_graph_refuses_views_of_several_sizes_naming_them(scans, portable_export, tmp_path, capsys):
-    rc = run_cli.main([str(scans / "mixed"), "--model", str(portable_export), "--out", str(tmp_path / "out"),
+def test_the_portable_graph_refuses_views_of_several_sizes_naming_them(scans, portable, tmp_path, capsys):
+    rc = run_cli.main([str(scans / "mixed"), "--model", str(portable), "--out", str(tmp_path / "out"),
                        "--backend", "portable", "--no-progress"])
     err = capsys.readouterr().err
     assert rc != 0 and "Traceback" not in err
@@ -148,13 +149,13 @@ def test_the_portable_graph_refuses_views_of_several_sizes_naming_them(scans, po
     assert "--backend onnxruntime" in err, err
 
 
-def test_the_api_refuses_views_of_several_sizes_for_one_batch_and_takes_them_otherwise(scans, portable_export):
+def test_the_api_refuses_views_of_several_sizes_for_one_batch_and_takes_them_otherwise(scans, portable):
     from ucsnet_deploy import api
     from ucsnet_deploy.common.errors import UcsError
     from ucsnet_deploy.distributed.data import scan_rows
 
     with pytest.raises(UcsError) as info:
-        api.open_export(portable_export, backend="portable", threads=2).infer_view(scans / "mixed", 0, views=5)
+        api.open_export(portable, backend="portable", threads=2).infer_view(scans / "mixed", 0, views=5)
     assert "backend='portable'" in str(info.value) and "320x256" in str(info.value), info.value
     model = api.open_export(scans / "export", backend="onnxruntime", threads=2)
     result = model.infer_view(scans / "mixed", 1, views=5)  # the portrait view with landscape sources
