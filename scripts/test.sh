@@ -23,8 +23,8 @@ EOF
 # spinning idle thread takes its core from the other worker's work (measured here: test_train*.py 7 %
 # sooner, two ucs-run side by side 5 %). A value already set is kept.
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
-# The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core,
-# at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
+# The suite's files run in parallel, one file to a worker process (pytest-xdist; a worker per core
+# and one more, at most 4: tests/conftest.py), so that a module's fixtures are built once; "-n 0" runs it serially.
 # They are handed out in the order tests/conftest.py collects them (the slowest first): by default
 # xdist reorders the files by their number of tests, which left a one-test module of minutes to the end.
 python -m pytest -q -rs -n auto --dist loadfile --no-loadscope-reorder "$@"

@@ -24,8 +24,12 @@ MAX_WORKERS = 4
 
 
 def pytest_xdist_auto_num_workers(config):
-    """``-n auto``: a worker per core this process may run on, at most :data:`MAX_WORKERS`."""
-    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0))))
+    """``-n auto``: a worker per core this process may run on and one more, at most
+    :data:`MAX_WORKERS`. With a worker per core the cores stood idle for a sixth of the suite
+    (measured here on two cores: 2940 s of CPU in 1703 s): tests wait on the processes they start
+    (a tool's start, Ray's, Chromium's), on files and on signals, and the extra worker's tests run
+    meanwhile."""
+    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) + 1))
 
 
 #: The modules that take longest (minutes each on a 2-core machine: exports, kill fuzzing, COLMAP's
