@@ -25,10 +25,10 @@ MAX_WORKERS = 4
 
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: a worker per core this process may run on and one more, at most
-    :data:`MAX_WORKERS`. With a worker per core the cores stood idle for a sixth of the suite
-    (measured here on two cores: 2940 s of CPU in 1703 s): tests wait on the processes they start
-    (a tool's start, Ray's, Chromium's), on files and on signals, and the extra worker's tests run
-    meanwhile."""
+    :data:`MAX_WORKERS`. With a worker per core the cores stood idle for an eighth of the suite
+    (measured here on two cores: about 2950 s of CPU in 1703 s): tests wait on the processes they
+    start (a tool's start, Ray's, Chromium's), on files and on signals, and the extra worker's
+    tests run meanwhile (the next run, with a worker more: 95 % of both cores, 1298 s)."""
     return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) + 1))
 
 
