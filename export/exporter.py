@@ -230,7 +230,8 @@ def _tracer(model, config, opset, tasks, portable: bool, jobs, specs, log):
     jobs = min(jobs, len(tasks))
     try:
         tracer = ParallelTracer(model, config, opset, tasks, jobs, names).__enter__()
-    except OSError as exc:  # no process may be started here (some sandboxes, a process limit reached)
+    except (OSError, RuntimeError) as exc:  # no process, pipe or shared memory (PyTorch sends the network's
+        # tensors through shared memory, and says so with a RuntimeError) here: some sandboxes, a limit reached
         log(f"tracing the graphs in this process, one after the other: no process of its own could be "
             f"started ({exc})")
         yield None

@@ -106,35 +106,57 @@ def _child(conn, parent, tasks, model, config, opset) -> None:
 
 @contextlib.contextmanager
 def _sigint_held():
-    """SIGINT blocked while the block runs: one that arrives meanwhile waits, and is taken (as
-    KeyboardInterrupt) when the block ends.
+    """SIGINT held while the block runs: one that arrives meanwhile waits, and is taken (by the
+    handler in place, as KeyboardInterrupt by default) when the block ends.
 
-    A child started meanwhile inherits the blocked signal (the signal mask survives fork and exec)
-    and so never takes it, from its first instruction on: Ctrl-C, which the terminal sends to every
-    process of the group, interrupts the parent alone, which stops the children, instead of each
-    child printing a traceback of its own. Where signal masks are not offered, nothing is held."""
+    It is blocked in this thread, so a child started meanwhile inherits the blocked signal (the
+    signal mask survives fork and exec) and never takes it, from its first instruction on: Ctrl-C,
+    which the terminal sends to every process of the group, interrupts the parent alone, which
+    stops the children, instead of each child printing a traceback of its own. The kernel may still
+    hand the signal to another thread of this process (a reader thread, PyTorch's), whereupon
+    Python would run the handler here, inside the child's start: so a Python handler in place is
+    replaced for the block by one that notes the signal, which is raised again after it. Where
+    signal masks are not offered, nothing is held."""
     if not hasattr(signal, "pthread_sigmask"):
         yield
         return
+    arrived = []
+    handler = None
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.getsignal(signal.SIGINT)
+        if callable(handler):
+            signal.signal(signal.SIGINT, lambda signum, frame: arrived.append(signum))
+        else:
+            handler = None  # ignored, or the default action: nothing Python runs
     before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # one pending here is taken now
+        if arrived:
+            signal.raise_signal(signal.SIGINT)  # one another thread took meanwhile
 
 
 def _start_resource_tracker() -> None:
     """multiprocessing's resource tracker (POSIX: the process that ``spawn`` children report to)
-    started now, before any child, where it would otherwise start within the first child's start.
+    running now, outside :func:`_sigint_held`, where it would otherwise start (or, had it died,
+    start again) within a child's start.
 
-    It blocks SIGINT for its own start and unblocks it afterwards (Python 3.11), which inside
-    :func:`_sigint_held` would let the first child start with SIGINT no longer blocked: a Ctrl-C
-    then printed that child's traceback of an interrupted import."""
-    if os.name != "posix":
+    It blocks SIGINT and SIGTERM for its own start and then unblocks them (Python 3.11), which
+    inside :func:`_sigint_held` would let the child start with SIGINT no longer blocked (a Ctrl-C
+    then printed that child's traceback of an interrupted import); this thread's signal mask is
+    kept as it was."""
+    if os.name != "posix" or not hasattr(signal, "pthread_sigmask"):
         return
     from multiprocessing import resource_tracker
 
-    resource_tracker.ensure_running()
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 #: Set by :func:`interrupts_win`'s handler when SIGINT arrives.
@@ -181,7 +203,7 @@ def raise_if_interrupted() -> None:
 
 class ParallelTracer:
     """``tasks`` traced in ``jobs`` lanes: this process and ``jobs - 1`` child processes, each
-    taking the next task not yet taken (put the longest first). :meth:`get` returns a task's
+    handed by this process the next task not yet taken (put the longest first). :meth:`get` returns a task's
     ``(onnx.ModelProto, seconds)``, tracing here the next task not yet taken while the one asked
     for is not back.
 
@@ -197,25 +219,28 @@ class ParallelTracer:
         self._names = names  # task: the file it makes, for messages
         self._context = multiprocessing.get_context("spawn")
         self._next, self._lock = 0, threading.Lock()  # the next task not yet taken by any lane
-        self._processes = []
+        self._processes, self._readers = [], []
         self._inbox = queue.Queue()  # (kind, child, task index, payload, seconds) from the reader threads
         self._working = {}  # child: the task index it traces
         self._done = {}
 
     def __enter__(self):
         try:
-            if self._children:
-                _start_resource_tracker()
             for child in range(self._children):
                 here, there = self._context.Pipe(duplex=True)
                 process = self._context.Process(
                     target=_child, args=(there, os.getpid(), self._tasks, self._model, self._config, self._opset),
                     daemon=True, name=f"ucs-export tracer {child + 1}")
-                with _sigint_held():
-                    process.start()
-                    self._processes.append((process, here))
-                there.close()
-                threading.Thread(target=self._read, args=(child, here), daemon=True).start()
+                try:
+                    _start_resource_tracker()
+                    with _sigint_held():
+                        process.start()
+                        self._processes.append((process, here))
+                finally:
+                    there.close()
+                reader = threading.Thread(target=self._read, args=(child, here), daemon=True)
+                reader.start()
+                self._readers.append(reader)
         except BaseException:  # a child that could not start, or Ctrl-C: none is left running
             self.stop()
             raise
@@ -299,7 +324,8 @@ class ParallelTracer:
                 try:
                     self._handle(self._inbox.get(timeout=1.0))
                 except queue.Empty:
-                    if self._inbox.empty() and not any(p.is_alive() for p, _ in self._processes):
+                    # A reader thread ends only after putting its child's last message.
+                    if self._inbox.empty() and not any(r.is_alive() for r in self._readers):
                         raise UcsError(f"tracing {self._names[task]}: the processes tracing the graphs ended "
                                        "without it; run again with --jobs 1 to trace in one process") from None
         return self._done.pop(task)

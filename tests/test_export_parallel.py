@@ -6,6 +6,7 @@ when the export is interrupted, when one of them dies, and when the export itsel
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -164,3 +165,51 @@ def test_the_cli_refuses_a_jobs_option_out_of_range_naming_it(value, peaked_chec
     err = capsys.readouterr().err
     assert "--jobs" in err and "Traceback" not in err, err
     assert not (tmp_path / "out").exists()
+
+
+needs_signal_masks = pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"),
+                                        reason="this platform offers no signal masks, and the export holds nothing")
+
+
+@needs_signal_masks
+def test_a_ctrl_c_another_thread_takes_while_sigint_is_held_is_raised_after_the_block():
+    """The kernel hands a process's SIGINT to any thread not blocking it (here one started before
+    the block, as the reader threads of earlier children are), and Python then runs the handler
+    in the main thread wherever it is: inside a child's start. It must wait for the block's end."""
+    import threading
+
+    from ucsnet_deploy.export.parallel import _sigint_held
+
+    taken, stop = [], threading.Event()
+    waiter = threading.Thread(target=stop.wait, daemon=True)
+    waiter.start()  # not blocking SIGINT
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: taken.append(signum))
+    try:
+        with _sigint_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline:  # bytecode runs: a handler would be called here
+                sum(range(1000))
+            inside = list(taken)
+        after = list(taken)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        stop.set()
+    assert inside == [], "the handler ran while SIGINT was held"
+    assert after == [signal.SIGINT], f"the held SIGINT was not taken after the block: {after}"
+
+
+@needs_signal_masks
+def test_starting_the_resource_tracker_keeps_the_signal_mask_and_the_tracker_runs():
+    """(In a fresh process, whose tracker is not running yet: its start unblocks SIGINT and SIGTERM.)"""
+    code = ("import json, signal; from multiprocessing import resource_tracker as r; "
+            "from ucsnet_deploy.export.parallel import _start_resource_tracker; "
+            "signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM}); "
+            "assert r._resource_tracker._fd is None; _start_resource_tracker(); "
+            "print(json.dumps({'mask': sorted(int(s) for s in signal.pthread_sigmask(signal.SIG_BLOCK, set())), "
+            "'running': r._resource_tracker._fd is not None}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    state = json.loads(proc.stdout)
+    assert {int(signal.SIGINT), int(signal.SIGTERM)} <= set(state["mask"]), state
+    assert state["running"], state
