@@ -219,7 +219,7 @@ class ParallelTracer:
         self._names = names  # task: the file it makes, for messages
         self._context = multiprocessing.get_context("spawn")
         self._next, self._lock = 0, threading.Lock()  # the next task not yet taken by any lane
-        self._processes, self._readers = [], []
+        self._processes, self._readers = [], []  # child: its process, the thread reading its pipe
         self._inbox = queue.Queue()  # (kind, child, task index, payload, seconds) from the reader threads
         self._working = {}  # child: the task index it traces
         self._done = {}
@@ -235,7 +235,7 @@ class ParallelTracer:
                     _start_resource_tracker()
                     with _sigint_held():
                         process.start()
-                        self._processes.append((process, here))
+                        self._processes.append(process)
                 finally:
                     there.close()
                 reader = threading.Thread(target=self._read, args=(child, here), daemon=True)
@@ -251,10 +251,10 @@ class ParallelTracer:
         return False
 
     def stop(self) -> None:
-        for process, _ in self._processes:
+        for process in self._processes:
             if process.is_alive():
                 process.terminate()
-        for process, conn in self._processes:
+        for process in self._processes:
             process.join(10)
             if process.is_alive():
                 process.kill()
@@ -302,7 +302,7 @@ class ParallelTracer:
         elif kind == "error":
             raise payload
         elif child in self._working:  # died with a task: killed, out of memory
-            process = self._processes[child][0]
+            process = self._processes[child]
             process.join(10)
             task = self._tasks[self._working.pop(child)]
             raise UcsError(f"tracing {self._names[task]}: its process ended without a graph (exit code "

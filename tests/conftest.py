@@ -29,7 +29,9 @@ def pytest_xdist_auto_num_workers(config):
     (measured here on two cores: about 2950 s of CPU in 1703 s): tests wait on the processes they
     start (a tool's start, Ray's, Chromium's), on files and on signals, and the extra worker's
     tests run meanwhile (the next run, with a worker more: 95 % of both cores, 1298 s)."""
-    return max(1, min(MAX_WORKERS, len(os.sched_getaffinity(0)) + 1))
+    from ucsnet_deploy.common.versions import usable_cores
+
+    return max(1, min(MAX_WORKERS, usable_cores() + 1))
 
 
 #: The modules that take longest (minutes each on a 2-core machine: exports, kill fuzzing, COLMAP's
